@@ -1,0 +1,65 @@
+//! The per-sample label record, `<key>.json` inside a shard.
+//!
+//! This is the contract between the renderer and everything that reads datasets (trainer,
+//! evaluator, exporters, viewers). Bump `SCHEMA` on any incompatible change.
+
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Intrinsics;
+
+/// Version of the sample JSON layout.
+pub const SCHEMA: u32 = 1;
+
+/// Labels and provenance of one rendered depth image.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleMeta {
+    pub schema: u32,
+    /// Sample key: `s` followed by the zero-padded global sample index (no dots).
+    pub key: String,
+    /// Global sample index within the run.
+    pub index: u64,
+    /// Seed of the run this sample belongs to.
+    pub seed: u64,
+    pub intrinsics: Intrinsics,
+    /// World-to-camera transform, row-major 4×4 (world: Y up, meters; camera: OpenCV).
+    pub world_to_camera: [[f32; 4]; 4],
+    /// Camera centre in world coordinates.
+    pub camera_position: [f32; 3],
+    /// One entry per person; the mask value of person `i` is `people[i].mask_id`.
+    pub people: Vec<Person>,
+}
+
+/// One person in a sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Person {
+    /// Value of this person's pixels in the mask (1-based).
+    pub mask_id: u8,
+    /// Character identifier (file stem of the character's glTF).
+    pub character: String,
+    /// Motion clip identifier (file stem of the BVH).
+    pub clip: String,
+    /// Frame of the clip.
+    pub frame: u32,
+    /// The 17 DIH keypoints in `label::KEYPOINTS` order.
+    pub keypoints: Vec<Keypoint>,
+    /// Bounding box `[x, y, w, h]` in pixels of the in-image keypoints.
+    pub bbox_keypoints: [f32; 4],
+    /// Bounding box `[x, y, w, h]` in pixels of the person's mask pixels.
+    pub bbox_mask: [f32; 4],
+    /// Number of mask pixels of this person.
+    pub mask_area: u32,
+}
+
+/// One labelled keypoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Keypoint {
+    pub name: String,
+    /// World coordinates, meters.
+    pub world: [f32; 3],
+    /// Camera-frame coordinates (OpenCV), meters.
+    pub camera: [f32; 3],
+    /// Pixel coordinates (centre of the top-left pixel is (0, 0)).
+    pub pixel: [f32; 2],
+    /// 2 = visible, 1 = occluded (in the image, behind a surface), 0 = outside the image.
+    pub visibility: u8,
+}

@@ -1,0 +1,32 @@
+//! Shared helpers for integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// Root of the repository (where Cargo.toml is).
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The shared third-party test assets (`DIHGEN_TEST_ASSETS`, default `../shared/assets`).
+///
+/// Returns `None` (and prints why) when the folder is absent, so that a user's fresh clone still
+/// passes; with `DIHGEN_REQUIRE_TEST_ASSETS=1` (set by `.ci/run`) a missing folder panics.
+pub fn assets() -> Option<PathBuf> {
+    let dir = std::env::var_os("DIHGEN_TEST_ASSETS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join("../shared/assets"));
+    if dir.is_dir() {
+        return Some(dir);
+    }
+    if std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref() == Ok("1") {
+        panic!("test assets not found at {} (DIHGEN_REQUIRE_TEST_ASSETS=1)", dir.display());
+    }
+    eprintln!("skipped: test assets not found at {} (set DIHGEN_TEST_ASSETS)", dir.display());
+    None
+}
+
+/// Path of the built `dihgen` binary for CLI tests.
+pub fn dihgen() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_dihgen"))
+}
