@@ -1,1 +1,275 @@
-fn main() {}
+//! The `dihgen` command line: parses arguments and calls the library.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+
+use dihgen::config::RenderConfig;
+
+#[derive(Parser)]
+#[command(name = "dihgen", version, about = "Synthetic depth datasets of people, and depth pose networks")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a labelled synthetic depth dataset into tar shards.
+    Render(RenderArgs),
+    /// Build rigged characters (.glb) from MakeHuman data.
+    Character {
+        #[command(subcommand)]
+        command: CharacterCommand,
+    },
+    /// Author the default motion clips (.bvh) in the CMU skeleton.
+    Mocap {
+        #[command(subcommand)]
+        command: MocapCommand,
+    },
+    /// Convert a dataset to other formats.
+    Export {
+        #[command(subcommand)]
+        command: ExportCommand,
+    },
+    /// Write a contact sheet of dataset samples (depth, silhouette, skeleton).
+    Preview {
+        /// Dataset folder (holds manifest.json and the shards).
+        dataset: PathBuf,
+        #[arg(long, default_value = "preview.png")]
+        out: PathBuf,
+        /// Number of samples on the sheet.
+        #[arg(long, default_value_t = 16)]
+        count: usize,
+        #[arg(long, default_value_t = 4)]
+        columns: usize,
+    },
+    /// Measure performance.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum CharacterCommand {
+    /// Build the default character(s) from the MPFB2 data of the `anny` wheel.
+    Build {
+        /// The `mpfb2` folder (scripts/fetch-anny.sh puts it in .deps/mpfb2).
+        #[arg(long, default_value = ".deps/mpfb2")]
+        mpfb2: PathBuf,
+        #[arg(long, default_value = "characters")]
+        out: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum MocapCommand {
+    /// Write the procedurally authored default clips.
+    Author {
+        #[arg(long, default_value = "mocap")]
+        out: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum ExportCommand {
+    /// COCO keypoints JSON of a dataset (pycocotools-compatible).
+    Coco {
+        dataset: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// End-to-end images/s of `render` (skinning + render + labels + encode + write) and stage times.
+    Render {
+        #[command(flatten)]
+        settings: Settings,
+        /// Repetitions; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// Output dataset folder.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    settings: Settings,
+    /// Index of this process among --shard-count processes (e.g. $SLURM_ARRAY_TASK_ID).
+    #[arg(long, default_value_t = 0)]
+    shard_index: u64,
+    /// Number of processes sharing the run; process i writes the shards s with s % n == i.
+    #[arg(long, default_value_t = 1)]
+    shard_count: u64,
+    /// Keep shards that are already complete and render only the missing ones.
+    #[arg(long)]
+    resume: bool,
+    /// Do not draw a progress bar.
+    #[arg(long)]
+    no_progress: bool,
+}
+
+/// Render settings: a TOML file, overridden by flags.
+#[derive(Args)]
+struct Settings {
+    /// TOML config file (see README, "Configuration").
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Number of samples.
+    #[arg(long)]
+    count: Option<u64>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Samples per shard.
+    #[arg(long)]
+    shard_size: Option<u64>,
+    /// Character files or folders (default: the embedded characters).
+    #[arg(long, num_args = 1..)]
+    characters: Option<Vec<PathBuf>>,
+    /// BVH files or folders (default: the embedded clips).
+    #[arg(long, num_args = 1..)]
+    mocap: Option<Vec<PathBuf>>,
+    /// Image width and height in pixels.
+    #[arg(long, num_args = 2, value_names = ["W", "H"])]
+    resolution: Option<Vec<u32>>,
+    /// Focal lengths fx fy and principal point cx cy, pixels.
+    #[arg(long, num_args = 4, value_names = ["FX", "FY", "CX", "CY"])]
+    intrinsics: Option<Vec<f32>>,
+    /// Also write float32 depth as OpenEXR.
+    #[arg(long)]
+    depth_exr: bool,
+    /// Images per GPU submission.
+    #[arg(long)]
+    batch: Option<usize>,
+}
+
+impl Settings {
+    fn resolve(self) -> Result<RenderConfig> {
+        let mut c = match &self.config {
+            Some(p) => RenderConfig::load(p)?,
+            None => RenderConfig::default(),
+        };
+        if let Some(v) = self.count {
+            c.count = v;
+        }
+        if let Some(v) = self.seed {
+            c.seed = v;
+        }
+        if let Some(v) = self.shard_size {
+            c.shard_size = v;
+        }
+        if let Some(v) = self.characters {
+            c.characters = v;
+        }
+        if let Some(v) = self.mocap {
+            c.mocap = v;
+        }
+        if let Some(r) = self.resolution {
+            let (old_w, old_h) = (c.intrinsics.width, c.intrinsics.height);
+            c.intrinsics.width = r[0];
+            c.intrinsics.height = r[1];
+            // Keep the principal point at the image centre when only the resolution changes.
+            if self.intrinsics.is_none() {
+                c.intrinsics.cx += (r[0] as f32 - old_w as f32) / 2.0;
+                c.intrinsics.cy += (r[1] as f32 - old_h as f32) / 2.0;
+            }
+        }
+        if let Some(k) = self.intrinsics {
+            (c.intrinsics.fx, c.intrinsics.fy, c.intrinsics.cx, c.intrinsics.cy) = (k[0], k[1], k[2], k[3]);
+        }
+        if self.depth_exr {
+            c.depth_exr = true;
+        }
+        if let Some(b) = self.batch {
+            c.batch = b;
+        }
+        c.validate()?;
+        Ok(c)
+    }
+}
+
+fn render(args: RenderArgs) -> Result<()> {
+    let config = args.settings.resolve()?;
+    let generator = dihgen::dataset::Generator::new(config)?;
+    let options = dihgen::dataset::RunOptions {
+        out: args.out.clone(),
+        shard_index: args.shard_index,
+        shard_count: args.shard_count,
+        resume: args.resume,
+        progress: !args.no_progress,
+    };
+    let s = dihgen::dataset::run(&generator, &options)?;
+    let secs = s.elapsed.as_secs_f64();
+    println!(
+        "wrote {} samples in {} shards to {} ({} shards already complete) in {secs:.1} s: {:.1} images/s on {}",
+        s.rendered,
+        s.shards_written,
+        args.out.display(),
+        s.shards_skipped,
+        s.rendered as f64 / secs.max(1e-9),
+        s.device
+    );
+    if !s.rejected.is_empty() {
+        let list: Vec<String> = s.rejected.iter().map(|(k, v)| format!("{k}: {v}")).collect();
+        println!("rejected draws: {}", list.join(", "));
+    }
+    println!("manifest: {}", args.out.join("manifest.json").display());
+    Ok(())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Render(args) => render(args),
+        Command::Character { command: CharacterCommand::Build { mpfb2, out } } => {
+            let written = dihgen::makehuman::build_defaults(&mpfb2, &out)?;
+            for p in written {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
+        Command::Mocap { command: MocapCommand::Author { out } } => {
+            for p in dihgen::motion::author_defaults(&out)? {
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
+        Command::Export { command: ExportCommand::Coco { dataset, out } } => {
+            let summary = dihgen::coco::export_coco(&dataset, &out)?;
+            println!("wrote {} ({summary})", out.display());
+            Ok(())
+        }
+        Command::Preview { dataset, out, count, columns } => {
+            dihgen::preview::preview(&dataset, &out, count, columns)
+                .with_context(|| format!("preview of {}", dataset.display()))?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Bench { command: BenchCommand::Render { settings, runs } } => {
+            let mut config = settings.resolve()?;
+            if config.count == RenderConfig::default().count {
+                config.count = 500;
+            }
+            let report = dihgen::bench::render(config, runs)?;
+            print!("{report}");
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,140 @@
+//! The render configuration: every knob of a `dihgen render` run, loadable from TOML.
+//!
+//! The whole configuration is recorded in the dataset manifest, so a dataset says how it was made.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::{Intrinsics, ViewSampling};
+use crate::label::LabelConfig;
+
+/// Everything that determines the output of a render run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderConfig {
+    /// Number of accepted samples in the whole dataset.
+    pub count: u64,
+    /// Seed of the run; the same seed and config give byte-identical shards.
+    pub seed: u64,
+    /// Samples per shard (the last shard may be short).
+    pub shard_size: u64,
+    /// Shard file prefix: `<name>-000000.tar`.
+    pub name: String,
+    /// Character files (.glb/.gltf) or folders of them; empty = the embedded defaults.
+    pub characters: Vec<PathBuf>,
+    /// Motion clips (.bvh) or folders of them; empty = the embedded defaults.
+    pub mocap: Vec<PathBuf>,
+    /// Depth camera intrinsics (default: Kinect v2-like 512×424, f = 365).
+    pub intrinsics: Intrinsics,
+    /// Viewpoint sampling (default: the paper's 8 m recording zone).
+    pub camera: ViewSampling,
+    /// Visibility test and sample rejection.
+    pub labels: LabelConfig,
+    /// Also write float32 depth in OpenEXR (`<key>.depth.exr`, meters).
+    pub depth_exr: bool,
+    /// Images rendered per GPU submission.
+    pub batch: usize,
+    /// Draws tried for one sample before the run stops with an error.
+    pub max_attempts: u32,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        Self {
+            count: 2000,
+            seed: 0,
+            shard_size: 1000,
+            name: "dih".into(),
+            characters: Vec::new(),
+            mocap: Vec::new(),
+            intrinsics: Intrinsics::kinect_v2(),
+            camera: ViewSampling::default(),
+            labels: LabelConfig::default(),
+            depth_exr: false,
+            batch: 32,
+            max_attempts: 1000,
+        }
+    }
+}
+
+impl RenderConfig {
+    /// Reads a TOML file; unknown keys are errors, missing keys take their defaults.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config file {}", path.display()))?;
+        let config: Self = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        config.validate().with_context(|| format!("invalid config file {}", path.display()))?;
+        Ok(config)
+    }
+
+    /// Checks value ranges, naming the offending setting.
+    pub fn validate(&self) -> Result<()> {
+        anyhow::ensure!(self.count > 0, "count must be at least 1");
+        anyhow::ensure!(self.shard_size > 0, "shard_size must be at least 1");
+        anyhow::ensure!(self.batch > 0, "batch must be at least 1");
+        anyhow::ensure!(
+            !self.name.is_empty() && !self.name.contains(['/', '.', '\\']),
+            "name must be a plain file prefix without '/', '\\' or '.', got {:?}",
+            self.name
+        );
+        let k = &self.intrinsics;
+        anyhow::ensure!(
+            k.width > 0 && k.height > 0 && k.width <= 8192 && k.height <= 8192,
+            "intrinsics width and height must be in 1..=8192, got {}×{}",
+            k.width,
+            k.height
+        );
+        anyhow::ensure!(
+            [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0,
+            "intrinsics fx, fy must be positive and cx, cy finite, got {k:?}"
+        );
+        self.camera.validate()?;
+        anyhow::ensure!(
+            self.labels.visibility_tolerance >= 0.0,
+            "labels.visibility_tolerance must be >= 0 meters"
+        );
+        anyhow::ensure!(
+            self.labels.min_keypoints_in_image <= 17,
+            "labels.min_keypoints_in_image must be at most 17"
+        );
+        Ok(())
+    }
+
+    /// Number of shards of the whole dataset.
+    pub fn shard_total(&self) -> u64 {
+        self.count.div_ceil(self.shard_size)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_overrides_defaults_and_rejects_unknown_keys() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = dir.path().join("good.toml");
+        std::fs::write(&good, "count = 10\nseed = 3\n[camera]\nzone_radius = 4.0\n").unwrap();
+        let c = RenderConfig::load(&good).unwrap();
+        assert_eq!((c.count, c.seed, c.camera.zone_radius), (10, 3, 4.0));
+        assert_eq!(c.intrinsics, Intrinsics::kinect_v2());
+
+        let bad = dir.path().join("bad.toml");
+        std::fs::write(&bad, "count = 10\n\ncolour = 3\n").unwrap();
+        let e = format!("{:#}", RenderConfig::load(&bad).unwrap_err());
+        assert!(e.contains("bad.toml") && e.contains("colour") && e.contains("line 3"), "{e}");
+
+        let range = dir.path().join("range.toml");
+        std::fs::write(&range, "[camera]\nmin_distance = 9.0\n").unwrap();
+        let e = format!("{:#}", RenderConfig::load(&range).unwrap_err());
+        assert!(e.contains("range.toml") && e.contains("min_distance"), "{e}");
+    }
+
+    #[test]
+    fn shard_total_rounds_up() {
+        let c = RenderConfig { count: 2001, shard_size: 1000, ..Default::default() };
+        assert_eq!(c.shard_total(), 3);
+    }
+}

@@ -1,0 +1,372 @@
+//! A render run: draws samples, renders them in batches and writes shards.
+//!
+//! Sample `i` of a run depends only on the seed, the config and `i` (its random stream is
+//! `Rng::for_item(seed, i)`), so any split of the shards over processes produces the same files.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::assets::{self, Clip};
+use crate::camera::{Camera, Torso};
+use crate::character::Character;
+use crate::config::RenderConfig;
+use crate::label::{self, KeypointRig};
+use crate::render::{self, Renderer};
+use crate::retarget::Retarget;
+use crate::rng::Rng;
+use crate::sample::{Keypoint, Person, SampleMeta, SCHEMA};
+use crate::shard::{self, ShardWriter};
+use crate::skin;
+
+/// How this process takes part in a run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out: PathBuf,
+    /// This process's index among `shard_count` processes.
+    pub shard_index: u64,
+    pub shard_count: u64,
+    /// Skip shards that are already complete instead of refusing to overwrite them.
+    pub resume: bool,
+    /// Show a progress bar on the terminal.
+    pub progress: bool,
+}
+
+/// Busy time of each stage, summed over the run.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StageTimes {
+    /// Posing, camera sampling, skinning and rejection tests.
+    pub pose_skin: Duration,
+    /// Rendering, including upload and readback.
+    pub render: Duration,
+    /// Visibility tests, labels and PNG/EXR/JSON encoding.
+    pub label_encode: Duration,
+    /// Tar writing, fsync and rename.
+    pub write: Duration,
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunSummary {
+    pub rendered: u64,
+    pub rejected: BTreeMap<String, u64>,
+    pub shards_written: u64,
+    pub shards_skipped: u64,
+    pub elapsed: Duration,
+    pub stages: StageTimes,
+    pub device: String,
+}
+
+/// A drawn, accepted sample before rendering.
+struct Drawn {
+    index: u64,
+    character: usize,
+    clip: usize,
+    frame: u32,
+    camera: Camera,
+    /// Skinned vertices in the camera frame.
+    vertices: Vec<Vec3>,
+    keypoints: Vec<Keypoint>,
+    rejections: Vec<&'static str>,
+}
+
+/// One encoded sample, ready for the tar writer.
+struct Encoded {
+    key: String,
+    members: Vec<(String, Vec<u8>)>,
+    rejections: Vec<&'static str>,
+}
+
+/// The loaded inputs and everything precomputed from them.
+pub struct Generator {
+    config: RenderConfig,
+    characters: Vec<Character>,
+    clips: Vec<Clip>,
+    /// `retargets[character][clip]`.
+    retargets: Vec<Vec<Retarget>>,
+    rigs: Vec<KeypointRig>,
+}
+
+/// Sample key of a global sample index: stable under shard splitting, no dots.
+pub fn sample_key(index: u64) -> String {
+    format!("s{index:09}")
+}
+
+impl Generator {
+    /// Loads characters and clips and retargets every clip onto every character.
+    pub fn new(config: RenderConfig) -> Result<Self> {
+        config.validate()?;
+        let characters = assets::characters(&config.characters)?;
+        let clips = assets::clips(&config.mocap)?;
+        let retargets = characters
+            .iter()
+            .map(|c| {
+                clips
+                    .iter()
+                    .map(|k| {
+                        Retarget::new(&k.bvh, &c.skeleton)
+                            .with_context(|| format!("retargeting clip '{}' onto character '{}'", k.id, c.id))
+                    })
+                    .collect::<Result<Vec<_>>>()
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let rigs = characters.iter().map(KeypointRig::new).collect::<Result<Vec<_>>>()?;
+        Ok(Self { config, characters, clips, retargets, rigs })
+    }
+
+    pub fn config(&self) -> &RenderConfig {
+        &self.config
+    }
+
+    /// Draws sample `index`: character, clip, frame and camera, redrawn until it passes the
+    /// rejection tests (too few keypoints in the image, person too small).
+    fn draw(&self, index: u64) -> Result<Drawn> {
+        let cfg = &self.config;
+        let k = cfg.intrinsics;
+        let mut rng = Rng::for_item(cfg.seed, index);
+        let mut rejections = Vec::new();
+        let mut matrices = Vec::new();
+        let mut vertices = Vec::new();
+        for _ in 0..cfg.max_attempts {
+            let character = rng.below(self.characters.len() as u64) as usize;
+            let clip = rng.below(self.clips.len() as u64) as usize;
+            let retarget = &self.retargets[character][clip];
+            let frame = rng.below(retarget.num_frames() as u64) as u32;
+            let pose = retarget.pose(frame as usize);
+            let world = self.rigs[character].world_positions(&pose);
+            let torso = Torso { left_hip: world[3], right_hip: world[9], left_shoulder: world[6], right_shoulder: world[12] };
+            let camera = cfg.camera.sample(&mut rng, k, &torso);
+            let keypoints = label::project(&camera, &world);
+            let inside = keypoints.iter().filter(|kp| kp.visibility > 0).count();
+            if inside < cfg.labels.min_keypoints_in_image {
+                rejections.push("too_few_keypoints_in_image");
+                continue;
+            }
+            let ch = &self.characters[character];
+            skin::skinning_matrices_into(&ch.skeleton, &pose, &mut matrices);
+            skin::skin(ch, &matrices, camera.world_to_camera, &mut vertices);
+            if projected_height(&vertices, &camera) < cfg.labels.min_person_height_px {
+                rejections.push("person_too_small");
+                continue;
+            }
+            return Ok(Drawn { index, character, clip, frame, camera, vertices, keypoints, rejections });
+        }
+        anyhow::bail!(
+            "sample {index}: no acceptable view in {} draws ({} with too few keypoints in the image, {} too small); \
+             relax labels.min_keypoints_in_image / labels.min_person_height_px or the camera ranges",
+            cfg.max_attempts,
+            rejections.iter().filter(|r| **r == "too_few_keypoints_in_image").count(),
+            rejections.iter().filter(|r| **r == "person_too_small").count()
+        )
+    }
+
+    /// Labels a rendered sample and encodes its shard members.
+    fn encode(&self, drawn: Drawn, frame: render::Frame) -> Result<Encoded> {
+        let cfg = &self.config;
+        let k = cfg.intrinsics;
+        let mut keypoints = drawn.keypoints;
+        label::apply_depth_test(&mut keypoints, &frame.depth, k.width, cfg.labels.visibility_tolerance);
+        let (bbox_mask, mask_area) = label::mask_bbox(&frame.mask, k.width, 1);
+        let key = sample_key(drawn.index);
+        let meta = SampleMeta {
+            schema: SCHEMA,
+            key: key.clone(),
+            index: drawn.index,
+            seed: cfg.seed,
+            intrinsics: k,
+            world_to_camera: drawn.camera.world_to_camera_rows(),
+            camera_position: drawn.camera.position().to_array(),
+            people: vec![Person {
+                mask_id: 1,
+                character: self.characters[drawn.character].id.clone(),
+                clip: self.clips[drawn.clip].id.clone(),
+                frame: drawn.frame,
+                bbox_keypoints: label::keypoint_bbox(&keypoints),
+                keypoints,
+                bbox_mask,
+                mask_area,
+            }],
+        };
+        let mut members = vec![
+            ("depth.png".to_string(), shard::encode_depth_png(&frame.depth, k.width, k.height)?),
+            ("mask.png".to_string(), shard::encode_mask_png(&frame.mask, k.width, k.height)?),
+            ("json".to_string(), serde_json::to_vec(&meta)?),
+        ];
+        if cfg.depth_exr {
+            members.push(("depth.exr".to_string(), shard::encode_depth_exr(&frame.depth, k.width, k.height)?));
+        }
+        Ok(Encoded { key, members, rejections: drawn.rejections })
+    }
+}
+
+/// Projected height in pixels of the skinned vertices in front of the camera, clipped to the image.
+fn projected_height(vertices: &[Vec3], camera: &Camera) -> f32 {
+    let k = &camera.intrinsics;
+    let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+    for v in vertices.iter().filter(|v| v.z > 0.05) {
+        let y = k.fy * v.y / v.z + k.cy;
+        lo = lo.min(y);
+        hi = hi.max(y);
+    }
+    let (lo, hi) = (lo.max(-0.5), hi.min(k.height as f32 - 0.5));
+    (hi - lo).max(0.0)
+}
+
+/// Runs this process's share of the shards of a render run.
+pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
+    let cfg = generator.config();
+    anyhow::ensure!(
+        options.shard_count > 0 && options.shard_index < options.shard_count,
+        "--shard-index must be below --shard-count (got {} of {})",
+        options.shard_index,
+        options.shard_count
+    );
+    std::fs::create_dir_all(&options.out)
+        .with_context(|| format!("cannot create output folder {}", options.out.display()))?;
+    let start = Instant::now();
+    let mine: Vec<u64> =
+        (0..cfg.shard_total()).filter(|s| s % options.shard_count == options.shard_index).collect();
+    let mut todo = Vec::new();
+    let mut skipped = 0;
+    for &s in &mine {
+        if shard::shard_is_complete(&options.out, &cfg.name, s)? {
+            anyhow::ensure!(
+                options.resume,
+                "{} already holds shard {s} of this dataset; pass --resume to keep finished shards, \
+                 or choose another --out",
+                options.out.display()
+            );
+            skipped += 1;
+        } else {
+            todo.push(s);
+        }
+    }
+    let samples: u64 = todo.iter().map(|&s| shard_range(cfg, s).count() as u64).sum();
+    let bar = progress_bar(options.progress, samples);
+    let mut renderer = Renderer::new(cfg.intrinsics, render::RenderOptions::default())?;
+    let device = renderer.device_description();
+    let mut stages = StageTimes::default();
+    let mut rejected = BTreeMap::new();
+    for &s in &todo {
+        let (shard_rejected, t) = write_shard(generator, &mut renderer, &options.out, s, &bar)?;
+        for (reason, n) in shard_rejected {
+            *rejected.entry(reason).or_insert(0) += n;
+        }
+        stages.pose_skin += t.pose_skin;
+        stages.render += t.render;
+        stages.label_encode += t.label_encode;
+        stages.write += t.write;
+    }
+    bar.finish_and_clear();
+    let manifest = shard::Manifest::collect(&options.out, &cfg.name, serde_json::to_value(cfg)?, cfg.seed, cfg.shard_size, cfg.shard_total())?;
+    shard::write_manifest(&options.out, &manifest, options.shard_index)?;
+    Ok(RunSummary {
+        rendered: samples,
+        rejected,
+        shards_written: todo.len() as u64,
+        shards_skipped: skipped,
+        elapsed: start.elapsed(),
+        stages,
+        device,
+    })
+}
+
+fn shard_range(cfg: &RenderConfig, shard: u64) -> std::ops::Range<u64> {
+    let start = shard * cfg.shard_size;
+    start..(start + cfg.shard_size).min(cfg.count)
+}
+
+fn progress_bar(show: bool, total: u64) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} images  {per_sec}  eta {eta}")
+            .expect("static template"),
+    );
+    bar
+}
+
+/// Renders and writes one shard; the GPU renders batch b while a second thread labels,
+/// encodes and writes batch b − 1.
+fn write_shard(
+    generator: &Generator,
+    renderer: &mut Renderer,
+    out: &Path,
+    shard: u64,
+    bar: &indicatif::ProgressBar,
+) -> Result<(BTreeMap<String, u64>, StageTimes)> {
+    let cfg = generator.config();
+    let indices: Vec<u64> = shard_range(cfg, shard).collect();
+    let mut writer = ShardWriter::create(out, &cfg.name, shard)?;
+    let mut times = StageTimes::default();
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(Vec<Drawn>, Vec<render::Frame>)>(1);
+    let consumer = |rx: std::sync::mpsc::Receiver<(Vec<Drawn>, Vec<render::Frame>)>| -> Result<(ShardWriter, Duration, Duration, BTreeMap<String, u64>)> {
+        let (mut enc_t, mut write_t) = (Duration::ZERO, Duration::ZERO);
+        let mut rejected = BTreeMap::new();
+        for (drawn, frames) in rx {
+            let t0 = Instant::now();
+            let encoded: Vec<Encoded> = drawn
+                .into_par_iter()
+                .zip(frames.into_par_iter())
+                .map(|(d, f)| generator.encode(d, f))
+                .collect::<Result<_>>()?;
+            let t1 = Instant::now();
+            for e in encoded {
+                for r in &e.rejections {
+                    *rejected.entry(r.to_string()).or_insert(0) += 1;
+                }
+                writer.add_members(&e.key, &e.members)?;
+                bar.inc(1);
+            }
+            enc_t += t1 - t0;
+            write_t += t1.elapsed();
+        }
+        Ok((writer, enc_t, write_t, rejected))
+    };
+    let (writer, rejected) = std::thread::scope(|scope| -> Result<_> {
+        let handle = scope.spawn(move || consumer(rx));
+        let produce = || -> Result<()> {
+            for batch in indices.chunks(cfg.batch) {
+                let t0 = Instant::now();
+                let drawn: Vec<Drawn> = batch.par_iter().map(|&i| generator.draw(i)).collect::<Result<_>>()?;
+                let t1 = Instant::now();
+                let scenes: Vec<render::Scene> = drawn
+                    .iter()
+                    .map(|d| render::Scene {
+                        meshes: vec![render::MeshRef {
+                            positions: &d.vertices,
+                            indices: &generator.characters[d.character].indices,
+                            mask_id: 1,
+                        }],
+                    })
+                    .collect();
+                let frames = renderer.render(&scenes)?;
+                drop(scenes);
+                times.pose_skin += t1 - t0;
+                times.render += t1.elapsed();
+                if tx.send((drawn, frames)).is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        };
+        let produced = produce();
+        drop(tx);
+        let consumed = handle.join().map_err(|_| anyhow::anyhow!("the shard writer thread panicked"))?;
+        produced?;
+        let (writer, enc_t, write_t, rejected) = consumed?;
+        times.label_encode += enc_t;
+        times.write += write_t;
+        Ok((writer, rejected))
+    })?;
+    let t = Instant::now();
+    writer.finish(&rejected)?;
+    times.write += t.elapsed();
+    Ok((rejected, times))
+}
