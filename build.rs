@@ -16,14 +16,27 @@ fn listing(dir: &Path, ext: &str) -> Vec<PathBuf> {
 fn main() {
     let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").unwrap());
     let mut code = String::new();
-    for (dir, ext, name) in [("characters", "glb", "CHARACTERS"), ("mocap", "bvh", "MOTIONS")] {
+    for (dir, ext, name) in [
+        ("characters", "glb", "CHARACTERS"),
+        ("mocap", "bvh", "MOTIONS"),
+    ] {
         let dir = root.join(dir);
         println!("cargo:rerun-if-changed={}", dir.display());
-        writeln!(code, "/// Embedded `{ext}` files of `{}`: (file stem, bytes).", dir.display()).unwrap();
+        writeln!(
+            code,
+            "/// Embedded `{ext}` files of `{}`: (file stem, bytes).",
+            dir.display()
+        )
+        .unwrap();
         writeln!(code, "pub const {name}: &[(&str, &[u8])] = &[").unwrap();
         for f in listing(&dir, ext) {
             let stem = f.file_stem().unwrap().to_string_lossy().into_owned();
-            writeln!(code, "    ({stem:?}, include_bytes!({:?})),", f.display().to_string()).unwrap();
+            writeln!(
+                code,
+                "    ({stem:?}, include_bytes!({:?})),",
+                f.display().to_string()
+            )
+            .unwrap();
         }
         writeln!(code, "];").unwrap();
     }

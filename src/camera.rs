@@ -20,7 +20,14 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// A Kinect v2-like depth camera: 512×424, fx = fy = 365, principal point at the centre.
     pub fn kinect_v2() -> Self {
-        Self { width: 512, height: 424, fx: 365.0, fy: 365.0, cx: 255.5, cy: 211.5 }
+        Self {
+            width: 512,
+            height: 424,
+            fx: 365.0,
+            fy: 365.0,
+            cx: 255.5,
+            cy: 211.5,
+        }
     }
 
     /// Pixel coordinates of a camera-frame point (z > 0).
@@ -48,7 +55,11 @@ impl Camera {
         // Near-vertical views have no well-defined horizon; pick a stable right vector then.
         let x = {
             let c = z.cross(Vec3::Y);
-            if c.length_squared() < 1e-10 { Vec3::X } else { c.normalize() }
+            if c.length_squared() < 1e-10 {
+                Vec3::X
+            } else {
+                c.normalize()
+            }
         };
         let y = z.cross(x);
         let rotation = Mat4::from_cols(
@@ -58,7 +69,10 @@ impl Camera {
             glam::Vec4::W,
         );
         let world_to_camera = rotation * Mat4::from_translation(-eye);
-        Self { intrinsics, world_to_camera }
+        Self {
+            intrinsics,
+            world_to_camera,
+        }
     }
 
     /// Camera centre in world coordinates.
@@ -87,7 +101,11 @@ pub struct ViewSampling {
 
 impl Default for ViewSampling {
     fn default() -> Self {
-        Self { zone_radius: 8.0, min_distance: 1.0, height: [0.5, 2.0] }
+        Self {
+            zone_radius: 8.0,
+            min_distance: 1.0,
+            height: [0.5, 2.0],
+        }
     }
 }
 
@@ -138,7 +156,12 @@ impl ViewSampling {
     }
 
     /// Draws a camera for a character whose torso is `torso`.
-    pub fn sample(&self, rng: &mut crate::rng::Rng, intrinsics: Intrinsics, torso: &Torso) -> Camera {
+    pub fn sample(
+        &self,
+        rng: &mut crate::rng::Rng,
+        intrinsics: Intrinsics,
+        torso: &Torso,
+    ) -> Camera {
         let (r0, r1) = (self.min_distance as f64, self.zone_radius as f64);
         // Uniform over the annulus area: r² is uniform in [r0², r1²].
         let r = (rng.uniform(r0 * r0, r1 * r1)).sqrt() as f32;
@@ -167,7 +190,14 @@ mod tests {
 
     #[test]
     fn project_unproject_round_trip() {
-        let k = Intrinsics { width: 640, height: 480, fx: 585.0, fy: 590.0, cx: 320.0, cy: 240.0 };
+        let k = Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 585.0,
+            fy: 590.0,
+            cx: 320.0,
+            cy: 240.0,
+        };
         let p = Vec3::new(0.3, -0.2, 2.5);
         let [u, v] = k.project(p);
         assert!((k.unproject(u, v, p.z) - p).length() < 1e-6);
@@ -188,7 +218,9 @@ mod tests {
         assert!(above.y < 0.0);
         assert!((cam.position() - eye).length() < 1e-5);
         // The camera frame is right-handed with x to the right.
-        let right = cam.world_to_camera.transform_vector3((target - eye).cross(Vec3::Y));
+        let right = cam
+            .world_to_camera
+            .transform_vector3((target - eye).cross(Vec3::Y));
         assert!(right.x > 0.0);
     }
 
@@ -203,7 +235,10 @@ mod tests {
             let cam = s.sample(&mut rng, k, &t);
             let p = cam.position();
             let d = Vec3::new(p.x, 0.0, p.z).length();
-            assert!(d >= s.min_distance - 1e-4 && d <= s.zone_radius + 1e-4, "{d}");
+            assert!(
+                d >= s.min_distance - 1e-4 && d <= s.zone_radius + 1e-4,
+                "{d}"
+            );
             assert!(p.y >= s.height[0] - 1e-4 && p.y <= s.height[1] + 1e-4);
             if d > s.zone_radius * std::f32::consts::FRAC_1_SQRT_2 {
                 far += 1;
@@ -211,7 +246,10 @@ mod tests {
             // The torso centre projects near the image centre (the aim point is on the torso).
             let c = cam.world_to_camera.transform_point3(t.point(0.5, 0.5));
             let [u, v] = k.project(c);
-            assert!((u - k.cx).abs() < 120.0 && (v - k.cy).abs() < 200.0, "{u} {v}");
+            assert!(
+                (u - k.cx).abs() < 120.0 && (v - k.cy).abs() < 200.0,
+                "{u} {v}"
+            );
         }
         // Uniform over the disk area: about half of the cameras lie beyond r/sqrt(2).
         let frac = far as f32 / 2000.0;

@@ -108,8 +108,15 @@ pub fn mirrored(index: usize) -> usize {
 #[derive(Debug, Clone, Copy)]
 enum Resolved {
     Joint(usize),
-    Anchor { joint: usize, bind: Vec3 },
-    Between { joint: usize, anchor_joint: usize, bind: Vec3 },
+    Anchor {
+        joint: usize,
+        bind: Vec3,
+    },
+    Between {
+        joint: usize,
+        anchor_joint: usize,
+        bind: Vec3,
+    },
 }
 
 /// The keypoint sites of one character, resolved to its joints and anchors.
@@ -123,22 +130,31 @@ impl KeypointRig {
     /// Resolves `SITES` on a character; the error names the missing joint or anchor.
     pub fn new(character: &Character) -> Result<Self> {
         let joint = |name: &str| {
-            character.skeleton.joints.iter().position(|j| j.name == name).ok_or_else(|| {
-                anyhow!(
+            character
+                .skeleton
+                .joints
+                .iter()
+                .position(|j| j.name == name)
+                .ok_or_else(|| {
+                    anyhow!(
                     "character '{}' has no joint named '{name}', which keypoint labelling needs \
                      (dihgen characters use the CMU cgspeed joint names of MakeHuman's cmu_mb rig)",
                     character.id
                 )
-            })
+                })
         };
         let anchor = |name: &str| {
-            character.anchors.iter().find(|a| a.name == name).ok_or_else(|| {
-                anyhow!(
+            character
+                .anchors
+                .iter()
+                .find(|a| a.name == name)
+                .ok_or_else(|| {
+                    anyhow!(
                     "character '{}' has no anchor node named '{name}' (a child node of a joint); \
                      build characters with `dihgen character build`",
                     character.id
                 )
-            })
+                })
         };
         let sites = SITES
             .iter()
@@ -147,31 +163,50 @@ impl KeypointRig {
                     Site::Joint(j) => Resolved::Joint(joint(j)?),
                     Site::Anchor(a) => {
                         let a = anchor(a)?;
-                        Resolved::Anchor { joint: a.joint, bind: a.bind_position }
+                        Resolved::Anchor {
+                            joint: a.joint,
+                            bind: a.bind_position,
+                        }
                     }
                     Site::Between(j, a) => {
                         let a = anchor(a)?;
-                        Resolved::Between { joint: joint(j)?, anchor_joint: a.joint, bind: a.bind_position }
+                        Resolved::Between {
+                            joint: joint(j)?,
+                            anchor_joint: a.joint,
+                            bind: a.bind_position,
+                        }
                     }
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        let bind_inverse = character.skeleton.joints.iter().map(|j| j.bind_world.inverse()).collect();
-        Ok(Self { sites, bind_inverse })
+        let bind_inverse = character
+            .skeleton
+            .joints
+            .iter()
+            .map(|j| j.bind_world.inverse())
+            .collect();
+        Ok(Self {
+            sites,
+            bind_inverse,
+        })
     }
 
     /// World positions of the 17 keypoints in a pose.
     pub fn world_positions(&self, pose: &Pose) -> [Vec3; 17] {
         let joint_pos = |j: usize| pose.joint_world[j].w_axis.truncate();
-        let anchor_pos = |j: usize, bind: Vec3| (pose.joint_world[j] * self.bind_inverse[j]).transform_point3(bind);
+        let anchor_pos = |j: usize, bind: Vec3| {
+            (pose.joint_world[j] * self.bind_inverse[j]).transform_point3(bind)
+        };
         let mut out = [Vec3::ZERO; 17];
         for (o, site) in out.iter_mut().zip(&self.sites) {
             *o = match *site {
                 Resolved::Joint(j) => joint_pos(j),
                 Resolved::Anchor { joint, bind } => anchor_pos(joint, bind),
-                Resolved::Between { joint, anchor_joint, bind } => {
-                    (joint_pos(joint) + anchor_pos(anchor_joint, bind)) * 0.5
-                }
+                Resolved::Between {
+                    joint,
+                    anchor_joint,
+                    bind,
+                } => (joint_pos(joint) + anchor_pos(anchor_joint, bind)) * 0.5,
             };
         }
         out
@@ -195,14 +230,21 @@ pub struct LabelConfig {
 
 impl Default for LabelConfig {
     fn default() -> Self {
-        Self { visibility_tolerance: 0.12, min_keypoints_in_image: 8, min_person_height_px: 40.0 }
+        Self {
+            visibility_tolerance: 0.12,
+            min_keypoints_in_image: 8,
+            min_person_height_px: 40.0,
+        }
     }
 }
 
 /// Whether a pixel position lies inside the image (pixel centres at integer coordinates).
 fn in_image(camera: &Camera, pixel: [f32; 2]) -> bool {
     let k = &camera.intrinsics;
-    pixel[0] >= -0.5 && pixel[0] < k.width as f32 - 0.5 && pixel[1] >= -0.5 && pixel[1] < k.height as f32 - 0.5
+    pixel[0] >= -0.5
+        && pixel[0] < k.width as f32 - 0.5
+        && pixel[1] >= -0.5
+        && pixel[1] < k.height as f32 - 0.5
 }
 
 /// Projects the keypoints into the camera; visibility is 0 outside the image (or behind the
@@ -213,13 +255,21 @@ pub fn project(camera: &Camera, world: &[Vec3; 17]) -> Vec<Keypoint> {
         .zip(KEYPOINTS)
         .map(|(w, name)| {
             let c = camera.world_to_camera.transform_point3(*w);
-            let pixel = if c.z > 1e-6 { camera.intrinsics.project(c) } else { [f32::NAN, f32::NAN] };
+            let pixel = if c.z > 1e-6 {
+                camera.intrinsics.project(c)
+            } else {
+                [f32::NAN, f32::NAN]
+            };
             let inside = c.z > 1e-6 && in_image(camera, pixel);
             Keypoint {
                 name: name.to_string(),
                 world: w.to_array(),
                 camera: c.to_array(),
-                pixel: if pixel[0].is_finite() { pixel } else { [0.0, 0.0] },
+                pixel: if pixel[0].is_finite() {
+                    pixel
+                } else {
+                    [0.0, 0.0]
+                },
                 visibility: if inside { 2 } else { 0 },
             }
         })
@@ -240,7 +290,11 @@ pub fn apply_depth_test(keypoints: &mut [Keypoint], depth: &[f32], width: u32, t
 
 /// Bounding box `[x, y, w, h]` of the in-image keypoints (zeros when there are none).
 pub fn keypoint_bbox(keypoints: &[Keypoint]) -> [f32; 4] {
-    let pts: Vec<[f32; 2]> = keypoints.iter().filter(|k| k.visibility > 0).map(|k| k.pixel).collect();
+    let pts: Vec<[f32; 2]> = keypoints
+        .iter()
+        .filter(|k| k.visibility > 0)
+        .map(|k| k.pixel)
+        .collect();
     if pts.is_empty() {
         return [0.0; 4];
     }
@@ -269,7 +323,15 @@ pub fn mask_bbox(mask: &[u8], width: u32, id: u8) -> ([f32; 4], u32) {
     if area == 0 {
         return ([0.0; 4], 0);
     }
-    ([x0 as f32 - 0.5, y0 as f32 - 0.5, (x1 - x0 + 1) as f32, (y1 - y0 + 1) as f32], area)
+    (
+        [
+            x0 as f32 - 0.5,
+            y0 as f32 - 0.5,
+            (x1 - x0 + 1) as f32,
+            (y1 - y0 + 1) as f32,
+        ],
+        area,
+    )
 }
 
 #[cfg(test)]
@@ -278,7 +340,11 @@ mod tests {
     use crate::camera::Intrinsics;
 
     fn camera() -> Camera {
-        Camera::look_at(Intrinsics::kinect_v2(), Vec3::new(0.0, 1.0, 3.0), Vec3::new(0.0, 1.0, 0.0))
+        Camera::look_at(
+            Intrinsics::kinect_v2(),
+            Vec3::new(0.0, 1.0, 3.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        )
     }
 
     #[test]
@@ -295,8 +361,14 @@ mod tests {
 
     #[test]
     fn mirroring_swaps_left_and_right() {
-        assert_eq!(mirrored(keypoint_index("LeftWrist").unwrap()), keypoint_index("RightWrist").unwrap());
-        assert_eq!(mirrored(keypoint_index("RightEye").unwrap()), keypoint_index("LeftEye").unwrap());
+        assert_eq!(
+            mirrored(keypoint_index("LeftWrist").unwrap()),
+            keypoint_index("RightWrist").unwrap()
+        );
+        assert_eq!(
+            mirrored(keypoint_index("RightEye").unwrap()),
+            keypoint_index("LeftEye").unwrap()
+        );
         assert_eq!(mirrored(0), 0);
         assert_eq!(SITES.len(), KEYPOINTS.len());
     }
@@ -314,7 +386,9 @@ mod tests {
         let k = cam.intrinsics;
         // A surface 0.5 m in front of keypoint 0, and the body surface 5 cm in front of keypoint 1.
         let mut depth = vec![0.0f32; (k.width * k.height) as usize];
-        let px = |kp: &Keypoint| kp.pixel[1].round() as usize * k.width as usize + kp.pixel[0].round() as usize;
+        let px = |kp: &Keypoint| {
+            kp.pixel[1].round() as usize * k.width as usize + kp.pixel[0].round() as usize
+        };
         depth[px(&kps[0])] = 2.5;
         let p1 = px(&kps[1]);
         depth[p1] = 2.95;

@@ -9,7 +9,11 @@ use clap::{Args, Parser, Subcommand};
 use dihgen::config::RenderConfig;
 
 #[derive(Parser)]
-#[command(name = "dihgen", version, about = "Synthetic depth datasets of people, and depth pose networks")]
+#[command(
+    name = "dihgen",
+    version,
+    about = "Synthetic depth datasets of people, and depth pose networks"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -183,7 +187,12 @@ impl Settings {
             }
         }
         if let Some(k) = self.intrinsics {
-            (c.intrinsics.fx, c.intrinsics.fy, c.intrinsics.cx, c.intrinsics.cy) = (k[0], k[1], k[2], k[3]);
+            (
+                c.intrinsics.fx,
+                c.intrinsics.fy,
+                c.intrinsics.cx,
+                c.intrinsics.cy,
+            ) = (k[0], k[1], k[2], k[3]);
         }
         if self.depth_exr {
             c.depth_exr = true;
@@ -218,7 +227,11 @@ fn render(args: RenderArgs) -> Result<()> {
         s.device
     );
     if !s.rejected.is_empty() {
-        let list: Vec<String> = s.rejected.iter().map(|(k, v)| format!("{k}: {v}")).collect();
+        let list: Vec<String> = s
+            .rejected
+            .iter()
+            .map(|(k, v)| format!("{k}: {v}"))
+            .collect();
         println!("rejected draws: {}", list.join(", "));
     }
     println!("manifest: {}", args.out.join("manifest.json").display());
@@ -228,31 +241,44 @@ fn render(args: RenderArgs) -> Result<()> {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(args) => render(args),
-        Command::Character { command: CharacterCommand::Build { mpfb2, out } } => {
+        Command::Character {
+            command: CharacterCommand::Build { mpfb2, out },
+        } => {
             let written = dihgen::makehuman::build_defaults(&mpfb2, &out)?;
             for p in written {
                 println!("wrote {}", p.display());
             }
             Ok(())
         }
-        Command::Mocap { command: MocapCommand::Author { out } } => {
+        Command::Mocap {
+            command: MocapCommand::Author { out },
+        } => {
             for p in dihgen::motion::author_defaults(&out)? {
                 println!("wrote {}", p.display());
             }
             Ok(())
         }
-        Command::Export { command: ExportCommand::Coco { dataset, out } } => {
+        Command::Export {
+            command: ExportCommand::Coco { dataset, out },
+        } => {
             let summary = dihgen::coco::export_coco(&dataset, &out)?;
             println!("wrote {} ({summary})", out.display());
             Ok(())
         }
-        Command::Preview { dataset, out, count, columns } => {
+        Command::Preview {
+            dataset,
+            out,
+            count,
+            columns,
+        } => {
             dihgen::preview::preview(&dataset, &out, count, columns)
                 .with_context(|| format!("preview of {}", dataset.display()))?;
             println!("wrote {}", out.display());
             Ok(())
         }
-        Command::Bench { command: BenchCommand::Render { settings, runs } } => {
+        Command::Bench {
+            command: BenchCommand::Render { settings, runs },
+        } => {
             let mut config = settings.resolve()?;
             if config.count == RenderConfig::default().count {
                 config.count = 500;
