@@ -14,7 +14,11 @@ pub mod embedded {
 
 /// Expands files and folders into a sorted list of files with one of `exts`.
 pub fn expand(paths: &[PathBuf], exts: &[&str]) -> Result<Vec<PathBuf>> {
-    let wanted = |p: &Path| p.extension().and_then(|e| e.to_str()).is_some_and(|e| exts.contains(&e));
+    let wanted = |p: &Path| {
+        p.extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| exts.contains(&e))
+    };
     let mut out = Vec::new();
     for p in paths {
         if p.is_dir() {
@@ -24,7 +28,12 @@ pub fn expand(paths: &[PathBuf], exts: &[&str]) -> Result<Vec<PathBuf>> {
                 .filter(|f| wanted(f))
                 .collect();
             files.sort();
-            anyhow::ensure!(!files.is_empty(), "folder {} has no {} files", p.display(), exts.join("/"));
+            anyhow::ensure!(
+                !files.is_empty(),
+                "folder {} has no {} files",
+                p.display(),
+                exts.join("/")
+            );
             out.extend(files);
         } else if p.is_file() {
             out.push(p.clone());
@@ -38,13 +47,21 @@ pub fn expand(paths: &[PathBuf], exts: &[&str]) -> Result<Vec<PathBuf>> {
 /// Loads characters from paths, or the embedded defaults when `paths` is empty.
 pub fn characters(paths: &[PathBuf]) -> Result<Vec<Character>> {
     if paths.is_empty() {
-        anyhow::ensure!(!embedded::CHARACTERS.is_empty(), "this dihgen was built without default characters");
+        anyhow::ensure!(
+            !embedded::CHARACTERS.is_empty(),
+            "this dihgen was built without default characters"
+        );
         return embedded::CHARACTERS
             .iter()
-            .map(|(id, bytes)| Character::from_glb(bytes, id).with_context(|| format!("embedded character {id}")))
+            .map(|(id, bytes)| {
+                Character::from_glb(bytes, id).with_context(|| format!("embedded character {id}"))
+            })
             .collect();
     }
-    expand(paths, &["glb", "gltf"])?.iter().map(|p| Character::load(p)).collect()
+    expand(paths, &["glb", "gltf"])?
+        .iter()
+        .map(|p| Character::load(p))
+        .collect()
 }
 
 /// A motion clip with its identifier (the file stem).
@@ -56,20 +73,33 @@ pub struct Clip {
 /// Loads motion clips from paths, or the embedded defaults when `paths` is empty.
 pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
     if paths.is_empty() {
-        anyhow::ensure!(!embedded::MOTIONS.is_empty(), "this dihgen was built without default motions");
+        anyhow::ensure!(
+            !embedded::MOTIONS.is_empty(),
+            "this dihgen was built without default motions"
+        );
         return embedded::MOTIONS
             .iter()
             .map(|(id, bytes)| {
-                let text = std::str::from_utf8(bytes).with_context(|| format!("embedded clip {id} is not UTF-8"))?;
-                Ok(Clip { id: id.to_string(), bvh: Bvh::parse(text, &format!("{id}.bvh (embedded)"))? })
+                let text = std::str::from_utf8(bytes)
+                    .with_context(|| format!("embedded clip {id} is not UTF-8"))?;
+                Ok(Clip {
+                    id: id.to_string(),
+                    bvh: Bvh::parse(text, &format!("{id}.bvh (embedded)"))?,
+                })
             })
             .collect();
     }
     expand(paths, &["bvh"])?
         .iter()
         .map(|p| {
-            let id = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-            Ok(Clip { id, bvh: Bvh::load(p)? })
+            let id = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            Ok(Clip {
+                id,
+                bvh: Bvh::load(p)?,
+            })
         })
         .collect()
 }

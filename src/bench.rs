@@ -23,8 +23,13 @@ pub fn render(config: RenderConfig, runs: usize) -> Result<BenchReport> {
     let mut summaries = Vec::new();
     for _ in 0..runs.max(1) {
         let dir = tempfile::tempdir()?;
-        let options =
-            RunOptions { out: dir.path().to_path_buf(), shard_index: 0, shard_count: 1, resume: false, progress: false };
+        let options = RunOptions {
+            out: dir.path().to_path_buf(),
+            shard_index: 0,
+            shard_count: 1,
+            resume: false,
+            progress: false,
+        };
         summaries.push(dataset::run(&generator, &options)?);
     }
     Ok(BenchReport {
@@ -43,18 +48,57 @@ fn median(mut xs: Vec<f64>) -> f64 {
 impl std::fmt::Display for BenchReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let per_image = |d: Duration| d.as_secs_f64() * 1e3 / self.images as f64;
-        let rate = median(self.runs.iter().map(|r| self.images as f64 / r.elapsed.as_secs_f64()).collect());
+        let rate = median(
+            self.runs
+                .iter()
+                .map(|r| self.images as f64 / r.elapsed.as_secs_f64())
+                .collect(),
+        );
         writeln!(f, "device: {}", self.device)?;
-        writeln!(f, "images per run: {}, runs: {}", self.images, self.runs.len())?;
-        writeln!(f, "end-to-end: {rate:.1} images/s (median of {} runs)", self.runs.len())?;
-        writeln!(f, "busy time per image, median (stages overlap: render runs beside encode+write):")?;
-        let stage = |g: fn(&RunSummary) -> Duration| median(self.runs.iter().map(|r| per_image(g(r))).collect());
-        writeln!(f, "  pose+camera+skin  {:7.3} ms", stage(|r| r.stages.pose_skin))?;
-        writeln!(f, "  render+readback   {:7.3} ms", stage(|r| r.stages.render))?;
-        writeln!(f, "  labels+encode     {:7.3} ms", stage(|r| r.stages.label_encode))?;
-        writeln!(f, "  tar write         {:7.3} ms", stage(|r| r.stages.write))?;
+        writeln!(
+            f,
+            "images per run: {}, runs: {}",
+            self.images,
+            self.runs.len()
+        )?;
+        writeln!(
+            f,
+            "end-to-end: {rate:.1} images/s (median of {} runs)",
+            self.runs.len()
+        )?;
+        writeln!(
+            f,
+            "busy time per image, median (stages overlap: render runs beside encode+write):"
+        )?;
+        let stage = |g: fn(&RunSummary) -> Duration| {
+            median(self.runs.iter().map(|r| per_image(g(r))).collect())
+        };
+        writeln!(
+            f,
+            "  pose+camera+skin  {:7.3} ms",
+            stage(|r| r.stages.pose_skin)
+        )?;
+        writeln!(
+            f,
+            "  render+readback   {:7.3} ms",
+            stage(|r| r.stages.render)
+        )?;
+        writeln!(
+            f,
+            "  labels+encode     {:7.3} ms",
+            stage(|r| r.stages.label_encode)
+        )?;
+        writeln!(
+            f,
+            "  tar write         {:7.3} ms",
+            stage(|r| r.stages.write)
+        )?;
         if let Some(b) = self.peak_rss {
-            writeln!(f, "peak memory (VmHWM): {:.0} MiB", b as f64 / (1024.0 * 1024.0))?;
+            writeln!(
+                f,
+                "peak memory (VmHWM): {:.0} MiB",
+                b as f64 / (1024.0 * 1024.0)
+            )?;
         }
         Ok(())
     }

@@ -64,8 +64,11 @@ impl RenderConfig {
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read config file {}", path.display()))?;
-        let config: Self = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        config.validate().with_context(|| format!("invalid config file {}", path.display()))?;
+        let config: Self =
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        config
+            .validate()
+            .with_context(|| format!("invalid config file {}", path.display()))?;
         Ok(config)
     }
 
@@ -124,17 +127,27 @@ mod tests {
         let bad = dir.path().join("bad.toml");
         std::fs::write(&bad, "count = 10\n\ncolour = 3\n").unwrap();
         let e = format!("{:#}", RenderConfig::load(&bad).unwrap_err());
-        assert!(e.contains("bad.toml") && e.contains("colour") && e.contains("line 3"), "{e}");
+        assert!(
+            e.contains("bad.toml") && e.contains("colour") && e.contains("line 3"),
+            "{e}"
+        );
 
         let range = dir.path().join("range.toml");
         std::fs::write(&range, "[camera]\nmin_distance = 9.0\n").unwrap();
         let e = format!("{:#}", RenderConfig::load(&range).unwrap_err());
-        assert!(e.contains("range.toml") && e.contains("min_distance"), "{e}");
+        assert!(
+            e.contains("range.toml") && e.contains("min_distance"),
+            "{e}"
+        );
     }
 
     #[test]
     fn shard_total_rounds_up() {
-        let c = RenderConfig { count: 2001, shard_size: 1000, ..Default::default() };
+        let c = RenderConfig {
+            count: 2001,
+            shard_size: 1000,
+            ..Default::default()
+        };
         assert_eq!(c.shard_total(), 3);
     }
 }

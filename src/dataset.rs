@@ -108,14 +108,24 @@ impl Generator {
                 clips
                     .iter()
                     .map(|k| {
-                        Retarget::new(&k.bvh, &c.skeleton)
-                            .with_context(|| format!("retargeting clip '{}' onto character '{}'", k.id, c.id))
+                        Retarget::new(&k.bvh, &c.skeleton).with_context(|| {
+                            format!("retargeting clip '{}' onto character '{}'", k.id, c.id)
+                        })
                     })
                     .collect::<Result<Vec<_>>>()
             })
             .collect::<Result<Vec<_>>>()?;
-        let rigs = characters.iter().map(KeypointRig::new).collect::<Result<Vec<_>>>()?;
-        Ok(Self { config, characters, clips, retargets, rigs })
+        let rigs = characters
+            .iter()
+            .map(KeypointRig::new)
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self {
+            config,
+            characters,
+            clips,
+            retargets,
+            rigs,
+        })
     }
 
     pub fn config(&self) -> &RenderConfig {
@@ -138,7 +148,12 @@ impl Generator {
             let frame = rng.below(retarget.num_frames() as u64) as u32;
             let pose = retarget.pose(frame as usize);
             let world = self.rigs[character].world_positions(&pose);
-            let torso = Torso { left_hip: world[3], right_hip: world[9], left_shoulder: world[6], right_shoulder: world[12] };
+            let torso = Torso {
+                left_hip: world[3],
+                right_hip: world[9],
+                left_shoulder: world[6],
+                right_shoulder: world[12],
+            };
             let camera = cfg.camera.sample(&mut rng, k, &torso);
             let keypoints = label::project(&camera, &world);
             let inside = keypoints.iter().filter(|kp| kp.visibility > 0).count();
@@ -153,7 +168,16 @@ impl Generator {
                 rejections.push("person_too_small");
                 continue;
             }
-            return Ok(Drawn { index, character, clip, frame, camera, vertices, keypoints, rejections });
+            return Ok(Drawn {
+                index,
+                character,
+                clip,
+                frame,
+                camera,
+                vertices,
+                keypoints,
+                rejections,
+            });
         }
         anyhow::bail!(
             "sample {index}: no acceptable view in {} draws ({} with too few keypoints in the image, {} too small); \
@@ -169,7 +193,12 @@ impl Generator {
         let cfg = &self.config;
         let k = cfg.intrinsics;
         let mut keypoints = drawn.keypoints;
-        label::apply_depth_test(&mut keypoints, &frame.depth, k.width, cfg.labels.visibility_tolerance);
+        label::apply_depth_test(
+            &mut keypoints,
+            &frame.depth,
+            k.width,
+            cfg.labels.visibility_tolerance,
+        );
         let (bbox_mask, mask_area) = label::mask_bbox(&frame.mask, k.width, 1);
         let key = sample_key(drawn.index);
         let meta = SampleMeta {
@@ -192,14 +221,27 @@ impl Generator {
             }],
         };
         let mut members = vec![
-            ("depth.png".to_string(), shard::encode_depth_png(&frame.depth, k.width, k.height)?),
-            ("mask.png".to_string(), shard::encode_mask_png(&frame.mask, k.width, k.height)?),
+            (
+                "depth.png".to_string(),
+                shard::encode_depth_png(&frame.depth, k.width, k.height)?,
+            ),
+            (
+                "mask.png".to_string(),
+                shard::encode_mask_png(&frame.mask, k.width, k.height)?,
+            ),
             ("json".to_string(), serde_json::to_vec(&meta)?),
         ];
         if cfg.depth_exr {
-            members.push(("depth.exr".to_string(), shard::encode_depth_exr(&frame.depth, k.width, k.height)?));
+            members.push((
+                "depth.exr".to_string(),
+                shard::encode_depth_exr(&frame.depth, k.width, k.height)?,
+            ));
         }
-        Ok(Encoded { key, members, rejections: drawn.rejections })
+        Ok(Encoded {
+            key,
+            members,
+            rejections: drawn.rejections,
+        })
     }
 }
 
@@ -228,8 +270,9 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("cannot create output folder {}", options.out.display()))?;
     let start = Instant::now();
-    let mine: Vec<u64> =
-        (0..cfg.shard_total()).filter(|s| s % options.shard_count == options.shard_index).collect();
+    let mine: Vec<u64> = (0..cfg.shard_total())
+        .filter(|s| s % options.shard_count == options.shard_index)
+        .collect();
     let mut todo = Vec::new();
     let mut skipped = 0;
     for &s in &mine {
@@ -245,7 +288,10 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
             todo.push(s);
         }
     }
-    let samples: u64 = todo.iter().map(|&s| shard_range(cfg, s).count() as u64).sum();
+    let samples: u64 = todo
+        .iter()
+        .map(|&s| shard_range(cfg, s).count() as u64)
+        .sum();
     let bar = progress_bar(options.progress, samples);
     let mut renderer = Renderer::new(cfg.intrinsics, render::RenderOptions::default())?;
     let device = renderer.device_description();
@@ -262,7 +308,14 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
         stages.write += t.write;
     }
     bar.finish_and_clear();
-    let manifest = shard::Manifest::collect(&options.out, &cfg.name, serde_json::to_value(cfg)?, cfg.seed, cfg.shard_size, cfg.shard_total())?;
+    let manifest = shard::Manifest::collect(
+        &options.out,
+        &cfg.name,
+        serde_json::to_value(cfg)?,
+        cfg.seed,
+        cfg.shard_size,
+        cfg.shard_total(),
+    )?;
     shard::write_manifest(&options.out, &manifest, options.shard_index)?;
     Ok(RunSummary {
         rendered: samples,
@@ -286,8 +339,10 @@ fn progress_bar(show: bool, total: u64) -> indicatif::ProgressBar {
     }
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} images  {per_sec}  eta {eta}")
-            .expect("static template"),
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} images  {per_sec}  eta {eta}",
+        )
+        .expect("static template"),
     );
     bar
 }
@@ -334,7 +389,10 @@ fn write_shard(
         let produce = || -> Result<()> {
             for batch in indices.chunks(cfg.batch) {
                 let t0 = Instant::now();
-                let drawn: Vec<Drawn> = batch.par_iter().map(|&i| generator.draw(i)).collect::<Result<_>>()?;
+                let drawn: Vec<Drawn> = batch
+                    .par_iter()
+                    .map(|&i| generator.draw(i))
+                    .collect::<Result<_>>()?;
                 let t1 = Instant::now();
                 let scenes: Vec<render::Scene> = drawn
                     .iter()
@@ -358,7 +416,9 @@ fn write_shard(
         };
         let produced = produce();
         drop(tx);
-        let consumed = handle.join().map_err(|_| anyhow::anyhow!("the shard writer thread panicked"))?;
+        let consumed = handle
+            .join()
+            .map_err(|_| anyhow::anyhow!("the shard writer thread panicked"))?;
         produced?;
         let (writer, enc_t, write_t, rejected) = consumed?;
         times.label_encode += enc_t;

@@ -1,12 +1,17 @@
 //! dihgen: synthetic depth datasets of people, and the tools around them.
 //!
 //! Data flows one way through the modules:
-//! assets (`bvh`, `character`, `makehuman`) → posed body (`retarget`, `skin`) →
-//! camera (`camera`) → render (`render`) → labels (`label`) → shards (`shard`, `dataset`).
+//! assets (`bvh`, `character`, `makehuman`, `motion`, `assets`) → posed body (`retarget`, `skin`) →
+//! camera (`camera`) → render (`render`) → labels (`label`, `sample`) → shards (`shard`,
+//! `dataset`) → exporters and viewers (`coco`, `preview`), with `config` and `bench` around the run.
 
+pub mod assets;
+pub mod bench;
 pub mod bvh;
 pub mod camera;
 pub mod character;
+pub mod config;
+pub mod dataset;
 pub mod label;
 pub mod rng;
 pub mod sample;
