@@ -7,6 +7,8 @@
 pub mod bvh;
 pub mod camera;
 pub mod character;
+pub mod glb;
 pub mod label;
+pub mod makehuman;
 pub mod rng;
 pub mod sample;
