@@ -1,9 +1,10 @@
 //! dihgen: synthetic depth datasets of people, and the tools around them.
 //!
 //! Data flows one way through the modules:
-//! assets (`bvh`, `character`, `makehuman`, `motion`, `assets`) → posed body (`retarget`, `skin`) →
-//! camera (`camera`) → render (`render`) → labels (`label`, `sample`) → shards (`shard`,
-//! `dataset`) → exporters and viewers (`coco`, `preview`), with `config` and `bench` around the run.
+//! assets (`bvh`, `character`, `makehuman`, `glb`, `motion`, `assets`) → posed body (`retarget`,
+//! `skin`) → camera (`camera`) → render (`render`) → labels (`label`, `sample`) → shards
+//! (`shard`, `dataset`) → exporters and viewers (`coco`, `preview`), with `config` and `bench`
+//! around the run.
 
 pub mod assets;
 pub mod bench;
@@ -12,6 +13,8 @@ pub mod camera;
 pub mod character;
 pub mod config;
 pub mod dataset;
+pub mod glb;
 pub mod label;
+pub mod makehuman;
 pub mod rng;
 pub mod sample;
