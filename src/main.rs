@@ -244,7 +244,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Character {
             command: CharacterCommand::Build { mpfb2, out },
         } => {
-            let written = dihgen::makehuman::build_defaults(&mpfb2, &out)?;
+            let written = dihgen::makehuman::write_defaults(&mpfb2, &out)?;
             for p in written {
                 println!("wrote {}", p.display());
             }

@@ -153,6 +153,21 @@ pub fn build_defaults(mpfb2: &Path) -> Result<Vec<Character>> {
     default_specs().iter().map(|s| build(mpfb2, s)).collect()
 }
 
+/// Builds the characters of [`default_specs`] and writes them as `<out>/<id>.glb`, with their
+/// macro parameters in the glTF extras (the bytes of the committed `characters/`).
+pub fn write_defaults(mpfb2: &Path, out: &Path) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    default_specs()
+        .iter()
+        .map(|spec| {
+            let character = build(mpfb2, spec)?;
+            let path = out.join(format!("{}.glb", spec.id));
+            crate::glb::write_glb_with_extras(&character, &serde_json::to_value(spec.params)?, &path)?;
+            Ok(path)
+        })
+        .collect()
+}
+
 /// Builds one character and reports how it was placed.
 pub fn build_detailed(mpfb2: &Path, spec: &CharacterSpec) -> Result<Built> {
     ensure!(
