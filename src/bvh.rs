@@ -33,7 +33,10 @@ impl Channel {
             ("Yrotation", Channel::Yrotation),
             ("Zrotation", Channel::Zrotation),
         ];
-        NAMES.iter().find(|(n, _)| n.eq_ignore_ascii_case(name)).map(|&(_, c)| c)
+        NAMES
+            .iter()
+            .find(|(n, _)| n.eq_ignore_ascii_case(name))
+            .map(|&(_, c)| c)
     }
 }
 
@@ -89,25 +92,43 @@ impl<'a> Toks<'a> {
     fn expect(&mut self, what: &str) -> Result<Tok<'a>> {
         match self.toks.next() {
             Some(t) => Ok(t),
-            None => bail!("{}:{}: unexpected end of the hierarchy, expected {what}", self.src, self.end_line),
+            None => bail!(
+                "{}:{}: unexpected end of the hierarchy, expected {what}",
+                self.src,
+                self.end_line
+            ),
         }
     }
 
     fn expect_word(&mut self, word: &str) -> Result<Tok<'a>> {
         let t = self.expect(&format!("'{word}'"))?;
         if t.text != word {
-            bail!("{}:{}: expected '{word}', found '{}'", self.src, t.line, t.text);
+            bail!(
+                "{}:{}: expected '{word}', found '{}'",
+                self.src,
+                t.line,
+                t.text
+            );
         }
         Ok(t)
     }
 
     fn number(&mut self, what: &str) -> Result<f32> {
         let t = self.expect(what)?;
-        parse_f32(t.text).with_context(|| format!("{}:{}: {what}: '{}' is not a number", self.src, t.line, t.text))
+        parse_f32(t.text).with_context(|| {
+            format!(
+                "{}:{}: {what}: '{}' is not a number",
+                self.src, t.line, t.text
+            )
+        })
     }
 
     fn vec3(&mut self, what: &str) -> Result<Vec3> {
-        Ok(Vec3::new(self.number(what)?, self.number(what)?, self.number(what)?))
+        Ok(Vec3::new(
+            self.number(what)?,
+            self.number(what)?,
+            self.number(what)?,
+        ))
     }
 }
 
@@ -123,27 +144,44 @@ impl Bvh {
     /// Reads and parses a BVH file.
     pub fn load(path: impl AsRef<Path>) -> Result<Bvh> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading BVH file {}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading BVH file {}", path.display()))?;
         Bvh::parse(&text, &path.display().to_string())
     }
 
     /// Parses BVH text; `source` names the input in error messages (`file:line: problem`).
     pub fn parse(text: &str, source: &str) -> Result<Bvh> {
         let lines: Vec<&str> = text.lines().collect();
-        let motion_at = lines.iter().position(|l| l.split_whitespace().next() == Some("MOTION"));
+        let motion_at = lines
+            .iter()
+            .position(|l| l.split_whitespace().next() == Some("MOTION"));
         let hier_end = motion_at.unwrap_or(lines.len());
         let mut toks = Vec::new();
         for (i, l) in lines[..hier_end].iter().enumerate() {
             toks.extend(l.split_whitespace().map(|text| Tok { text, line: i + 1 }));
         }
-        let mut toks = Toks { toks: toks.into_iter(), src: source, end_line: hier_end.max(1) };
+        let mut toks = Toks {
+            toks: toks.into_iter(),
+            src: source,
+            end_line: hier_end.max(1),
+        };
         let joints = parse_hierarchy(&mut toks)?;
         let Some(motion_at) = motion_at else {
-            bail!("{source}:{}: file ends without a MOTION section", lines.len().max(1));
+            bail!(
+                "{source}:{}: file ends without a MOTION section",
+                lines.len().max(1)
+            );
         };
         let num_channels = joints.iter().map(|j| j.channels.len()).sum();
-        let (num_frames, frame_time, motion) = parse_motion(&lines, motion_at + 1, num_channels, source)?;
-        Ok(Bvh { joints, frame_time, num_frames, num_channels, motion })
+        let (num_frames, frame_time, motion) =
+            parse_motion(&lines, motion_at + 1, num_channels, source)?;
+        Ok(Bvh {
+            joints,
+            frame_time,
+            num_frames,
+            num_channels,
+            motion,
+        })
     }
 
     /// Channel values of frame `i` (panics if `i >= num_frames`).
@@ -159,7 +197,8 @@ impl Bvh {
     /// Local rotation and translation (offset plus position channels) of joint `j` in `frame`.
     pub fn local_rt(&self, frame: usize, j: usize) -> (Quat, Vec3) {
         let joint = &self.joints[j];
-        let row = &self.frame(frame)[joint.channel_start..joint.channel_start + joint.channels.len()];
+        let row =
+            &self.frame(frame)[joint.channel_start..joint.channel_start + joint.channels.len()];
         let mut q = Quat::IDENTITY;
         let mut t = joint.offset;
         for (&c, &v) in joint.channels.iter().zip(row) {
@@ -188,7 +227,10 @@ impl Bvh {
     /// Joint-to-world transforms of every joint in `frame` (forward kinematics, file units).
     pub fn world_transforms(&self, frame: usize) -> Vec<Mat4> {
         let (rot, pos) = self.world_rt(frame);
-        rot.iter().zip(&pos).map(|(&q, &p)| Mat4::from_rotation_translation(q, p)).collect()
+        rot.iter()
+            .zip(&pos)
+            .map(|(&q, &p)| Mat4::from_rotation_translation(q, p))
+            .collect()
     }
 
     /// Forward kinematics as world rotations and world positions of every joint in `frame`.
@@ -235,7 +277,11 @@ fn parse_hierarchy(toks: &mut Toks) -> Result<Vec<BvhJoint>> {
     let src = toks.src;
     let first = toks.expect("'HIERARCHY'")?;
     if first.text != "HIERARCHY" {
-        bail!("{src}:{}: expected 'HIERARCHY', found '{}'", first.line, first.text);
+        bail!(
+            "{src}:{}: expected 'HIERARCHY', found '{}'",
+            first.line,
+            first.text
+        );
     }
     let mut joints: Vec<BvhJoint> = Vec::new();
     let mut stack: Vec<Open> = Vec::new();
@@ -257,7 +303,11 @@ fn parse_hierarchy(toks: &mut Toks) -> Result<Vec<BvhJoint>> {
                 open_joint(toks, &mut joints, &mut stack, None, t.line)?;
                 continue;
             }
-            bail!("{src}:{}: expected 'ROOT' or 'MOTION', found '{}'", t.line, t.text);
+            bail!(
+                "{src}:{}: expected 'ROOT' or 'MOTION', found '{}'",
+                t.line,
+                t.text
+            );
         }
         let top = stack.last_mut().expect("stack is not empty");
         let j = top.joint;
@@ -265,30 +315,56 @@ fn parse_hierarchy(toks: &mut Toks) -> Result<Vec<BvhJoint>> {
             "JOINT" => open_joint(toks, &mut joints, &mut stack, Some(j), t.line)?,
             "OFFSET" => {
                 if top.has_offset {
-                    bail!("{src}:{}: joint '{}' has a second OFFSET", t.line, joints[j].name);
+                    bail!(
+                        "{src}:{}: joint '{}' has a second OFFSET",
+                        t.line,
+                        joints[j].name
+                    );
                 }
                 top.has_offset = true;
                 joints[j].offset = toks.vec3("OFFSET value")?;
             }
             "CHANNELS" => {
                 if !joints[j].channels.is_empty() {
-                    bail!("{src}:{}: joint '{}' has a second CHANNELS line", t.line, joints[j].name);
+                    bail!(
+                        "{src}:{}: joint '{}' has a second CHANNELS line",
+                        t.line,
+                        joints[j].name
+                    );
                 }
                 let nt = toks.expect("the channel count")?;
                 let n: usize = nt.text.parse().map_err(|_| {
-                    anyhow::anyhow!("{src}:{}: channel count '{}' is not a non-negative integer", nt.line, nt.text)
+                    anyhow::anyhow!(
+                        "{src}:{}: channel count '{}' is not a non-negative integer",
+                        nt.line,
+                        nt.text
+                    )
                 })?;
                 if n > 6 {
-                    bail!("{src}:{}: joint '{}' declares {n} channels (at most 6)", nt.line, joints[j].name);
+                    bail!(
+                        "{src}:{}: joint '{}' declares {n} channels (at most 6)",
+                        nt.line,
+                        joints[j].name
+                    );
                 }
                 let mut channels = Vec::with_capacity(n);
                 for _ in 0..n {
                     let ct = toks.expect("a channel name")?;
                     let Some(c) = Channel::from_name(ct.text) else {
-                        bail!("{src}:{}: unknown channel '{}' in joint '{}'", ct.line, ct.text, joints[j].name);
+                        bail!(
+                            "{src}:{}: unknown channel '{}' in joint '{}'",
+                            ct.line,
+                            ct.text,
+                            joints[j].name
+                        );
                     };
                     if channels.contains(&c) {
-                        bail!("{src}:{}: channel '{}' repeated in joint '{}'", ct.line, ct.text, joints[j].name);
+                        bail!(
+                            "{src}:{}: channel '{}' repeated in joint '{}'",
+                            ct.line,
+                            ct.text,
+                            joints[j].name
+                        );
                     }
                     channels.push(c);
                 }
@@ -303,17 +379,30 @@ fn parse_hierarchy(toks: &mut Toks) -> Result<Vec<BvhJoint>> {
                 let v = toks.vec3("End Site OFFSET value")?;
                 toks.expect_word("}")?;
                 if joints[j].end_site.is_some() {
-                    bail!("{src}:{}: joint '{}' has a second End Site", t.line, joints[j].name);
+                    bail!(
+                        "{src}:{}: joint '{}' has a second End Site",
+                        t.line,
+                        joints[j].name
+                    );
                 }
                 joints[j].end_site = Some(v);
             }
             "}" => {
                 if !top.has_offset {
-                    bail!("{src}:{}: joint '{}' (line {}) has no OFFSET", t.line, joints[j].name, top.line);
+                    bail!(
+                        "{src}:{}: joint '{}' (line {}) has no OFFSET",
+                        t.line,
+                        joints[j].name,
+                        top.line
+                    );
                 }
                 stack.pop();
             }
-            other => bail!("{src}:{}: unexpected '{other}' in joint '{}'", t.line, joints[j].name),
+            other => bail!(
+                "{src}:{}: unexpected '{other}' in joint '{}'",
+                t.line,
+                joints[j].name
+            ),
         }
     }
     if joints.is_empty() {
@@ -342,35 +431,67 @@ fn open_joint(
         channel_start: 0,
         end_site: None,
     });
-    stack.push(Open { joint: joints.len() - 1, line, has_offset: false });
+    stack.push(Open {
+        joint: joints.len() - 1,
+        line,
+        has_offset: false,
+    });
     Ok(())
 }
 
 /// Parses `Frames:`, `Frame Time:` and the frame lines starting at line index `start`.
-fn parse_motion(lines: &[&str], start: usize, num_channels: usize, src: &str) -> Result<(usize, f64, Vec<f32>)> {
-    let mut rest = lines.iter().enumerate().skip(start).filter(|(_, l)| !l.trim().is_empty());
+fn parse_motion(
+    lines: &[&str],
+    start: usize,
+    num_channels: usize,
+    src: &str,
+) -> Result<(usize, f64, Vec<f32>)> {
+    let mut rest = lines
+        .iter()
+        .enumerate()
+        .skip(start)
+        .filter(|(_, l)| !l.trim().is_empty());
     let eof = lines.len().max(1);
 
-    let Some((i, l)) = rest.next() else { bail!("{src}:{eof}: file ends before 'Frames:'") };
+    let Some((i, l)) = rest.next() else {
+        bail!("{src}:{eof}: file ends before 'Frames:'")
+    };
     let frames_line = i + 1;
     let value = l.trim().strip_prefix("Frames:").ok_or_else(|| {
-        anyhow::anyhow!("{src}:{frames_line}: expected 'Frames: <count>', found '{}'", l.trim())
+        anyhow::anyhow!(
+            "{src}:{frames_line}: expected 'Frames: <count>', found '{}'",
+            l.trim()
+        )
     })?;
     let num_frames: usize = value.trim().parse().map_err(|_| {
-        anyhow::anyhow!("{src}:{frames_line}: frame count '{}' is not a non-negative integer", value.trim())
+        anyhow::anyhow!(
+            "{src}:{frames_line}: frame count '{}' is not a non-negative integer",
+            value.trim()
+        )
     })?;
 
-    let Some((i, l)) = rest.next() else { bail!("{src}:{eof}: file ends before 'Frame Time:'") };
+    let Some((i, l)) = rest.next() else {
+        bail!("{src}:{eof}: file ends before 'Frame Time:'")
+    };
     let words: Vec<&str> = l.split_whitespace().collect();
     let ft = match words.as_slice() {
         ["Frame", "Time:", v] => *v,
-        _ => bail!("{src}:{}: expected 'Frame Time: <seconds>', found '{}'", i + 1, l.trim()),
+        _ => bail!(
+            "{src}:{}: expected 'Frame Time: <seconds>', found '{}'",
+            i + 1,
+            l.trim()
+        ),
     };
     let frame_time: f64 = ft
         .parse()
         .ok()
         .filter(|t: &f64| t.is_finite() && *t > 0.0)
-        .ok_or_else(|| anyhow::anyhow!("{src}:{}: frame time '{ft}' is not a positive number", i + 1))?;
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{src}:{}: frame time '{ft}' is not a positive number",
+                i + 1
+            )
+        })?;
 
     let mut motion = Vec::with_capacity(num_frames.min(1 << 20) * num_channels);
     let mut count = 0usize;
@@ -386,7 +507,10 @@ fn parse_motion(lines: &[&str], start: usize, num_channels: usize, src: &str) ->
                 break;
             }
             let v = parse_f32(w).map_err(|_| {
-                anyhow::anyhow!("{src}:{line}: frame {count}, value {}: '{w}' is not a finite number", n - 1)
+                anyhow::anyhow!(
+                    "{src}:{line}: frame {count}, value {}: '{w}' is not a finite number",
+                    n - 1
+                )
             })?;
             motion.push(v);
         }
@@ -420,7 +544,10 @@ mod tests {
         assert_eq!(b.frame_time, 0.5);
         assert_eq!(b.num_channels, 8);
         assert_eq!(b.joints[1].channel_start, 6);
-        assert_eq!(b.joints[1].channels, vec![Channel::Yrotation, Channel::Xposition]);
+        assert_eq!(
+            b.joints[1].channels,
+            vec![Channel::Yrotation, Channel::Xposition]
+        );
         assert_eq!(b.joints[1].end_site, Some(Vec3::new(0.0, -3.0, 0.0)));
         assert_eq!(b.joint_index("Leg"), Some(1));
         // Frame 1: root at (1,2,3) rotated 90° about Z; leg offset (1,-2,0) + x 0.5.
@@ -429,7 +556,8 @@ mod tests {
         // Rz(90) maps (1.5, -2, 0) to (2, 1.5, 0).
         assert!((leg - Vec3::new(3.0, 3.5, 3.0)).length() < 1e-5, "{leg}");
         // Leg rotation: Rz(90) * Ry(90).
-        let expect = Quat::from_rotation_z(90f32.to_radians()) * Quat::from_rotation_y(90f32.to_radians());
+        let expect =
+            Quat::from_rotation_z(90f32.to_radians()) * Quat::from_rotation_y(90f32.to_radians());
         let (rot, _) = b.world_rt(1);
         assert!(rot[1].dot(expect).abs() > 1.0 - 1e-6);
     }
@@ -437,18 +565,45 @@ mod tests {
     #[test]
     fn errors_name_the_line() {
         let cases = [
-            (SMALL.replace("Xposition \r\n", "Wrotation\r\n"), ":9:", "unknown channel"),
-            (SMALL.replace("0 0 0 0 0\r\n", "0 0 0 0\r\n"), ":20:", "has 7 values"),
-            (SMALL.replace("90 0.5", "90 x"), ":21:", "not a finite number"),
+            (
+                SMALL.replace("Xposition \r\n", "Wrotation\r\n"),
+                ":9:",
+                "unknown channel",
+            ),
+            (
+                SMALL.replace("0 0 0 0 0\r\n", "0 0 0 0\r\n"),
+                ":20:",
+                "has 7 values",
+            ),
+            (
+                SMALL.replace("90 0.5", "90 x"),
+                ":21:",
+                "not a finite number",
+            ),
             (SMALL.replace("Frames: 2", "Frames: 3"), ":22:", "Frames: 3"),
-            (SMALL.replace("Frames: 2", "Frames: 1"), ":21:", "more frame lines"),
-            (SMALL.replace("\t}\r\n}\r\n", "\t}\r\n"), ":14:", "missing '}'"),
-            (SMALL.replace("\t}\r\n}\r\n", "\t}\r\n}\r\n}\r\n"), ":16:", "expected 'ROOT'"),
+            (
+                SMALL.replace("Frames: 2", "Frames: 1"),
+                ":21:",
+                "more frame lines",
+            ),
+            (
+                SMALL.replace("\t}\r\n}\r\n", "\t}\r\n"),
+                ":14:",
+                "missing '}'",
+            ),
+            (
+                SMALL.replace("\t}\r\n}\r\n", "\t}\r\n}\r\n}\r\n"),
+                ":16:",
+                "expected 'ROOT'",
+            ),
             (SMALL[..50].to_string(), ":5:", "unexpected end"),
         ];
         for (text, line, what) in cases {
             let err = format!("{:#}", Bvh::parse(&text, "x.bvh").unwrap_err());
-            assert!(err.contains(&format!("x.bvh{line}")) && err.contains(what), "{err}");
+            assert!(
+                err.contains(&format!("x.bvh{line}")) && err.contains(what),
+                "{err}"
+            );
         }
     }
 }

@@ -40,6 +40,8 @@
 //! foot joint ever goes below it. Jumps keep their airtime; the horizontal path is the source's,
 //! scaled.
 
+use std::sync::Arc;
+
 use anyhow::{bail, Result};
 use glam::{Mat4, Quat, Vec3};
 
@@ -126,7 +128,15 @@ pub const ALIASES: &[(Naming, &str, &str)] = &[
 ];
 
 /// Canonical joints both skeletons must have (hips and both legs).
-const ESSENTIAL: [&str; 7] = ["Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot"];
+const ESSENTIAL: [&str; 7] = [
+    "Hips",
+    "LeftUpLeg",
+    "LeftLeg",
+    "LeftFoot",
+    "RightUpLeg",
+    "RightLeg",
+    "RightFoot",
+];
 
 /// Canonical joints used for grounding.
 const FEET: [&str; 4] = ["LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"];
@@ -138,12 +148,20 @@ fn strip_namespace(name: &str) -> &str {
 /// Canonical cgspeed name of `name` in `naming`, if the alias table knows it.
 pub fn canonical_name(naming: Naming, name: &str) -> Option<&'static str> {
     let name = strip_namespace(name);
-    ALIASES.iter().find(|(n, alias, _)| *n == naming && alias.eq_ignore_ascii_case(name)).map(|&(_, _, c)| c)
+    ALIASES
+        .iter()
+        .find(|(n, alias, _)| *n == naming && alias.eq_ignore_ascii_case(name))
+        .map(|&(_, _, c)| c)
 }
 
 /// The naming whose alias table knows the most of `names` (cgspeed on a tie).
 pub fn detect_naming<'a>(names: impl Iterator<Item = &'a str> + Clone) -> Naming {
-    let score = |naming| names.clone().filter(|n| canonical_name(naming, n).is_some()).count();
+    let score = |naming| {
+        names
+            .clone()
+            .filter(|n| canonical_name(naming, n).is_some())
+            .count()
+    };
     if score(Naming::Max3ds) > score(Naming::Cgspeed) {
         Naming::Max3ds
     } else {
@@ -152,7 +170,7 @@ pub fn detect_naming<'a>(names: impl Iterator<Item = &'a str> + Clone) -> Naming
 }
 
 /// Canonical name per joint (the first joint wins if two map to the same canonical name).
-fn canonical_names<'a>(names: &[&'a str]) -> (Naming, Vec<Option<&'static str>>) {
+fn canonical_names(names: &[&str]) -> (Naming, Vec<Option<&'static str>>) {
     let naming = detect_naming(names.iter().copied());
     let mut out: Vec<Option<&'static str>> = Vec::with_capacity(names.len());
     for n in names {
@@ -196,7 +214,9 @@ pub fn best_rotation(pairs: &[(Vec3, Vec3, f32)]) -> Quat {
         [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz],
     ];
     let (vals, vecs) = jacobi_eigen4(n);
-    let best = (0..4).max_by(|&a, &b| vals[a].total_cmp(&vals[b])).unwrap_or(0);
+    let best = (0..4)
+        .max_by(|&a, &b| vals[a].total_cmp(&vals[b]))
+        .unwrap_or(0);
     let q = [vecs[0][best], vecs[1][best], vecs[2][best], vecs[3][best]];
     Quat::from_xyzw(q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32).normalize()
 }
@@ -210,7 +230,10 @@ fn jacobi_eigen4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
     }
     let scale: f64 = a.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
     for _sweep in 0..50 {
-        let off: f64 = (0..4).flat_map(|i| (0..4).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i][j] * a[i][j]).sum();
+        let off: f64 = (0..4)
+            .flat_map(|i| (0..4).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i][j] * a[i][j])
+            .sum();
         if off.sqrt() <= 1e-14 * scale.max(f64::MIN_POSITIVE) {
             break;
         }
@@ -221,19 +244,16 @@ fn jacobi_eigen4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
                 }
                 let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
                 let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                for k in 0..4 {
-                    let (akp, akq) = (a[k][p], a[k][q]);
-                    a[k][p] = c * akp - s * akq;
-                    a[k][q] = s * akp + c * akq;
+                for row in a.iter_mut() {
+                    let (akp, akq) = (row[p], row[q]);
+                    row[p] = c * akp - s * akq;
+                    row[q] = s * akp + c * akq;
                 }
-                for k in 0..4 {
-                    let (apk, aqk) = (a[p][k], a[q][k]);
-                    a[p][k] = c * apk - s * aqk;
-                    a[q][k] = s * apk + c * aqk;
-                }
+                let (rp, rq) = (a[p], a[q]);
+                a[p] = std::array::from_fn(|k| c * rp[k] - s * rq[k]);
+                a[q] = std::array::from_fn(|k| s * rp[k] + c * rq[k]);
                 for row in v.iter_mut() {
                     let (vkp, vkq) = (row[p], row[q]);
                     row[p] = c * vkp - s * vkq;
@@ -257,7 +277,11 @@ struct Bone {
 
 #[derive(Debug, Clone)]
 enum Plan {
-    Matched { src: usize, rest: Quat, bones: Vec<Bone> },
+    Matched {
+        src: usize,
+        rest: Quat,
+        bones: Vec<Bone>,
+    },
     Unmatched,
 }
 
@@ -265,7 +289,7 @@ enum Plan {
 /// of any frame.
 #[derive(Debug, Clone)]
 pub struct Retarget {
-    clip: Bvh,
+    clip: Arc<Bvh>,
     plans: Vec<Plan>,
     parents: Vec<Option<usize>>,
     bind_pos: Vec<Vec3>,
@@ -283,6 +307,12 @@ impl Retarget {
     /// Prepares `clip` for `skeleton`. Fails, naming them, when the hips or leg joints are
     /// missing on either side, or when the clip has no frames.
     pub fn new(clip: &Bvh, skeleton: &Skeleton) -> Result<Retarget> {
+        Retarget::new_shared(Arc::new(clip.clone()), skeleton)
+    }
+
+    /// As [`Retarget::new`], sharing the clip's motion data instead of copying it (for many
+    /// characters per clip).
+    pub fn new_shared(clip: Arc<Bvh>, skeleton: &Skeleton) -> Result<Retarget> {
         let src_names: Vec<&str> = clip.joints.iter().map(|j| j.name.as_str()).collect();
         let chr_names: Vec<&str> = skeleton.joints.iter().map(|j| j.name.as_str()).collect();
         let (src_naming, src_canon) = canonical_names(&src_names);
@@ -290,7 +320,11 @@ impl Retarget {
         let find = |canon: &[Option<&str>], c: &str| canon.iter().position(|&x| x == Some(c));
 
         let missing = |canon: &[Option<&str>]| -> Vec<&str> {
-            ESSENTIAL.iter().copied().filter(|c| find(canon, c).is_none()).collect()
+            ESSENTIAL
+                .iter()
+                .copied()
+                .filter(|c| find(canon, c).is_none())
+                .collect()
         };
         let (ms, mc) = (missing(&src_canon), missing(&chr_canon));
         if !ms.is_empty() || !mc.is_empty() {
@@ -310,10 +344,21 @@ impl Retarget {
         }
 
         let n = skeleton.joints.len();
-        let src_of: Vec<Option<usize>> = chr_canon.iter().map(|c| c.and_then(|c| find(&src_canon, c))).collect();
-        let matched: Vec<(usize, usize)> = src_of.iter().enumerate().filter_map(|(j, s)| s.map(|s| (j, s))).collect();
+        let src_of: Vec<Option<usize>> = chr_canon
+            .iter()
+            .map(|c| c.and_then(|c| find(&src_canon, c)))
+            .collect();
+        let matched: Vec<(usize, usize)> = src_of
+            .iter()
+            .enumerate()
+            .filter_map(|(j, s)| s.map(|s| (j, s)))
+            .collect();
         let parents: Vec<Option<usize>> = skeleton.joints.iter().map(|j| j.parent).collect();
-        let bind_pos: Vec<Vec3> = skeleton.joints.iter().map(|j| j.bind_world.w_axis.truncate()).collect();
+        let bind_pos: Vec<Vec3> = skeleton
+            .joints
+            .iter()
+            .map(|j| j.bind_world.w_axis.truncate())
+            .collect();
         let bind_linear: Vec<Mat4> = skeleton
             .joints
             .iter()
@@ -327,8 +372,10 @@ impl Retarget {
 
         // Leg lengths for the root scale.
         let leg = |pos: &dyn Fn(&str) -> Vec3| -> f32 {
-            let side = |a: &str, b: &str, c: &str| (pos(b) - pos(a)).length() + (pos(c) - pos(b)).length();
-            0.5 * (side("LeftUpLeg", "LeftLeg", "LeftFoot") + side("RightUpLeg", "RightLeg", "RightFoot"))
+            let side =
+                |a: &str, b: &str, c: &str| (pos(b) - pos(a)).length() + (pos(c) - pos(b)).length();
+            0.5 * (side("LeftUpLeg", "LeftLeg", "LeftFoot")
+                + side("RightUpLeg", "RightLeg", "RightFoot"))
         };
         let chr_leg = leg(&|c| bind_pos[find(&chr_canon, c).expect("essential joint")]);
         let src_leg = leg(&|c| src_rest[find(&src_canon, c).expect("essential joint")]);
@@ -356,7 +403,8 @@ impl Retarget {
             let Some(sa) = src_of[a] else { continue };
             let usable = |b: usize| {
                 let s = src_of[b].expect("matched");
-                (src_rest[s] - src_rest[sa]).length() > eps_s && (bind_pos[b] - bind_pos[a]).length() > eps_c
+                (src_rest[s] - src_rest[sa]).length() > eps_s
+                    && (bind_pos[b] - bind_pos[a]).length() > eps_c
             };
             let mut pairs = Vec::new();
             let mut todo: Vec<usize> = kids[a].iter().rev().copied().collect();
@@ -380,16 +428,24 @@ impl Retarget {
                 .filter(|&&b| usable(b))
                 .map(|&b| {
                     let v = bind_pos[b] - bind_pos[a];
-                    Bone { src_child: src_of[b].expect("matched"), dir: v.normalize(), weight: v.length() }
+                    Bone {
+                        src_child: src_of[b].expect("matched"),
+                        dir: v.normalize(),
+                        weight: v.length(),
+                    }
                 })
                 .collect();
-            plans[a] = Plan::Matched { src: sa, rest, bones };
+            plans[a] = Plan::Matched {
+                src: sa,
+                rest,
+                bones,
+            };
         }
 
         let hips = find(&chr_canon, "Hips").expect("essential joint");
         let hips_src = find(&src_canon, "Hips").expect("essential joint");
         let mut rt = Retarget {
-            clip: clip.clone(),
+            clip: Arc::clone(&clip),
             plans,
             parents,
             bind_pos,
@@ -507,7 +563,8 @@ mod tests {
 
     fn random_unit(rng: &mut Rng) -> Vec3 {
         loop {
-            let v = Vec3::new(rng.f64() as f32, rng.f64() as f32, rng.f64() as f32) * 2.0 - Vec3::ONE;
+            let v =
+                Vec3::new(rng.f64() as f32, rng.f64() as f32, rng.f64() as f32) * 2.0 - Vec3::ONE;
             if v.length() > 0.1 && v.length() <= 1.0 {
                 return v.normalize();
             }
@@ -543,7 +600,12 @@ mod tests {
             (Vec3::Z, Vec3::new(0.0, 0.2, 1.0).normalize(), 1.0),
             (Vec3::Y, -Vec3::X, 1.0),
         ];
-        let cost = |r: Quat| -> f32 { pairs.iter().map(|&(u, v, w)| w * (r * u - v).length_squared()).sum() };
+        let cost = |r: Quat| -> f32 {
+            pairs
+                .iter()
+                .map(|&(u, v, w)| w * (r * u - v).length_squared())
+                .sum()
+        };
         let best = best_rotation(&pairs);
         let c0 = cost(best);
         let mut rng = Rng::new(3);
@@ -565,7 +627,12 @@ mod tests {
 
     #[test]
     fn jacobi_diagonalises() {
-        let a = [[4.0, 1.0, -2.0, 2.0], [1.0, 2.0, 0.0, 1.0], [-2.0, 0.0, 3.0, -2.0], [2.0, 1.0, -2.0, -1.0]];
+        let a = [
+            [4.0, 1.0, -2.0, 2.0],
+            [1.0, 2.0, 0.0, 1.0],
+            [-2.0, 0.0, 3.0, -2.0],
+            [2.0, 1.0, -2.0, -1.0],
+        ];
         let (vals, v) = jacobi_eigen4(a);
         for k in 0..4 {
             for i in 0..4 {
@@ -579,22 +646,55 @@ mod tests {
 
     #[test]
     fn naming_detection_resolves_collisions() {
-        let cg = ["Hips", "LeftUpLeg", "LeftShoulder", "LeftArm", "Neck", "Neck1"];
-        let max = ["Hips", "LeftHip", "LeftCollar", "LeftShoulder", "lowerneck", "Neck"];
+        let cg = [
+            "Hips",
+            "LeftUpLeg",
+            "LeftShoulder",
+            "LeftArm",
+            "Neck",
+            "Neck1",
+        ];
+        let max = [
+            "Hips",
+            "LeftHip",
+            "LeftCollar",
+            "LeftShoulder",
+            "lowerneck",
+            "Neck",
+        ];
         assert_eq!(detect_naming(cg.iter().copied()), Naming::Cgspeed);
         assert_eq!(detect_naming(max.iter().copied()), Naming::Max3ds);
-        assert_eq!(canonical_name(Naming::Max3ds, "LeftShoulder"), Some("LeftArm"));
-        assert_eq!(canonical_name(Naming::Cgspeed, "LeftShoulder"), Some("LeftShoulder"));
+        assert_eq!(
+            canonical_name(Naming::Max3ds, "LeftShoulder"),
+            Some("LeftArm")
+        );
+        assert_eq!(
+            canonical_name(Naming::Cgspeed, "LeftShoulder"),
+            Some("LeftShoulder")
+        );
         assert_eq!(canonical_name(Naming::Max3ds, "Neck"), Some("Neck1"));
-        assert_eq!(canonical_name(Naming::Cgspeed, "mixamorig:leftarm"), Some("LeftArm"));
-        assert_eq!(canonical_name(Naming::Cgspeed, "LeftHandFinger1"), Some("LFingers"));
+        assert_eq!(
+            canonical_name(Naming::Cgspeed, "mixamorig:leftarm"),
+            Some("LeftArm")
+        );
+        assert_eq!(
+            canonical_name(Naming::Cgspeed, "LeftHandFinger1"),
+            Some("LFingers")
+        );
         assert_eq!(canonical_name(Naming::Cgspeed, "LeftElbow"), None);
         // Every canonical name is a cgspeed name, and every naming maps onto distinct canonicals.
         for naming in [Naming::Cgspeed, Naming::Max3ds] {
             let mut seen: Vec<(&str, &str)> = Vec::new();
             for &(n, alias, canon) in ALIASES.iter().filter(|e| e.0 == naming) {
-                assert_eq!(canonical_name(Naming::Cgspeed, canon), Some(canon), "{n:?} {alias}");
-                assert!(!seen.iter().any(|s| s.0.eq_ignore_ascii_case(alias)), "duplicate alias {alias}");
+                assert_eq!(
+                    canonical_name(Naming::Cgspeed, canon),
+                    Some(canon),
+                    "{n:?} {alias}"
+                );
+                assert!(
+                    !seen.iter().any(|s| s.0.eq_ignore_ascii_case(alias)),
+                    "duplicate alias {alias}"
+                );
                 seen.push((alias, canon));
             }
         }

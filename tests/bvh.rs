@@ -26,14 +26,23 @@ fn parses_the_cmu_clips() {
         assert!((b.frame_time - ft).abs() < 1e-12, "{file}");
         assert_eq!(b.num_channels, 96, "{file}");
         assert_eq!(b.motion.len(), frames * 96, "{file}");
-        assert_eq!(b.joints.iter().filter(|j| j.end_site.is_some()).count(), 7, "{file}");
+        assert_eq!(
+            b.joints.iter().filter(|j| j.end_site.is_some()).count(),
+            7,
+            "{file}"
+        );
         assert_eq!(b.joints[0].channels.len(), 6);
-        assert!(b.joints[1..].iter().all(|j| j.channels.len() == 3 && j.parent.is_some()));
+        assert!(b.joints[1..]
+            .iter()
+            .all(|j| j.channels.len() == 3 && j.parent.is_some()));
     }
     let b = Bvh::load(dir.join("131_01.bvh")).unwrap();
     let ls = b.joint_index("LeftShoulder").unwrap();
     assert_eq!(b.joints[b.joints[ls].parent.unwrap()].name, "LeftCollar");
-    assert_eq!(b.joints[ls].channels, vec![Channel::Zrotation, Channel::Xrotation, Channel::Yrotation]);
+    assert_eq!(
+        b.joints[ls].channels,
+        vec![Channel::Zrotation, Channel::Xrotation, Channel::Yrotation]
+    );
     assert_eq!(b.joints[ls].offset.to_array(), [3.05381, 1.47088, -0.01697]);
     let b = Bvh::load(dir.join("scaled_131_01.bvh")).unwrap();
     let knee = b.joint_index("LeftKnee").unwrap();
@@ -82,7 +91,10 @@ struct Frame {
 impl Frame {
     /// Child frame: offset in this frame, then the child's local rotation.
     fn child(&self, offset: [f64; 3], local: M3) -> Frame {
-        Frame { r: mul(&self.r, &local), p: add(self.p, apply(&self.r, offset)) }
+        Frame {
+            r: mul(&self.r, &local),
+            p: add(self.p, apply(&self.r, offset)),
+        }
     }
 }
 
@@ -90,8 +102,14 @@ impl Frame {
 fn frame_values(path: &Path, k: usize) -> Vec<f64> {
     let text = std::fs::read_to_string(path).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    let ft = lines.iter().position(|l| l.starts_with("Frame Time:")).unwrap();
-    lines[ft + 1 + k].split_whitespace().map(|w| w.parse().unwrap()).collect()
+    let ft = lines
+        .iter()
+        .position(|l| l.starts_with("Frame Time:"))
+        .unwrap();
+    lines[ft + 1 + k]
+        .split_whitespace()
+        .map(|w| w.parse().unwrap())
+        .collect()
 }
 
 fn zyx(v: &[f64], c: usize) -> M3 {
@@ -105,10 +123,18 @@ fn assert_frame(b: &Bvh, frame: usize, joint: &str, f: &Frame) {
     let w = b.world_transforms(frame)[b.joint_index(joint).unwrap()];
     for i in 0..3 {
         let got = w.w_axis[i] as f64;
-        assert!((got - f.p[i]).abs() < 1e-3, "frame {frame} {joint} position[{i}]: {got} vs {}", f.p[i]);
+        assert!(
+            (got - f.p[i]).abs() < 1e-3,
+            "frame {frame} {joint} position[{i}]: {got} vs {}",
+            f.p[i]
+        );
         for j in 0..3 {
             let got = w.col(j)[i] as f64;
-            assert!((got - f.r[i][j]).abs() < 1e-5, "frame {frame} {joint} R[{i}][{j}]: {got} vs {}", f.r[i][j]);
+            assert!(
+                (got - f.r[i][j]).abs() < 1e-5,
+                "frame {frame} {joint} R[{i}][{j}]: {got} vs {}",
+                f.r[i][j]
+            );
         }
     }
 }
@@ -122,7 +148,10 @@ fn forward_kinematics_of_01_01_matches_hand_computation() {
         assert_eq!(v.len(), 96);
         // Channel layout (file order): Hips 0..6, LHipJoint 6, LeftUpLeg 9, LeftLeg 12, LeftFoot 15,
         // LowerBack 36, Spine 39, Spine1 42, LeftShoulder 54, LeftArm 57, LeftForeArm 60, LeftHand 63.
-        let hips = Frame { r: zyx(&v, 3), p: [v[0], v[1], v[2]] };
+        let hips = Frame {
+            r: zyx(&v, 3),
+            p: [v[0], v[1], v[2]],
+        };
         let lhip = hips.child([0.0, 0.0, 0.0], zyx(&v, 6));
         let lupleg = lhip.child([1.36306, -1.79463, 0.83929], zyx(&v, 9));
         let lleg = lupleg.child([2.44811, -6.72613, 0.0], zyx(&v, 12));
@@ -150,11 +179,16 @@ fn forward_kinematics_of_01_01_matches_hand_computation() {
 
 #[test]
 fn forward_kinematics_of_131_01_uses_zxy_order() {
-    let Some(path) = cmu("131_01.bvh") else { return };
+    let Some(path) = cmu("131_01.bvh") else {
+        return;
+    };
     let b = Bvh::load(&path).unwrap();
     for k in [0, 600] {
         let v = frame_values(&path, k);
-        let hips = Frame { r: zyx(&v, 3), p: [v[0], v[1], v[2]] };
+        let hips = Frame {
+            r: zyx(&v, 3),
+            p: [v[0], v[1], v[2]],
+        };
         let lowerback = hips.child([0.0; 3], zyx(&v, 36));
         let chest = lowerback.child([-0.02305, 1.98660, 0.00319], zyx(&v, 39));
         let chest2 = chest.child([-0.00718, 1.99033, -0.00533], zyx(&v, 42));
@@ -196,32 +230,84 @@ fn malformed_files_give_errors_naming_the_line() {
     assert_eq!(lines[184], "MOTION");
     // Line numbers are 1-based: frame k is on line 188 + k.
 
-    expect_error(dir, "trunc_hier.bvh", &join(&lines[..50]), 50, "missing '}'");
-    expect_error(dir, "trunc_offset.bvh", &text[..text.find("0.15764").unwrap()], 24, "unexpected end");
+    expect_error(
+        dir,
+        "trunc_hier.bvh",
+        &join(&lines[..50]),
+        50,
+        "missing '}'",
+    );
+    expect_error(
+        dir,
+        "trunc_offset.bvh",
+        &text[..text.find("0.15764").unwrap()],
+        24,
+        "unexpected end",
+    );
     // Truncated in the middle of frame 1000's line.
     let cut = text.find(lines[187 + 1000]).unwrap() + lines[187 + 1000].len() / 2;
-    expect_error(dir, "trunc_motion.bvh", &text[..cut], 1188, "frame 1000 has");
+    expect_error(
+        dir,
+        "trunc_motion.bvh",
+        &text[..cut],
+        1188,
+        "frame 1000 has",
+    );
     // Truncated at a line boundary: fewer frames than announced.
-    expect_error(dir, "trunc_frames.bvh", &join(&lines[..1188]), 1188, "file has 1001 frame lines");
+    expect_error(
+        dir,
+        "trunc_frames.bvh",
+        &join(&lines[..1188]),
+        1188,
+        "file has 1001 frame lines",
+    );
 
     let mut missing = lines.clone();
     let short = lines[199].rsplit_once(' ').unwrap().0.to_string();
     missing[199] = &short;
-    expect_error(dir, "missing_value.bvh", &join(&missing), 200, "frame 12 has 95 values");
+    expect_error(
+        dir,
+        "missing_value.bvh",
+        &join(&missing),
+        200,
+        "frame 12 has 95 values",
+    );
 
     let mut nonnum = lines.clone();
     let bad = format!("1.2.3 {}", lines[220].split_once(' ').unwrap().1);
     nonnum[220] = &bad;
-    expect_error(dir, "non_numeric.bvh", &join(&nonnum), 221, "'1.2.3' is not a finite number");
+    expect_error(
+        dir,
+        "non_numeric.bvh",
+        &join(&nonnum),
+        221,
+        "'1.2.3' is not a finite number",
+    );
 
     let mut extra = lines.clone();
     extra.insert(34, "\t}");
-    expect_error(dir, "extra_brace.bvh", &join(&extra), 36, "expected 'ROOT' or 'MOTION', found 'JOINT'");
+    expect_error(
+        dir,
+        "extra_brace.bvh",
+        &join(&extra),
+        36,
+        "expected 'ROOT' or 'MOTION', found 'JOINT'",
+    );
 
     let mut fewer = lines.clone();
     fewer.remove(33); // the `}` closing LeftUpLeg
     expect_error(dir, "missing_brace.bvh", &join(&fewer), 183, "missing '}'");
 
-    let unknown = text.replacen("CHANNELS 3 Zrotation Yrotation Xrotation", "CHANNELS 3 Zrotation Yrotation Qrotation", 1);
-    expect_error(dir, "unknown_channel.bvh", &unknown, 9, "unknown channel 'Qrotation'");
+    let unknown = text.replacen(
+        "CHANNELS 3 Zrotation Yrotation Xrotation",
+        "CHANNELS 3 Zrotation Yrotation Qrotation",
+        1,
+    );
+    expect_error(
+        dir,
+        "unknown_channel.bvh",
+        &unknown,
+        9,
+        "unknown channel 'Qrotation'",
+    );
 }
