@@ -16,5 +16,6 @@ pub mod dataset;
 pub mod glb;
 pub mod label;
 pub mod makehuman;
+pub mod retarget;
 pub mod rng;
 pub mod sample;
