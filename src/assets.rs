@@ -1,6 +1,7 @@
 //! The inputs of a render run: characters and motion clips, from files or the embedded defaults.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
 
@@ -67,7 +68,7 @@ pub fn characters(paths: &[PathBuf]) -> Result<Vec<Character>> {
 /// A motion clip with its identifier (the file stem).
 pub struct Clip {
     pub id: String,
-    pub bvh: Bvh,
+    pub bvh: Arc<Bvh>,
 }
 
 /// Loads motion clips from paths, or the embedded defaults when `paths` is empty.
@@ -84,7 +85,7 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
                     .with_context(|| format!("embedded clip {id} is not UTF-8"))?;
                 Ok(Clip {
                     id: id.to_string(),
-                    bvh: Bvh::parse(text, &format!("{id}.bvh (embedded)"))?,
+                    bvh: Arc::new(Bvh::parse(text, &format!("{id}.bvh (embedded)"))?),
                 })
             })
             .collect();
@@ -98,7 +99,7 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
                 .unwrap_or_default();
             Ok(Clip {
                 id,
-                bvh: Bvh::load(p)?,
+                bvh: Arc::new(Bvh::load(p)?),
             })
         })
         .collect()

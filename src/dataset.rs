@@ -108,7 +108,7 @@ impl Generator {
                 clips
                     .iter()
                     .map(|k| {
-                        Retarget::new(&k.bvh, &c.skeleton).with_context(|| {
+                        Retarget::new_shared(k.bvh.clone(), &c.skeleton).with_context(|| {
                             format!("retargeting clip '{}' onto character '{}'", k.id, c.id)
                         })
                     })
