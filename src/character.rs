@@ -166,8 +166,14 @@ mod gltf_load {
         mode: Mode,
         positions: Vec<Vec3>,
         indices: Option<Vec<u32>>,
-        /// `(n, JOINTS_n, WEIGHTS_n)` for every set, in increasing `n`.
-        sets: Vec<(u32, Vec<[u32; 4]>, Vec<[f32; 4]>)>,
+        /// Every `JOINTS_n`/`WEIGHTS_n` set, in increasing `n`.
+        sets: Vec<WeightSet>,
+    }
+
+    struct WeightSet {
+        n: u32,
+        joints: Vec<[u32; 4]>,
+        weights: Vec<[f32; 4]>,
     }
 
     pub(super) fn load(path: &Path) -> Result<Character> {
@@ -557,7 +563,7 @@ mod gltf_load {
                 .chunks_exact(4)
                 .map(|c| std::array::from_fn(|i| c[i] as f32))
                 .collect();
-            sets.push((n, joints, weights));
+            sets.push(WeightSet { n, joints, weights });
         }
         for (semantic, _) in p.attributes() {
             if let Semantic::Weights(n) = semantic {
@@ -566,7 +572,7 @@ mod gltf_load {
                 }
             }
         }
-        sets.sort_by_key(|s| s.0);
+        sets.sort_by_key(|s| s.n);
         Ok(Primitive {
             mode: p.mode(),
             positions,
@@ -834,11 +840,12 @@ mod gltf_load {
         let mut influences: Vec<(u16, f32)> = Vec::new();
         for v in 0..prim.positions.len() {
             influences.clear();
-            for (n, joints, weights) in &prim.sets {
-                for (&j, &w) in joints[v].iter().zip(&weights[v]) {
+            for set in &prim.sets {
+                for (&j, &w) in set.joints[v].iter().zip(&set.weights[v]) {
                     let Some(&joint) = skin_to_joint.get(j as usize) else {
                         bail!(
-                            "vertex {v}: JOINTS_{n} has joint {j}, but the skin has {} joints",
+                            "vertex {v}: JOINTS_{} has joint {j}, but the skin has {} joints",
+                            set.n,
                             skin_to_joint.len()
                         );
                     };
@@ -866,5 +873,50 @@ mod gltf_load {
             out.offsets.push(out.joints.len() as u32);
         }
         Ok(())
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn strips_and_fans_become_triangle_lists() {
+            let idx = [10, 11, 12, 13, 14];
+            assert_eq!(
+                triangulate(Mode::TriangleStrip, &idx).unwrap(),
+                [10, 11, 12, 11, 13, 12, 12, 13, 14]
+            );
+            assert_eq!(
+                triangulate(Mode::TriangleFan, &idx).unwrap(),
+                [11, 12, 10, 12, 13, 10, 13, 14, 10]
+            );
+            assert_eq!(
+                triangulate(Mode::Triangles, &idx[..3]).unwrap(),
+                [10, 11, 12]
+            );
+            assert!(triangulate(Mode::TriangleStrip, &idx[..2])
+                .unwrap()
+                .is_empty());
+            let err = triangulate(Mode::Points, &idx).unwrap_err().to_string();
+            assert!(err.contains("mode Points is not supported"), "{err}");
+        }
+
+        #[test]
+        fn components_decode_little_endian_and_normalize() {
+            assert_eq!(component(&[255], DataType::U8, true), 1.0);
+            assert_eq!(component(&[255], DataType::U8, false), 255.0);
+            assert_eq!(component(&[0x80], DataType::I8, true), -1.0);
+            assert_eq!(component(&[0xff, 0x7f], DataType::I16, true), 1.0);
+            assert_eq!(component(&[0x34, 0x12], DataType::U16, false), 4660.0);
+            assert_eq!(component(&[0, 0, 0x80, 0x3f], DataType::F32, false), 1.0);
+            assert_eq!(component(&[1, 0, 0, 1], DataType::U32, false), 16_777_217.0);
+        }
+
+        #[test]
+        fn uris_are_percent_decoded() {
+            assert_eq!(percent_decode("my%20body.bin"), "my body.bin");
+            assert_eq!(percent_decode("100%.bin"), "100%.bin");
+            assert_eq!(percent_decode("%e2%82%ac.bin"), "\u{20ac}.bin");
+        }
     }
 }

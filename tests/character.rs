@@ -419,7 +419,8 @@ fn broken(edit: impl FnOnce(&mut Rig)) -> (String, String) {
 
 #[test]
 fn rig_defects_are_reported() {
-    let cases: Vec<(Box<dyn FnOnce(&mut Rig)>, &[&str])> = vec![
+    type Edit = Box<dyn FnOnce(&mut Rig)>;
+    let cases: Vec<(Edit, &[&str])> = vec![
         (
             Box::new(|r| r.strip_joints[4] = 7),
             &[
