@@ -622,30 +622,42 @@ mod gltf_load {
             bail!("matrices of 1- or 2-byte components are not supported");
         }
         let count = acc.count();
-        let mut out = vec![0.0; count * comps];
         let decode = |bytes: &[u8], dst: &mut [f64]| {
             for (c, d) in dst.iter_mut().enumerate() {
                 *d = component(&bytes[c * ty.size()..], ty, acc.normalized());
             }
         };
-        if let Some(view) = acc.view() {
-            let stride = view.stride().unwrap_or(size);
-            if stride < size {
-                bail!(
-                    "buffer view {} has stride {stride} < element size {size}",
-                    view.index()
-                );
+        // Everything is checked before allocating: a corrupt count must not exhaust memory.
+        let base = match acc.view() {
+            Some(view) => {
+                let data = view_bytes(&view, buffers)?;
+                let stride = view.stride().unwrap_or(size);
+                if stride < size {
+                    bail!(
+                        "buffer view {} has stride {stride} < element size {size}",
+                        view.index()
+                    );
+                }
+                let end = acc.offset() as u128
+                    + stride as u128 * count.saturating_sub(1) as u128
+                    + size as u128;
+                if count > 0 && end > data.len() as u128 {
+                    bail!(
+                        "{count} elements of {size} bytes (stride {stride}) from offset {} need {end} bytes, but buffer view {} has {}",
+                        acc.offset(),
+                        view.index(),
+                        data.len()
+                    );
+                }
+                Some((data, stride))
             }
-            let data = view_bytes(&view, buffers)?;
-            let end = acc.offset() + stride * count.saturating_sub(1) + size;
-            if count > 0 && end > data.len() {
-                bail!(
-                    "{count} elements of {size} bytes (stride {stride}) from offset {} need {end} bytes, but buffer view {} has {}",
-                    acc.offset(),
-                    view.index(),
-                    data.len()
-                );
+            None if count as u128 * size as u128 > 1 << 30 => {
+                bail!("{count} elements without a buffer view is implausibly large")
             }
+            None => None,
+        };
+        let mut out = vec![0.0; count * comps];
+        if let Some((data, stride)) = base {
             for (e, dst) in out.chunks_exact_mut(comps).enumerate() {
                 decode(&data[acc.offset() + e * stride..], dst);
             }
@@ -657,7 +669,10 @@ mod gltf_load {
             let idx_data = view_bytes(&idx.view(), buffers)?;
             let val_data = view_bytes(&sparse.values().view(), buffers)?;
             let (idx_off, val_off) = (idx.offset(), sparse.values().offset());
-            if idx_off + n * idx_size > idx_data.len() || val_off + n * size > val_data.len() {
+            let past = |off: usize, len: usize, data: &[u8]| {
+                off as u128 + n as u128 * len as u128 > data.len() as u128
+            };
+            if past(idx_off, idx_size, idx_data) || past(val_off, size, val_data) {
                 bail!("sparse indices or values run past their buffer views");
             }
             for k in 0..n {
@@ -681,14 +696,14 @@ mod gltf_load {
 
     fn view_bytes<'b>(view: &gltf::buffer::View, buffers: &'b [Vec<u8>]) -> Result<&'b [u8]> {
         let buffer = &buffers[view.buffer().index()];
-        buffer
-            .get(view.offset()..view.offset() + view.length())
+        let end = view.offset().checked_add(view.length());
+        end.and_then(|end| buffer.get(view.offset()..end))
             .ok_or_else(|| {
                 anyhow!(
-                    "buffer view {} (bytes {}..{}) runs past the end of buffer {} ({} bytes)",
+                    "buffer view {} ({} bytes from byte {}) runs past the end of buffer {} ({} bytes)",
                     view.index(),
+                    view.length(),
                     view.offset(),
-                    view.offset() + view.length(),
                     view.buffer().index(),
                     buffer.len()
                 )

@@ -350,7 +350,11 @@ impl Rig {
         json["bufferViews"] = json!(views);
         json["buffers"] = json!([{"uri": format!("{name}.bin"), "byteLength": bin.len()}]);
         for (pointer, value) in self.patches {
-            *json.pointer_mut(pointer).expect("patched path exists") = value;
+            let (parent, key) = pointer.rsplit_once('/').unwrap();
+            match json.pointer_mut(parent).expect("patched path exists") {
+                Value::Array(items) => items[key.parse::<usize>().unwrap()] = value,
+                object => object[key] = value,
+            }
         }
         std::fs::write(dir.join(format!("{name}.bin")), bin).unwrap();
         let path = dir.join(format!("{name}.gltf"));
@@ -502,6 +506,17 @@ fn rig_defects_are_reported() {
             ],
         ),
         (
+            // Must fail on the bounds, not abort allocating 10^12 matrices.
+            Box::new(|r| {
+                r.patches
+                    .push(("/accessors/7/count", json!(1_000_000_000_000u64)))
+            }),
+            &[
+                "inverseBindMatrices accessor 7",
+                "1000000000000 elements of 64 bytes",
+            ],
+        ),
+        (
             Box::new(|r| {
                 r.patches
                     .push(("/nodes/0", json!({"name": "Body", "mesh": 0})))
@@ -523,4 +538,20 @@ fn missing_file_is_named() {
         &message,
         &["/nonexistent/dir/character.glb", "No such file"],
     );
+}
+
+#[test]
+fn sparse_accessors_are_applied() {
+    // Fan positions get one sparse substitution: element 0 (the fan's index data starts with
+    // u16 0) takes the first strip position, (0, 1, 0).
+    let mut rig = Rig::new();
+    let sparse = json!({"count": 1, "indices": {"bufferView": 3, "componentType": 5123},
+                        "values": {"bufferView": 0}});
+    rig.patches.push(("/accessors/4/sparse", sparse));
+    let dir = tempfile::tempdir().unwrap();
+    let plain = Character::load(&Rig::new().write(dir.path(), "plain")).unwrap();
+    let c = Character::load(&rig.write(dir.path(), "sparse")).unwrap();
+    assert_eq!(plain.positions[4], Vec3::new(0.0, 2.0, 0.1));
+    assert_eq!(c.positions[4], Vec3::new(0.0, 1.0, 0.0));
+    assert_eq!(c.positions[5..], plain.positions[5..]);
 }
