@@ -19,3 +19,4 @@ pub mod makehuman;
 pub mod retarget;
 pub mod rng;
 pub mod sample;
+pub mod skin;
