@@ -3,7 +3,7 @@
 //! Characters are stored as glTF 2.0 (`.glb` or `.gltf` with external buffers). All coordinates
 //! are in the dihgen world convention: Y up, meters, the floor is y = 0.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use glam::{Mat4, Vec3};
 use std::path::Path;
 
@@ -106,7 +106,16 @@ impl Character {
     /// out-of-range indices, inconsistent attribute lengths, ...) and every problem found is
     /// reported, with the file, the accessor, mesh or node, and what is wrong.
     pub fn load(path: &Path) -> Result<Character> {
-        gltf_load::load(path)
+        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let id = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let base = path.parent().unwrap_or_else(|| Path::new("."));
+        gltf_load::load(&bytes, &path.display().to_string(), base, id)
+    }
+
+    /// Reads a character from the bytes of a self-contained `.glb` (e.g. one embedded in the
+    /// binary); `id` names it in errors and in the labels.
+    pub fn from_glb(bytes: &[u8], id: &str) -> Result<Character> {
+        gltf_load::load(bytes, &format!("{id}.glb"), Path::new("."), id.to_string())
     }
 
     /// Index of the joint called `name`.
@@ -176,13 +185,11 @@ mod gltf_load {
         weights: Vec<[f32; 4]>,
     }
 
-    pub(super) fn load(path: &Path) -> Result<Character> {
-        let file = path.display().to_string();
-        let bytes = std::fs::read(path).with_context(|| format!("cannot read {file}"))?;
-        let gltf = gltf::Gltf::from_slice_without_validation(&bytes)
+    pub(super) fn load(bytes: &[u8], file: &str, base: &Path, id: String) -> Result<Character> {
+        let file = file.to_string();
+        let gltf = gltf::Gltf::from_slice_without_validation(bytes)
             .map_err(|e| anyhow!("{file}: not a valid glTF 2.0 file: {e}"))?;
         validate_json(&gltf.document, &file)?;
-        let base = path.parent().unwrap_or_else(|| Path::new("."));
         let buffers = load_buffers(&gltf.document, base, gltf.blob.clone(), &file)?;
         let doc = &gltf.document;
 
@@ -266,10 +273,6 @@ mod gltf_load {
             }
         }
 
-        let id = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
         Ok(Character {
             id,
             skeleton,

@@ -139,7 +139,6 @@ impl Generator {
         let k = cfg.intrinsics;
         let mut rng = Rng::for_item(cfg.seed, index);
         let mut rejections = Vec::new();
-        let mut matrices = Vec::new();
         let mut vertices = Vec::new();
         for _ in 0..cfg.max_attempts {
             let character = rng.below(self.characters.len() as u64) as usize;
@@ -162,7 +161,7 @@ impl Generator {
                 continue;
             }
             let ch = &self.characters[character];
-            skin::skinning_matrices_into(&ch.skeleton, &pose, &mut matrices);
+            let matrices = skin::skinning_matrices(&ch.skeleton, &pose);
             skin::skin(ch, &matrices, camera.world_to_camera, &mut vertices);
             if projected_height(&vertices, &camera) < cfg.labels.min_person_height_px {
                 rejections.push("person_too_small");
