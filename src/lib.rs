@@ -17,6 +17,7 @@ pub mod glb;
 pub mod label;
 pub mod makehuman;
 pub mod retarget;
+pub mod motion;
 pub mod rng;
 pub mod sample;
 pub mod skin;
