@@ -10,3 +10,4 @@ pub mod character;
 pub mod label;
 pub mod rng;
 pub mod sample;
+pub mod shard;
