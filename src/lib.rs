@@ -6,6 +6,7 @@
 
 pub mod bvh;
 pub mod camera;
+pub mod coco;
 pub mod character;
 pub mod label;
 pub mod rng;

@@ -116,9 +116,16 @@ pub fn sample(seed: u64, index: u64, people: usize) -> (SampleMeta, Vec<f32>, Ve
     let mut rng = Rng::for_item(seed, index);
     let w2c = world_to_camera();
     let mut bodies = Vec::new();
+    // Person 1 stands in the open, person 2 partly behind person 1 (occluded keypoints),
+    // person 3 near the image border (keypoints outside the image).
+    let (x0, z0) = (rng.uniform(-0.5, 0.5) as f32, -(rng.uniform(2.2, 3.2) as f32));
+    let side = if x0 > 0.0 { -1.0 } else { 1.0 };
     for p in 0..people {
-        let x = rng.uniform(-0.9, 0.9) as f32 + p as f32 * 0.5 - 0.4;
-        let z = -(rng.uniform(2.2, 4.0) as f32 + p as f32 * 0.6);
+        let (x, z) = match p {
+            0 => (x0, z0),
+            1 => (x0 + side * rng.uniform(0.25, 0.45) as f32, z0 - rng.uniform(0.8, 1.4) as f32),
+            _ => (-side * rng.uniform(1.3, 1.5) as f32, -(rng.uniform(1.9, 2.3) as f32)),
+        };
         let k = body(&mut rng, x, z);
         let caps: Vec<_> = capsules(&k)
             .into_iter()
