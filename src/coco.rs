@@ -78,7 +78,11 @@ struct MaskStats {
 
 impl MaskStats {
     fn new(mask: &[u8], width: u32) -> Self {
-        let mut s = MaskStats { min: [[u32::MAX; 2]; 256], max: [[0; 2]; 256], area: [0; 256] };
+        let mut s = MaskStats {
+            min: [[u32::MAX; 2]; 256],
+            max: [[0; 2]; 256],
+            area: [0; 256],
+        };
         for (i, &m) in mask.iter().enumerate() {
             if m == 0 {
                 continue;
@@ -94,7 +98,12 @@ impl MaskStats {
 
     fn bbox(&self, id: u8) -> [f32; 4] {
         let (lo, hi) = (self.min[id as usize], self.max[id as usize]);
-        [lo[0] as f32, lo[1] as f32, (hi[0] - lo[0] + 1) as f32, (hi[1] - lo[1] + 1) as f32]
+        [
+            lo[0] as f32,
+            lo[1] as f32,
+            (hi[0] - lo[0] + 1) as f32,
+            (hi[1] - lo[1] + 1) as f32,
+        ]
     }
 }
 
@@ -147,7 +156,11 @@ pub fn export_coco(dataset_dir: &Path, out_json: &Path) -> Result<CocoSummary> {
             }
         }
     }
-    ensure!(!images.is_empty(), "{}: the dataset has no samples to export", dataset_dir.display());
+    ensure!(
+        !images.is_empty(),
+        "{}: the dataset has no samples to export",
+        dataset_dir.display()
+    );
     summary.images = images.len() as u64;
     summary.annotations = annotations.len() as u64;
     let file = CocoFile {

@@ -9,6 +9,7 @@ pub mod camera;
 pub mod coco;
 pub mod character;
 pub mod label;
+pub mod preview;
 pub mod rng;
 pub mod sample;
 pub mod shard;

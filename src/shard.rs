@@ -72,7 +72,10 @@ pub struct Plane<T> {
 
 fn check_len(what: &str, len: usize, width: u32, height: u32) -> Result<()> {
     let expected = width as u64 * height as u64;
-    ensure!(width > 0 && height > 0, "{what}: empty image size {width}×{height}");
+    ensure!(
+        width > 0 && height > 0,
+        "{what}: empty image size {width}×{height}"
+    );
     ensure!(
         len as u64 == expected,
         "{what}: buffer has {len} pixels, but {width}×{height} needs {expected}"
@@ -118,7 +121,12 @@ pub fn encode_depth_mm_png(depth_mm: &[u16], width: u32, height: u32) -> Result<
     check_len("depth image", depth_mm.len(), width, height)?;
     let mut out = Vec::with_capacity(depth_mm.len() / 4);
     png_encoder(&mut out)
-        .write_image(bytemuck::cast_slice(depth_mm), width, height, ExtendedColorType::L16)
+        .write_image(
+            bytemuck::cast_slice(depth_mm),
+            width,
+            height,
+            ExtendedColorType::L16,
+        )
         .context("encoding depth PNG")?;
     Ok(out)
 }
@@ -147,9 +155,14 @@ fn decode_png(bytes: &[u8], what: &str, want: ColorType) -> Result<(u32, u32, Ve
         "{what}: PNG is {original:?}, expected {want_ext:?} (single-channel {}-bit grayscale)",
         want.bits_per_pixel()
     );
-    ensure!(width > 0 && height > 0, "{what}: PNG has empty size {width}×{height}");
+    ensure!(
+        width > 0 && height > 0,
+        "{what}: PNG has empty size {width}×{height}"
+    );
     let mut buf = vec![0u8; decoder.total_bytes() as usize];
-    decoder.read_image(&mut buf).with_context(|| format!("{what}: corrupt PNG data"))?;
+    decoder
+        .read_image(&mut buf)
+        .with_context(|| format!("{what}: corrupt PNG data"))?;
     Ok((width, height, buf))
 }
 
@@ -157,14 +170,25 @@ fn decode_png(bytes: &[u8], what: &str, want: ColorType) -> Result<(u32, u32, Ve
 pub fn decode_depth_png(bytes: &[u8]) -> Result<Plane<u16>> {
     let (width, height, buf) = decode_png(bytes, "depth PNG", ColorType::L16)?;
     // The decoder returns native-endian samples; `u16::from_ne_bytes` avoids alignment issues.
-    let data = buf.chunks_exact(2).map(|c| u16::from_ne_bytes([c[0], c[1]])).collect();
-    Ok(Plane { width, height, data })
+    let data = buf
+        .chunks_exact(2)
+        .map(|c| u16::from_ne_bytes([c[0], c[1]]))
+        .collect();
+    Ok(Plane {
+        width,
+        height,
+        data,
+    })
 }
 
 /// Decodes an 8-bit grayscale mask PNG; any other PNG type is an error.
 pub fn decode_mask_png(bytes: &[u8]) -> Result<Plane<u8>> {
     let (width, height, data) = decode_png(bytes, "mask PNG", ColorType::L8)?;
-    Ok(Plane { width, height, data })
+    Ok(Plane {
+        width,
+        height,
+        data,
+    })
 }
 
 /// Encodes a float32 depth image in meters as a single-channel (`Z`) ZIP-compressed OpenEXR.
@@ -173,10 +197,14 @@ pub fn decode_mask_png(bytes: &[u8]) -> Result<Plane<u8>> {
 pub fn encode_depth_exr(depth_m: &[f32], width: u32, height: u32) -> Result<Vec<u8>> {
     use exr::prelude::*;
     check_len("EXR depth image", depth_m.len(), width, height)?;
-    let data: Vec<f32> =
-        depth_m.iter().map(|&d| if d.is_finite() && d > 0.0 { d } else { 0.0 }).collect();
-    let channels =
-        AnyChannels::sort(SmallVec::from_vec(vec![AnyChannel::new("Z", FlatSamples::F32(data))]));
+    let data: Vec<f32> = depth_m
+        .iter()
+        .map(|&d| if d.is_finite() && d > 0.0 { d } else { 0.0 })
+        .collect();
+    let channels = AnyChannels::sort(SmallVec::from_vec(vec![AnyChannel::new(
+        "Z",
+        FlatSamples::F32(data),
+    )]));
     let encoding = Encoding {
         compression: Compression::ZIP16,
         blocks: Blocks::ScanLines,
@@ -211,8 +239,12 @@ pub fn decode_depth_exr(bytes: &[u8]) -> Result<Plane<f32>> {
         .from_buffered(Cursor::new(bytes))
         .map_err(|e| anyhow!("depth EXR: not a valid OpenEXR file: {e}"))?;
     let layer = image.layer_data;
-    let names: Vec<String> =
-        layer.channel_data.list.iter().map(|c| c.name.to_string()).collect();
+    let names: Vec<String> = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
     ensure!(
         names.len() == 1,
         "depth EXR: expected exactly one channel (Z), found {}: {names:?}",
@@ -224,7 +256,11 @@ pub fn decode_depth_exr(bytes: &[u8]) -> Result<Plane<f32>> {
     };
     let (width, height) = (layer.size.width() as u32, layer.size.height() as u32);
     check_len("depth EXR", data.len(), width, height)?;
-    Ok(Plane { width, height, data: data.clone() })
+    Ok(Plane {
+        width,
+        height,
+        data: data.clone(),
+    })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -262,7 +298,10 @@ impl EncodedSample {
     /// Tar members in writing order: (member name, payload).
     fn members(&self) -> Vec<(String, &[u8])> {
         let mut out = vec![
-            (format!("{}.{DEPTH_PNG}", self.key), self.depth_png.as_slice()),
+            (
+                format!("{}.{DEPTH_PNG}", self.key),
+                self.depth_png.as_slice(),
+            ),
             (format!("{}.{MASK_PNG}", self.key), self.mask_png.as_slice()),
             (format!("{}.{META_JSON}", self.key), self.json.as_slice()),
         ];
@@ -276,9 +315,13 @@ impl EncodedSample {
 /// Checks that `key` can be a sample key: non-empty ASCII alphanumerics, `_` or `-`, no dots.
 pub fn validate_key(key: &str) -> Result<()> {
     ensure!(!key.is_empty(), "sample key is empty");
-    ensure!(key.len() <= MAX_KEY_LEN, "sample key {key:?} is longer than {MAX_KEY_LEN} bytes");
     ensure!(
-        key.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-'),
+        key.len() <= MAX_KEY_LEN,
+        "sample key {key:?} is longer than {MAX_KEY_LEN} bytes"
+    );
+    ensure!(
+        key.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-'),
         "sample key {key:?} may only contain ASCII letters, digits, '_' and '-' (no dots)"
     );
     Ok(())
@@ -295,16 +338,31 @@ pub fn validate_meta(meta: &SampleMeta) -> Result<()> {
     validate_key(&meta.key)?;
     let k = &meta.key;
     let i = &meta.intrinsics;
-    ensure!(i.width > 0 && i.height > 0, "sample {k}: empty image size {}×{}", i.width, i.height);
-    ensure!(finite(&[i.fx, i.fy, i.cx, i.cy]), "sample {k}: non-finite intrinsics");
+    ensure!(
+        i.width > 0 && i.height > 0,
+        "sample {k}: empty image size {}×{}",
+        i.width,
+        i.height
+    );
+    ensure!(
+        finite(&[i.fx, i.fy, i.cx, i.cy]),
+        "sample {k}: non-finite intrinsics"
+    );
     ensure!(
         meta.world_to_camera.iter().all(|r| finite(r)) && finite(&meta.camera_position),
         "sample {k}: non-finite camera pose"
     );
     let mut ids = BTreeSet::new();
     for (p, person) in meta.people.iter().enumerate() {
-        ensure!(person.mask_id > 0, "sample {k}: person {p} has mask_id 0 (0 is background)");
-        ensure!(ids.insert(person.mask_id), "sample {k}: mask_id {} is used twice", person.mask_id);
+        ensure!(
+            person.mask_id > 0,
+            "sample {k}: person {p} has mask_id 0 (0 is background)"
+        );
+        ensure!(
+            ids.insert(person.mask_id),
+            "sample {k}: mask_id {} is used twice",
+            person.mask_id
+        );
         ensure!(
             person.keypoints.len() == KEYPOINTS.len(),
             "sample {k}: person {p} has {} keypoints, expected {}",
@@ -345,9 +403,18 @@ impl SampleRecord {
         keep_exr: bool,
     ) -> Result<Self> {
         let (w, h) = (meta.intrinsics.width, meta.intrinsics.height);
-        check_len(&format!("sample {}: depth image", meta.key), depth_m.len(), w, h)?;
+        check_len(
+            &format!("sample {}: depth image", meta.key),
+            depth_m.len(),
+            w,
+            h,
+        )?;
         let depth_exr = keep_exr
-            .then(|| depth_m.iter().map(|&d| if d.is_finite() && d > 0.0 { d } else { 0.0 }))
+            .then(|| {
+                depth_m
+                    .iter()
+                    .map(|&d| if d.is_finite() && d > 0.0 { d } else { 0.0 })
+            })
             .map(|it| it.collect());
         Ok(Self {
             key: meta.key.clone(),
@@ -368,9 +435,18 @@ impl SampleRecord {
     pub fn validate(&self) -> Result<()> {
         validate_meta(&self.meta)?;
         let key = &self.key;
-        ensure!(*key == self.meta.key, "sample {key}: meta.key is {:?}", self.meta.key);
+        ensure!(
+            *key == self.meta.key,
+            "sample {key}: meta.key is {:?}",
+            self.meta.key
+        );
         let (w, h) = self.size();
-        check_len(&format!("sample {key}: depth image"), self.depth_mm.len(), w, h)?;
+        check_len(
+            &format!("sample {key}: depth image"),
+            self.depth_mm.len(),
+            w,
+            h,
+        )?;
         check_len(&format!("sample {key}: mask"), self.mask.len(), w, h)?;
         if let Some(exr) = &self.depth_exr {
             check_len(&format!("sample {key}: EXR depth"), exr.len(), w, h)?;
@@ -404,7 +480,9 @@ impl SampleRecord {
             json: serde_json::to_vec(&self.meta)
                 .with_context(|| format!("sample {key}: serializing JSON"))?,
             depth_exr: match &self.depth_exr {
-                Some(d) => Some(encode_depth_exr(d, w, h).with_context(|| format!("sample {key}"))?),
+                Some(d) => {
+                    Some(encode_depth_exr(d, w, h).with_context(|| format!("sample {key}"))?)
+                }
                 None => None,
             },
         })
@@ -500,8 +578,10 @@ fn sync_dir(dir: &Path) -> Result<()> {
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = tmp_path(path);
     let mut f = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    f.write_all(bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    f.sync_all().with_context(|| format!("fsync of {}", tmp.display()))?;
+    f.write_all(bytes)
+        .with_context(|| format!("writing {}", tmp.display()))?;
+    f.sync_all()
+        .with_context(|| format!("fsync of {}", tmp.display()))?;
     drop(f);
     fs::rename(&tmp, path)
         .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
@@ -514,7 +594,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 fn validate_name(name: &str) -> Result<()> {
     ensure!(
         !name.is_empty()
-            && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-'),
+            && name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-'),
         "dataset name {name:?} must be non-empty ASCII letters, digits, '_' or '-'"
     );
     Ok(())
@@ -547,8 +629,11 @@ impl ShardWriter {
         }
         let tmp = tmp_path(&dir.join(shard_file_name(name, index)));
         let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let sink =
-            HashWriter { inner: BufWriter::with_capacity(1 << 20, file), hasher: Sha256::new(), bytes: 0 };
+        let sink = HashWriter {
+            inner: BufWriter::with_capacity(1 << 20, file),
+            hasher: Sha256::new(),
+            bytes: 0,
+        };
         Ok(Self {
             dir: dir.to_path_buf(),
             name: name.to_string(),
@@ -579,7 +664,10 @@ impl ShardWriter {
             self.tmp.display(),
             sample.key
         );
-        let builder = self.builder.as_mut().ok_or_else(|| anyhow!("shard writer is closed"))?;
+        let builder = self
+            .builder
+            .as_mut()
+            .ok_or_else(|| anyhow!("shard writer is closed"))?;
         for (member, data) in sample.members() {
             let mut header = tar::Header::new_ustar();
             header.set_size(data.len() as u64);
@@ -599,15 +687,25 @@ impl ShardWriter {
     /// Completes the tar, fsyncs it, renames it to its final name, then writes the sidecar
     /// (with `counts`) the same way. Returns the shard's [`ShardInfo`].
     pub fn finish(mut self, counts: &ShardCounts) -> Result<ShardInfo> {
-        let builder = self.builder.take().ok_or_else(|| anyhow!("shard writer is closed"))?;
+        let builder = self
+            .builder
+            .take()
+            .ok_or_else(|| anyhow!("shard writer is closed"))?;
         let tmp = self.tmp.clone();
-        let sink = builder.into_inner().with_context(|| format!("finishing {}", tmp.display()))?;
-        let HashWriter { inner, hasher, bytes } = sink;
+        let sink = builder
+            .into_inner()
+            .with_context(|| format!("finishing {}", tmp.display()))?;
+        let HashWriter {
+            inner,
+            hasher,
+            bytes,
+        } = sink;
         let file = inner
             .into_inner()
             .map_err(|e| e.into_error())
             .with_context(|| format!("flushing {}", tmp.display()))?;
-        file.sync_all().with_context(|| format!("fsync of {}", tmp.display()))?;
+        file.sync_all()
+            .with_context(|| format!("fsync of {}", tmp.display()))?;
         drop(file);
         let file_name = shard_file_name(&self.name, self.index);
         let path = self.dir.join(&file_name);
@@ -621,11 +719,17 @@ impl ShardWriter {
             bytes,
             sha256: hex(&hasher.finalize()),
         };
-        let sidecar =
-            ShardSidecar { schema: MANIFEST_SCHEMA, shard: info.clone(), counts: counts.clone() };
+        let sidecar = ShardSidecar {
+            schema: MANIFEST_SCHEMA,
+            shard: info.clone(),
+            counts: counts.clone(),
+        };
         let mut json = serde_json::to_vec_pretty(&sidecar)?;
         json.push(b'\n');
-        write_atomic(&self.dir.join(sidecar_file_name(&self.name, self.index)), &json)?;
+        write_atomic(
+            &self.dir.join(sidecar_file_name(&self.name, self.index)),
+            &json,
+        )?;
         Ok(info)
     }
 }
@@ -657,7 +761,8 @@ pub fn read_sidecar(dir: &Path, name: &str, index: u64) -> Result<Option<ShardSi
 pub fn file_sha256(path: &Path) -> Result<(String, u64)> {
     let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     let mut hasher = Sha256::new();
-    let bytes = io::copy(&mut f, &mut hasher).with_context(|| format!("reading {}", path.display()))?;
+    let bytes =
+        io::copy(&mut f, &mut hasher).with_context(|| format!("reading {}", path.display()))?;
     Ok((hex(&hasher.finalize()), bytes))
 }
 
@@ -733,7 +838,10 @@ fn sidecar_indices(dir: &Path, name: &str) -> Result<Vec<u64>> {
         let entry = entry.with_context(|| format!("listing {}", dir.display()))?;
         let file = entry.file_name();
         let Some(file) = file.to_str() else { continue };
-        let Some(digits) = file.strip_prefix(&prefix).and_then(|s| s.strip_suffix(".json")) else {
+        let Some(digits) = file
+            .strip_prefix(&prefix)
+            .and_then(|s| s.strip_suffix(".json"))
+        else {
             continue;
         };
         if digits.len() >= 6 && digits.bytes().all(|b| b.is_ascii_digit()) {
@@ -767,8 +875,9 @@ impl Manifest {
         let mut counts = ShardCounts::default();
         for index in sidecar_indices(dir, name)? {
             let sidecar_path = dir.join(sidecar_file_name(name, index));
-            let sidecar = read_sidecar(dir, name, index)?
-                .ok_or_else(|| anyhow!("{} disappeared while collecting", sidecar_path.display()))?;
+            let sidecar = read_sidecar(dir, name, index)?.ok_or_else(|| {
+                anyhow!("{} disappeared while collecting", sidecar_path.display())
+            })?;
             ensure!(
                 shard_is_complete(dir, name, index)?,
                 "{}: does not match {} (missing, truncated or modified shard; rerun with --resume)",
@@ -803,7 +912,11 @@ impl Manifest {
     /// Whether all expected shards `0..shards_expected` are present.
     pub fn is_complete(&self) -> bool {
         self.shards.len() as u64 == self.shards_expected
-            && self.shards.iter().enumerate().all(|(i, s)| s.index == i as u64)
+            && self
+                .shards
+                .iter()
+                .enumerate()
+                .all(|(i, s)| s.index == i as u64)
     }
 
     /// Reads `dir/manifest.json`.
@@ -892,9 +1005,8 @@ fn scan_members(path: &Path, bytes: &[u8]) -> (Vec<Member>, Option<anyhow::Error
         let len = entry.size() as usize;
         if start.saturating_add(len) > bytes.len() {
             let have = bytes.len().saturating_sub(start);
-            let err = anyhow!(
-                "{shown}: truncated tar: member {name} has {have} of its {len} bytes"
-            );
+            let err =
+                anyhow!("{shown}: truncated tar: member {name} has {have} of its {len} bytes");
             return (members, Some(err));
         }
         end = start + len.div_ceil(BLOCK) * BLOCK;
@@ -953,7 +1065,11 @@ impl ShardReader {
                 m.name
             );
             let data = &self.bytes[m.start..m.start + m.len];
-            ensure!(parts.insert(suffix, data).is_none(), "{shown}: member {} appears twice", m.name);
+            ensure!(
+                parts.insert(suffix, data).is_none(),
+                "{shown}: member {} appears twice",
+                m.name
+            );
         }
         let get = |suffix: &str| {
             parts
@@ -1026,7 +1142,11 @@ impl ShardReader {
         };
         let key = key.to_string();
         if let Err(e) = validate_key(&key) {
-            return Some(Err(e.context(format!("{}: member {}", self.path.display(), first.name))));
+            return Some(Err(e.context(format!(
+                "{}: member {}",
+                self.path.display(),
+                first.name
+            ))));
         }
         let mut end = self.next;
         while end < self.members.len()
@@ -1084,7 +1204,11 @@ impl Dataset {
         for shard in &manifest.shards {
             let path = dir.join(&shard.file);
             let meta = fs::metadata(&path).with_context(|| {
-                format!("{}: listed shard {} is missing", dir.join(MANIFEST_FILE).display(), shard.file)
+                format!(
+                    "{}: listed shard {} is missing",
+                    dir.join(MANIFEST_FILE).display(),
+                    shard.file
+                )
             })?;
             ensure!(
                 meta.len() == shard.bytes,
@@ -1094,7 +1218,10 @@ impl Dataset {
                 shard.bytes
             );
         }
-        Ok(Dataset { dir: dir.to_path_buf(), manifest })
+        Ok(Dataset {
+            dir: dir.to_path_buf(),
+            manifest,
+        })
     }
 
     /// The dataset directory.
@@ -1133,12 +1260,14 @@ impl Dataset {
         self.manifest
             .shards
             .iter()
-            .flat_map(move |shard| -> Box<dyn Iterator<Item = Result<SampleRecord>>> {
-                match self.open_shard(shard) {
-                    Ok(reader) => Box::new(reader),
-                    Err(e) => Box::new(std::iter::once(Err(e))),
-                }
-            })
+            .flat_map(
+                move |shard| -> Box<dyn Iterator<Item = Result<SampleRecord>>> {
+                    match self.open_shard(shard) {
+                        Ok(reader) => Box::new(reader),
+                        Err(e) => Box::new(std::iter::once(Err(e))),
+                    }
+                },
+            )
             .take_while(move |item| {
                 let keep = !failed;
                 failed |= item.is_err();
@@ -1184,7 +1313,13 @@ mod tests {
     #[test]
     fn sidecar_index_parsing() {
         let dir = tempfile::tempdir().unwrap();
-        for f in ["a-000001.json", "a-000000.json", "a-12.json", "ab-000002.json", "a-0000x1.json"] {
+        for f in [
+            "a-000001.json",
+            "a-000000.json",
+            "a-12.json",
+            "ab-000002.json",
+            "a-0000x1.json",
+        ] {
             fs::write(dir.path().join(f), "{}").unwrap();
         }
         assert_eq!(sidecar_indices(dir.path(), "a").unwrap(), vec![0, 1]);

@@ -29,7 +29,10 @@ fn export_matches_dataset_and_passes_pycocotools() {
     let records: Vec<_> = ds.samples().map(|r| r.unwrap()).collect();
     let people: usize = records.iter().map(|r| r.meta.people.len()).sum();
     assert_eq!(summary.images, 9);
-    assert_eq!(summary.annotations + summary.skipped_empty_people, people as u64);
+    assert_eq!(
+        summary.annotations + summary.skipped_empty_people,
+        people as u64
+    );
     assert_eq!(summary.skipped_empty_people, 0);
 
     let coco: Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
@@ -37,16 +40,29 @@ fn export_matches_dataset_and_passes_pycocotools() {
     let anns = coco["annotations"].as_array().unwrap();
     assert_eq!(images.len(), 9);
     assert_eq!(anns.len() as u64, summary.annotations);
-    assert_eq!(images[0]["file_name"], "val-000000.tar/s000000000.depth.png");
-    assert_eq!(images[5]["file_name"], "val-000001.tar/s000000005.depth.png");
-    assert_eq!((images[0]["width"].as_u64(), images[0]["height"].as_u64()), (Some(512), Some(424)));
+    assert_eq!(
+        images[0]["file_name"],
+        "val-000000.tar/s000000000.depth.png"
+    );
+    assert_eq!(
+        images[5]["file_name"],
+        "val-000001.tar/s000000005.depth.png"
+    );
+    assert_eq!(
+        (images[0]["width"].as_u64(), images[0]["height"].as_u64()),
+        (Some(512), Some(424))
+    );
     let cat = &coco["categories"][0];
     assert_eq!(cat["id"], 1);
     assert_eq!(cat["name"], "person");
     assert_eq!(cat["keypoints"].as_array().unwrap().len(), 17);
     assert_eq!(cat["keypoints"][16], KEYPOINTS[16]);
     assert_eq!(cat["skeleton"].as_array().unwrap().len(), LIMBS.len());
-    assert_eq!(cat["skeleton"][2], serde_json::json!([1, 4]), "Neck–LeftHip, 1-based");
+    assert_eq!(
+        cat["skeleton"][2],
+        serde_json::json!([1, 4]),
+        "Neck–LeftHip, 1-based"
+    );
 
     // Every annotation against its source person.
     let mut ann = anns.iter();
@@ -77,14 +93,21 @@ fn export_matches_dataset_and_passes_pycocotools() {
                 }
             }
             assert_eq!(a["num_keypoints"].as_u64(), Some(labelled));
-            let bbox: Vec<f32> =
-                a["bbox"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
+            let bbox: Vec<f32> = a["bbox"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap() as f32)
+                .collect();
             assert_eq!(bbox, person.bbox_mask);
             assert_eq!(a["area"].as_f64(), Some(person.mask_area as f64));
         }
     }
     assert!(ann.next().is_none());
-    assert!(seen_v.iter().all(|&n| n > 0), "the test data covers all visibilities: {seen_v:?}");
+    assert!(
+        seen_v.iter().all(|&n| n > 0),
+        "the test data covers all visibilities: {seen_v:?}"
+    );
 
     if !pycocotools_available() {
         if std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref() == Ok("1") {
@@ -96,12 +119,20 @@ fn export_matches_dataset_and_passes_pycocotools() {
     let output = Command::new("python3")
         .arg(common::repo().join("scripts/check_coco.py"))
         .arg(&out)
-        .args(["--images", "9", "--annotations", &summary.annotations.to_string()])
+        .args([
+            "--images",
+            "9",
+            "--annotations",
+            &summary.annotations.to_string(),
+        ])
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "check_coco.py failed:\n{stdout}\n{stderr}");
+    assert!(
+        output.status.success(),
+        "check_coco.py failed:\n{stdout}\n{stderr}"
+    );
     let report: Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(report["ap"], 1.0);
     assert!(report["ap_displaced"].as_f64().unwrap() < 0.5);
@@ -123,6 +154,9 @@ fn export_matches_dataset_and_passes_pycocotools() {
 #[test]
 fn export_of_missing_dataset_names_the_manifest() {
     let dir = tempfile::tempdir().unwrap();
-    let err = format!("{:#}", export_coco(dir.path(), &dir.path().join("c.json")).unwrap_err());
+    let err = format!(
+        "{:#}",
+        export_coco(dir.path(), &dir.path().join("c.json")).unwrap_err()
+    );
     assert!(err.contains("manifest.json"), "{err}");
 }

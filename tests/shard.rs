@@ -57,10 +57,15 @@ fn write_then_read_back_identical() {
     let info = write_shard(dir.path(), "train", 0, 0..5);
     assert_eq!(info.file, "train-000000.tar");
     assert_eq!(info.samples, 5);
-    assert_eq!(file_sha256(&dir.path().join(&info.file)).unwrap(), (info.sha256.clone(), info.bytes));
+    assert_eq!(
+        file_sha256(&dir.path().join(&info.file)).unwrap(),
+        (info.sha256.clone(), info.bytes)
+    );
 
-    let read: Vec<SampleRecord> =
-        ShardReader::open(&dir.path().join(&info.file)).unwrap().map(|r| r.unwrap()).collect();
+    let read: Vec<SampleRecord> = ShardReader::open(&dir.path().join(&info.file))
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
     assert_eq!(read.len(), 5);
     for (i, rec) in read.iter().enumerate() {
         let (meta, depth_m, mask) = synth::sample(SEED, i as u64, synth::people_in(i as u64));
@@ -97,7 +102,10 @@ fn shards_are_byte_deterministic_with_fixed_headers() {
     let ia = write_shard(a.path(), "d", 3, 10..13);
     let ib = write_shard(b.path(), "d", 3, 10..13);
     assert_eq!(ia, ib);
-    let (ba, bb) = (fs::read(a.path().join(&ia.file)).unwrap(), fs::read(b.path().join(&ib.file)).unwrap());
+    let (ba, bb) = (
+        fs::read(a.path().join(&ia.file)).unwrap(),
+        fs::read(b.path().join(&ib.file)).unwrap(),
+    );
     assert_eq!(ba, bb);
     let mut archive = tar::Archive::new(ba.as_slice());
     let names: Vec<String> = archive
@@ -138,10 +146,16 @@ fn unfinished_writer_leaves_no_final_file() {
     {
         let mut w = ShardWriter::create(dir.path(), "x", 0).unwrap();
         w.add(&synth::record(SEED, 0, false)).unwrap();
-        assert!(dir.path().join("x-000000.tar.tmp").exists(), "writes go to the temp name");
+        assert!(
+            dir.path().join("x-000000.tar.tmp").exists(),
+            "writes go to the temp name"
+        );
         assert!(!dir.path().join("x-000000.tar").exists());
     }
-    let left: Vec<_> = fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let left: Vec<_> = fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert!(left.is_empty(), "dropped writer left {left:?}");
     assert!(!shard_is_complete(dir.path(), "x", 0).unwrap());
 }
@@ -164,7 +178,10 @@ fn shard_is_complete_detects_damage() {
     let tar = dir.path().join(&info.file);
     let sidecar = dir.path().join("t-000001.json");
     assert!(shard_is_complete(dir.path(), "t", 1).unwrap());
-    assert!(!shard_is_complete(dir.path(), "t", 0).unwrap(), "other index");
+    assert!(
+        !shard_is_complete(dir.path(), "t", 0).unwrap(),
+        "other index"
+    );
     let good = fs::read(&tar).unwrap();
 
     // Truncated tar.
@@ -203,33 +220,56 @@ fn truncated_tar_is_reported_with_file_and_member() {
         .unwrap()
         .map(|e| {
             let e = e.unwrap();
-            (String::from_utf8(e.path_bytes().into_owned()).unwrap(), e.raw_file_position(), e.size())
+            (
+                String::from_utf8(e.path_bytes().into_owned()).unwrap(),
+                e.raw_file_position(),
+                e.size(),
+            )
         })
         .collect();
 
     // Cut inside the data of the second sample's mask PNG.
-    let (name, start, size) = spans.iter().find(|s| s.0 == "s000000001.mask.png").unwrap().clone();
+    let (name, start, size) = spans
+        .iter()
+        .find(|s| s.0 == "s000000001.mask.png")
+        .unwrap()
+        .clone();
     fs::write(&path, &good[..(start + size / 2) as usize]).unwrap();
     let items: Vec<_> = ShardReader::open(&path).unwrap().collect();
     assert_eq!(items.len(), 2, "first sample intact, then the error");
     assert!(items[0].is_ok());
     let err = format!("{:#}", items[1].as_ref().unwrap_err());
-    assert!(err.contains("t-000000.tar") && err.contains(&name) && err.contains("truncated"), "{err}");
+    assert!(
+        err.contains("t-000000.tar") && err.contains(&name) && err.contains("truncated"),
+        "{err}"
+    );
 
     // Cut exactly at a header boundary (after a whole member): the end marker is missing.
-    let (name, start, size) = spans.iter().find(|s| s.0 == "s000000002.json").unwrap().clone();
+    let (name, start, size) = spans
+        .iter()
+        .find(|s| s.0 == "s000000002.json")
+        .unwrap()
+        .clone();
     let cut = (start + size.div_ceil(512) * 512) as usize;
     fs::write(&path, &good[..cut]).unwrap();
     let errs = errors_of(&path);
     assert_eq!(errs.len(), 1);
-    assert!(errs[0].contains("t-000000.tar") && errs[0].contains(&name), "{}", errs[0]);
+    assert!(
+        errs[0].contains("t-000000.tar") && errs[0].contains(&name),
+        "{}",
+        errs[0]
+    );
     assert!(errs[0].contains("end-of-archive"), "{}", errs[0]);
 
     // Cut inside a header block.
     fs::write(&path, &good[..(spans[3].1 - 300) as usize]).unwrap();
     let errs = errors_of(&path);
     assert_eq!(errs.len(), 1);
-    assert!(errs[0].contains("t-000000.tar") && errs[0].contains(&spans[2].0), "{}", errs[0]);
+    assert!(
+        errs[0].contains("t-000000.tar") && errs[0].contains(&spans[2].0),
+        "{}",
+        errs[0]
+    );
 }
 
 #[test]
@@ -245,42 +285,66 @@ fn corrupt_members_are_reported_with_file_and_member() {
     m[0].1[n / 2 + 1] ^= 0xff;
     raw_tar(&path, &m);
     let errs = errors_of(&path);
-    assert!(errs[0].contains("bad.tar") && errs[0].contains("s000000001.depth.png"), "{}", errs[0]);
+    assert!(
+        errs[0].contains("bad.tar") && errs[0].contains("s000000001.depth.png"),
+        "{}",
+        errs[0]
+    );
 
     // Mask stored as 16-bit.
     let mut m = members_of(&good);
     m[1].1 = good.depth_png.clone();
     raw_tar(&path, &m);
     let errs = errors_of(&path);
-    assert!(errs[0].contains("s000000001.mask.png") && errs[0].contains("L16"), "{}", errs[0]);
+    assert!(
+        errs[0].contains("s000000001.mask.png") && errs[0].contains("L16"),
+        "{}",
+        errs[0]
+    );
 
     // Invalid JSON: serde's line and column are included.
     let mut m = members_of(&good);
     m[2].1 = b"{\n  \"schema\": 1,\n  \"key\": oops\n}".to_vec();
     raw_tar(&path, &m);
     let errs = errors_of(&path);
-    assert!(errs[0].contains("s000000001.json") && errs[0].contains("line 3 column"), "{}", errs[0]);
+    assert!(
+        errs[0].contains("s000000001.json") && errs[0].contains("line 3 column"),
+        "{}",
+        errs[0]
+    );
 
     // Valid JSON of the wrong shape.
     let mut m = members_of(&good);
     m[2].1 = br#"{"schema": 1, "key": "s000000001"}"#.to_vec();
     raw_tar(&path, &m);
     let errs = errors_of(&path);
-    assert!(errs[0].contains("s000000001.json") && errs[0].contains("missing field"), "{}", errs[0]);
+    assert!(
+        errs[0].contains("s000000001.json") && errs[0].contains("missing field"),
+        "{}",
+        errs[0]
+    );
 
     // Missing member.
     let mut m = members_of(&good);
     m.remove(1);
     raw_tar(&path, &m);
     let errs = errors_of(&path);
-    assert!(errs[0].contains("bad.tar") && errs[0].contains("missing member s000000001.mask.png"), "{}", errs[0]);
+    assert!(
+        errs[0].contains("bad.tar") && errs[0].contains("missing member s000000001.mask.png"),
+        "{}",
+        errs[0]
+    );
 
     // Image size disagreeing with the intrinsics.
     let mut m = members_of(&good);
     m[1].1 = encode_mask_png(&[0u8; 12], 4, 3).unwrap();
     raw_tar(&path, &m);
     let errs = errors_of(&path);
-    assert!(errs[0].contains("s000000001.mask.png") && errs[0].contains("4×3"), "{}", errs[0]);
+    assert!(
+        errs[0].contains("s000000001.mask.png") && errs[0].contains("4×3"),
+        "{}",
+        errs[0]
+    );
 
     // Unknown member type and a member without a suffix.
     let mut m = members_of(&good);
@@ -302,7 +366,10 @@ fn invalid_records_are_refused_when_writing() {
     let mut rec = synth::record(SEED, 0, false);
     rec.meta.people[0].keypoints[4].pixel[0] = f32::NAN;
     let err = format!("{:#}", w.add(&rec).unwrap_err());
-    assert!(err.contains("LeftKnee") && err.contains("non-finite"), "{err}");
+    assert!(
+        err.contains("LeftKnee") && err.contains("non-finite"),
+        "{err}"
+    );
     let mut rec = synth::record(SEED, 0, false);
     rec.key = "s0.1".to_string();
     rec.meta.key = rec.key.clone();
@@ -325,7 +392,11 @@ fn exr_round_trip() {
     assert_eq!((back.width, back.height), (w, h));
     assert_eq!(&back.data[3..], &noisy[3..]);
     assert_eq!(&back.data[..3], &[0.0, 0.0, 123.456]);
-    assert_eq!(encode_depth_exr(&noisy, w, h).unwrap(), exr, "deterministic bytes");
+    assert_eq!(
+        encode_depth_exr(&noisy, w, h).unwrap(),
+        exr,
+        "deterministic bytes"
+    );
     assert!(decode_depth_exr(b"not an exr").is_err());
     assert!(encode_depth_exr(&noisy, w, h + 1).is_err());
 }
@@ -334,7 +405,10 @@ fn exr_round_trip() {
 fn depth_png_limits() {
     let depth = [0.0, 0.0005, 1.0, 65.535, 65.6, f32::INFINITY];
     let png = encode_depth_png(&depth, 3, 2).unwrap();
-    assert_eq!(decode_depth_png(&png).unwrap().data, [0, 1, 1000, 65535, 0, 0]);
+    assert_eq!(
+        decode_depth_png(&png).unwrap().data,
+        [0, 1, 1000, 65535, 0, 0]
+    );
 }
 
 #[test]
@@ -343,7 +417,14 @@ fn dataset_and_manifest() {
     let manifest = synth::write_dataset(dir.path(), "train", SEED, 7, 3);
     assert_eq!(manifest.shards.len(), 3);
     assert!(manifest.is_complete());
-    assert_eq!(manifest.shards.iter().map(|s| s.samples).collect::<Vec<_>>(), [3, 3, 1]);
+    assert_eq!(
+        manifest
+            .shards
+            .iter()
+            .map(|s| s.samples)
+            .collect::<Vec<_>>(),
+        [3, 3, 1]
+    );
     assert_eq!(manifest.totals.samples, 7);
     assert_eq!(manifest.totals.rendered, 10);
     assert_eq!(manifest.totals.rejected["too_small"], 3);
@@ -378,14 +459,21 @@ fn dataset_and_manifest() {
 
     // A partial run is not complete; a sidecar whose tar was damaged is an error naming it.
     fs::remove_file(other.path().join("train-000001.json")).unwrap();
-    let partial = Manifest::collect(other.path(), "train", serde_json::json!({}), SEED, 3, 3).unwrap();
+    let partial =
+        Manifest::collect(other.path(), "train", serde_json::json!({}), SEED, 3, 3).unwrap();
     assert!(!partial.is_complete());
     assert_eq!(partial.totals.samples, 4);
     let t0 = other.path().join("train-000000.tar");
     let bytes = fs::read(&t0).unwrap();
     fs::write(&t0, &bytes[..bytes.len() - 512]).unwrap();
-    let err = format!("{:#}", Manifest::collect(other.path(), "train", serde_json::json!({}), SEED, 3, 3).unwrap_err());
-    assert!(err.contains("train-000000.json") && err.contains("train-000000.tar"), "{err}");
+    let err = format!(
+        "{:#}",
+        Manifest::collect(other.path(), "train", serde_json::json!({}), SEED, 3, 3).unwrap_err()
+    );
+    assert!(
+        err.contains("train-000000.json") && err.contains("train-000000.tar"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -400,16 +488,34 @@ fn dataset_reports_sample_count_mismatch_and_missing_shard() {
     m.shards[1].bytes = info.bytes;
     write_manifest(dir.path(), &m).unwrap();
     let ds = Dataset::open(dir.path()).unwrap();
-    let errs: Vec<String> = ds.samples().filter_map(|r| r.err()).map(|e| format!("{e:#}")).collect();
+    let errs: Vec<String> = ds
+        .samples()
+        .filter_map(|r| r.err())
+        .map(|e| format!("{e:#}"))
+        .collect();
     assert_eq!(errs.len(), 1);
-    assert!(errs[0].contains("d-000001.tar") && errs[0].contains("holds 1 samples"), "{}", errs[0]);
+    assert!(
+        errs[0].contains("d-000001.tar") && errs[0].contains("holds 1 samples"),
+        "{}",
+        errs[0]
+    );
 
     fs::remove_file(dir.path().join("d-000000.tar")).unwrap();
     let err = format!("{:#}", Dataset::open(dir.path()).unwrap_err());
-    assert!(err.contains("d-000000.tar") && err.contains("missing"), "{err}");
-    fs::write(dir.path().join("manifest.json"), "{\"schema\": 1,\n  \"name\": 3}").unwrap();
+    assert!(
+        err.contains("d-000000.tar") && err.contains("missing"),
+        "{err}"
+    );
+    fs::write(
+        dir.path().join("manifest.json"),
+        "{\"schema\": 1,\n  \"name\": 3}",
+    )
+    .unwrap();
     let err = format!("{:#}", Dataset::open(dir.path()).unwrap_err());
-    assert!(err.contains("manifest.json") && err.contains("line 2"), "{err}");
+    assert!(
+        err.contains("manifest.json") && err.contains("line 2"),
+        "{err}"
+    );
 }
 
 /// Encoding speed and size of realistic depth and mask images (run with `--ignored`).

@@ -34,10 +34,11 @@ fn body(rng: &mut Rng, x: f32, z: f32) -> [Vec3; 17] {
     k[0] = p(0.0, 1.48, 0.0); // Neck
     k[1] = p(0.0, 1.62, 0.02); // Head
     k[2] = p(0.0, 1.75, 0.0); // HeadTop
-    // The person faces the camera (world +z), so their left side is world +x (image right).
-    for (side, hip, knee, ankle, sh, el, wr, eye) in
-        [(1.0f32, 3, 4, 5, 6, 7, 8, 15), (-1.0, 9, 10, 11, 12, 13, 14, 16)]
-    {
+                              // The person faces the camera (world +z), so their left side is world +x (image right).
+    for (side, hip, knee, ankle, sh, el, wr, eye) in [
+        (1.0f32, 3, 4, 5, 6, 7, 8, 15),
+        (-1.0, 9, 10, 11, 12, 13, 14, 16),
+    ] {
         k[hip] = p(0.1 * side, 0.95, 0.0);
         let stride = rng.uniform(-0.15, 0.15) as f32;
         k[knee] = p(0.11 * side, 0.52, stride);
@@ -57,9 +58,17 @@ fn body(rng: &mut Rng, x: f32, z: f32) -> [Vec3; 17] {
 fn capsules(k: &[Vec3; 17]) -> Vec<(Vec3, Vec3, f32)> {
     let mid_hip = (k[3] + k[9]) * 0.5;
     let mut c = vec![
-        (k[0] + Vec3::new(0.0, -0.05, 0.0), mid_hip + Vec3::new(0.0, 0.05, 0.0), 0.16),
+        (
+            k[0] + Vec3::new(0.0, -0.05, 0.0),
+            mid_hip + Vec3::new(0.0, 0.05, 0.0),
+            0.16,
+        ),
         (k[0], k[1], 0.06),
-        (k[1] + Vec3::new(0.0, 0.02, 0.0), k[1] + Vec3::new(0.0, 0.05, 0.0), 0.11),
+        (
+            k[1] + Vec3::new(0.0, 0.02, 0.0),
+            k[1] + Vec3::new(0.0, 0.05, 0.0),
+            0.11,
+        ),
         (k[6], k[12], 0.07),
     ];
     for &(a, b, r) in &[(3, 4, 0.08), (4, 5, 0.06), (9, 10, 0.08), (10, 11, 0.06)] {
@@ -118,13 +127,22 @@ pub fn sample(seed: u64, index: u64, people: usize) -> (SampleMeta, Vec<f32>, Ve
     let mut bodies = Vec::new();
     // Person 1 stands in the open, person 2 partly behind person 1 (occluded keypoints),
     // person 3 near the image border (keypoints outside the image).
-    let (x0, z0) = (rng.uniform(-0.5, 0.5) as f32, -(rng.uniform(2.2, 3.2) as f32));
+    let (x0, z0) = (
+        rng.uniform(-0.5, 0.5) as f32,
+        -(rng.uniform(2.2, 3.2) as f32),
+    );
     let side = if x0 > 0.0 { -1.0 } else { 1.0 };
     for p in 0..people {
         let (x, z) = match p {
             0 => (x0, z0),
-            1 => (x0 + side * rng.uniform(0.25, 0.45) as f32, z0 - rng.uniform(0.8, 1.4) as f32),
-            _ => (-side * rng.uniform(1.3, 1.5) as f32, -(rng.uniform(1.9, 2.3) as f32)),
+            1 => (
+                x0 + side * rng.uniform(0.25, 0.45) as f32,
+                z0 - rng.uniform(0.8, 1.4) as f32,
+            ),
+            _ => (
+                -side * rng.uniform(1.3, 1.5) as f32,
+                -(rng.uniform(1.9, 2.3) as f32),
+            ),
         };
         let k = body(&mut rng, x, z);
         let caps: Vec<_> = capsules(&k)
