@@ -199,6 +199,10 @@ impl Canvas {
     }
 }
 
+/// Colormap positions of the farthest and nearest person depth: turbo without its dark ends.
+const FAR_T: f32 = 0.1;
+const NEAR_T: f32 = 0.93;
+
 /// The turbo colormap (Mikhailov 2019) via its published degree-5 polynomial fit; `t` in [0, 1].
 pub fn turbo(t: f32) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0) as f64;
@@ -277,7 +281,7 @@ fn render_tile(rec: &SampleRecord, tw: u32, th: u32) -> Canvas {
             } else {
                 match rec.depth_mm[src_index(x as u32, y as u32)] {
                     0 => NO_DEPTH_COLOR,
-                    d => turbo(1.0 - (d as f32 - lo as f32) / span),
+                    d => turbo(NEAR_T + (FAR_T - NEAR_T) * (d as f32 - lo as f32) / span),
                 }
             };
             tile.put(x as i64, y as i64, colour);
@@ -321,13 +325,22 @@ mod tests {
 
     #[test]
     fn turbo_endpoints_and_monotone_hue_path() {
-        // Dark blue at 0, green-yellow in the middle, dark red at 1.
-        let [r0, g0, b0] = turbo(0.0);
-        assert!(b0 > r0 && b0 > g0 && b0 < 128, "{:?}", turbo(0.0));
+        // Blue at the far end of the used range, green in the middle, red at the near end.
+        let [r0, g0, b0] = turbo(FAR_T);
+        assert!(b0 > 200 && b0 > r0 && b0 > g0, "{:?}", turbo(FAR_T));
         let [r5, g5, b5] = turbo(0.5);
         assert!(g5 > 200 && g5 > r5 && g5 > b5, "{:?}", turbo(0.5));
-        let [r1, g1, b1] = turbo(1.0);
-        assert!(r1 > g1 && r1 > b1 && r1 < 200, "{:?}", turbo(1.0));
+        let [r1, g1, b1] = turbo(NEAR_T);
+        assert!(
+            r1 > 150 && r1 > 4 * g1 && r1 > 4 * b1,
+            "{:?}",
+            turbo(NEAR_T)
+        );
+        // Brightness never approaches the black background inside the used range.
+        for i in 0..=100 {
+            let t = FAR_T + (NEAR_T - FAR_T) * i as f32 / 100.0;
+            assert!(turbo(t).iter().map(|&c| c as u32).sum::<u32>() > 150, "{t}");
+        }
         assert_eq!(turbo(-1.0), turbo(0.0));
         assert_eq!(turbo(2.0), turbo(1.0));
     }

@@ -518,29 +518,40 @@ fn dataset_reports_sample_count_mismatch_and_missing_shard() {
     );
 }
 
-/// Encoding speed and size of realistic depth and mask images (run with `--ignored`).
-#[test]
-#[ignore]
-fn bench_png_encoding() {
-    let samples: Vec<_> = (0..16).map(|i| synth::record(SEED, i, false)).collect();
+/// 2× nearest-neighbour zoom about the image centre: a closer person, ~4× the coverage.
+fn zoomed(rec: &SampleRecord) -> SampleRecord {
+    let (w, h) = rec.size();
+    let mut out = rec.clone();
+    for y in 0..h {
+        for x in 0..w {
+            let src = ((h / 4 + y / 2) * w + w / 4 + x / 2) as usize;
+            out.depth_mm[(y * w + x) as usize] = rec.depth_mm[src];
+            out.mask[(y * w + x) as usize] = rec.mask[src];
+        }
+    }
+    out
+}
+
+fn bench(label: &str, samples: &[SampleRecord]) {
     let (w, h) = samples[0].size();
     let reps = 10;
-    let t = Instant::now();
-    let mut depth_bytes = 0;
-    for _ in 0..reps {
-        for s in &samples {
-            depth_bytes += encode_depth_mm_png(&s.depth_mm, w, h).unwrap().len();
+    let n = (reps * samples.len()) as f64;
+    let per_image_ms = |f: &mut dyn FnMut(&SampleRecord) -> usize| {
+        let t = Instant::now();
+        let mut bytes = 0;
+        for _ in 0..reps {
+            for s in samples {
+                bytes += f(s);
+            }
         }
-    }
-    let depth_ms = t.elapsed().as_secs_f64() * 1e3 / (reps * samples.len()) as f64;
-    let t = Instant::now();
-    let mut mask_bytes = 0;
-    for _ in 0..reps {
-        for s in &samples {
-            mask_bytes += encode_mask_png(&s.mask, w, h).unwrap().len();
-        }
-    }
-    let mask_ms = t.elapsed().as_secs_f64() * 1e3 / (reps * samples.len()) as f64;
+        (
+            t.elapsed().as_secs_f64() * 1e3 / n,
+            bytes as f64 / n / 1024.0,
+        )
+    };
+    let (depth_ms, depth_kib) =
+        per_image_ms(&mut |s| encode_depth_mm_png(&s.depth_mm, w, h).unwrap().len());
+    let (mask_ms, mask_kib) = per_image_ms(&mut |s| encode_mask_png(&s.mask, w, h).unwrap().len());
     let encoded: Vec<_> = samples.iter().map(|s| s.encode().unwrap()).collect();
     let t = Instant::now();
     for _ in 0..reps {
@@ -549,18 +560,39 @@ fn bench_png_encoding() {
             decode_mask_png(&e.mask_png).unwrap();
         }
     }
-    let decode_ms = t.elapsed().as_secs_f64() * 1e3 / (reps * samples.len()) as f64;
-    let n = (reps * samples.len()) as f64;
+    let decode_ms = t.elapsed().as_secs_f64() * 1e3 / n;
+    let dir = tempfile::tempdir().unwrap();
+    let t = Instant::now();
+    let mut writer = ShardWriter::create(dir.path(), "bench", 0).unwrap();
+    for r in 0..reps {
+        for s in samples {
+            let mut s = s.clone();
+            s.key = format!("{}r{r}", s.key);
+            s.meta.key = s.key.clone();
+            writer.add(&s).unwrap();
+        }
+    }
+    writer.finish(&ShardCounts::default()).unwrap();
+    let write_ms = t.elapsed().as_secs_f64() * 1e3 / n;
     let cover: f64 = samples
         .iter()
         .map(|s| s.mask.iter().filter(|&&m| m > 0).count() as f64 / s.mask.len() as f64)
         .sum::<f64>()
         / samples.len() as f64;
     println!(
-        "{w}x{h}, person cover {:.1}%: depth PNG {depth_ms:.3} ms, {:.1} KiB; mask PNG \
-         {mask_ms:.3} ms, {:.1} KiB; decode both {decode_ms:.3} ms",
-        cover * 100.0,
-        depth_bytes as f64 / n / 1024.0,
-        mask_bytes as f64 / n / 1024.0
+        "{label} {w}x{h}, person cover {:.1}%: depth PNG {depth_ms:.3} ms {depth_kib:.1} KiB; \
+         mask PNG {mask_ms:.3} ms {mask_kib:.1} KiB; decode both {decode_ms:.3} ms; \
+         full add() incl. JSON, tar, sha256 {write_ms:.3} ms",
+        cover * 100.0
     );
+}
+
+/// Encoding speed and size of realistic depth and mask images (run with `--ignored`).
+#[test]
+#[ignore]
+fn bench_png_encoding() {
+    let samples: Vec<_> = (0..16).map(|i| synth::record(SEED, i, false)).collect();
+    bench("far", &samples);
+    let close: Vec<_> = samples.iter().map(zoomed).collect();
+    bench("close", &close);
 }
