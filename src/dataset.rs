@@ -20,7 +20,7 @@ use crate::render::{self, Renderer};
 use crate::retarget::Retarget;
 use crate::rng::Rng;
 use crate::sample::{Keypoint, Person, SampleMeta, SCHEMA};
-use crate::shard::{self, ShardWriter};
+use crate::shard::{self, EncodedSample, SampleRecord, ShardCounts, ShardWriter};
 use crate::skin;
 
 /// How this process takes part in a run.
@@ -74,10 +74,9 @@ struct Drawn {
     rejections: Vec<&'static str>,
 }
 
-/// One encoded sample, ready for the tar writer.
+/// One encoded sample, ready for the tar writer, with the draws rejected before it.
 struct Encoded {
-    key: String,
-    members: Vec<(String, Vec<u8>)>,
+    sample: EncodedSample,
     rejections: Vec<&'static str>,
 }
 
@@ -199,10 +198,9 @@ impl Generator {
             cfg.labels.visibility_tolerance,
         );
         let (bbox_mask, mask_area) = label::mask_bbox(&frame.mask, k.width, 1);
-        let key = sample_key(drawn.index);
         let meta = SampleMeta {
             schema: SCHEMA,
-            key: key.clone(),
+            key: sample_key(drawn.index),
             index: drawn.index,
             seed: cfg.seed,
             intrinsics: k,
@@ -219,28 +217,8 @@ impl Generator {
                 mask_area,
             }],
         };
-        let mut members = vec![
-            (
-                "depth.png".to_string(),
-                shard::encode_depth_png(&frame.depth, k.width, k.height)?,
-            ),
-            (
-                "mask.png".to_string(),
-                shard::encode_mask_png(&frame.mask, k.width, k.height)?,
-            ),
-            ("json".to_string(), serde_json::to_vec(&meta)?),
-        ];
-        if cfg.depth_exr {
-            members.push((
-                "depth.exr".to_string(),
-                shard::encode_depth_exr(&frame.depth, k.width, k.height)?,
-            ));
-        }
-        Ok(Encoded {
-            key,
-            members,
-            rejections: drawn.rejections,
-        })
+        let record = SampleRecord::from_render(meta, &frame.depth, frame.mask, cfg.depth_exr)?;
+        Ok(Encoded { sample: record.encode()?, rejections: drawn.rejections })
     }
 }
 
@@ -315,7 +293,7 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
         cfg.shard_size,
         cfg.shard_total(),
     )?;
-    shard::write_manifest(&options.out, &manifest, options.shard_index)?;
+    shard::write_manifest(&options.out, &manifest)?;
     Ok(RunSummary {
         rendered: samples,
         rejected,
@@ -375,7 +353,7 @@ fn write_shard(
                 for r in &e.rejections {
                     *rejected.entry(r.to_string()).or_insert(0) += 1;
                 }
-                writer.add_members(&e.key, &e.members)?;
+                writer.add_encoded(&e.sample)?;
                 bar.inc(1);
             }
             enc_t += t1 - t0;
@@ -425,7 +403,8 @@ fn write_shard(
         Ok((writer, rejected))
     })?;
     let t = Instant::now();
-    writer.finish(&rejected)?;
+    let counts = ShardCounts { rendered: indices.len() as u64, rejected: rejected.clone() };
+    writer.finish(&counts)?;
     times.write += t.elapsed();
     Ok((rejected, times))
 }

@@ -509,9 +509,9 @@ pub struct ShardInfo {
 /// Render counts of one shard (or, summed, of a dataset).
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ShardCounts {
-    /// Images rendered for this shard, including the ones rejected afterwards.
+    /// Samples rendered and written to this shard.
     pub rendered: u64,
-    /// Rendered images that were not kept, by rejection reason.
+    /// Draws rejected before rendering (and drawn again), by rejection reason.
     pub rejected: BTreeMap<String, u64>,
 }
 
@@ -574,9 +574,12 @@ fn sync_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Writes `bytes` to `path` via `<path>.tmp`, fsync and rename.
+/// Writes `bytes` to `path` via `<path>.tmp.<pid>`, fsync and rename. The process id keeps
+/// processes of a split run that write the same file (the manifest) out of each other's way.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = tmp_path(path);
+    let mut tmp = tmp_path(path).into_os_string();
+    tmp.push(format!(".{}", std::process::id()));
+    let tmp = PathBuf::from(tmp);
     let mut f = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
     f.write_all(bytes)
         .with_context(|| format!("writing {}", tmp.display()))?;
