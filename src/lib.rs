@@ -8,5 +8,6 @@ pub mod bvh;
 pub mod camera;
 pub mod character;
 pub mod label;
+pub mod render;
 pub mod rng;
 pub mod sample;
