@@ -9,8 +9,21 @@
 //! Depth is exact: camera z is a perspective-correct varying written to an `R32Float` target, while a
 //! reversed-z depth buffer only does the visibility test. Many images go into one submission (one
 //! texture-array layer per image, one copy per batch into a mappable staging buffer), and
-//! [`Renderer::submit`] / [`Renderer::wait`] let the caller prepare the next batch while the previous
-//! one renders: keep two tickets in flight and wait for the older one.
+//! [`Renderer::submit`] / [`Renderer::wait`] let the caller overlap its own work with rendering:
+//!
+//! ```text
+//! let mut ticket = renderer.submit(&batch0)?;
+//! loop {
+//!     prepare batch n + 1 (skinning), post-process batch n - 1 (labels, PNG) ...
+//!     let frames = renderer.wait(ticket)?;      // batch n
+//!     ticket = renderer.submit(&batch_n_plus_1)?;
+//!     hand `frames` on ...
+//! }
+//! ```
+//!
+//! Several tickets may be in flight (each holds its own staging buffer), but lavapipe runs one
+//! submission at a time and blocks a second `submit` until the first finished, so on the CPU the
+//! overlap has to come from the caller's work between `submit` and `wait`.
 //!
 //! Runs on any wgpu adapter: a hardware GPU when present, otherwise Mesa's lavapipe (Vulkan on the
 //! CPU), otherwise the GL backend (llvmpipe). `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and
@@ -41,6 +54,10 @@ pub struct RenderOptions {
     /// Most images rasterised per texture array; larger batches are split into several rounds
     /// inside one submission. Bounds GPU memory (about 9 bytes per pixel per layer).
     pub max_layers: u32,
+    /// Skip triangles facing away from the camera (counter-clockwise seen from outside is front).
+    /// About halves the rasteriser's work, but is only correct for closed, consistently wound
+    /// meshes: through holes it shows what lies behind instead of the inner surface.
+    pub cull_back_faces: bool,
 }
 
 impl Default for RenderOptions {
@@ -49,6 +66,7 @@ impl Default for RenderOptions {
             near: 0.05,
             far: 50.0,
             max_layers: 32,
+            cull_back_faces: false,
         }
     }
 }
@@ -344,6 +362,9 @@ impl Renderer {
 
         let adapter = select_adapter()?;
         let info = adapter.get_info();
+        if info.device_type == wgpu::DeviceType::Cpu {
+            keep_freed_memory();
+        }
         let limits = adapter.limits();
         ensure!(
             k.width <= limits.max_texture_dimension_2d
@@ -437,8 +458,8 @@ impl Renderer {
 
     /// Uploads and submits a batch without waiting for it.
     ///
-    /// For pipelining, submit batch n + 1 before waiting for batch n; each ticket in flight holds
-    /// its own staging buffer (allocated on first use, then reused).
+    /// Do other work, then redeem the ticket with [`Renderer::wait`] (see the module docs). Each
+    /// ticket in flight holds its own staging buffer (allocated on first use, then reused).
     pub fn submit(&mut self, scenes: &[Scene]) -> Result<Ticket> {
         let serial = self.next_serial;
         self.next_serial += 1;
@@ -864,6 +885,35 @@ impl Renderer {
     }
 }
 
+/// Stops glibc from handing freed heap memory back to the OS after every image.
+///
+/// The CPU rasteriser allocates and frees several megabytes of triangle bins per image; with glibc's
+/// default trimming each image then pays for fresh zeroed pages (measured: ~1,700 page faults and
+/// about a fifth of the render CPU time per 28k-triangle image). Raising the trim and mmap
+/// thresholds keeps that memory in the process instead. Process-wide; skipped when the user set
+/// `MALLOC_TRIM_THRESHOLD_` or `MALLOC_MMAP_THRESHOLD_` themselves, and a no-op off glibc.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        const M_TRIM_THRESHOLD: i32 = -1;
+        const M_MMAP_THRESHOLD: i32 = -3;
+        extern "C" {
+            fn mallopt(param: i32, value: i32) -> i32;
+        }
+        let user_set = ["MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_"]
+            .iter()
+            .any(|v| std::env::var_os(v).is_some());
+        if !user_set {
+            // SAFETY: mallopt only changes glibc allocator tunables; it is thread-safe and takes
+            // plain integers. 32 MiB is glibc's largest allowed mmap threshold on 64-bit targets.
+            unsafe {
+                mallopt(M_MMAP_THRESHOLD, 32 << 20);
+                mallopt(M_TRIM_THRESHOLD, 512 << 20);
+            }
+        }
+    }
+}
+
 /// Copies `rows` of `width` bytes out of a buffer with `stride`-byte rows.
 fn unpad(src: &[u8], stride: usize, dst: &mut [u8], width: usize) {
     if stride == width {
@@ -964,7 +1014,7 @@ fn build_pipeline(
             topology: wgpu::PrimitiveTopology::TriangleList,
             strip_index_format: None,
             front_face: wgpu::FrontFace::Ccw,
-            cull_mode: None,
+            cull_mode: o.cull_back_faces.then_some(wgpu::Face::Back),
             unclipped_depth: false,
             polygon_mode: wgpu::PolygonMode::Fill,
             conservative: false,
@@ -1004,11 +1054,13 @@ pub fn ellipsoid_mesh(
         let theta = std::f32::consts::PI * r as f32 / rings as f32;
         for s in 0..segments {
             let phi = std::f32::consts::TAU * s as f32 / segments as f32;
-            let dir = Vec3::new(
-                theta.sin() * phi.cos(),
-                -theta.cos(),
-                theta.sin() * phi.sin(),
-            );
+            // Exact poles, so that their degenerate triangles have zero area.
+            let (sin, cos) = match r {
+                0 => (0.0, 1.0),
+                _ if r == rings => (0.0, -1.0),
+                _ => theta.sin_cos(),
+            };
+            let dir = Vec3::new(sin * phi.cos(), -cos, sin * phi.sin());
             positions.push(center + dir * radii);
         }
     }

@@ -140,7 +140,7 @@ fn tilted_plane_matches_ray_plane_depth() {
 
 /// An axis-aligned box from `lo` to `hi` as 12 triangles.
 fn aabb(lo: Vec3, hi: Vec3) -> (Vec<Vec3>, Vec<u32>) {
-    let p = (0..8)
+    let p: Vec<Vec3> = (0..8)
         .map(|i| {
             Vec3::new(
                 if i & 1 == 0 { lo.x } else { hi.x },
@@ -157,11 +157,29 @@ fn aabb(lo: Vec3, hi: Vec3) -> (Vec<Vec3>, Vec<u32>) {
         [0, 2, 6, 4],
         [1, 5, 7, 3],
     ];
+    let centre = (lo + hi) / 2.0;
     let idx = faces
         .iter()
-        .flat_map(|f| [f[0], f[1], f[2], f[0], f[2], f[3]])
+        .flat_map(|f| {
+            // Counter-clockwise seen from outside.
+            let [a, b, c] = [f[0], f[1], f[2]].map(|i: u32| p[i as usize]);
+            if (b - a).cross(c - a).dot(a - centre) > 0.0 {
+                [f[0], f[1], f[2], f[0], f[2], f[3]]
+            } else {
+                [f[0], f[2], f[1], f[0], f[3], f[2]]
+            }
+        })
         .collect();
     (p, idx)
+}
+
+/// True when every triangle of a closed mesh around `inside` is counter-clockwise seen from outside.
+fn wound_outward(m: &(Vec<Vec3>, Vec<u32>), inside: Vec3) -> bool {
+    m.1.chunks(3).all(|t| {
+        let [a, b, c] = [0, 1, 2].map(|i| m.0[t[i] as usize]);
+        let n = (b - a).cross(c - a);
+        n.length() < 1e-12 || n.dot((a + b + c) / 3.0 - inside) > 0.0
+    })
 }
 
 #[test]
@@ -479,4 +497,47 @@ fn bad_meshes_are_rejected_with_their_place() {
         },
     );
     assert!(format!("{:#}", wrong.err().expect("near > far is an error")).contains("near"));
+}
+
+#[test]
+fn back_face_culling_changes_nothing_for_closed_outward_meshes() {
+    let k = off_centre();
+    let body = ellipsoid_mesh(Vec3::new(0.1, 0.0, 2.0), Vec3::new(0.3, 0.8, 0.2), 60, 40);
+    let cube = aabb(Vec3::new(-0.6, -0.3, 2.5), Vec3::new(0.0, 0.4, 3.0));
+    assert!(
+        wound_outward(&body, Vec3::new(0.1, 0.0, 2.0)),
+        "ellipsoid winding"
+    );
+    assert!(
+        wound_outward(&cube, Vec3::new(-0.3, 0.05, 2.75)),
+        "box winding"
+    );
+    let scene = [Scene {
+        meshes: vec![mesh(&body, 1), mesh(&cube, 2)],
+    }];
+    let both = renderer(k).render(&scene).expect("render");
+    let culling = RenderOptions {
+        cull_back_faces: true,
+        ..Default::default()
+    };
+    let mut culled = renderer_with(k, culling);
+    assert_eq!(culled.render(&scene).expect("render culled"), both);
+    assert!(both[0].mask.contains(&1) && both[0].mask.contains(&2));
+    // Inside-out geometry loses its near faces with culling, proving the option takes effect.
+    let flipped = (
+        cube.0.clone(),
+        cube.1.chunks(3).flat_map(|t| [t[0], t[2], t[1]]).collect(),
+    );
+    let f = culled
+        .render(&[Scene {
+            meshes: vec![mesh(&flipped, 2)],
+        }])
+        .expect("render flipped");
+    // Through the middle of the box the far wall (z = 3) shows instead of the near one (z = 2.5).
+    let [u, v] = k.project(Vec3::new(-0.3, 0.05, 2.5));
+    let middle = f[0].depth[(v.round() as u32 * k.width + u.round() as u32) as usize];
+    assert!(
+        (middle - 3.0).abs() < 1e-5,
+        "culled inside-out box: depth {middle} in the middle"
+    );
 }
