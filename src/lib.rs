@@ -19,6 +19,7 @@ pub mod label;
 pub mod makehuman;
 pub mod motion;
 pub mod preview;
+pub mod render;
 pub mod retarget;
 pub mod rng;
 pub mod sample;
