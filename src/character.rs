@@ -106,8 +106,12 @@ impl Character {
     /// out-of-range indices, inconsistent attribute lengths, ...) and every problem found is
     /// reported, with the file, the accessor, mesh or node, and what is wrong.
     pub fn load(path: &Path) -> Result<Character> {
-        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        let id = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let id = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let base = path.parent().unwrap_or_else(|| Path::new("."));
         gltf_load::load(&bytes, &path.display().to_string(), base, id)
     }

@@ -218,7 +218,10 @@ impl Generator {
             }],
         };
         let record = SampleRecord::from_render(meta, &frame.depth, frame.mask, cfg.depth_exr)?;
-        Ok(Encoded { sample: record.encode()?, rejections: drawn.rejections })
+        Ok(Encoded {
+            sample: record.encode()?,
+            rejections: drawn.rejections,
+        })
     }
 }
 
@@ -363,7 +366,7 @@ fn write_shard(
     };
     let (writer, rejected) = std::thread::scope(|scope| -> Result<_> {
         let handle = scope.spawn(move || consumer(rx));
-        let produce = || -> Result<()> {
+        let mut produce = || -> Result<()> {
             for batch in indices.chunks(cfg.batch) {
                 let t0 = Instant::now();
                 let drawn: Vec<Drawn> = batch
@@ -403,7 +406,10 @@ fn write_shard(
         Ok((writer, rejected))
     })?;
     let t = Instant::now();
-    let counts = ShardCounts { rendered: indices.len() as u64, rejected: rejected.clone() };
+    let counts = ShardCounts {
+        rendered: indices.len() as u64,
+        rejected: rejected.clone(),
+    };
     writer.finish(&counts)?;
     times.write += t.elapsed();
     Ok((rejected, times))

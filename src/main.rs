@@ -262,7 +262,14 @@ fn run(cli: Cli) -> Result<()> {
             command: ExportCommand::Coco { dataset, out },
         } => {
             let summary = dihgen::coco::export_coco(&dataset, &out)?;
-            println!("wrote {} ({summary})", out.display());
+            println!(
+                "wrote {}: {} images, {} people, {} labelled keypoints ({} people without mask pixels left out)",
+                out.display(),
+                summary.images,
+                summary.annotations,
+                summary.labelled_keypoints,
+                summary.skipped_empty_people
+            );
             Ok(())
         }
         Command::Preview {

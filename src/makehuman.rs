@@ -162,7 +162,11 @@ pub fn write_defaults(mpfb2: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         .map(|spec| {
             let character = build(mpfb2, spec)?;
             let path = out.join(format!("{}.glb", spec.id));
-            crate::glb::write_glb_with_extras(&character, &serde_json::to_value(spec.params)?, &path)?;
+            crate::glb::write_glb_with_extras(
+                &character,
+                &serde_json::to_value(spec.params)?,
+                &path,
+            )?;
             Ok(path)
         })
         .collect()

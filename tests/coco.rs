@@ -3,15 +3,13 @@
 mod common;
 mod synth;
 
-use std::process::Command;
-
 use dihgen::coco::export_coco;
 use dihgen::label::{KEYPOINTS, LIMBS};
 use dihgen::shard::Dataset;
 use serde_json::Value;
 
 fn pycocotools_available() -> bool {
-    Command::new("python3")
+    common::python()
         .args(["-c", "import pycocotools.coco, pycocotools.cocoeval"])
         .output()
         .map(|o| o.status.success())
@@ -116,7 +114,7 @@ fn export_matches_dataset_and_passes_pycocotools() {
         eprintln!("skipped: pycocotools check (pip install pycocotools)");
         return;
     }
-    let output = Command::new("python3")
+    let output = common::python()
         .arg(common::repo().join("scripts/check_coco.py"))
         .arg(&out)
         .args([
@@ -142,7 +140,7 @@ fn export_matches_dataset_and_passes_pycocotools() {
     broken["annotations"][0]["num_keypoints"] = Value::from(99);
     let bad = dir.path().join("broken.json");
     std::fs::write(&bad, serde_json::to_vec(&broken).unwrap()).unwrap();
-    let output = Command::new("python3")
+    let output = common::python()
         .arg(common::repo().join("scripts/check_coco.py"))
         .arg(&bad)
         .output()

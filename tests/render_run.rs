@@ -8,13 +8,28 @@ use std::path::Path;
 
 use dihgen::shard::Dataset;
 
-fn render(out: &Path, extra: &[&str]) -> std::process::Output {
+/// Runs `dihgen render` on 10 samples in shards of 4 (seed 11 unless `extra` says otherwise).
+fn try_render(out: &Path, extra: &[&str]) -> std::process::Output {
     let mut cmd = common::dihgen();
-    cmd.args(["render", "--no-progress", "--count", "10", "--shard-size", "4", "--seed", "11"]);
+    cmd.args([
+        "render",
+        "--no-progress",
+        "--count",
+        "10",
+        "--shard-size",
+        "4",
+    ]);
+    if !extra.contains(&"--seed") {
+        cmd.args(["--seed", "11"]);
+    }
     cmd.arg("--out").arg(out).args(extra);
-    let output = cmd.output().expect("run dihgen");
+    cmd.output().expect("run dihgen")
+}
+
+fn render(out: &Path, extra: &[&str]) -> std::process::Output {
+    let output = try_render(out, extra);
     assert!(
-        output.status.success() || !extra.is_empty(),
+        output.status.success(),
         "dihgen render failed: {}",
         String::from_utf8_lossy(&output.stderr)
     );
@@ -26,20 +41,28 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap()))
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
         .collect()
 }
 
 #[test]
 fn same_seed_gives_identical_shards_also_when_split_over_processes() {
     let tmp = tempfile::tempdir().unwrap();
-    let (a, b, split) = (tmp.path().join("a"), tmp.path().join("b"), tmp.path().join("split"));
+    let (a, b, split) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("split"),
+    );
     let out = render(&a, &[]);
     assert!(String::from_utf8_lossy(&out.stdout).contains("images/s"));
     render(&b, &[]);
     for i in ["1", "0", "2"] {
-        let o = render(&split, &["--shard-count", "3", "--shard-index", i]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        render(&split, &["--shard-count", "3", "--shard-index", i]);
     }
     let (fa, fb, fs) = (files(&a), files(&b), files(&split));
     let names: Vec<&String> = fa.keys().collect();
@@ -56,11 +79,18 @@ fn same_seed_gives_identical_shards_also_when_split_over_processes() {
         ]
     );
     assert!(fa == fb, "two runs with the same seed differ");
-    assert!(fa == fs, "a run split over 3 processes differs from a single-process run");
+    assert!(
+        fa == fs,
+        "a run split over 3 processes differs from a single-process run"
+    );
 
     let other = tmp.path().join("other");
     render(&other, &["--seed", "12"]);
-    assert_ne!(files(&other)["dih-000000.tar"], fa["dih-000000.tar"], "the seed has no effect");
+    assert_ne!(
+        files(&other)["dih-000000.tar"],
+        fa["dih-000000.tar"],
+        "the seed has no effect"
+    );
 }
 
 #[test]
@@ -73,18 +103,20 @@ fn resume_renders_only_missing_shards_and_refuses_to_overwrite_without_it() {
     std::fs::remove_file(dir.join("dih-000001.tar")).unwrap();
     std::fs::write(dir.join("dih-000001.tar.tmp"), b"partial").unwrap();
 
-    let refused = render(&dir, &["--count", "10"]);
+    let refused = try_render(&dir, &[]);
     assert!(!refused.status.success());
     let msg = String::from_utf8_lossy(&refused.stderr);
     assert!(msg.contains("--resume"), "{msg}");
 
     let resumed = render(&dir, &["--resume"]);
-    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
     let stdout = String::from_utf8_lossy(&resumed.stdout);
     assert!(stdout.contains("wrote 4 samples in 1 shards"), "{stdout}");
     let after = files(&dir);
     assert!(!after.contains_key("dih-000001.tar.tmp"));
-    assert!(before == after, "resumed output differs from the uninterrupted run");
+    assert!(
+        before == after,
+        "resumed output differs from the uninterrupted run"
+    );
 }
 
 #[test]
@@ -115,12 +147,20 @@ fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
         let person = &s.meta.people[0];
         let area = s.mask.iter().filter(|m| **m == 1).count() as u32;
         assert_eq!(person.mask_area, area);
-        assert!(person.bbox_mask[3] >= 40.0, "person smaller than min_person_height_px");
+        assert!(
+            person.bbox_mask[3] >= 40.0,
+            "person smaller than min_person_height_px"
+        );
         assert!(person.keypoints.iter().filter(|k| k.visibility > 0).count() >= 8);
         for kp in &person.keypoints {
             let [u, v] = kp.pixel;
             let inside = u >= -0.5 && v >= -0.5 && u < w as f32 - 0.5 && v < h as f32 - 0.5;
-            assert_eq!(kp.visibility > 0, inside && kp.camera[2] > 0.0, "{}", kp.name);
+            assert_eq!(
+                kp.visibility > 0,
+                inside && kp.camera[2] > 0.0,
+                "{}",
+                kp.name
+            );
             if kp.visibility == 1 {
                 occluded += 1;
             }
@@ -136,12 +176,24 @@ fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
             let z = s.depth_mm[p] as f32 / 1000.0;
             let surface = k.unproject(u.round(), v.round(), z);
             let kp_cam = glam::Vec3::from(kp.camera);
-            assert!(kp_cam.z - z > -0.03, "{}: surface {} m behind the keypoint", kp.name, z - kp_cam.z);
-            assert!((surface - kp_cam).length() < 0.12 + 0.02 * kp_cam.z, "{}: {surface} vs {kp_cam}", kp.name);
+            assert!(
+                kp_cam.z - z > -0.03,
+                "{}: surface {} m behind the keypoint",
+                kp.name,
+                z - kp_cam.z
+            );
+            assert!(
+                (surface - kp_cam).length() < 0.12 + 0.02 * kp_cam.z,
+                "{}: {surface} vs {kp_cam}",
+                kp.name
+            );
             visible_checked += 1;
         }
     }
-    assert!(visible_checked > 50, "only {visible_checked} visible keypoints checked");
+    assert!(
+        visible_checked > 50,
+        "only {visible_checked} visible keypoints checked"
+    );
     assert!(occluded > 0, "10 random views should occlude some keypoint");
 }
 
@@ -159,15 +211,29 @@ fn bad_config_is_reported_with_file_and_line() {
         .unwrap();
     assert!(!out.status.success());
     let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(msg.contains("bad.toml") && msg.contains("zone_radius") && msg.contains("line 3"), "{msg}");
+    assert!(
+        msg.contains("bad.toml") && msg.contains("zone_radius") && msg.contains("line 3"),
+        "{msg}"
+    );
     assert!(!msg.contains("panicked"), "{msg}");
 
     let out = common::dihgen()
-        .args(["render", "--no-progress", "--count", "2", "--mocap", "/nonexistent/clips", "--out"])
+        .args([
+            "render",
+            "--no-progress",
+            "--count",
+            "2",
+            "--mocap",
+            "/nonexistent/clips",
+            "--out",
+        ])
         .arg(tmp.path().join("o2"))
         .output()
         .unwrap();
     assert!(!out.status.success());
     let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(msg.contains("/nonexistent/clips") && msg.contains("does not exist"), "{msg}");
+    assert!(
+        msg.contains("/nonexistent/clips") && msg.contains("does not exist"),
+        "{msg}"
+    );
 }

@@ -36,3 +36,14 @@ pub fn assets() -> Option<PathBuf> {
 pub fn dihgen() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_dihgen"))
 }
+
+/// The Python interpreter for test helper scripts: the project's venv made by
+/// `scripts/setup.sh --test` (`.deps/venv`) when it exists, else `python3` from PATH.
+pub fn python() -> std::process::Command {
+    let venv = repo().join(".deps/venv/bin/python3");
+    std::process::Command::new(if venv.exists() {
+        venv
+    } else {
+        PathBuf::from("python3")
+    })
+}
