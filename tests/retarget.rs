@@ -554,3 +554,48 @@ fn pose_is_fast() {
     );
     assert!(sum.is_finite());
 }
+
+#[test]
+fn shared_cmu_clips_retarget_onto_the_default_makehuman_characters() {
+    if common::assets().is_none() {
+        return;
+    }
+    for (id, bytes) in dihgen::assets::embedded::CHARACTERS {
+        let character = dihgen::character::Character::from_glb(bytes, id).unwrap();
+        let skel = &character.skeleton;
+        for clip in CLIPS {
+            let src = load(clip).unwrap();
+            let rt = Retarget::new(&src, skel).unwrap();
+            assert_eq!(
+                rt.matched().len(),
+                31,
+                "{id} {clip}: every rig joint matched"
+            );
+            let (worst, bones) = max_bone_error(&rt, skel, &src);
+            eprintln!("{clip} onto {id}: {bones} bones, worst direction error {worst:.4}°");
+            assert!(bones >= 19, "{id} {clip}: only {bones} bones compared");
+            assert!(
+                worst < BOUND_DEG,
+                "{clip} onto {id}: bone direction error {worst}° ≥ {BOUND_DEG}°"
+            );
+            // Feet on the floor: over the clip, the lowest ankle or toe joint is at its bind
+            // height (the character's bind pose stands on y = 0).
+            let feet: Vec<usize> = ["LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase"]
+                .iter()
+                .map(|n| skel.joint_index(n).unwrap())
+                .collect();
+            let lowest = (0..rt.num_frames())
+                .flat_map(|f| {
+                    let p = rt.pose(f).joint_world;
+                    feet.iter()
+                        .map(|&j| p[j].w_axis.y - skel.joints[j].bind_world.w_axis.y)
+                        .collect::<Vec<_>>()
+                })
+                .fold(f32::MAX, f32::min);
+            assert!(
+                lowest.abs() < 0.01,
+                "{id} {clip}: lowest foot joint {lowest} m off its bind height"
+            );
+        }
+    }
+}
