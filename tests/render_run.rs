@@ -237,3 +237,78 @@ fn bad_config_is_reported_with_file_and_line() {
         "{msg}"
     );
 }
+
+#[test]
+fn rendered_dataset_exports_to_coco_that_pycocotools_loads_and_previews() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &[]);
+
+    let coco = tmp.path().join("coco.json");
+    let out = common::dihgen()
+        .args(["export", "coco"])
+        .arg(&dir)
+        .arg("--out")
+        .arg(&coco)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&coco).unwrap()).unwrap();
+    assert_eq!(json["images"].as_array().unwrap().len(), 10);
+    assert_eq!(json["annotations"].as_array().unwrap().len(), 10);
+    assert_eq!(
+        json["categories"][0]["keypoints"].as_array().unwrap().len(),
+        17
+    );
+
+    let have_pycocotools = common::python()
+        .args(["-c", "import pycocotools.coco"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if have_pycocotools {
+        let check = common::python()
+            .arg(common::repo().join("scripts/check_coco.py"))
+            .arg(&coco)
+            .args(["--images", "10", "--annotations", "10"])
+            .output()
+            .unwrap();
+        assert!(
+            check.status.success(),
+            "pycocotools rejected the export: {}{}",
+            String::from_utf8_lossy(&check.stdout),
+            String::from_utf8_lossy(&check.stderr)
+        );
+    } else {
+        assert_ne!(
+            std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref(),
+            Ok("1"),
+            "pycocotools missing (run scripts/setup.sh --test)"
+        );
+        eprintln!("skipped: pycocotools check (run scripts/setup.sh --test)");
+    }
+
+    let sheet = tmp.path().join("sheet.png");
+    let out = common::dihgen()
+        .arg("preview")
+        .arg(&dir)
+        .args(["--count", "6", "--columns", "3", "--out"])
+        .arg(&sheet)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = image::open(&sheet).unwrap();
+    assert!(
+        img.width() >= 3 * 512 && img.height() >= 2 * 424,
+        "{}×{}",
+        img.width(),
+        img.height()
+    );
+}
