@@ -238,6 +238,21 @@ fn render(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
+/// Mesa's Vulkan drivers probe for a Wayland display while wgpu enumerates adapters, and
+/// libwayland prints "error: XDG_RUNTIME_DIR is invalid" on headless machines. dihgen never opens
+/// a window, so on such machines point the probe at an empty runtime folder, where it fails
+/// quietly. Runs first in `main`, before any thread exists.
+fn quiet_wayland_probe() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none()
+        && std::env::var_os("WAYLAND_DISPLAY").is_none()
+    {
+        let dir = std::env::temp_dir().join("dihgen-headless-runtime");
+        if std::fs::create_dir_all(&dir).is_ok() {
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+        }
+    }
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(args) => render(args),
@@ -298,6 +313,7 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    quiet_wayland_probe();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
