@@ -186,6 +186,20 @@ impl Generator {
         )
     }
 
+    /// The scenes to render for drawn samples (one person each).
+    fn scenes<'a>(&'a self, drawn: &'a [Drawn]) -> Vec<render::Scene<'a>> {
+        drawn
+            .iter()
+            .map(|d| render::Scene {
+                meshes: vec![render::MeshRef {
+                    positions: &d.vertices,
+                    indices: &self.characters[d.character].indices,
+                    mask_id: 1,
+                }],
+            })
+            .collect()
+    }
+
     /// Labels a rendered sample and encodes its shard members.
     fn encode(&self, drawn: Drawn, frame: render::Frame) -> Result<Encoded> {
         let cfg = &self.config;
@@ -366,28 +380,35 @@ fn write_shard(
     };
     let (writer, rejected) = std::thread::scope(|scope| -> Result<_> {
         let handle = scope.spawn(move || consumer(rx));
+        // One batch stays in flight on the GPU while the CPU draws and skins the next one.
         let mut produce = || -> Result<()> {
-            for batch in indices.chunks(cfg.batch) {
+            let mut in_flight: Option<(Vec<Drawn>, render::Ticket)> = None;
+            let mut batches = indices.chunks(cfg.batch);
+            loop {
                 let t0 = Instant::now();
-                let drawn: Vec<Drawn> = batch
-                    .par_iter()
-                    .map(|&i| generator.draw(i))
-                    .collect::<Result<_>>()?;
-                let t1 = Instant::now();
-                let scenes: Vec<render::Scene> = drawn
-                    .iter()
-                    .map(|d| render::Scene {
-                        meshes: vec![render::MeshRef {
-                            positions: &d.vertices,
-                            indices: &generator.characters[d.character].indices,
-                            mask_id: 1,
-                        }],
-                    })
-                    .collect();
-                let frames = renderer.render(&scenes)?;
-                drop(scenes);
-                times.pose_skin += t1 - t0;
-                times.render += t1.elapsed();
+                let next = match batches.next() {
+                    Some(batch) => {
+                        let drawn: Vec<Drawn> = batch
+                            .par_iter()
+                            .map(|&i| generator.draw(i))
+                            .collect::<Result<_>>()?;
+                        let t1 = Instant::now();
+                        times.pose_skin += t1 - t0;
+                        let ticket = renderer.submit(&generator.scenes(&drawn))?;
+                        times.render += t1.elapsed();
+                        Some((drawn, ticket))
+                    }
+                    None => None,
+                };
+                let Some((drawn, ticket)) = std::mem::replace(&mut in_flight, next) else {
+                    if in_flight.is_none() {
+                        break;
+                    }
+                    continue;
+                };
+                let t2 = Instant::now();
+                let frames = renderer.wait(ticket)?;
+                times.render += t2.elapsed();
                 if tx.send((drawn, frames)).is_err() {
                     break;
                 }
