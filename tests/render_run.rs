@@ -139,10 +139,10 @@ fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
         assert_eq!((s.depth_mm.len(), s.mask.len()), (w * h, w * h));
         // Depth exactly where the mask is, and the EXR agrees with the PNG to the millimeter.
         let exr = s.depth_exr.as_ref().expect("--depth-exr writes EXR");
-        for p in 0..w * h {
-            assert_eq!(s.depth_mm[p] > 0, s.mask[p] == 1, "sample {i} pixel {p}");
-            assert!(s.mask[p] <= 1);
-            assert!((exr[p] * 1000.0 - s.depth_mm[p] as f32).abs() <= 0.5 + 1e-3);
+        for (p, ((&mm, &m), &e)) in s.depth_mm.iter().zip(&s.mask).zip(exr).enumerate() {
+            assert_eq!(mm > 0, m == 1, "sample {i} pixel {p}");
+            assert!(m <= 1);
+            assert!((e * 1000.0 - mm as f32).abs() <= 0.5 + 1e-3);
         }
         let person = &s.meta.people[0];
         let area = s.mask.iter().filter(|m| **m == 1).count() as u32;
