@@ -497,3 +497,19 @@ fn author_defaults_reports_bad_folder() {
     assert!(format!("{err:#}").contains("not-a-dir"), "{err:#}");
     let _ = Path::new("");
 }
+
+#[test]
+fn default_clips_parse_with_dihgen_bvh_and_retarget_onto_the_default_characters() {
+    let clips = dihgen::assets::clips(&[]).unwrap();
+    let names: Vec<&str> = clips.iter().map(|c| c.id.as_str()).collect();
+    assert_eq!(names, ["pick_up", "stand_idle", "turn", "walk"]);
+    for character in dihgen::assets::characters(&[]).unwrap() {
+        for clip in &clips {
+            assert_eq!(clip.bvh.joints.len(), 31, "{}", clip.id);
+            let rt = dihgen::retarget::Retarget::new_shared(clip.bvh.clone(), &character.skeleton)
+                .unwrap();
+            assert_eq!(rt.matched().len(), 31, "{} onto {}", clip.id, character.id);
+            assert_eq!(rt.num_frames(), clip.bvh.num_frames);
+        }
+    }
+}
