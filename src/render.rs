@@ -38,6 +38,9 @@ use glam::Vec3;
 
 use crate::camera::Intrinsics;
 
+mod soft;
+pub use soft::SoftRenderer;
+
 const SHADER: &str = include_str!("../shaders/depth.wgsl");
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 const MASK_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
@@ -339,26 +342,7 @@ impl Renderer {
     /// Opens a graphics device and builds the pipeline for this camera.
     pub fn new(intrinsics: Intrinsics, options: RenderOptions) -> Result<Renderer> {
         let k = intrinsics;
-        ensure!(
-            k.width > 0 && k.height > 0,
-            "render: image size {}×{} is empty",
-            k.width,
-            k.height
-        );
-        ensure!(
-            [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0,
-            "render: intrinsics need finite values and fx, fy > 0 (got {k:?})"
-        );
-        ensure!(
-            options.near.is_finite() && options.near > 0.0 && options.far > options.near,
-            "render: need 0 < near < far (got near {} m, far {} m)",
-            options.near,
-            options.far
-        );
-        ensure!(
-            options.max_layers > 0,
-            "render: max_layers must be at least 1"
-        );
+        validate_setup(&k, &options)?;
 
         let adapter = select_adapter()?;
         let info = adapter.get_info();
@@ -712,33 +696,8 @@ impl Renderer {
         for (s, scene) in scenes.iter().enumerate() {
             let start = self.draws.len();
             for (m, mesh) in scene.meshes.iter().enumerate() {
+                validate_mesh(s, m, mesh)?;
                 let place = || format!("render: scene {s}, mesh {m}");
-                ensure!(
-                    mesh.mask_id != 0,
-                    "{}: mask id 0 is reserved for background",
-                    place()
-                );
-                ensure!(
-                    mesh.indices.len() % 3 == 0,
-                    "{}: index count {} is not a multiple of 3",
-                    place(),
-                    mesh.indices.len()
-                );
-                if let Some(&max) = mesh.indices.iter().max() {
-                    ensure!(
-                        (max as usize) < mesh.positions.len(),
-                        "{}: index {max} out of range for {} vertices",
-                        place(),
-                        mesh.positions.len()
-                    );
-                }
-                if let Some(v) = mesh.positions.iter().position(|p| !p.is_finite()) {
-                    bail!(
-                        "{}: vertex {v} is not finite ({})",
-                        place(),
-                        mesh.positions[v]
-                    );
-                }
                 let base_vertex = i32::try_from(vertex_count)
                     .map_err(|_| anyhow!("{}: batch exceeds 2^31 vertices", place()))?;
                 // Meshes of one batch that share an index slice (the same character) share its
@@ -883,6 +842,63 @@ impl Renderer {
             None => Ok(()),
         }
     }
+}
+
+/// Checks a mesh before drawing: mask id, index count and range, finite vertices.
+fn validate_mesh(s: usize, m: usize, mesh: &MeshRef) -> Result<()> {
+    let place = || format!("render: scene {s}, mesh {m}");
+    ensure!(
+        mesh.mask_id != 0,
+        "{}: mask id 0 is reserved for background",
+        place()
+    );
+    ensure!(
+        mesh.indices.len().is_multiple_of(3),
+        "{}: index count {} is not a multiple of 3",
+        place(),
+        mesh.indices.len()
+    );
+    if let Some(&max) = mesh.indices.iter().max() {
+        ensure!(
+            (max as usize) < mesh.positions.len(),
+            "{}: index {max} out of range for {} vertices",
+            place(),
+            mesh.positions.len()
+        );
+    }
+    if let Some(v) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        bail!(
+            "{}: vertex {v} is not finite ({})",
+            place(),
+            mesh.positions[v]
+        );
+    }
+    Ok(())
+}
+
+/// Checks the camera and options shared by both renderers.
+fn validate_setup(k: &Intrinsics, options: &RenderOptions) -> Result<()> {
+    ensure!(
+        k.width > 0 && k.height > 0,
+        "render: image size {}×{} is empty",
+        k.width,
+        k.height
+    );
+    ensure!(
+        [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0,
+        "render: intrinsics need finite values and fx, fy > 0 (got {k:?})"
+    );
+    ensure!(
+        options.near.is_finite() && options.near > 0.0 && options.far > options.near,
+        "render: need 0 < near < far (got near {} m, far {} m)",
+        options.near,
+        options.far
+    );
+    ensure!(
+        options.max_layers > 0,
+        "render: max_layers must be at least 1"
+    );
+    Ok(())
 }
 
 /// Stops glibc from handing freed heap memory back to the OS after every image.

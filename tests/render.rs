@@ -6,7 +6,9 @@
 mod common;
 
 use dihgen::camera::Intrinsics;
-use dihgen::render::{ellipsoid_mesh, Frame, MeshRef, RenderOptions, Renderer, Scene};
+use dihgen::render::{
+    ellipsoid_mesh, Frame, MeshRef, RenderOptions, Renderer, Scene, SoftRenderer,
+};
 use glam::Vec3;
 
 fn renderer(k: Intrinsics) -> Renderer {
@@ -21,6 +23,26 @@ fn renderer_with(k: Intrinsics, options: RenderOptions) -> Renderer {
         }
         Err(e) => panic!("no renderer: {e:#}"),
     }
+}
+
+/// The wgpu renderer or the CPU rasteriser; the analytic tests run on both.
+enum Backend {
+    Gpu(Renderer),
+    Soft(SoftRenderer),
+}
+
+impl Backend {
+    fn render(&mut self, scenes: &[Scene]) -> anyhow::Result<Vec<Frame>> {
+        match self {
+            Backend::Gpu(r) => r.render(scenes),
+            Backend::Soft(r) => r.render(scenes),
+        }
+    }
+}
+
+fn all(k: Intrinsics, options: RenderOptions) -> Vec<Backend> {
+    let soft = SoftRenderer::new(k, options).expect("CPU rasteriser");
+    vec![Backend::Gpu(renderer_with(k, options)), Backend::Soft(soft)]
 }
 
 /// Two triangles spanning the quad `c` (corners in order).
@@ -47,7 +69,7 @@ fn mesh<'a>(m: &'a (Vec<Vec3>, Vec<u32>), mask_id: u8) -> MeshRef<'a> {
     }
 }
 
-fn render_one(r: &mut Renderer, meshes: Vec<MeshRef>) -> Frame {
+fn render_one(r: &mut Backend, meshes: Vec<MeshRef>) -> Frame {
     let mut frames = r.render(&[Scene { meshes }]).expect("render");
     assert_eq!(frames.len(), 1);
     frames.pop().expect("one frame")
@@ -78,16 +100,17 @@ fn off_centre() -> Intrinsics {
 #[test]
 fn fronto_parallel_plane_has_exact_depth_everywhere() {
     for k in [Intrinsics::kinect_v2(), off_centre()] {
-        let mut r = renderer(k);
-        for z in [1.234f32, 4.5, 0.4, 31.0] {
-            let w = k.width as f32;
-            let h = k.height as f32;
-            let plane = pixel_rect(&k, -0.6 * w, 1.6 * w, -0.6 * h, 1.6 * h, z);
-            let f = render_one(&mut r, vec![mesh(&plane, 3)]);
-            assert_eq!(f.depth.len(), (k.width * k.height) as usize);
-            for (i, (&d, &m)) in f.depth.iter().zip(&f.mask).enumerate() {
-                assert!((d - z).abs() <= 1e-5 * z, "z {z}: pixel {i} has depth {d}");
-                assert_eq!(m, 3, "z {z}: pixel {i} mask");
+        for mut r in all(k, RenderOptions::default()) {
+            for z in [1.234f32, 4.5, 0.4, 31.0] {
+                let w = k.width as f32;
+                let h = k.height as f32;
+                let plane = pixel_rect(&k, -0.6 * w, 1.6 * w, -0.6 * h, 1.6 * h, z);
+                let f = render_one(&mut r, vec![mesh(&plane, 3)]);
+                assert_eq!(f.depth.len(), (k.width * k.height) as usize);
+                for (i, (&d, &m)) in f.depth.iter().zip(&f.mask).enumerate() {
+                    assert!((d - z).abs() <= 1e-5 * z, "z {z}: pixel {i} has depth {d}");
+                    assert_eq!(m, 3, "z {z}: pixel {i} mask");
+                }
             }
         }
     }
@@ -96,46 +119,47 @@ fn fronto_parallel_plane_has_exact_depth_everywhere() {
 #[test]
 fn tilted_plane_matches_ray_plane_depth() {
     let k = off_centre();
-    let mut r = renderer(k);
-    // Plane n·p = d, tilted about both image axes.
-    let n = Vec3::new(0.35, -0.25, 1.0).normalize();
-    let d = n.dot(Vec3::new(0.0, 0.0, 3.0));
-    let hit = |u: f32, v: f32| {
-        let ray = k.unproject(u, v, 1.0);
-        ray * (d / n.dot(ray))
-    };
-    let (w, h) = (k.width as f32, k.height as f32);
-    let plane = quad([
-        hit(-20.0, -20.0),
-        hit(w + 20.0, -20.0),
-        hit(w + 20.0, h + 20.0),
-        hit(-20.0, h + 20.0),
-    ]);
-    let f = render_one(&mut r, vec![mesh(&plane, 1)]);
-    let mut worst = 0.0f64;
-    for v in 0..k.height {
-        for u in 0..k.width {
-            let ray = glam::DVec3::new(
-                (f64::from(u) - f64::from(k.cx)) / f64::from(k.fx),
-                (f64::from(v) - f64::from(k.cy)) / f64::from(k.fy),
-                1.0,
-            );
-            let expected = f64::from(d) / n.as_dvec3().dot(ray);
-            let got = f64::from(f.depth[(v * k.width + u) as usize]);
-            worst = worst.max((got - expected).abs());
-            assert!(
-                (got - expected).abs() < 1e-4,
-                "pixel ({u}, {v}): depth {got}, expected {expected}"
-            );
+    for mut r in all(k, RenderOptions::default()) {
+        // Plane n·p = d, tilted about both image axes.
+        let n = Vec3::new(0.35, -0.25, 1.0).normalize();
+        let d = n.dot(Vec3::new(0.0, 0.0, 3.0));
+        let hit = |u: f32, v: f32| {
+            let ray = k.unproject(u, v, 1.0);
+            ray * (d / n.dot(ray))
+        };
+        let (w, h) = (k.width as f32, k.height as f32);
+        let plane = quad([
+            hit(-20.0, -20.0),
+            hit(w + 20.0, -20.0),
+            hit(w + 20.0, h + 20.0),
+            hit(-20.0, h + 20.0),
+        ]);
+        let f = render_one(&mut r, vec![mesh(&plane, 1)]);
+        let mut worst = 0.0f64;
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let ray = glam::DVec3::new(
+                    (f64::from(u) - f64::from(k.cx)) / f64::from(k.fx),
+                    (f64::from(v) - f64::from(k.cy)) / f64::from(k.fy),
+                    1.0,
+                );
+                let expected = f64::from(d) / n.as_dvec3().dot(ray);
+                let got = f64::from(f.depth[(v * k.width + u) as usize]);
+                worst = worst.max((got - expected).abs());
+                assert!(
+                    (got - expected).abs() < 1e-4,
+                    "pixel ({u}, {v}): depth {got}, expected {expected}"
+                );
+            }
         }
+        // The depth really varies across the image, so a constant answer cannot pass.
+        let (lo, hi) = f
+            .depth
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        assert!(hi - lo > 0.5, "depth range {lo}..{hi}");
+        eprintln!("tilted plane: worst depth error {worst:e} m");
     }
-    // The depth really varies across the image, so a constant answer cannot pass.
-    let (lo, hi) = f
-        .depth
-        .iter()
-        .fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
-    assert!(hi - lo > 0.5, "depth range {lo}..{hi}");
-    eprintln!("tilted plane: worst depth error {worst:e} m");
 }
 
 /// An axis-aligned box from `lo` to `hi` as 12 triangles.
@@ -185,72 +209,74 @@ fn wound_outward(m: &(Vec<Vec3>, Vec<u32>), inside: Vec3) -> bool {
 #[test]
 fn box_front_face_depth_and_empty_background() {
     let k = small();
-    let mut r = renderer(k);
-    let (lo, hi) = (Vec3::new(-0.15, -0.2, 2.2), Vec3::new(0.35, 0.1, 2.7));
-    let cube = aabb(lo, hi);
-    let f = render_one(&mut r, vec![mesh(&cube, 7)]);
-    // Front face rectangle and the silhouette's bounding rectangle in pixels.
-    let front = [k.project(lo), k.project(hi.with_z(lo.z))];
-    let corners: Vec<[f32; 2]> = cube.0.iter().map(|&p| k.project(p)).collect();
-    let umin = corners.iter().map(|c| c[0]).fold(f32::MAX, f32::min);
-    let umax = corners.iter().map(|c| c[0]).fold(f32::MIN, f32::max);
-    let vmin = corners.iter().map(|c| c[1]).fold(f32::MAX, f32::min);
-    let vmax = corners.iter().map(|c| c[1]).fold(f32::MIN, f32::max);
-    let (mut inside, mut outside) = (0, 0);
-    for v in 0..k.height {
-        for u in 0..k.width {
-            let i = (v * k.width + u) as usize;
-            let (uf, vf) = (u as f32, v as f32);
-            if uf > front[0][0] + 0.5
-                && uf < front[1][0] - 0.5
-                && vf > front[0][1] + 0.5
-                && vf < front[1][1] - 0.5
-            {
-                inside += 1;
-                assert!(
-                    (f.depth[i] - lo.z).abs() <= 1e-5 * lo.z,
-                    "({u}, {v}) front depth {}",
-                    f.depth[i]
-                );
-                assert_eq!(f.mask[i], 7);
-            } else if uf < umin - 0.5 || uf > umax + 0.5 || vf < vmin - 0.5 || vf > vmax + 0.5 {
-                outside += 1;
-                assert_eq!(f.depth[i], 0.0, "({u}, {v}) background depth");
-                assert_eq!(f.mask[i], 0, "({u}, {v}) background mask");
-            } else if f.mask[i] != 0 {
-                // Side faces: between the front and back planes.
-                assert!(
-                    f.depth[i] >= lo.z - 1e-5 && f.depth[i] <= hi.z + 1e-5,
-                    "side depth {}",
-                    f.depth[i]
-                );
+    for mut r in all(k, RenderOptions::default()) {
+        let (lo, hi) = (Vec3::new(-0.15, -0.2, 2.2), Vec3::new(0.35, 0.1, 2.7));
+        let cube = aabb(lo, hi);
+        let f = render_one(&mut r, vec![mesh(&cube, 7)]);
+        // Front face rectangle and the silhouette's bounding rectangle in pixels.
+        let front = [k.project(lo), k.project(hi.with_z(lo.z))];
+        let corners: Vec<[f32; 2]> = cube.0.iter().map(|&p| k.project(p)).collect();
+        let umin = corners.iter().map(|c| c[0]).fold(f32::MAX, f32::min);
+        let umax = corners.iter().map(|c| c[0]).fold(f32::MIN, f32::max);
+        let vmin = corners.iter().map(|c| c[1]).fold(f32::MAX, f32::min);
+        let vmax = corners.iter().map(|c| c[1]).fold(f32::MIN, f32::max);
+        let (mut inside, mut outside) = (0, 0);
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let i = (v * k.width + u) as usize;
+                let (uf, vf) = (u as f32, v as f32);
+                if uf > front[0][0] + 0.5
+                    && uf < front[1][0] - 0.5
+                    && vf > front[0][1] + 0.5
+                    && vf < front[1][1] - 0.5
+                {
+                    inside += 1;
+                    assert!(
+                        (f.depth[i] - lo.z).abs() <= 1e-5 * lo.z,
+                        "({u}, {v}) front depth {}",
+                        f.depth[i]
+                    );
+                    assert_eq!(f.mask[i], 7);
+                } else if uf < umin - 0.5 || uf > umax + 0.5 || vf < vmin - 0.5 || vf > vmax + 0.5 {
+                    outside += 1;
+                    assert_eq!(f.depth[i], 0.0, "({u}, {v}) background depth");
+                    assert_eq!(f.mask[i], 0, "({u}, {v}) background mask");
+                } else if f.mask[i] != 0 {
+                    // Side faces: between the front and back planes.
+                    assert!(
+                        f.depth[i] >= lo.z - 1e-5 && f.depth[i] <= hi.z + 1e-5,
+                        "side depth {}",
+                        f.depth[i]
+                    );
+                }
             }
         }
+        assert!(
+            inside > 500 && outside > 5000,
+            "inside {inside}, outside {outside}"
+        );
     }
-    assert!(
-        inside > 500 && outside > 5000,
-        "inside {inside}, outside {outside}"
-    );
 }
 
 /// Pixels covered by a rectangle whose corners project to `u0..u1` × `v0..v1` must be exactly the
 /// integer pixel centres strictly inside it.
 fn check_coverage(k: Intrinsics, rects: &[[f32; 4]]) {
-    let mut r = renderer(k);
-    for &[u0, u1, v0, v1] in rects {
-        let sq = pixel_rect(&k, u0, u1, v0, v1, 2.5);
-        let f = render_one(&mut r, vec![mesh(&sq, 1)]);
-        for v in 0..k.height {
-            for u in 0..k.width {
-                let i = (v * k.width + u) as usize;
-                let (uf, vf) = (u as f32, v as f32);
-                let expected = uf > u0 && uf < u1 && vf > v0 && vf < v1;
-                assert_eq!(
-                    f.mask[i] == 1,
-                    expected,
-                    "rect {u0}..{u1} × {v0}..{v1}: pixel ({u}, {v})"
-                );
-                assert_eq!(f.depth[i] != 0.0, expected);
+    for mut r in all(k, RenderOptions::default()) {
+        for &[u0, u1, v0, v1] in rects {
+            let sq = pixel_rect(&k, u0, u1, v0, v1, 2.5);
+            let f = render_one(&mut r, vec![mesh(&sq, 1)]);
+            for v in 0..k.height {
+                for u in 0..k.width {
+                    let i = (v * k.width + u) as usize;
+                    let (uf, vf) = (u as f32, v as f32);
+                    let expected = uf > u0 && uf < u1 && vf > v0 && vf < v1;
+                    assert_eq!(
+                        f.mask[i] == 1,
+                        expected,
+                        "rect {u0}..{u1} × {v0}..{v1}: pixel ({u}, {v})"
+                    );
+                    assert_eq!(f.depth[i] != 0.0, expected);
+                }
             }
         }
     }
@@ -282,63 +308,66 @@ fn non_square_intrinsics_project_like_opencv() {
         ],
     );
     // A point on the optical axis lands on the pixel nearest the principal point.
-    let mut r = renderer(k);
-    let dot = pixel_rect(&k, k.cx - 0.45, k.cx + 0.45, k.cy - 0.45, k.cy + 0.45, 1.7);
-    let f = render_one(&mut r, vec![mesh(&dot, 4)]);
-    let lit: Vec<usize> = (0..f.mask.len()).filter(|&i| f.mask[i] == 4).collect();
-    let expected = (k.cy.round() as u32 * k.width + k.cx.round() as u32) as usize;
-    assert_eq!(lit, vec![expected]);
+    for mut r in all(k, RenderOptions::default()) {
+        let dot = pixel_rect(&k, k.cx - 0.45, k.cx + 0.45, k.cy - 0.45, k.cy + 0.45, 1.7);
+        let f = render_one(&mut r, vec![mesh(&dot, 4)]);
+        let lit: Vec<usize> = (0..f.mask.len()).filter(|&i| f.mask[i] == 4).collect();
+        let expected = (k.cy.round() as u32 * k.width + k.cx.round() as u32) as usize;
+        assert_eq!(lit, vec![expected]);
+    }
 }
 
 #[test]
 fn closest_mesh_wins_the_mask_whatever_the_draw_order() {
     let k = small();
-    let mut r = renderer(k);
-    let near = pixel_rect(&k, 20.25, 90.75, 20.25, 80.75, 2.0);
-    let far = pixel_rect(&k, 50.25, 140.75, 40.25, 110.75, 3.0);
-    let a = render_one(&mut r, vec![mesh(&near, 1), mesh(&far, 2)]);
-    let b = render_one(&mut r, vec![mesh(&far, 2), mesh(&near, 1)]);
-    assert_eq!(a, b);
-    let at = |u: u32, v: u32| (v * k.width + u) as usize;
-    let check = |u, v, mask: u8, depth: f32| {
-        assert_eq!(a.mask[at(u, v)], mask, "({u}, {v}) mask");
-        assert!(
-            (a.depth[at(u, v)] - depth).abs() <= 1e-5 * depth,
-            "({u}, {v}) depth"
-        );
-    };
-    check(70, 60, 1, 2.0); // overlap: the nearer person
-    check(120, 100, 2, 3.0); // only the far one
-    check(30, 30, 1, 2.0); // only the near one
-    check(5, 115, 0, 0.0); // background
-    let ones = a.mask.iter().filter(|&&m| m == 1).count();
-    let twos = a.mask.iter().filter(|&&m| m == 2).count();
-    assert_eq!(ones, 70 * 60);
-    assert_eq!(twos, 90 * 70 - 40 * 40);
+    for mut r in all(k, RenderOptions::default()) {
+        let near = pixel_rect(&k, 20.25, 90.75, 20.25, 80.75, 2.0);
+        let far = pixel_rect(&k, 50.25, 140.75, 40.25, 110.75, 3.0);
+        let a = render_one(&mut r, vec![mesh(&near, 1), mesh(&far, 2)]);
+        let b = render_one(&mut r, vec![mesh(&far, 2), mesh(&near, 1)]);
+        assert_eq!(a, b);
+        let at = |u: u32, v: u32| (v * k.width + u) as usize;
+        let check = |u, v, mask: u8, depth: f32| {
+            assert_eq!(a.mask[at(u, v)], mask, "({u}, {v}) mask");
+            assert!(
+                (a.depth[at(u, v)] - depth).abs() <= 1e-5 * depth,
+                "({u}, {v}) depth"
+            );
+        };
+        check(70, 60, 1, 2.0); // overlap: the nearer person
+        check(120, 100, 2, 3.0); // only the far one
+        check(30, 30, 1, 2.0); // only the near one
+        check(5, 115, 0, 0.0); // background
+        let ones = a.mask.iter().filter(|&&m| m == 1).count();
+        let twos = a.mask.iter().filter(|&&m| m == 2).count();
+        assert_eq!(ones, 70 * 60);
+        assert_eq!(twos, 90 * 70 - 40 * 40);
+    }
 }
 
 #[test]
 fn geometry_outside_near_and_far_is_clipped() {
     let k = small();
-    let mut r = renderer_with(
+    for mut r in all(
         k,
         RenderOptions {
             near: 0.1,
             far: 10.0,
             ..Default::default()
         },
-    );
-    let too_near = pixel_rect(&k, -10.0, 170.0, -10.0, 130.0, 0.09);
-    let too_far = pixel_rect(&k, -10.0, 170.0, -10.0, 130.0, 10.5);
-    let ok = pixel_rect(&k, 10.25, 20.75, 10.25, 20.75, 9.5);
-    let f = render_one(
-        &mut r,
-        vec![mesh(&too_near, 1), mesh(&too_far, 2), mesh(&ok, 3)],
-    );
-    assert_eq!(f.mask.iter().filter(|&&m| m == 3).count(), 100);
-    assert!(f.mask.iter().all(|&m| m == 0 || m == 3));
-    let empty = render_one(&mut r, vec![]);
-    assert!(empty.depth.iter().all(|&d| d == 0.0) && empty.mask.iter().all(|&m| m == 0));
+    ) {
+        let too_near = pixel_rect(&k, -10.0, 170.0, -10.0, 130.0, 0.09);
+        let too_far = pixel_rect(&k, -10.0, 170.0, -10.0, 130.0, 10.5);
+        let ok = pixel_rect(&k, 10.25, 20.75, 10.25, 20.75, 9.5);
+        let f = render_one(
+            &mut r,
+            vec![mesh(&too_near, 1), mesh(&too_far, 2), mesh(&ok, 3)],
+        );
+        assert_eq!(f.mask.iter().filter(|&&m| m == 3).count(), 100);
+        assert!(f.mask.iter().all(|&m| m == 0 || m == 3));
+        let empty = render_one(&mut r, vec![]);
+        assert!(empty.depth.iter().all(|&d| d == 0.0) && empty.mask.iter().all(|&m| m == 0));
+    }
 }
 
 /// A varied set of scenes: bodies, boxes, planes and empty images.
@@ -397,7 +426,7 @@ fn batches_and_pipelining_match_single_renders() {
     );
     let singles: Vec<Frame> = scenes
         .iter()
-        .map(|s| render_one(&mut r, s.meshes.clone()))
+        .map(|s| r.render(std::slice::from_ref(s)).expect("single").remove(0))
         .collect();
     assert!(singles[1].mask.contains(&2) && singles[1].mask.contains(&1));
     assert!(singles[2].mask.iter().all(|&m| m == 0));
@@ -481,11 +510,15 @@ fn bad_meshes_are_rejected_with_their_place() {
     assert!(e.contains("vertex 0 is not finite"), "{e}");
     // The renderer still works afterwards.
     assert_eq!(
-        render_one(&mut r, vec![mesh(&sq, 1)])
-            .mask
-            .iter()
-            .filter(|&&m| m == 1)
-            .count(),
+        r.render(&[Scene {
+            meshes: vec![mesh(&sq, 1)]
+        }])
+        .expect("render")
+        .remove(0)
+        .mask
+        .iter()
+        .filter(|&&m| m == 1)
+        .count(),
         16
     );
     let wrong = Renderer::new(
@@ -539,5 +572,69 @@ fn back_face_culling_changes_nothing_for_closed_outward_meshes() {
     assert!(
         (middle - 3.0).abs() < 1e-5,
         "culled inside-out box: depth {middle} in the middle"
+    );
+}
+
+#[test]
+fn cpu_rasteriser_agrees_with_the_gpu_on_bodies() {
+    let k = Intrinsics::kinect_v2();
+    let data = Scenes::new(&k);
+    let scenes = data.scenes();
+    let gpu = renderer(k).render(&scenes).expect("gpu");
+    let cpu_renderer = SoftRenderer::new(k, RenderOptions::default()).expect("cpu");
+    let cpu = cpu_renderer.render(&scenes).expect("cpu");
+    assert_eq!(
+        cpu,
+        cpu_renderer.render(&scenes).expect("cpu again"),
+        "CPU determinism"
+    );
+    let singles: Vec<Frame> = scenes
+        .iter()
+        .map(|s| {
+            cpu_renderer
+                .render(std::slice::from_ref(s))
+                .expect("single")
+                .remove(0)
+        })
+        .collect();
+    assert_eq!(cpu, singles, "CPU batch vs single");
+    for (i, (g, c)) in gpu.iter().zip(&cpu).enumerate() {
+        let covered = g.mask.iter().filter(|&&m| m != 0).count();
+        let mask_diff = g.mask.iter().zip(&c.mask).filter(|(a, b)| a != b).count();
+        // Both snap to 1/256 pixel and apply the top-left rule; allow rare rounding differences.
+        assert!(
+            mask_diff * 1000 <= covered.max(1),
+            "scene {i}: {mask_diff} of {covered} differ"
+        );
+        // Steep silhouettes amplify sub-pixel snapping differences; elsewhere they agree closely.
+        let (mut worst, mut loose) = (0.0f32, 0usize);
+        for (p, (&dg, &dc)) in g.depth.iter().zip(&c.depth).enumerate() {
+            if g.mask[p] == c.mask[p] && dg > 0.0 {
+                let err = (dg - dc).abs();
+                worst = worst.max(err);
+                loose += usize::from(err > 1e-5 * dg);
+            }
+        }
+        eprintln!(
+            "scene {i}: {mask_diff} mask differences, worst depth {worst:e} m, {loose} loose"
+        );
+        assert!(worst < 2e-3, "scene {i}: depth differs by {worst} m");
+        assert!(
+            loose * 20 <= covered.max(1),
+            "scene {i}: {loose} of {covered} beyond 1e-5"
+        );
+    }
+    let culling = RenderOptions {
+        cull_back_faces: true,
+        ..Default::default()
+    };
+    let culled = SoftRenderer::new(k, culling)
+        .expect("cpu")
+        .render(&scenes[..2])
+        .expect("culled");
+    assert_eq!(
+        culled[..],
+        cpu[..2],
+        "culling closed outward bodies changes nothing"
     );
 }
