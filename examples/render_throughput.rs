@@ -3,13 +3,16 @@
 //! `cargo run --example render_throughput [-- --images N]` prints images/s for batch sizes 1, 8
 //! and 32, synchronous and pipelined (two batches in flight), with the time split per image and
 //! the process CPU time per image (all threads, including the CPU rasteriser's).
-//! `--batch N` runs only that batch size; `--cull` enables back-face culling.
+//! `--batch N` runs only that batch size; `--cull` enables back-face culling; `--cpu-only` skips
+//! wgpu and measures only the CPU rasteriser ([`SoftRenderer`]).
 
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use dihgen::camera::Intrinsics;
-use dihgen::render::{ellipsoid_mesh, Frame, MeshRef, RenderOptions, Renderer, Scene};
+use dihgen::render::{
+    ellipsoid_mesh, Frame, MeshRef, RenderOptions, Renderer, Scene, SoftRenderer,
+};
 use glam::Vec3;
 
 /// Distinct body poses (vertex sets), like skinning output for consecutive samples.
@@ -19,6 +22,7 @@ fn main() -> Result<()> {
     let mut images = 256usize;
     let mut batches = vec![1usize, 8, 32];
     let mut options = RenderOptions::default();
+    let mut cpu_only = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -35,16 +39,13 @@ fn main() -> Result<()> {
                     .with_context(|| format!("--batch: bad number {v:?}"))?];
             }
             "--cull" => options.cull_back_faces = true,
-            other => bail!("unknown argument {other:?} (expected --images N, --batch N, --cull)"),
+            "--cpu-only" => cpu_only = true,
+            other => bail!(
+                "unknown argument {other:?} (expected --images N, --batch N, --cull, --cpu-only)"
+            ),
         }
     }
     let k = Intrinsics::kinect_v2();
-    let mut renderer = Renderer::new(k, options)?;
-    println!(
-        "device: {}, options {options:?}",
-        renderer.device_description()
-    );
-
     let (base, indices) = ellipsoid_mesh(Vec3::ZERO, Vec3::new(0.35, 0.9, 0.25), 120, 118);
     let poses: Vec<Vec<Vec3>> = (0..POSES)
         .map(|i| {
@@ -74,30 +75,64 @@ fn main() -> Result<()> {
         .collect();
     let empty: Vec<Scene> = (0..POSES).map(|_| Scene::default()).collect();
 
-    let first = renderer.render(&scenes[..1])?;
+    let first = SoftRenderer::new(k, options)?.render(&scenes[..1])?;
     let covered = first[0].mask.iter().filter(|&&m| m != 0).count();
     println!(
         "coverage: {:.1}% of the image",
         100.0 * covered as f64 / first[0].mask.len() as f64
     );
 
-    println!(
-        "{:<24} {:>5} {:>9} {:>7} | per image ms: {:>7} {:>7} {:>8} {:>7}",
-        "run", "batch", "images/s", "cpu ms", "upload", "encode", "gpu_wait", "unpack"
-    );
-    for &batch in &batches {
-        for pipelined in [false, true] {
-            run(&mut renderer, &scenes, batch, images, pipelined, "body")?;
+    if !cpu_only {
+        let mut renderer = Renderer::new(k, options)?;
+        println!(
+            "device: {}, options {options:?}",
+            renderer.device_description()
+        );
+
+        println!(
+            "{:<24} {:>5} {:>9} {:>7} | per image ms: {:>7} {:>7} {:>8} {:>7}",
+            "run", "batch", "images/s", "cpu ms", "upload", "encode", "gpu_wait", "unpack"
+        );
+        for &batch in &batches {
+            for pipelined in [false, true] {
+                run(&mut renderer, &scenes, batch, images, pipelined, "body")?;
+            }
         }
+        run(
+            &mut renderer,
+            &empty,
+            32,
+            images,
+            true,
+            "empty (clear+readback)",
+        )?;
     }
-    run(
-        &mut renderer,
-        &empty,
-        32,
-        images,
-        true,
-        "empty (clear+readback)",
-    )?;
+    let soft = SoftRenderer::new(k, options)?;
+    println!("device: {}", soft.device_description());
+    for &batch in &batches {
+        let mut frames: Vec<Frame> = Vec::new();
+        soft.render_into(&scenes[..batch.min(scenes.len())], &mut frames)?;
+        let (start, cpu0) = (Instant::now(), cpu_seconds());
+        let mut done = 0;
+        for i in 0..images.div_ceil(batch) {
+            let first = (i * batch) % scenes.len();
+            soft.render_into(
+                &scenes[first..(first + batch).min(scenes.len())],
+                &mut frames,
+            )?;
+            done += frames.len();
+        }
+        let secs = start.elapsed().as_secs_f64();
+        let cpu = match (cpu0, cpu_seconds()) {
+            (Some(a), Some(b)) => format!("{:.2}", 1e3 * (b - a) / done as f64),
+            _ => "n/a".to_string(),
+        };
+        println!(
+            "{:<24} {batch:>5} {:>9.1} {cpu:>7}",
+            "body, CPU rasteriser",
+            done as f64 / secs
+        );
+    }
     Ok(())
 }
 

@@ -27,7 +27,7 @@ fn renderer_with(k: Intrinsics, options: RenderOptions) -> Renderer {
 
 /// The wgpu renderer or the CPU rasteriser; the analytic tests run on both.
 enum Backend {
-    Gpu(Renderer),
+    Gpu(Box<Renderer>),
     Soft(SoftRenderer),
 }
 
@@ -42,7 +42,10 @@ impl Backend {
 
 fn all(k: Intrinsics, options: RenderOptions) -> Vec<Backend> {
     let soft = SoftRenderer::new(k, options).expect("CPU rasteriser");
-    vec![Backend::Gpu(renderer_with(k, options)), Backend::Soft(soft)]
+    vec![
+        Backend::Gpu(Box::new(renderer_with(k, options))),
+        Backend::Soft(soft),
+    ]
 }
 
 /// Two triangles spanning the quad `c` (corners in order).

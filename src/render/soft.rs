@@ -6,8 +6,9 @@
 //!
 //! Geometry: vertices are projected with the pinhole model (OpenCV pixel centres at integer
 //! coordinates) and snapped to 1/256 pixel; a pixel is covered when its centre lies inside the
-//! triangle, with the top-left rule for centres exactly on an edge, as on GPUs. Depth is 1 / (screen-space interpolated 1/z), i.e. the
-//! perspective-correct camera z, and the strictly closest surface wins (ties: first drawn).
+//! triangle, with the top-left rule for centres exactly on an edge, as on GPUs. Depth is
+//! 1 / (screen-space interpolated 1/z), i.e. the perspective-correct camera z (relative error
+//! ~1e-7), and the strictly closest surface wins (ties: first drawn).
 //! Triangles are clipped in camera space at the near plane (and at a guard band far outside the
 //! image); pixels beyond the far plane are dropped.
 //!
@@ -102,8 +103,12 @@ impl SoftRenderer {
         frame.depth.resize(n, 0.0);
         frame.mask.clear();
         frame.mask.resize(n, 0);
+        // While drawing, `depth` holds 1/z (0 = empty), so that the depth test needs no division.
         for mesh in &scene.meshes {
             self.draw_mesh(mesh, frame, scratch);
+        }
+        for d in frame.depth.iter_mut().filter(|d| **d > 0.0) {
+            *d = (1.0 / f64::from(*d)) as f32;
         }
     }
 
@@ -232,22 +237,23 @@ impl SoftRenderer {
             (p0.x - p2.x) * SUB_I,
             (p1.x - p0.x) * SUB_I,
         ];
-        let area = area as f64;
-        let far = self.options.far;
+        let inv_area = 1.0 / area as f64;
+        let min_iz = 1.0 / self.options.far;
         let width = w as usize;
         for y in y_lo..=y_hi {
             let mut e = row;
             let base = y as usize * width;
             for x in x_lo..=x_hi {
                 if e[0] >= 0 && e[1] >= 0 && e[2] >= 0 {
-                    let iz = (e[0] + b[0]) as f64 * p0.iz
+                    let iz = ((e[0] + b[0]) as f64 * p0.iz
                         + (e[1] + b[1]) as f64 * p1.iz
-                        + (e[2] + b[2]) as f64 * p2.iz;
-                    let z = (area / iz) as f32;
+                        + (e[2] + b[2]) as f64 * p2.iz)
+                        * inv_area;
+                    let iz = iz as f32;
                     let i = base + x as usize;
-                    let d = frame.depth[i];
-                    if z <= far && (d == 0.0 || z < d) {
-                        frame.depth[i] = z;
+                    // Larger 1/z is closer; empty pixels hold 0. Ties keep the first surface.
+                    if iz >= min_iz && iz > frame.depth[i] {
+                        frame.depth[i] = iz;
                         frame.mask[i] = mask;
                     }
                 }
