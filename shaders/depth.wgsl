@@ -3,7 +3,8 @@
 // Vertex positions arrive in the OpenCV camera frame (x right, y down, z forward, meters). The
 // projection constants are derived on the CPU from the pinhole intrinsics (see src/render.rs) and
 // baked in as pipeline-overridable constants. Depth testing uses a reversed-z depth buffer; the
-// metric depth written to the R32Float target is the perspective-correctly interpolated camera z.
+// metric depth is the perspective-correctly interpolated camera z, written bit for bit (bitcast)
+// to an R32Uint target: unlike R32Float, that format is renderable on every backend (also GLES).
 
 // clip.x = kx * x + bx * z
 override kx: f32;
@@ -31,14 +32,14 @@ fn vs_main(@location(0) p: vec3<f32>, @location(1) mask: u32) -> VsOut {
 }
 
 struct FsOut {
-    @location(0) depth: f32,
+    @location(0) depth: u32,
     @location(1) mask: u32,
 }
 
 @fragment
 fn fs_main(in: VsOut) -> FsOut {
     var out: FsOut;
-    out.depth = in.z;
+    out.depth = bitcast<u32>(in.z);
     out.mask = in.mask;
     return out;
 }

@@ -6,8 +6,8 @@
 //! faces, and returns per pixel the camera z of the closest surface (metric depth, 0 = nothing) and
 //! the mask id of the mesh it belongs to (0 = background).
 //!
-//! Depth is exact: camera z is a perspective-correct varying written to an `R32Float` target, while a
-//! reversed-z depth buffer only does the visibility test. Many images go into one submission (one
+//! Depth is exact: camera z is a perspective-correct varying written bit for bit to an `R32Uint`
+//! target, while a reversed-z depth buffer only does the visibility test. Many images go into one submission (one
 //! texture-array layer per image, one copy per batch into a mappable staging buffer), and
 //! [`Renderer::submit`] / [`Renderer::wait`] let the caller overlap its own work with rendering:
 //!
@@ -42,7 +42,8 @@ mod soft;
 pub use soft::SoftRenderer;
 
 const SHADER: &str = include_str!("../shaders/depth.wgsl");
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
+/// Camera z as raw f32 bits (R32Float is not renderable on every backend).
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 const MASK_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
 const ZBUF_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const VERTEX_STRIDE: u64 = 12;
@@ -324,7 +325,7 @@ fn select_adapter() -> Result<wgpu::Adapter> {
     }
     if !seen.is_empty() {
         bail!(
-            "no graphics adapter can render R32Float/R8Uint targets; adapters found: {}",
+            "no graphics adapter can render R32Uint/R8Uint targets; adapters found: {}",
             seen.join(", ")
         );
     }
