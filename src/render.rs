@@ -25,6 +25,9 @@
 //! submission at a time and blocks a second `submit` until the first finished, so on the CPU the
 //! overlap has to come from the caller's work between `submit` and `wait`.
 //!
+//! [`SoftRenderer`] is a CPU rasteriser with the same conventions and outputs (checked against this
+//! renderer in tests/render.rs); on CPU-only machines it is several times cheaper than lavapipe.
+//!
 //! Runs on any wgpu adapter: a hardware GPU when present, otherwise Mesa's lavapipe (Vulkan on the
 //! CPU), otherwise the GL backend (llvmpipe). `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and
 //! `WGPU_POWER_PREF` override the choice.
@@ -89,6 +92,7 @@ pub struct MeshRef<'a> {
 /// Everything drawn into one image.
 #[derive(Debug, Clone, Default)]
 pub struct Scene<'a> {
+    /// The meshes, drawn in order; the closest surface wins, ties go to the earlier mesh.
     pub meshes: Vec<MeshRef<'a>>,
 }
 
