@@ -6,8 +6,8 @@
 //! faces, and returns per pixel the camera z of the closest surface (metric depth, 0 = nothing) and
 //! the mask id of the mesh it belongs to (0 = background).
 //!
-//! Depth is exact: camera z is a perspective-correct varying written to an `R32Float` target, while a
-//! reversed-z depth buffer only does the visibility test. Many images go into one submission (one
+//! Depth is exact: camera z is a perspective-correct varying written bit for bit to an `R32Uint`
+//! target, while a reversed-z depth buffer only does the visibility test. Many images go into one submission (one
 //! texture-array layer per image, one copy per batch into a mappable staging buffer), and
 //! [`Renderer::submit`] / [`Renderer::wait`] let the caller overlap its own work with rendering:
 //!
@@ -25,6 +25,9 @@
 //! submission at a time and blocks a second `submit` until the first finished, so on the CPU the
 //! overlap has to come from the caller's work between `submit` and `wait`.
 //!
+//! [`SoftRenderer`] is a CPU rasteriser with the same conventions and outputs (checked against this
+//! renderer in tests/render.rs); on CPU-only machines it is several times cheaper than lavapipe.
+//!
 //! Runs on any wgpu adapter: a hardware GPU when present, otherwise Mesa's lavapipe (Vulkan on the
 //! CPU), otherwise the GL backend (llvmpipe). `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and
 //! `WGPU_POWER_PREF` override the choice.
@@ -38,8 +41,12 @@ use glam::Vec3;
 
 use crate::camera::Intrinsics;
 
+mod soft;
+pub use soft::SoftRenderer;
+
 const SHADER: &str = include_str!("../shaders/depth.wgsl");
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
+/// Camera z as raw f32 bits (R32Float is not renderable on every backend).
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 const MASK_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
 const ZBUF_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const VERTEX_STRIDE: u64 = 12;
@@ -85,6 +92,7 @@ pub struct MeshRef<'a> {
 /// Everything drawn into one image.
 #[derive(Debug, Clone, Default)]
 pub struct Scene<'a> {
+    /// The meshes, drawn in order; the closest surface wins, ties go to the earlier mesh.
     pub meshes: Vec<MeshRef<'a>>,
 }
 
@@ -321,7 +329,7 @@ fn select_adapter() -> Result<wgpu::Adapter> {
     }
     if !seen.is_empty() {
         bail!(
-            "no graphics adapter can render R32Float/R8Uint targets; adapters found: {}",
+            "no graphics adapter can render R32Uint/R8Uint targets; adapters found: {}",
             seen.join(", ")
         );
     }
@@ -339,26 +347,7 @@ impl Renderer {
     /// Opens a graphics device and builds the pipeline for this camera.
     pub fn new(intrinsics: Intrinsics, options: RenderOptions) -> Result<Renderer> {
         let k = intrinsics;
-        ensure!(
-            k.width > 0 && k.height > 0,
-            "render: image size {}×{} is empty",
-            k.width,
-            k.height
-        );
-        ensure!(
-            [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0,
-            "render: intrinsics need finite values and fx, fy > 0 (got {k:?})"
-        );
-        ensure!(
-            options.near.is_finite() && options.near > 0.0 && options.far > options.near,
-            "render: need 0 < near < far (got near {} m, far {} m)",
-            options.near,
-            options.far
-        );
-        ensure!(
-            options.max_layers > 0,
-            "render: max_layers must be at least 1"
-        );
+        validate_setup(&k, &options)?;
 
         let adapter = select_adapter()?;
         let info = adapter.get_info();
@@ -712,33 +701,8 @@ impl Renderer {
         for (s, scene) in scenes.iter().enumerate() {
             let start = self.draws.len();
             for (m, mesh) in scene.meshes.iter().enumerate() {
+                validate_mesh(s, m, mesh)?;
                 let place = || format!("render: scene {s}, mesh {m}");
-                ensure!(
-                    mesh.mask_id != 0,
-                    "{}: mask id 0 is reserved for background",
-                    place()
-                );
-                ensure!(
-                    mesh.indices.len() % 3 == 0,
-                    "{}: index count {} is not a multiple of 3",
-                    place(),
-                    mesh.indices.len()
-                );
-                if let Some(&max) = mesh.indices.iter().max() {
-                    ensure!(
-                        (max as usize) < mesh.positions.len(),
-                        "{}: index {max} out of range for {} vertices",
-                        place(),
-                        mesh.positions.len()
-                    );
-                }
-                if let Some(v) = mesh.positions.iter().position(|p| !p.is_finite()) {
-                    bail!(
-                        "{}: vertex {v} is not finite ({})",
-                        place(),
-                        mesh.positions[v]
-                    );
-                }
                 let base_vertex = i32::try_from(vertex_count)
                     .map_err(|_| anyhow!("{}: batch exceeds 2^31 vertices", place()))?;
                 // Meshes of one batch that share an index slice (the same character) share its
@@ -883,6 +847,63 @@ impl Renderer {
             None => Ok(()),
         }
     }
+}
+
+/// Checks a mesh before drawing: mask id, index count and range, finite vertices.
+fn validate_mesh(s: usize, m: usize, mesh: &MeshRef) -> Result<()> {
+    let place = || format!("render: scene {s}, mesh {m}");
+    ensure!(
+        mesh.mask_id != 0,
+        "{}: mask id 0 is reserved for background",
+        place()
+    );
+    ensure!(
+        mesh.indices.len().is_multiple_of(3),
+        "{}: index count {} is not a multiple of 3",
+        place(),
+        mesh.indices.len()
+    );
+    if let Some(&max) = mesh.indices.iter().max() {
+        ensure!(
+            (max as usize) < mesh.positions.len(),
+            "{}: index {max} out of range for {} vertices",
+            place(),
+            mesh.positions.len()
+        );
+    }
+    if let Some(v) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        bail!(
+            "{}: vertex {v} is not finite ({})",
+            place(),
+            mesh.positions[v]
+        );
+    }
+    Ok(())
+}
+
+/// Checks the camera and options shared by both renderers.
+fn validate_setup(k: &Intrinsics, options: &RenderOptions) -> Result<()> {
+    ensure!(
+        k.width > 0 && k.height > 0,
+        "render: image size {}×{} is empty",
+        k.width,
+        k.height
+    );
+    ensure!(
+        [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0,
+        "render: intrinsics need finite values and fx, fy > 0 (got {k:?})"
+    );
+    ensure!(
+        options.near.is_finite() && options.near > 0.0 && options.far > options.near,
+        "render: need 0 < near < far (got near {} m, far {} m)",
+        options.near,
+        options.far
+    );
+    ensure!(
+        options.max_layers > 0,
+        "render: max_layers must be at least 1"
+    );
+    Ok(())
 }
 
 /// Stops glibc from handing freed heap memory back to the OS after every image.
