@@ -20,7 +20,14 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// A Kinect v2-like depth camera: 512×424, fx = fy = 365, principal point at the centre.
     pub fn kinect_v2() -> Self {
-        Self { width: 512, height: 424, fx: 365.0, fy: 365.0, cx: 255.5, cy: 211.5 }
+        Self {
+            width: 512,
+            height: 424,
+            fx: 365.0,
+            fy: 365.0,
+            cx: 255.5,
+            cy: 211.5,
+        }
     }
 
     /// Pixel coordinates of a camera-frame point (z > 0).

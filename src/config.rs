@@ -10,6 +10,19 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{Intrinsics, ViewSampling};
 use crate::label::LabelConfig;
 
+/// The rasteriser of a run. Both follow the same conventions and give the same masks; depth
+/// agrees to well under a millimeter (see `tests/render.rs`), so a dataset records which one
+/// made it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum RendererKind {
+    /// wgpu: a GPU when there is one, else Mesa's lavapipe (Vulkan on the CPU) or GL.
+    Wgpu,
+    /// dihgen's own multi-threaded CPU rasteriser: on machines without a GPU it renders
+    /// bodies with 3–4× less CPU time than lavapipe.
+    Cpu,
+}
+
 /// Everything that determines the output of a render run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -34,6 +47,8 @@ pub struct RenderConfig {
     pub labels: LabelConfig,
     /// Also write float32 depth in OpenEXR (`<key>.depth.exr`, meters).
     pub depth_exr: bool,
+    /// Which rasteriser renders depth and masks.
+    pub renderer: RendererKind,
     /// Images rendered per GPU submission.
     pub batch: usize,
     /// Draws tried for one sample before the run stops with an error.
@@ -53,6 +68,7 @@ impl Default for RenderConfig {
             camera: ViewSampling::default(),
             labels: LabelConfig::default(),
             depth_exr: false,
+            renderer: RendererKind::Wgpu,
             batch: 32,
             max_attempts: 1000,
         }

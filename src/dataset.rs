@@ -15,8 +15,9 @@ use crate::assets::{self, Clip};
 use crate::camera::{Camera, Torso};
 use crate::character::Character;
 use crate::config::RenderConfig;
+use crate::config::RendererKind;
 use crate::label::{self, KeypointRig};
-use crate::render::{self, Renderer};
+use crate::render::{self, Renderer, SoftRenderer};
 use crate::retarget::Retarget;
 use crate::rng::Rng;
 use crate::sample::{Keypoint, Person, SampleMeta, SCHEMA};
@@ -59,6 +60,52 @@ pub struct RunSummary {
     pub elapsed: Duration,
     pub stages: StageTimes,
     pub device: String,
+}
+
+/// The rasteriser of a run.
+enum Raster {
+    Wgpu(Renderer),
+    Cpu(SoftRenderer),
+}
+
+/// A submitted batch: on the GPU, or already rendered by the CPU rasteriser.
+enum Pending {
+    Gpu(render::Ticket),
+    Done(Vec<render::Frame>),
+}
+
+impl Raster {
+    fn new(kind: RendererKind, intrinsics: crate::camera::Intrinsics) -> Result<Self> {
+        let options = render::RenderOptions::default();
+        Ok(match kind {
+            RendererKind::Wgpu => Raster::Wgpu(Renderer::new(intrinsics, options)?),
+            RendererKind::Cpu => Raster::Cpu(SoftRenderer::new(intrinsics, options)?),
+        })
+    }
+
+    fn device_description(&self) -> String {
+        match self {
+            Raster::Wgpu(r) => r.device_description(),
+            Raster::Cpu(r) => r.device_description(),
+        }
+    }
+
+    fn submit(&mut self, scenes: &[render::Scene]) -> Result<Pending> {
+        Ok(match self {
+            Raster::Wgpu(r) => Pending::Gpu(r.submit(scenes)?),
+            Raster::Cpu(r) => Pending::Done(r.render(scenes)?),
+        })
+    }
+
+    fn wait(&mut self, pending: Pending) -> Result<Vec<render::Frame>> {
+        match (self, pending) {
+            (Raster::Wgpu(r), Pending::Gpu(ticket)) => r.wait(ticket),
+            (_, Pending::Done(frames)) => Ok(frames),
+            (Raster::Cpu(_), Pending::Gpu(_)) => {
+                anyhow::bail!("internal error: a GPU ticket was redeemed on the CPU rasteriser")
+            }
+        }
+    }
 }
 
 /// A drawn, accepted sample before rendering.
@@ -287,7 +334,7 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
         .map(|&s| shard_range(cfg, s).count() as u64)
         .sum();
     let bar = progress_bar(options.progress, samples);
-    let mut renderer = Renderer::new(cfg.intrinsics, render::RenderOptions::default())?;
+    let mut renderer = Raster::new(cfg.renderer, cfg.intrinsics)?;
     let device = renderer.device_description();
     let mut stages = StageTimes::default();
     let mut rejected = BTreeMap::new();
@@ -345,7 +392,7 @@ fn progress_bar(show: bool, total: u64) -> indicatif::ProgressBar {
 /// encodes and writes batch b − 1.
 fn write_shard(
     generator: &Generator,
-    renderer: &mut Renderer,
+    renderer: &mut Raster,
     out: &Path,
     shard: u64,
     bar: &indicatif::ProgressBar,
@@ -382,7 +429,7 @@ fn write_shard(
         let handle = scope.spawn(move || consumer(rx));
         // One batch stays in flight on the GPU while the CPU draws and skins the next one.
         let mut produce = || -> Result<()> {
-            let mut in_flight: Option<(Vec<Drawn>, render::Ticket)> = None;
+            let mut in_flight: Option<(Vec<Drawn>, Pending)> = None;
             let mut batches = indices.chunks(cfg.batch);
             loop {
                 let t0 = Instant::now();

@@ -153,6 +153,9 @@ struct Settings {
     /// Images per GPU submission.
     #[arg(long)]
     batch: Option<usize>,
+    /// Rasteriser: wgpu (GPU, or lavapipe on the CPU) or dihgen's own CPU rasteriser.
+    #[arg(long, value_enum)]
+    renderer: Option<dihgen::config::RendererKind>,
 }
 
 impl Settings {
@@ -199,6 +202,9 @@ impl Settings {
         }
         if let Some(b) = self.batch {
             c.batch = b;
+        }
+        if let Some(r) = self.renderer {
+            c.renderer = r;
         }
         c.validate()?;
         Ok(c)

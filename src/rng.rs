@@ -21,7 +21,14 @@ impl Rng {
     /// A generator for one seed.
     pub fn new(seed: u64) -> Self {
         let mut st = seed;
-        Self { s: [splitmix64(&mut st), splitmix64(&mut st), splitmix64(&mut st), splitmix64(&mut st)] }
+        Self {
+            s: [
+                splitmix64(&mut st),
+                splitmix64(&mut st),
+                splitmix64(&mut st),
+                splitmix64(&mut st),
+            ],
+        }
     }
 
     /// An independent stream for item `index` of a run with `seed`, so that any split of the
@@ -75,8 +82,14 @@ mod tests {
     fn streams_are_reproducible_and_distinct() {
         let a: Vec<u64> = (0..4).map(|_| Rng::for_item(7, 3).next_u64()).collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
-        assert_ne!(Rng::for_item(7, 3).next_u64(), Rng::for_item(7, 4).next_u64());
-        assert_ne!(Rng::for_item(7, 3).next_u64(), Rng::for_item(8, 3).next_u64());
+        assert_ne!(
+            Rng::for_item(7, 3).next_u64(),
+            Rng::for_item(7, 4).next_u64()
+        );
+        assert_ne!(
+            Rng::for_item(7, 3).next_u64(),
+            Rng::for_item(8, 3).next_u64()
+        );
     }
 
     #[test]

@@ -312,3 +312,49 @@ fn rendered_dataset_exports_to_coco_that_pycocotools_loads_and_previews() {
         img.height()
     );
 }
+
+#[test]
+fn cpu_rasteriser_gives_the_same_labels_and_masks_as_wgpu() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (gpu, cpu) = (tmp.path().join("wgpu"), tmp.path().join("cpu"));
+    render(&gpu, &["--count", "4", "--renderer", "wgpu"]);
+    render(&cpu, &["--count", "4", "--renderer", "cpu"]);
+    let a: Vec<_> = Dataset::open(&gpu)
+        .unwrap()
+        .samples()
+        .map(|s| s.unwrap())
+        .collect();
+    let b: Vec<_> = Dataset::open(&cpu)
+        .unwrap()
+        .samples()
+        .map(|s| s.unwrap())
+        .collect();
+    assert_eq!(a.len(), 4);
+    for (x, y) in a.iter().zip(&b) {
+        let vis = |s: &dihgen::shard::SampleRecord| {
+            s.meta.people[0]
+                .keypoints
+                .iter()
+                .map(|k| k.visibility)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(vis(x), vis(y), "{}", x.key);
+        let mask_diff = x.mask.iter().zip(&y.mask).filter(|(p, q)| p != q).count();
+        assert!(
+            mask_diff * 1000 <= x.mask.len(),
+            "{}: {mask_diff} mask pixels differ",
+            x.key
+        );
+        let depth_diff = x
+            .depth_mm
+            .iter()
+            .zip(&y.depth_mm)
+            .filter(|(p, q)| p.abs_diff(**q) > 1)
+            .count();
+        assert!(
+            depth_diff * 1000 <= x.depth_mm.len(),
+            "{}: {depth_diff} depth pixels differ by > 1 mm",
+            x.key
+        );
+    }
+}

@@ -20,9 +20,15 @@ pub fn assets() -> Option<PathBuf> {
         return Some(dir);
     }
     if std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref() == Ok("1") {
-        panic!("test assets not found at {} (DIHGEN_REQUIRE_TEST_ASSETS=1)", dir.display());
+        panic!(
+            "test assets not found at {} (DIHGEN_REQUIRE_TEST_ASSETS=1)",
+            dir.display()
+        );
     }
-    eprintln!("skipped: test assets not found at {} (set DIHGEN_TEST_ASSETS)", dir.display());
+    eprintln!(
+        "skipped: test assets not found at {} (set DIHGEN_TEST_ASSETS)",
+        dir.display()
+    );
     None
 }
 
