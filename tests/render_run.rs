@@ -8,7 +8,7 @@ use std::path::Path;
 
 use dihgen::shard::Dataset;
 
-/// Runs `dihgen render` on 10 samples in shards of 4 (seed 11 unless `extra` says otherwise).
+/// Runs `dihgen render` in shards of 4 (10 samples, seed 11, unless `extra` says otherwise).
 fn try_render(out: &Path, extra: &[&str]) -> std::process::Output {
     let mut cmd = common::dihgen();
     cmd.args([
