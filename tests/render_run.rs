@@ -11,14 +11,10 @@ use dihgen::shard::Dataset;
 /// Runs `dihgen render` in shards of 4 (10 samples, seed 11, unless `extra` says otherwise).
 fn try_render(out: &Path, extra: &[&str]) -> std::process::Output {
     let mut cmd = common::dihgen();
-    cmd.args([
-        "render",
-        "--no-progress",
-        "--count",
-        "10",
-        "--shard-size",
-        "4",
-    ]);
+    cmd.args(["render", "--no-progress", "--shard-size", "4"]);
+    if !extra.contains(&"--count") {
+        cmd.args(["--count", "10"]);
+    }
     if !extra.contains(&"--seed") {
         cmd.args(["--seed", "11"]);
     }
