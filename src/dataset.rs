@@ -310,6 +310,16 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     );
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("cannot create output folder {}", options.out.display()))?;
+    let config_json = serde_json::to_value(cfg)?;
+    if options.out.join("manifest.json").exists() {
+        let existing = shard::Manifest::read(&options.out)?;
+        anyhow::ensure!(
+            existing.config == config_json,
+            "{} holds a dataset made with a different configuration (see its manifest.json); \
+             choose another --out, or render with the same settings to resume or extend it",
+            options.out.display()
+        );
+    }
     let start = Instant::now();
     let mine: Vec<u64> = (0..cfg.shard_total())
         .filter(|s| s % options.shard_count == options.shard_index)
@@ -352,7 +362,7 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     let manifest = shard::Manifest::collect(
         &options.out,
         &cfg.name,
-        serde_json::to_value(cfg)?,
+        config_json,
         cfg.seed,
         cfg.shard_size,
         cfg.shard_total(),

@@ -104,6 +104,13 @@ fn resume_renders_only_missing_shards_and_refuses_to_overwrite_without_it() {
     let msg = String::from_utf8_lossy(&refused.stderr);
     assert!(msg.contains("--resume"), "{msg}");
 
+    let other = try_render(&dir, &["--resume", "--seed", "3"]);
+    let msg = String::from_utf8_lossy(&other.stderr);
+    assert!(
+        !other.status.success() && msg.contains("different configuration"),
+        "{msg}"
+    );
+
     let resumed = render(&dir, &["--resume"]);
     let stdout = String::from_utf8_lossy(&resumed.stdout);
     assert!(stdout.contains("wrote 4 samples in 1 shards"), "{stdout}");
