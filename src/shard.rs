@@ -88,14 +88,16 @@ fn check_len(what: &str, len: usize, width: u32, height: u32) -> Result<()> {
 /// Rounds to the nearest millimeter. Zero, negative and non-finite depths, and depths beyond
 /// [`MAX_DEPTH_M`] (which do not fit in 16 bits), become 0 = no data.
 pub fn depth_m_to_mm(depth_m: f32) -> u16 {
-    if !depth_m.is_finite() || depth_m <= 0.0 {
+    // `!(d > 0)` is also true for NaN. Most pixels of a render are background, so this is hot.
+    if !(depth_m > 0.0) {
         return 0;
     }
-    let mm = (depth_m as f64 * 1000.0).round();
-    if mm > u16::MAX as f64 {
-        0
-    } else {
+    // Adding 0.5 and truncating rounds half up, as `round` does for positive values.
+    let mm = depth_m as f64 * 1000.0 + 0.5;
+    if mm < u16::MAX as f64 + 1.0 {
         mm as u16
+    } else {
+        0
     }
 }
 
