@@ -19,9 +19,11 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use glam::{DVec3, Mat4, Vec3};
+use rayon::prelude::*;
 use serde_json::Value;
 
 use crate::character::{Anchor, Character, Joint, Skeleton, SkinWeights};
@@ -42,7 +44,7 @@ const BODY_GROUP: &str = "body";
 /// Joint cubes whose midpoint defines the horizontal centre of the character.
 const HIP_CUBES: [&str; 2] = ["joint-l-upper-leg", "joint-r-upper-leg"];
 /// Base-mesh units (decimeters) to meters.
-const OBJ_TO_METERS: f64 = 0.1;
+pub const OBJ_TO_METERS: f64 = 0.1;
 /// Half-width (meters) of the slab around the head's mid-sagittal plane searched for `HeadTop`.
 const HEAD_TOP_SLAB: f64 = 0.01;
 
@@ -67,8 +69,9 @@ const ANCHORS: [(&str, AnchorSource, &str); 3] = [
 
 /// MakeHuman macro parameters, each in [0, 1] (MakeHuman's slider values).
 ///
-/// Breast size and firmness stay at their neutral 0.5, for which MakeHuman has no targets.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+/// Breast size and firmness act through MakeHuman's female breast targets only (their weight is
+/// scaled by the female share of `gender`); 0.5 is neutral.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MacroParams {
     /// 0 female, 1 male.
     pub gender: f64,
@@ -84,6 +87,16 @@ pub struct MacroParams {
     pub proportions: f64,
     /// Race mix (African, Asian, Caucasian); normalized to sum 1.
     pub race: [f64; 3],
+    /// 0 minimum, 0.5 average, 1 maximum cup size.
+    #[serde(default = "half")]
+    pub breast_size: f64,
+    /// 0 minimum, 0.5 average, 1 maximum firmness.
+    #[serde(default = "half")]
+    pub breast_firmness: f64,
+}
+
+fn half() -> f64 {
+    0.5
 }
 
 impl Default for MacroParams {
@@ -97,6 +110,8 @@ impl Default for MacroParams {
             height: 0.5,
             proportions: 0.5,
             race: [1.0 / 3.0; 3],
+            breast_size: 0.5,
+            breast_firmness: 0.5,
         }
     }
 }
@@ -141,6 +156,13 @@ pub struct Built {
     pub rig_default_heads: Vec<Vec3>,
     /// Number of base-mesh vertices in the `body` vertex group.
     pub body_group_vertices: usize,
+    /// World positions of all shaped base-mesh vertices, helpers included (clothes proxies
+    /// reference helper vertices).
+    pub base_positions: Vec<Vec3>,
+    /// Base-mesh index of each character vertex.
+    pub body_vertices: Vec<usize>,
+    /// Skin influences of every base-mesh vertex (indices into the character's skeleton).
+    pub base_influences: Arc<Influences>,
 }
 
 /// Builds one character.
@@ -174,177 +196,278 @@ pub fn write_defaults(mpfb2: &Path, out: &Path) -> Result<Vec<PathBuf>> {
 
 /// Builds one character and reports how it was placed.
 pub fn build_detailed(mpfb2: &Path, spec: &CharacterSpec) -> Result<Built> {
-    ensure!(
-        mpfb2.is_dir(),
-        "MakeHuman data folder {} not found (run scripts/fetch-anny.sh)",
-        mpfb2.display()
-    );
-    let obj_path = mpfb2.join(BASE_OBJ);
-    let mut obj = parse_obj(&read_text(&obj_path)?, &obj_path)?;
-    let groups_path = mpfb2.join(VERTEX_GROUPS);
-    let groups = VertexGroups::parse(&read_text(&groups_path)?, &groups_path, obj.positions.len())?;
-
-    for (file, weight) in macro_targets(&mpfb2.join(MACRO_TARGETS), &spec.params)? {
-        let target = parse_target(&read_gz(&file)?, &file, obj.positions.len())?;
-        for (v, d) in target {
-            obj.positions[v] += weight * d;
-        }
-    }
-    let verts: Vec<DVec3> = obj.positions.iter().map(|p| *p * OBJ_TO_METERS).collect();
-
-    // Body surface: the faces of obj group `body`, which must only use `body` group vertices.
-    let body_set = groups.members(BODY_GROUP)?;
-    let mut keep = vec![u32::MAX; verts.len()];
-    let mut kept: Vec<usize> = Vec::new();
-    let mut tri_src: Vec<usize> = Vec::new();
-    let mut n_body_faces = 0;
-    for face in obj.faces.iter().filter(|f| f.group == BODY_GROUP) {
-        n_body_faces += 1;
-        for &v in &face.vertices {
-            ensure!(
-                body_set.contains(&v),
-                "{}:{}: face of group '{BODY_GROUP}' uses vertex {} (1-based {}), which is not in \
-                 vertex group '{BODY_GROUP}' of {}",
-                obj_path.display(),
-                face.line,
-                v,
-                v + 1,
-                groups_path.display()
-            );
-        }
-        for i in 1..face.vertices.len() - 1 {
-            tri_src.extend([face.vertices[0], face.vertices[i], face.vertices[i + 1]]);
-        }
-    }
-    ensure!(
-        n_body_faces > 0,
-        "{}: no faces in group '{BODY_GROUP}'",
-        obj_path.display()
-    );
-    let mut indices = Vec::with_capacity(tri_src.len());
-    for &v in &tri_src {
-        if keep[v] == u32::MAX {
-            keep[v] = kept.len() as u32;
-            kept.push(v);
-        }
-        indices.push(keep[v]);
-    }
-    ensure!(
-        kept.len() == body_set.len(),
-        "{}: the faces of group '{BODY_GROUP}' use {} vertices, but vertex group '{BODY_GROUP}' of {} \
-         has {} (truncated or mismatched file?)",
-        obj_path.display(),
-        kept.len(),
-        groups_path.display(),
-        body_set.len()
-    );
-    // Renumber in base-mesh order so that the output is independent of the face order.
-    kept.sort_unstable();
-    for (new, &old) in kept.iter().enumerate() {
-        keep[old] = new as u32;
-    }
-    for (i, &v) in indices.iter_mut().zip(&tri_src) {
-        *i = keep[v];
-    }
-
-    // Placement: lowest body vertex on y = 0, centred between the hip joints.
-    let hip_mid =
-        (groups.centre(HIP_CUBES[0], &verts)? + groups.centre(HIP_CUBES[1], &verts)?) / 2.0;
-    let min_y = kept
-        .iter()
-        .map(|&v| verts[v].y)
-        .fold(f64::INFINITY, f64::min);
-    let offset = DVec3::new(-hip_mid.x, -min_y, -hip_mid.z);
-    let world = |p: DVec3| (p + offset).as_vec3();
-
-    let rig_path = mpfb2.join(RIG);
-    let rig = Rig::parse(&read_text(&rig_path)?, &rig_path)?;
-    let mut joints = Vec::with_capacity(rig.joints.len());
-    let mut rig_default_heads = Vec::with_capacity(rig.joints.len());
-    for j in &rig.joints {
-        let head = match &j.head {
-            HeadSource::Cube(name) => groups
-                .centre(name, &verts)
-                .with_context(|| format!("{}: joint '{}' head", rig_path.display(), j.name))?,
-            HeadSource::Mean(ids) => {
-                let mut sum = DVec3::ZERO;
-                for &v in ids {
-                    let p = verts.get(v).ok_or_else(|| {
-                        anyhow!(
-                            "{}: joint '{}' head: vertex {v} out of range (mesh has {})",
-                            rig_path.display(),
-                            j.name,
-                            verts.len()
-                        )
-                    })?;
-                    sum += *p;
-                }
-                sum / ids.len() as f64
-            }
-        };
-        joints.push(Joint {
-            name: j.name.clone(),
-            parent: j.parent,
-            bind_world: Mat4::from_translation(world(head)),
-        });
-        let [bx, by, bz] = j.default_head;
-        rig_default_heads.push(world(DVec3::new(bx, bz, -by)));
-    }
-
-    let weights_path = mpfb2.join(WEIGHTS);
-    let weights = parse_weights(
-        &read_text(&weights_path)?,
-        &weights_path,
-        &rig,
-        &keep,
-        &kept,
-    )?;
-
-    let positions: Vec<Vec3> = kept.iter().map(|&v| world(verts[v])).collect();
-    let mut anchors = Vec::with_capacity(ANCHORS.len());
-    for (name, source, joint_name) in ANCHORS {
-        let joint = rig.index(joint_name).ok_or_else(|| {
-            anyhow!(
-                "{}: anchor '{name}' needs joint '{joint_name}'",
-                rig_path.display()
-            )
-        })?;
-        let p = match source {
-            AnchorSource::Cube(cube) => groups
-                .centre(cube, &verts)
-                .with_context(|| format!("anchor '{name}'"))?,
-            AnchorSource::HeadTop => {
-                let x = joints[joint].bind_world.w_axis.x as f64 - offset.x;
-                kept.iter()
-                    .map(|&v| verts[v])
-                    .filter(|p| (p.x - x).abs() <= HEAD_TOP_SLAB)
-                    .max_by(|a, b| a.y.total_cmp(&b.y))
-                    .ok_or_else(|| anyhow!("anchor '{name}': no body vertex near x = {x} m"))?
-            }
-        };
-        anchors.push(Anchor {
-            name: name.to_string(),
-            joint,
-            bind_position: world(p),
-        });
-    }
-
-    Ok(Built {
-        character: Character {
-            id: spec.id.clone(),
-            skeleton: Skeleton { joints },
-            positions,
-            indices,
-            weights,
-            anchors,
-        },
-        offset: offset.as_vec3(),
-        rig_default_heads,
-        body_group_vertices: body_set.len(),
-    })
+    Builder::new(mpfb2)?.build(spec)
 }
 
-fn read_text(path: &Path) -> Result<String> {
+/// Per base-mesh vertex: its skin influences (joint, weight), normalized, largest first; empty
+/// for vertices the weights file does not cover.
+pub type Influences = Vec<Vec<(u16, f32)>>;
+
+/// Parsed targets by file.
+type TargetCache = BTreeMap<PathBuf, Arc<Vec<(usize, DVec3)>>>;
+
+/// The shape-independent MakeHuman inputs, parsed once and shared by many builds.
+///
+/// Targets are parsed on first use and cached, so building a cast costs one load plus the
+/// per-character target mixing.
+#[derive(Debug)]
+pub struct Builder {
+    mpfb2: PathBuf,
+    base: Vec<DVec3>,
+    groups: VertexGroups,
+    rig: Rig,
+    rig_path: PathBuf,
+    /// Body vertices (base-mesh indices) in output order.
+    kept: Vec<usize>,
+    /// Body triangles over output vertices.
+    indices: Vec<u32>,
+    influences: Arc<Influences>,
+    targets: Mutex<TargetCache>,
+}
+
+impl Builder {
+    /// Loads the base mesh, vertex groups, rig and weights of an mpfb2 folder.
+    pub fn new(mpfb2: &Path) -> Result<Builder> {
+        ensure!(
+            mpfb2.is_dir(),
+            "MakeHuman data folder {} not found (run scripts/fetch-anny.sh)",
+            mpfb2.display()
+        );
+        let obj_path = mpfb2.join(BASE_OBJ);
+        let obj = parse_obj(&read_text(&obj_path)?, &obj_path)?;
+        let groups_path = mpfb2.join(VERTEX_GROUPS);
+        let groups =
+            VertexGroups::parse(&read_text(&groups_path)?, &groups_path, obj.positions.len())?;
+
+        // Body surface: the faces of obj group `body`, which must only use `body` group vertices.
+        let body_set = groups.members(BODY_GROUP)?;
+        let mut keep = vec![u32::MAX; obj.positions.len()];
+        let mut kept: Vec<usize> = Vec::new();
+        let mut tri_src: Vec<usize> = Vec::new();
+        let mut n_body_faces = 0;
+        for face in obj.faces.iter().filter(|f| f.group == BODY_GROUP) {
+            n_body_faces += 1;
+            for &v in &face.vertices {
+                ensure!(
+                    body_set.contains(&v),
+                    "{}:{}: face of group '{BODY_GROUP}' uses vertex {} (1-based {}), which is \
+                     not in vertex group '{BODY_GROUP}' of {}",
+                    obj_path.display(),
+                    face.line,
+                    v,
+                    v + 1,
+                    groups_path.display()
+                );
+            }
+            for i in 1..face.vertices.len() - 1 {
+                tri_src.extend([face.vertices[0], face.vertices[i], face.vertices[i + 1]]);
+            }
+        }
+        ensure!(
+            n_body_faces > 0,
+            "{}: no faces in group '{BODY_GROUP}'",
+            obj_path.display()
+        );
+        for &v in &tri_src {
+            if keep[v] == u32::MAX {
+                keep[v] = kept.len() as u32;
+                kept.push(v);
+            }
+        }
+        ensure!(
+            kept.len() == body_set.len(),
+            "{}: the faces of group '{BODY_GROUP}' use {} vertices, but vertex group \
+             '{BODY_GROUP}' of {} has {} (truncated or mismatched file?)",
+            obj_path.display(),
+            kept.len(),
+            groups_path.display(),
+            body_set.len()
+        );
+        // Renumber in base-mesh order so that the output is independent of the face order.
+        kept.sort_unstable();
+        for (new, &old) in kept.iter().enumerate() {
+            keep[old] = new as u32;
+        }
+        let indices = tri_src.iter().map(|&v| keep[v]).collect();
+
+        let rig_path = mpfb2.join(RIG);
+        let rig = Rig::parse(&read_text(&rig_path)?, &rig_path)?;
+        let weights_path = mpfb2.join(WEIGHTS);
+        let influences = parse_weights(
+            &read_text(&weights_path)?,
+            &weights_path,
+            &rig,
+            obj.positions.len(),
+        )?;
+        for (i, &v) in kept.iter().enumerate() {
+            ensure!(
+                !influences[v].is_empty(),
+                "{}: body vertex {v} (kept vertex {i}) has no skin weights",
+                weights_path.display()
+            );
+        }
+        Ok(Builder {
+            mpfb2: mpfb2.to_path_buf(),
+            base: obj.positions,
+            groups,
+            rig,
+            rig_path,
+            kept,
+            indices,
+            influences: Arc::new(influences),
+            targets: Mutex::new(BTreeMap::new()),
+        })
+    }
+
+    /// A parsed target, from the cache when already read.
+    fn target(&self, path: &Path) -> Result<Arc<Vec<(usize, DVec3)>>> {
+        if let Some(t) = self.lock_targets().get(path) {
+            return Ok(t.clone());
+        }
+        let t = Arc::new(parse_target(&read_gz(path)?, path, self.base.len())?);
+        self.lock_targets().insert(path.to_path_buf(), t.clone());
+        Ok(t)
+    }
+
+    fn lock_targets(&self) -> std::sync::MutexGuard<'_, TargetCache> {
+        self.targets.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The shaped base mesh (all vertices, helpers included), in meters, before placement.
+    fn shaped(&self, params: &MacroParams) -> Result<Vec<DVec3>> {
+        let mut pos = self.base.clone();
+        let targets = macro_targets(&self.mpfb2.join("targets"), params)?;
+        let missing: Vec<&PathBuf> = {
+            let cache = self.lock_targets();
+            targets
+                .iter()
+                .map(|(f, _)| f)
+                .filter(|f| !cache.contains_key(*f))
+                .collect()
+        };
+        missing
+            .par_iter()
+            .try_for_each(|f| self.target(f).map(drop))?;
+        for (file, weight) in targets {
+            for &(v, d) in self.target(&file)?.iter() {
+                pos[v] += weight * d;
+            }
+        }
+        Ok(pos.into_iter().map(|p| p * OBJ_TO_METERS).collect())
+    }
+
+    /// Builds one character.
+    pub fn build(&self, spec: &CharacterSpec) -> Result<Built> {
+        let verts = self.shaped(&spec.params)?;
+        let kept = &self.kept;
+        let groups = &self.groups;
+        let rig = &self.rig;
+        let rig_path = &self.rig_path;
+
+        // Placement: lowest body vertex on y = 0, centred between the hip joints.
+        let hip_mid =
+            (groups.centre(HIP_CUBES[0], &verts)? + groups.centre(HIP_CUBES[1], &verts)?) / 2.0;
+        let min_y = kept
+            .iter()
+            .map(|&v| verts[v].y)
+            .fold(f64::INFINITY, f64::min);
+        let offset = DVec3::new(-hip_mid.x, -min_y, -hip_mid.z);
+        let world = |p: DVec3| (p + offset).as_vec3();
+
+        let mut joints = Vec::with_capacity(rig.joints.len());
+        let mut rig_default_heads = Vec::with_capacity(rig.joints.len());
+        for j in &rig.joints {
+            let head = match &j.head {
+                HeadSource::Cube(name) => groups
+                    .centre(name, &verts)
+                    .with_context(|| format!("{}: joint '{}' head", rig_path.display(), j.name))?,
+                HeadSource::Mean(ids) => {
+                    let mut sum = DVec3::ZERO;
+                    for &v in ids {
+                        let p = verts.get(v).ok_or_else(|| {
+                            anyhow!(
+                                "{}: joint '{}' head: vertex {v} out of range (mesh has {})",
+                                rig_path.display(),
+                                j.name,
+                                verts.len()
+                            )
+                        })?;
+                        sum += *p;
+                    }
+                    sum / ids.len() as f64
+                }
+            };
+            joints.push(Joint {
+                name: j.name.clone(),
+                parent: j.parent,
+                bind_world: Mat4::from_translation(world(head)),
+            });
+            let [bx, by, bz] = j.default_head;
+            rig_default_heads.push(world(DVec3::new(bx, bz, -by)));
+        }
+
+        let mut weights = SkinWeights {
+            offsets: vec![0],
+            joints: Vec::new(),
+            weights: Vec::new(),
+        };
+        for &v in kept {
+            for &(j, w) in &self.influences[v] {
+                weights.joints.push(j);
+                weights.weights.push(w);
+            }
+            weights.offsets.push(weights.joints.len() as u32);
+        }
+
+        let positions: Vec<Vec3> = kept.iter().map(|&v| world(verts[v])).collect();
+        let mut anchors = Vec::with_capacity(ANCHORS.len());
+        for (name, source, joint_name) in ANCHORS {
+            let joint = rig.index(joint_name).ok_or_else(|| {
+                anyhow!(
+                    "{}: anchor '{name}' needs joint '{joint_name}'",
+                    rig_path.display()
+                )
+            })?;
+            let p = match source {
+                AnchorSource::Cube(cube) => groups
+                    .centre(cube, &verts)
+                    .with_context(|| format!("anchor '{name}'"))?,
+                AnchorSource::HeadTop => {
+                    let x = joints[joint].bind_world.w_axis.x as f64 - offset.x;
+                    kept.iter()
+                        .map(|&v| verts[v])
+                        .filter(|p| (p.x - x).abs() <= HEAD_TOP_SLAB)
+                        .max_by(|a, b| a.y.total_cmp(&b.y))
+                        .ok_or_else(|| anyhow!("anchor '{name}': no body vertex near x = {x} m"))?
+                }
+            };
+            anchors.push(Anchor {
+                name: name.to_string(),
+                joint,
+                bind_position: world(p),
+            });
+        }
+
+        Ok(Built {
+            character: Character {
+                id: spec.id.clone(),
+                skeleton: Skeleton { joints },
+                positions,
+                indices: self.indices.clone(),
+                weights,
+                anchors,
+            },
+            offset: offset.as_vec3(),
+            rig_default_heads,
+            body_group_vertices: kept.len(),
+            base_positions: verts.iter().map(|&p| world(p)).collect(),
+            body_vertices: kept.clone(),
+            base_influences: self.influences.clone(),
+        })
+    }
+}
+
+pub(crate) fn read_text(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
 }
 
@@ -360,22 +483,22 @@ fn read_gz(path: &Path) -> Result<String> {
 
 /// One polygon of an OBJ file.
 #[derive(Debug, Clone, PartialEq)]
-struct ObjFace {
-    group: String,
+pub(crate) struct ObjFace {
+    pub(crate) group: String,
     /// 0-based vertex indices.
-    vertices: Vec<usize>,
+    pub(crate) vertices: Vec<usize>,
     /// 1-based line number.
-    line: usize,
+    pub(crate) line: usize,
 }
 
 #[derive(Debug, Clone, PartialEq)]
-struct ObjMesh {
-    positions: Vec<DVec3>,
-    faces: Vec<ObjFace>,
+pub(crate) struct ObjMesh {
+    pub(crate) positions: Vec<DVec3>,
+    pub(crate) faces: Vec<ObjFace>,
 }
 
 /// Parses the vertices and faces (with their `g` group) of an OBJ file; other records are ignored.
-fn parse_obj(text: &str, path: &Path) -> Result<ObjMesh> {
+pub(crate) fn parse_obj(text: &str, path: &Path) -> Result<ObjMesh> {
     let mut positions = Vec::new();
     // Face indices as written (1-based or negative), resolved once all vertices are known.
     let mut raw_faces: Vec<(String, Vec<i64>, usize)> = Vec::new();
@@ -552,6 +675,8 @@ fn macro_targets(dir: &Path, p: &MacroParams) -> Result<Vec<(PathBuf, f64)>> {
         ("weight", p.weight),
         ("height", p.height),
         ("proportions", p.proportions),
+        ("breast_size", p.breast_size),
+        ("breast_firmness", p.breast_firmness),
     ] {
         ensure!(
             (0.0..=1.0).contains(&v),
@@ -602,6 +727,18 @@ fn macro_targets(dir: &Path, p: &MacroParams) -> Result<Vec<(PathBuf, f64)>> {
             (1.0, "idealproportions"),
         ],
     );
+    let cup = knot_weights(
+        p.breast_size,
+        &[(0.0, "mincup"), (0.5, "averagecup"), (1.0, "maxcup")],
+    );
+    let firmness = knot_weights(
+        p.breast_firmness,
+        &[
+            (0.0, "minfirmness"),
+            (0.5, "averagefirmness"),
+            (1.0, "maxfirmness"),
+        ],
+    );
     let races = ["african", "asian", "caucasian"];
 
     let mut out = Vec::new();
@@ -613,7 +750,10 @@ fn macro_targets(dir: &Path, p: &MacroParams) -> Result<Vec<(PathBuf, f64)>> {
     for (r, &rw) in races.iter().zip(&p.race) {
         for &(g, gw) in &gender {
             for &(a, aw) in &age {
-                add(format!("{r}-{g}-{a}.target.gz"), rw / race_sum * gw * aw);
+                add(
+                    format!("macrodetails/{r}-{g}-{a}.target.gz"),
+                    rw / race_sum * gw * aw,
+                );
             }
         }
     }
@@ -622,15 +762,36 @@ fn macro_targets(dir: &Path, p: &MacroParams) -> Result<Vec<(PathBuf, f64)>> {
             for &(m, mw) in &muscle {
                 for &(w, ww) in &weight {
                     let base = gw * aw * mw * ww;
-                    add(format!("universal-{g}-{a}-{m}-{w}.target.gz"), base);
+                    add(
+                        format!("macrodetails/universal-{g}-{a}-{m}-{w}.target.gz"),
+                        base,
+                    );
                     for &(h, hw) in height.iter().filter(|(h, _)| !h.is_empty()) {
-                        add(format!("height/{g}-{a}-{m}-{w}-{h}.target.gz"), base * hw);
+                        add(
+                            format!("macrodetails/height/{g}-{a}-{m}-{w}-{h}.target.gz"),
+                            base * hw,
+                        );
                     }
                     for &(q, qw) in proportions.iter().filter(|(q, _)| !q.is_empty()) {
                         add(
-                            format!("proportions/{g}-{a}-{m}-{w}-{q}.target.gz"),
+                            format!("macrodetails/proportions/{g}-{a}-{m}-{w}-{q}.target.gz"),
                             base * qw,
                         );
+                    }
+                    // MakeHuman's breast targets exist for female bodies only; the
+                    // average-cup, average-firmness combination is the neutral (no target).
+                    if g == "female" {
+                        for &(c, cw) in &cup {
+                            for &(f, fw) in &firmness {
+                                if c == "averagecup" && f == "averagefirmness" {
+                                    continue;
+                                }
+                                add(
+                                    format!("breast/{g}-{a}-{m}-{w}-{c}-{f}.target.gz"),
+                                    base * cw * fw,
+                                );
+                            }
+                        }
                     }
                 }
             }
@@ -641,23 +802,25 @@ fn macro_targets(dir: &Path, p: &MacroParams) -> Result<Vec<(PathBuf, f64)>> {
 
 /// Parses a MakeHuman target: lines `vertex dx dy dz` (base-mesh units); `#` starts a comment.
 fn parse_target(text: &str, path: &Path, vertex_count: usize) -> Result<Vec<(usize, DVec3)>> {
-    let mut out = Vec::new();
+    let mut out = Vec::with_capacity(text.len() / 24);
     for (i, line) in text.lines().enumerate() {
         let n = i + 1;
-        let line = line.split('#').next().unwrap_or("");
-        let tok: Vec<&str> = line.split_whitespace().collect();
-        if tok.is_empty() {
-            continue;
-        }
+        let line = match line.find('#') {
+            Some(k) => &line[..k],
+            None => line,
+        };
+        let mut tok = line.split_ascii_whitespace();
+        let Some(first) = tok.next() else { continue };
+        let fields: [Option<&str>; 4] = [Some(first), tok.next(), tok.next(), tok.next()];
+        let count = fields.iter().flatten().count() + tok.count();
         ensure!(
-            tok.len() == 4,
-            "{}:{n}: expected 'vertex dx dy dz', got {} fields",
-            path.display(),
-            tok.len()
+            count == 4,
+            "{}:{n}: expected 'vertex dx dy dz', got {count} fields",
+            path.display()
         );
-        let v: usize = tok[0]
+        let v: usize = first
             .parse()
-            .map_err(|_| anyhow!("{}:{n}: bad vertex index '{}'", path.display(), tok[0]))?;
+            .map_err(|_| anyhow!("{}:{n}: bad vertex index '{first}'", path.display()))?;
         ensure!(
             v < vertex_count,
             "{}:{n}: vertex {v} out of range (mesh has {vertex_count})",
@@ -665,15 +828,47 @@ fn parse_target(text: &str, path: &Path, vertex_count: usize) -> Result<Vec<(usi
         );
         let mut d = [0.0; 3];
         for (k, slot) in d.iter_mut().enumerate() {
-            *slot = tok[k + 1]
-                .parse::<f64>()
-                .ok()
+            let t = fields[k + 1].unwrap_or("");
+            *slot = parse_decimal(t)
+                .or_else(|| t.parse::<f64>().ok())
                 .filter(|x| x.is_finite())
-                .ok_or_else(|| anyhow!("{}:{n}: bad offset '{}'", path.display(), tok[k + 1]))?;
+                .ok_or_else(|| anyhow!("{}:{n}: bad offset '{t}'", path.display()))?;
         }
         out.push((v, DVec3::from_array(d)));
     }
     Ok(out)
+}
+
+/// Fast path for plain decimals (`-12.345`, `.5`): the digits as an integer divided by a power
+/// of ten, which IEEE division rounds exactly like `str::parse`; `None` for anything else.
+fn parse_decimal(s: &str) -> Option<f64> {
+    let (neg, digits) = match s.as_bytes() {
+        [b'-', rest @ ..] => (true, rest),
+        [b'+', rest @ ..] => (false, rest),
+        rest => (false, rest),
+    };
+    let mut mantissa: u64 = 0;
+    let mut frac_digits = 0u32;
+    let mut seen_dot = false;
+    let mut any = false;
+    for &c in digits {
+        match c {
+            b'0'..=b'9' => {
+                mantissa = mantissa.checked_mul(10)?.checked_add((c - b'0') as u64)?;
+                any = true;
+                if seen_dot {
+                    frac_digits += 1;
+                }
+            }
+            b'.' if !seen_dot => seen_dot = true,
+            _ => return None,
+        }
+    }
+    if !any || mantissa >= 1 << 53 || frac_digits > 22 {
+        return None;
+    }
+    let v = mantissa as f64 / 10f64.powi(frac_digits as i32);
+    Some(if neg { -v } else { v })
 }
 
 /// How a joint head is placed on the mesh.
@@ -808,23 +1003,16 @@ impl Rig {
 }
 
 /// Parses MPFB skin weights (`{"weights": {joint: [[vertex, weight], ...]}}` over base-mesh
-/// vertices), keeps the influences of the kept vertices (`keep[base] = kept index` or
-/// `u32::MAX`) and normalizes them per vertex, largest first.
-fn parse_weights(
-    text: &str,
-    path: &Path,
-    rig: &Rig,
-    keep: &[u32],
-    kept: &[usize],
-) -> Result<SkinWeights> {
+/// vertices) into normalized influences per base-mesh vertex, largest first.
+fn parse_weights(text: &str, path: &Path, rig: &Rig, vertex_count: usize) -> Result<Influences> {
     let p = path.display();
     let value: Value = serde_json::from_str(text).with_context(|| format!("{p}: invalid JSON"))?;
     let map = value
         .get("weights")
         .and_then(Value::as_object)
         .ok_or_else(|| anyhow!("{p}: missing object 'weights'"))?;
-    // Per kept vertex: joint → summed weight.
-    let mut per_vertex: Vec<BTreeMap<u16, f64>> = vec![BTreeMap::new(); kept.len()];
+    // Per vertex: joint → summed weight.
+    let mut per_vertex: Vec<BTreeMap<u16, f64>> = vec![BTreeMap::new(); vertex_count];
     for (joint_name, list) in map {
         let joint = rig.index(joint_name).ok_or_else(|| {
             anyhow!("{p}: weights for '{joint_name}', which is not a joint of the rig")
@@ -843,38 +1031,26 @@ fn parse_weights(
                 "{p}: weights['{joint_name}'][{k}]: weight {w} is not a non-negative number"
             );
             ensure!(
-                v < keep.len(),
-                "{p}: weights['{joint_name}'][{k}]: vertex {v} out of range (mesh has {})",
-                keep.len()
+                v < vertex_count,
+                "{p}: weights['{joint_name}'][{k}]: vertex {v} out of range (mesh has {vertex_count})"
             );
-            if keep[v] != u32::MAX && w > 0.0 {
-                *per_vertex[keep[v] as usize]
-                    .entry(joint as u16)
-                    .or_default() += w;
+            if w > 0.0 {
+                *per_vertex[v].entry(joint as u16).or_default() += w;
             }
         }
     }
-    let mut out = SkinWeights {
-        offsets: vec![0],
-        joints: Vec::new(),
-        weights: Vec::new(),
-    };
-    for (i, infl) in per_vertex.iter().enumerate() {
-        let total: f64 = infl.values().sum();
-        ensure!(
-            total > 0.0,
-            "{p}: body vertex {} (kept vertex {i}) has no skin weights",
-            kept[i]
-        );
-        let mut sorted: Vec<(u16, f64)> = infl.iter().map(|(&j, &w)| (j, w)).collect();
-        sorted.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-        for (j, w) in sorted {
-            out.joints.push(j);
-            out.weights.push((w / total) as f32);
-        }
-        out.offsets.push(out.joints.len() as u32);
-    }
-    Ok(out)
+    Ok(per_vertex
+        .iter()
+        .map(|infl| {
+            let total: f64 = infl.values().sum();
+            let mut sorted: Vec<(u16, f64)> = infl.iter().map(|(&j, &w)| (j, w)).collect();
+            sorted.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+            sorted
+                .into_iter()
+                .map(|(j, w)| (j, (w / total) as f32))
+                .collect()
+        })
+        .collect())
 }
 
 #[cfg(test)]
@@ -956,6 +1132,16 @@ mod tests {
             }
         )
         .is_err());
+    }
+
+    #[test]
+    fn fast_decimals_match_std_parsing() {
+        for s in ["-.097", "6.886", "0", "-0.5", "12345.678901", ".1", "3."] {
+            assert_eq!(parse_decimal(s), Some(s.parse::<f64>().unwrap()), "{s}");
+        }
+        for s in ["1e5", "-", ".", "1.2.3", "abc", ""] {
+            assert_eq!(parse_decimal(s), None, "{s}");
+        }
     }
 
     #[test]
