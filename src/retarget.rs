@@ -56,7 +56,16 @@ pub enum Naming {
     Cgspeed,
     /// The "3dsMax-friendly" BVH conversion (`131_01.bvh`).
     Max3ds,
+    /// The "Daz-friendly" BVH conversion (`hip`, `abdomen`, `chest`, `lThigh`, `rShldr`, ...).
+    Daz,
+    /// Mixamo rigs (`mixamorig:Hips`, `Spine`, `Spine1`, `Spine2`, ...; the prefix is optional).
+    Mixamo,
+    /// A user joint mapping file ([`JointMap`]).
+    Custom,
 }
+
+/// Detection order: on equal scores the earlier naming wins.
+const NAMINGS: [Naming; 4] = [Naming::Cgspeed, Naming::Max3ds, Naming::Daz, Naming::Mixamo];
 
 /// Name aliases: (naming, name in that naming, canonical cgspeed name). The canonical set is
 /// the 31 joints of the cgspeed CMU skeleton.
@@ -125,7 +134,127 @@ pub const ALIASES: &[(Naming, &str, &str)] = &[
     (Naming::Max3ds, "rhand", "RightFingerBase"),
     (Naming::Max3ds, "RFingers", "RFingers"),
     (Naming::Max3ds, "RThumb", "RThumb"),
+    (Naming::Daz, "hip", "Hips"),
+    (Naming::Daz, "lButtock", "LHipJoint"),
+    (Naming::Daz, "lThigh", "LeftUpLeg"),
+    (Naming::Daz, "lShin", "LeftLeg"),
+    (Naming::Daz, "lFoot", "LeftFoot"),
+    (Naming::Daz, "lToe", "LeftToeBase"),
+    (Naming::Daz, "rButtock", "RHipJoint"),
+    (Naming::Daz, "rThigh", "RightUpLeg"),
+    (Naming::Daz, "rShin", "RightLeg"),
+    (Naming::Daz, "rFoot", "RightFoot"),
+    (Naming::Daz, "rToe", "RightToeBase"),
+    (Naming::Daz, "abdomen", "Spine"),
+    (Naming::Daz, "chest", "Spine1"),
+    (Naming::Daz, "neck", "Neck"),
+    (Naming::Daz, "head", "Head"),
+    (Naming::Daz, "lCollar", "LeftShoulder"),
+    (Naming::Daz, "lShldr", "LeftArm"),
+    (Naming::Daz, "lForeArm", "LeftForeArm"),
+    (Naming::Daz, "lHand", "LeftHand"),
+    (Naming::Daz, "lThumb1", "LThumb"),
+    (Naming::Daz, "lIndex1", "LFingers"),
+    (Naming::Daz, "rCollar", "RightShoulder"),
+    (Naming::Daz, "rShldr", "RightArm"),
+    (Naming::Daz, "rForeArm", "RightForeArm"),
+    (Naming::Daz, "rHand", "RightHand"),
+    (Naming::Daz, "rThumb1", "RThumb"),
+    (Naming::Daz, "rIndex1", "RFingers"),
+    (Naming::Mixamo, "Hips", "Hips"),
+    (Naming::Mixamo, "LeftUpLeg", "LeftUpLeg"),
+    (Naming::Mixamo, "LeftLeg", "LeftLeg"),
+    (Naming::Mixamo, "LeftFoot", "LeftFoot"),
+    (Naming::Mixamo, "LeftToeBase", "LeftToeBase"),
+    (Naming::Mixamo, "RightUpLeg", "RightUpLeg"),
+    (Naming::Mixamo, "RightLeg", "RightLeg"),
+    (Naming::Mixamo, "RightFoot", "RightFoot"),
+    (Naming::Mixamo, "RightToeBase", "RightToeBase"),
+    (Naming::Mixamo, "Spine", "LowerBack"),
+    (Naming::Mixamo, "Spine1", "Spine"),
+    (Naming::Mixamo, "Spine2", "Spine1"),
+    (Naming::Mixamo, "Neck", "Neck"),
+    (Naming::Mixamo, "Head", "Head"),
+    (Naming::Mixamo, "LeftShoulder", "LeftShoulder"),
+    (Naming::Mixamo, "LeftArm", "LeftArm"),
+    (Naming::Mixamo, "LeftForeArm", "LeftForeArm"),
+    (Naming::Mixamo, "LeftHand", "LeftHand"),
+    (Naming::Mixamo, "LeftHandThumb1", "LThumb"),
+    (Naming::Mixamo, "LeftHandIndex1", "LFingers"),
+    (Naming::Mixamo, "RightShoulder", "RightShoulder"),
+    (Naming::Mixamo, "RightArm", "RightArm"),
+    (Naming::Mixamo, "RightForeArm", "RightForeArm"),
+    (Naming::Mixamo, "RightHand", "RightHand"),
+    (Naming::Mixamo, "RightHandThumb1", "RThumb"),
+    (Naming::Mixamo, "RightHandIndex1", "RFingers"),
 ];
+
+/// A user joint mapping: source joint name → canonical dihgen (CMU cgspeed) joint name, for
+/// skeletons none of the built-in namings covers.
+///
+/// File formats (by extension): TOML `.toml` with a `[joints]` table (`"bvh name" = "Hips"`),
+/// or JSON `.json` with a `"joints"` object of the same pairs.
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+pub struct JointMap {
+    pub joints: std::collections::BTreeMap<String, String>,
+}
+
+/// Canonical joint names a mapping may target.
+pub fn canonical_joints() -> Vec<&'static str> {
+    let mut v: Vec<&'static str> = ALIASES
+        .iter()
+        .filter(|(n, ..)| *n == Naming::Cgspeed)
+        .map(|&(_, _, c)| c)
+        .collect();
+    v.dedup();
+    v
+}
+
+impl JointMap {
+    /// Reads a mapping file (TOML or JSON by extension) and checks its targets.
+    pub fn load(path: &std::path::Path) -> Result<JointMap> {
+        let p = path.display();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("cannot read joint mapping {p}: {e}"))?;
+        let map: JointMap = match path.extension().and_then(|e| e.to_str()) {
+            Some("toml") => {
+                toml::from_str(&text).map_err(|e| anyhow::anyhow!("{p}: invalid TOML: {e}"))?
+            }
+            Some("json") => serde_json::from_str(&text)
+                .map_err(|e| anyhow::anyhow!("{p}: invalid JSON: {e}"))?,
+            _ => bail!("{p}: joint mapping must be a .toml or .json file"),
+        };
+        map.check().map_err(|e| anyhow::anyhow!("{p}: {e}"))?;
+        Ok(map)
+    }
+
+    /// Fails on a target that is not a canonical joint.
+    pub fn check(&self) -> Result<()> {
+        let valid = canonical_joints();
+        for (src, dst) in &self.joints {
+            if !valid.contains(&dst.as_str()) {
+                bail!(
+                    "joint '{src}' maps to '{dst}', which is not a dihgen joint (one of: {})",
+                    valid.join(", ")
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// The canonical name of source joint `name` (exact match first, then case-insensitive
+    /// without a namespace prefix).
+    pub fn canonical(&self, name: &str) -> Option<&'static str> {
+        let dst = self.joints.get(name).or_else(|| {
+            let bare = strip_namespace(name);
+            self.joints
+                .iter()
+                .find(|(k, _)| strip_namespace(k).eq_ignore_ascii_case(bare))
+                .map(|(_, v)| v)
+        })?;
+        canonical_joints().into_iter().find(|c| c == dst)
+    }
+}
 
 /// Canonical joints both skeletons must have (hips and both legs).
 const ESSENTIAL: [&str; 7] = [
@@ -154,30 +283,81 @@ pub fn canonical_name(naming: Naming, name: &str) -> Option<&'static str> {
         .map(|&(_, _, c)| c)
 }
 
-/// The naming whose alias table knows the most of `names` (cgspeed on a tie).
+/// The naming whose alias table knows the most of `names` (earlier in cgspeed, 3dsMax, Daz,
+/// Mixamo on a tie); a `mixamorig` namespace prefix selects Mixamo.
 pub fn detect_naming<'a>(names: impl Iterator<Item = &'a str> + Clone) -> Naming {
+    if names
+        .clone()
+        .any(|n| n.to_ascii_lowercase().starts_with("mixamorig"))
+    {
+        return Naming::Mixamo;
+    }
     let score = |naming| {
         names
             .clone()
             .filter(|n| canonical_name(naming, n).is_some())
             .count()
     };
-    if score(Naming::Max3ds) > score(Naming::Cgspeed) {
-        Naming::Max3ds
-    } else {
-        Naming::Cgspeed
+    let mut best = Naming::Cgspeed;
+    for naming in NAMINGS {
+        if score(naming) > score(best) {
+            best = naming;
+        }
+    }
+    best
+}
+
+/// Canonical name per joint (the first joint wins if two map to the same canonical name), by
+/// the detected naming or by a user mapping.
+fn canonical_names(names: &[&str], map: Option<&JointMap>) -> (Naming, Vec<Option<&'static str>>) {
+    let naming = match map {
+        Some(_) => Naming::Custom,
+        None => detect_naming(names.iter().copied()),
+    };
+    let mut out: Vec<Option<&'static str>> = Vec::with_capacity(names.len());
+    for n in names {
+        let c = match map {
+            Some(m) => m.canonical(n),
+            None => canonical_name(naming, n),
+        };
+        out.push(c.filter(|c| !out.contains(&Some(*c))));
+    }
+    (naming, out)
+}
+
+/// Length unit of a BVH skeleton, guessed from its leg (hip to ankle) length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum LengthUnit {
+    Meters,
+    Centimeters,
+    Inches,
+}
+
+impl LengthUnit {
+    /// Meters per unit.
+    pub fn meters(self) -> f32 {
+        match self {
+            LengthUnit::Meters => 1.0,
+            LengthUnit::Centimeters => 0.01,
+            LengthUnit::Inches => 0.0254,
+        }
     }
 }
 
-/// Canonical name per joint (the first joint wins if two map to the same canonical name).
-fn canonical_names(names: &[&str]) -> (Naming, Vec<Option<&'static str>>) {
-    let naming = detect_naming(names.iter().copied());
-    let mut out: Vec<Option<&'static str>> = Vec::with_capacity(names.len());
-    for n in names {
-        let c = canonical_name(naming, n).filter(|c| !out.contains(&Some(*c)));
-        out.push(c);
-    }
-    (naming, out)
+/// Guesses the unit of a leg length (hip to ankle, about 0.6–1.0 m in adults): the unit that
+/// puts it closest (in log scale) to 0.8 m.
+pub fn detect_unit(leg_length: f32) -> LengthUnit {
+    [
+        LengthUnit::Meters,
+        LengthUnit::Centimeters,
+        LengthUnit::Inches,
+    ]
+    .into_iter()
+    .min_by(|a, b| {
+        let err = |u: LengthUnit| (leg_length * u.meters() / 0.8).ln().abs();
+        err(*a).total_cmp(&err(*b))
+    })
+    .unwrap_or(LengthUnit::Meters)
 }
 
 /// Shortest-arc rotation taking direction `u` to `v` (any lengths, non-zero).
@@ -313,10 +493,20 @@ impl Retarget {
     /// As [`Retarget::new`], sharing the clip's motion data instead of copying it (for many
     /// characters per clip).
     pub fn new_shared(clip: Arc<Bvh>, skeleton: &Skeleton) -> Result<Retarget> {
+        Retarget::new_mapped(clip, skeleton, None)
+    }
+
+    /// As [`Retarget::new_shared`], naming the BVH joints by a user mapping instead of the
+    /// built-in namings.
+    pub fn new_mapped(
+        clip: Arc<Bvh>,
+        skeleton: &Skeleton,
+        map: Option<&JointMap>,
+    ) -> Result<Retarget> {
         let src_names: Vec<&str> = clip.joints.iter().map(|j| j.name.as_str()).collect();
         let chr_names: Vec<&str> = skeleton.joints.iter().map(|j| j.name.as_str()).collect();
-        let (src_naming, src_canon) = canonical_names(&src_names);
-        let (chr_naming, chr_canon) = canonical_names(&chr_names);
+        let (src_naming, src_canon) = canonical_names(&src_names, map);
+        let (chr_naming, chr_canon) = canonical_names(&chr_names, None);
         let find = |canon: &[Option<&str>], c: &str| canon.iter().position(|&x| x == Some(c));
 
         let missing = |canon: &[Option<&str>]| -> Vec<&str> {
@@ -328,8 +518,24 @@ impl Retarget {
         };
         let (ms, mc) = (missing(&src_canon), missing(&chr_canon));
         if !ms.is_empty() || !mc.is_empty() {
+            let unmapped: Vec<&str> = src_names
+                .iter()
+                .zip(&src_canon)
+                .filter(|(_, c)| c.is_none())
+                .map(|(n, _)| *n)
+                .collect();
+            let hint = if ms.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    "; BVH joints not mapped ({src_naming:?} naming): [{}]; map them to dihgen \
+                     joints with a joint mapping file (TOML `[joints]` or JSON `\"joints\"`: \
+                     source name = dihgen name, see retarget::JointMap)",
+                    unmapped.join(", ")
+                )
+            };
             bail!(
-                "cannot retarget: essential joints missing (canonical cgspeed names) in the BVH: [{}], in the character: [{}]",
+                "cannot retarget: essential joints missing (canonical cgspeed names) in the BVH: [{}], in the character: [{}]{hint}",
                 ms.join(", "),
                 mc.join(", ")
             );
