@@ -1,0 +1,177 @@
+//! Pose diversity: mocap at 120 fps is highly redundant, so frames are selected greedily, keeping
+//! a frame only when its root-aligned pose differs from every kept pose of the clip by at least a
+//! threshold (mean per-joint distance, meters), plus left/right mirroring as an augmentation.
+//!
+//! Root alignment removes the hips' position and heading (the yaw of the right-to-left hip
+//! vector), so a walk that covers ground or turns in place still repeats its poses.
+
+use anyhow::{bail, Result};
+use glam::{Mat3, Mat4, Quat, Vec3};
+
+use crate::character::{Pose, Skeleton};
+use crate::retarget::Retarget;
+
+/// Default selection threshold: 3 cm mean per-joint distance.
+pub const DEFAULT_THRESHOLD_M: f32 = 0.03;
+
+/// Joint positions with the hips at the origin and the hips' heading turned to +X (the
+/// right-to-left hip vector's horizontal direction).
+pub fn root_aligned(
+    positions: &[Vec3],
+    hips: usize,
+    left_hip: usize,
+    right_hip: usize,
+) -> Vec<Vec3> {
+    let root = positions[hips];
+    let across = positions[left_hip] - positions[right_hip];
+    let yaw = across.z.atan2(across.x);
+    let undo = Quat::from_rotation_y(yaw);
+    positions.iter().map(|p| undo * (*p - root)).collect()
+}
+
+/// Mean per-joint distance of two equally long pose vectors.
+pub fn pose_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x.distance(*y)).sum::<f32>() / a.len().max(1) as f32
+}
+
+/// Greedy selection: indices of the poses (in order) kept because each is at least `threshold`
+/// away from all poses kept before it. The first pose is always kept.
+pub fn select_distinct(poses: &[Vec<Vec3>], threshold: f32) -> Vec<usize> {
+    let mut kept: Vec<usize> = Vec::new();
+    for (i, p) in poses.iter().enumerate() {
+        if kept
+            .iter()
+            .all(|&k| pose_distance(&poses[k], p) >= threshold)
+        {
+            kept.push(i);
+        }
+    }
+    kept
+}
+
+/// How many distinct poses a clip contributed.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ClipSelection {
+    pub clip: String,
+    /// Frames looked at (every `stride`-th).
+    pub candidates: usize,
+    /// Selected frame indices of the clip, increasing.
+    pub frames: Vec<usize>,
+}
+
+/// Selects the distinct frames of a retargeted clip, looking at every `stride`-th frame.
+pub fn select_clip(
+    clip: &str,
+    rt: &Retarget,
+    skeleton: &Skeleton,
+    threshold: f32,
+    stride: usize,
+) -> Result<ClipSelection> {
+    let find = |n: &str| {
+        skeleton
+            .joints
+            .iter()
+            .position(|j| j.name == n)
+            .ok_or_else(|| anyhow::anyhow!("pose selection needs joint '{n}' in the skeleton"))
+    };
+    let (h, l, r) = (find("Hips")?, find("LeftUpLeg")?, find("RightUpLeg")?);
+    if stride == 0 {
+        bail!("pose selection stride must be at least 1");
+    }
+    let candidates: Vec<usize> = (0..rt.num_frames()).step_by(stride).collect();
+    let poses: Vec<Vec<Vec3>> = candidates
+        .iter()
+        .map(|&f| root_aligned(&crate::skin::joint_positions(&rt.pose(f)), h, l, r))
+        .collect();
+    let frames = select_distinct(&poses, threshold)
+        .into_iter()
+        .map(|i| candidates[i])
+        .collect();
+    Ok(ClipSelection {
+        clip: clip.to_string(),
+        candidates: candidates.len(),
+        frames,
+    })
+}
+
+/// The left/right partner of a joint name (`Left…`↔`Right…`, `L…`↔`R…` before an upper-case
+/// letter), if the skeleton has it; otherwise the joint itself.
+fn partner(skeleton: &Skeleton, j: usize) -> usize {
+    let name = &skeleton.joints[j].name;
+    let swapped = if let Some(rest) = name.strip_prefix("Left") {
+        Some(format!("Right{rest}"))
+    } else if let Some(rest) = name.strip_prefix("Right") {
+        Some(format!("Left{rest}"))
+    } else {
+        let b = name.as_bytes();
+        if b.len() > 1 && b[1].is_ascii_uppercase() && (b[0] == b'L' || b[0] == b'R') {
+            let other = if b[0] == b'L' { "R" } else { "L" };
+            Some(format!("{other}{}", &name[1..]))
+        } else {
+            None
+        }
+    };
+    swapped
+        .and_then(|s| skeleton.joints.iter().position(|x| x.name == s))
+        .unwrap_or(j)
+}
+
+/// The mirror image of a pose through the x = 0 plane (the character's sagittal plane), with
+/// left and right joints swapped: the left arm does what the right arm did. Exact for
+/// left/right-symmetric characters (MakeHuman's are); every joint keeps a proper rotation.
+pub fn mirror_pose(skeleton: &Skeleton, pose: &Pose) -> Pose {
+    let m = Mat3::from_diagonal(Vec3::new(-1.0, 1.0, 1.0));
+    let linear = |x: &Mat4| Mat3::from_mat4(*x);
+    let joint_world = (0..skeleton.joints.len())
+        .map(|j| {
+            let s = partner(skeleton, j);
+            // World rotation change of the partner: posed = Q * bind (linear parts).
+            let q = linear(&pose.joint_world[s]) * linear(&skeleton.joints[s].bind_world).inverse();
+            let q_mirrored = m * q * m;
+            let lin = q_mirrored * linear(&skeleton.joints[j].bind_world);
+            let t = m * pose.joint_world[s].w_axis.truncate();
+            let mut out = Mat4::from_mat3(lin);
+            out.w_axis = t.extend(1.0);
+            out
+        })
+        .collect();
+    Pose { joint_world }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn greedy_selection_drops_repeats_and_near_duplicates() {
+        let pose = |x: f32| vec![Vec3::new(x, 0.0, 0.0), Vec3::new(0.0, 1.0, x)];
+        let poses = vec![
+            pose(0.0),
+            pose(0.01),
+            pose(0.1),
+            pose(0.0),
+            pose(0.1),
+            pose(0.2),
+        ];
+        assert_eq!(select_distinct(&poses, 0.05), vec![0, 2, 5]);
+        assert_eq!(select_distinct(&poses, 0.0), vec![0, 1, 2, 3, 4, 5]);
+    }
+
+    #[test]
+    fn root_alignment_removes_position_and_heading() {
+        let p = vec![
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.1, 0.9, 0.0),
+            Vec3::new(-0.1, 0.9, 0.0),
+            Vec3::new(0.0, 1.5, 0.1),
+        ];
+        let turn = Quat::from_rotation_y(0.7);
+        let q: Vec<Vec3> = p
+            .iter()
+            .map(|x| turn * *x + Vec3::new(3.0, 0.0, -2.0))
+            .collect();
+        let (a, b) = (root_aligned(&p, 0, 1, 2), root_aligned(&q, 0, 1, 2));
+        assert!(pose_distance(&a, &b) < 1e-5);
+        assert!(a[1].z.abs() < 1e-6 && a[1].x > 0.0);
+    }
+}

@@ -1,0 +1,81 @@
+//! Pose-diversity selection and mirroring on the embedded default clips and character.
+
+use std::sync::Arc;
+
+use dihgen::bvh::Bvh;
+use dihgen::pose_select::{self, DEFAULT_THRESHOLD_M};
+use dihgen::retarget::Retarget;
+use dihgen::skin::joint_positions;
+
+#[test]
+fn a_clip_that_repeats_itself_loses_its_duplicates() {
+    let character = dihgen::assets::characters(&[]).unwrap().remove(0);
+    let skel = &character.skeleton;
+    let mut report = Vec::new();
+    let mut most = 0;
+    for clip in dihgen::assets::clips(&[]).unwrap() {
+        let once = Retarget::new_shared(Arc::clone(&clip.bvh), skel).unwrap();
+        let single =
+            pose_select::select_clip(&clip.id, &once, skel, DEFAULT_THRESHOLD_M, 1).unwrap();
+        // The same motion twice in a row.
+        let b: &Bvh = &clip.bvh;
+        let mut twice = b.clone();
+        twice.motion.extend_from_slice(&b.motion);
+        twice.num_frames *= 2;
+        let rt = Retarget::new(&twice, skel).unwrap();
+        let sel = pose_select::select_clip(&clip.id, &rt, skel, DEFAULT_THRESHOLD_M, 1).unwrap();
+        assert_eq!(sel.candidates, 2 * b.num_frames);
+        assert!(
+            sel.frames.iter().all(|&f| f < b.num_frames),
+            "{}: frames of the repeat kept: {:?}",
+            clip.id,
+            sel.frames
+        );
+        assert_eq!(sel.frames, single.frames, "{}: once {:?}", clip.id, single);
+        // 120 fps mocap is redundant: far fewer poses than frames.
+        assert!(sel.frames.len() * 3 < b.num_frames, "{}", clip.id);
+        most = most.max(sel.frames.len());
+        report.push(format!(
+            "{}: {} of {} frames",
+            clip.id,
+            single.frames.len(),
+            b.num_frames
+        ));
+    }
+    eprintln!("distinct poses per clip: {}", report.join("; "));
+    assert!(most > 5, "no clip has varied poses: {report:?}");
+}
+
+#[test]
+fn mirroring_swaps_sides_and_is_an_involution() {
+    let character = dihgen::assets::characters(&[]).unwrap().remove(0);
+    let skel = &character.skeleton;
+    let clip = dihgen::assets::clips(&[]).unwrap().remove(0);
+    let rt = Retarget::new_shared(Arc::clone(&clip.bvh), skel).unwrap();
+    let pose = rt.pose(rt.num_frames() / 3);
+    let m = pose_select::mirror_pose(skel, &pose);
+    let back = pose_select::mirror_pose(skel, &m);
+    let (p, pm, pb) = (
+        joint_positions(&pose),
+        joint_positions(&m),
+        joint_positions(&back),
+    );
+    let idx = |n: &str| character.joint_index(n).unwrap();
+    let reflect = |v: glam::Vec3| glam::Vec3::new(-v.x, v.y, v.z);
+    for (l, r) in [
+        ("LeftHand", "RightHand"),
+        ("LeftFoot", "RightFoot"),
+        ("Head", "Head"),
+    ] {
+        assert!(pm[idx(l)].distance(reflect(p[idx(r)])) < 1e-5, "{l}");
+    }
+    for (a, b) in p.iter().zip(&pb) {
+        assert!(a.distance(*b) < 1e-4);
+    }
+    for w in &m.joint_world {
+        assert!(
+            glam::Mat3::from_mat4(*w).determinant() > 0.0,
+            "mirrored joint is a reflection"
+        );
+    }
+}
