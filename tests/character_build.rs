@@ -421,6 +421,16 @@ fn glb_files_pass_khronos_validator() {
         let fresh = tmp.path().join("fresh.glb");
         dihgen::glb::write_glb(&makehuman::build(&dir, spec).unwrap(), &fresh).unwrap();
         files.push(fresh);
+        // A sampled character dressed with the shared MakeHuman garments.
+        if let Some(assets) = common::assets() {
+            let opts = dihgen::cast::CastOptions {
+                count: 1,
+                seed: 2,
+                clothes: Some(assets.join("makehuman/clothes")),
+            };
+            let cast = dihgen::cast::build_cast_with(&dir, &opts, tmp.path()).unwrap();
+            files.push(tmp.path().join(&cast.characters[0].file));
+        }
     }
     let out = Command::new("node")
         .arg(repo.join("scripts/validate-gltf.mjs"))
