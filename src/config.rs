@@ -39,6 +39,8 @@ pub struct RenderConfig {
     pub characters: Vec<PathBuf>,
     /// Motion clips (.bvh) or folders of them; empty = the embedded defaults.
     pub mocap: Vec<PathBuf>,
+    /// A joint mapping file (TOML or JSON) for BVH skeletons of an unknown naming.
+    pub mocap_mapping: Option<PathBuf>,
     /// Depth camera intrinsics (default: Kinect v2-like 512×424, f = 365).
     pub intrinsics: Intrinsics,
     /// Viewpoint sampling (default: the paper's 8 m recording zone).
@@ -64,6 +66,7 @@ impl Default for RenderConfig {
             name: "dih".into(),
             characters: Vec::new(),
             mocap: Vec::new(),
+            mocap_mapping: None,
             intrinsics: Intrinsics::kinect_v2(),
             camera: ViewSampling::default(),
             labels: LabelConfig::default(),

@@ -148,15 +148,21 @@ impl Generator {
         config.validate()?;
         let characters = assets::characters(&config.characters)?;
         let clips = assets::clips(&config.mocap)?;
+        let mapping = config
+            .mocap_mapping
+            .as_deref()
+            .map(crate::retarget::JointMap::load)
+            .transpose()?;
         let retargets = characters
             .iter()
             .map(|c| {
                 clips
                     .iter()
                     .map(|k| {
-                        Retarget::new_shared(k.bvh.clone(), &c.skeleton).with_context(|| {
-                            format!("retargeting clip '{}' onto character '{}'", k.id, c.id)
-                        })
+                        Retarget::new_mapped(k.bvh.clone(), &c.skeleton, mapping.as_ref())
+                            .with_context(|| {
+                                format!("retargeting clip '{}' onto character '{}'", k.id, c.id)
+                            })
                     })
                     .collect::<Result<Vec<_>>>()
             })

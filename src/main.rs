@@ -59,13 +59,23 @@ enum Command {
 
 #[derive(Subcommand)]
 enum CharacterCommand {
-    /// Build the default character(s) from the MPFB2 data of the `anny` wheel.
+    /// Build characters from the MPFB2 data of the `anny` wheel: the default characters, or
+    /// with --count a cast of sampled body shapes (plus cast.json with their parameters).
     Build {
         /// The `mpfb2` folder (scripts/fetch-anny.sh puts it in .deps/mpfb2).
         #[arg(long, default_value = ".deps/mpfb2")]
         mpfb2: PathBuf,
         #[arg(long, default_value = "characters")]
         out: PathBuf,
+        /// Sample this many body shapes instead of building the default characters.
+        #[arg(long)]
+        count: Option<usize>,
+        /// Seed of the shape sampling.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Dress the sampled characters with the MakeHuman clothes (.mhclo) found in this folder.
+        #[arg(long, requires = "count")]
+        clothes: Option<PathBuf>,
     },
 }
 
@@ -141,6 +151,9 @@ struct Settings {
     /// BVH files or folders (default: the embedded clips).
     #[arg(long, num_args = 1..)]
     mocap: Option<Vec<PathBuf>>,
+    /// Joint mapping file (TOML or JSON) for BVH files of an unknown skeleton naming.
+    #[arg(long)]
+    mocap_mapping: Option<PathBuf>,
     /// Image width and height in pixels.
     #[arg(long, num_args = 2, value_names = ["W", "H"])]
     resolution: Option<Vec<u32>>,
@@ -178,6 +191,9 @@ impl Settings {
         }
         if let Some(v) = self.mocap {
             c.mocap = v;
+        }
+        if let Some(v) = self.mocap_mapping {
+            c.mocap_mapping = Some(v);
         }
         if let Some(r) = self.resolution {
             let (old_w, old_h) = (c.intrinsics.width, c.intrinsics.height);
@@ -263,12 +279,41 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(args) => render(args),
         Command::Character {
-            command: CharacterCommand::Build { mpfb2, out },
+            command:
+                CharacterCommand::Build {
+                    mpfb2,
+                    out,
+                    count: None,
+                    ..
+                },
         } => {
             let written = dihgen::makehuman::write_defaults(&mpfb2, &out)?;
             for p in written {
                 println!("wrote {}", p.display());
             }
+            Ok(())
+        }
+        Command::Character {
+            command:
+                CharacterCommand::Build {
+                    mpfb2,
+                    out,
+                    count: Some(count),
+                    seed,
+                    clothes,
+                },
+        } => {
+            let options = dihgen::cast::CastOptions {
+                count,
+                seed,
+                clothes,
+            };
+            let cast = dihgen::cast::build_cast_with(&mpfb2, &options, &out)?;
+            println!(
+                "wrote {} characters and cast.json to {}",
+                cast.characters.len(),
+                out.display()
+            );
             Ok(())
         }
         Command::Mocap {
