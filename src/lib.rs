@@ -15,6 +15,7 @@ pub mod coco;
 pub mod config;
 pub mod dataset;
 pub mod glb;
+pub mod inpaint;
 pub mod label;
 pub mod makehuman;
 pub mod motion;
