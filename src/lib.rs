@@ -7,11 +7,14 @@
 //! around the run.
 
 pub mod assets;
+pub mod augment;
+pub mod background;
 pub mod bench;
 pub mod bvh;
 pub mod camera;
 pub mod character;
 pub mod coco;
+pub mod composite;
 pub mod config;
 pub mod dataset;
 pub mod glb;
@@ -19,6 +22,7 @@ pub mod inpaint;
 pub mod label;
 pub mod makehuman;
 pub mod motion;
+pub mod noise;
 pub mod preview;
 pub mod render;
 pub mod retarget;
