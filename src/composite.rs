@@ -1,1 +1,253 @@
+//! Compositing a rendered body sample over a depth background through its silhouette mask.
+//!
+//! The body must lie in front of the background at every body pixel. When it does not, the
+//! body is either moved toward the camera by scaling its depth (which, for a pinhole camera, is
+//! scaling the body about the camera centre: every pixel and the mask stay put) or the pair is
+//! rejected, as configured. Keypoint visibility is then recomputed against the composite.
 
+use anyhow::{ensure, Result};
+
+use crate::camera::Intrinsics;
+use crate::sample::Keypoint;
+
+/// A depth image with person mask and per-person keypoints (person `i` has mask id `i + 1`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthSample {
+    pub intrinsics: Intrinsics,
+    /// Depth in meters, row-major, 0 = no data.
+    pub depth: Vec<f32>,
+    /// 0 background, k = person k.
+    pub mask: Vec<u8>,
+    pub people: Vec<Vec<Keypoint>>,
+}
+
+/// What to do when the background is in front of the body somewhere.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Conflict {
+    /// Scale the body's depth down (toward the camera) so that it clears the background by
+    /// `CompositeConfig::margin`; reject when the needed factor is below `min_scale`.
+    MoveCloser { min_scale: f32 },
+    /// Reject the pair.
+    Reject,
+}
+
+/// Compositing settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CompositeConfig {
+    /// Required gap between the body and the background behind it, meters.
+    pub margin: f32,
+    pub conflict: Conflict,
+    /// Depth-test tolerance for keypoint visibility, meters (as `LabelConfig`).
+    pub visibility_tolerance: f32,
+}
+
+impl Default for CompositeConfig {
+    fn default() -> Self {
+        Self {
+            margin: 0.05,
+            conflict: Conflict::MoveCloser { min_scale: 0.5 },
+            visibility_tolerance: 0.12,
+        }
+    }
+}
+
+/// Result of one composite.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Composited {
+    /// The composite and the depth scale applied to the body (1 when untouched).
+    Done { sample: DepthSample, scale: f32 },
+    /// The background is in front of the body and the policy rejects; `scale` is the factor
+    /// that would have been needed.
+    Rejected { scale: f32 },
+}
+
+/// Composites `body` over `background` (meters, 0 = no data, same size as the body).
+pub fn composite(
+    body: &DepthSample,
+    background: &[f32],
+    config: &CompositeConfig,
+) -> Result<Composited> {
+    let mut out = DepthSample {
+        intrinsics: body.intrinsics,
+        depth: Vec::new(),
+        mask: Vec::new(),
+        people: Vec::new(),
+    };
+    match composite_into(body, background, config, &mut out)? {
+        Some(scale) => Ok(Composited::Done { sample: out, scale }),
+        None => Ok(Composited::Rejected {
+            scale: needed_scale(body, background, config.margin),
+        }),
+    }
+}
+
+fn needed_scale(body: &DepthSample, background: &[f32], margin: f32) -> f32 {
+    let mut scale = 1.0f32;
+    for ((&m, &z), &b) in body.mask.iter().zip(&body.depth).zip(background) {
+        if m != 0 && z > 0.0 && b > 0.0 && z > b - margin {
+            scale = scale.min((b - margin) / z);
+        }
+    }
+    scale
+}
+
+/// As [`composite`], writing into `out` (buffers reused); returns the body's depth scale, or
+/// `None` when rejected (then `out` is unspecified).
+pub fn composite_into(
+    body: &DepthSample,
+    background: &[f32],
+    config: &CompositeConfig,
+    out: &mut DepthSample,
+) -> Result<Option<f32>> {
+    let k = body.intrinsics;
+    let n = (k.width * k.height) as usize;
+    ensure!(
+        body.depth.len() == n && body.mask.len() == n,
+        "composite: body images must be {}×{} ({n} pixels), got depth {} and mask {}",
+        k.width,
+        k.height,
+        body.depth.len(),
+        body.mask.len()
+    );
+    ensure!(
+        background.len() == n,
+        "composite: background has {} pixels, the body {}×{} has {n}",
+        background.len(),
+        k.width,
+        k.height
+    );
+    let mut scale = needed_scale(body, background, config.margin);
+    if scale < 1.0 {
+        match config.conflict {
+            Conflict::Reject => return Ok(None),
+            Conflict::MoveCloser { min_scale } if scale < min_scale => return Ok(None),
+            Conflict::MoveCloser { .. } => {}
+        }
+        // Guard against rounding leaving a pixel exactly at the margin.
+        scale *= 1.0 - 1e-6;
+    } else {
+        scale = 1.0;
+    }
+    out.intrinsics = k;
+    out.depth.clear();
+    out.depth.extend(
+        body.depth
+            .iter()
+            .zip(&body.mask)
+            .zip(background)
+            .map(|((&z, &m), &b)| if m != 0 { z * scale } else { b }),
+    );
+    out.mask.clear();
+    out.mask.extend_from_slice(&body.mask);
+    out.people.clear();
+    out.people.extend(body.people.iter().cloned());
+    for person in &mut out.people {
+        for kp in person.iter_mut() {
+            for c in &mut kp.camera {
+                *c *= scale;
+            }
+        }
+        crate::label::apply_depth_test(person, &out.depth, k.width, config.visibility_tolerance);
+    }
+    Ok(Some(scale))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn body(k: Intrinsics, z: f32) -> DepthSample {
+        let n = (k.width * k.height) as usize;
+        let mut depth = vec![0.0; n];
+        let mut mask = vec![0; n];
+        for y in 10..30 {
+            for x in 12..20 {
+                depth[y * k.width as usize + x] = z + 0.01 * x as f32;
+                mask[y * k.width as usize + x] = 1;
+            }
+        }
+        let kp = Keypoint {
+            name: "Neck".into(),
+            world: [0.0; 3],
+            camera: [0.0, 0.0, z + 0.2],
+            pixel: [15.0, 12.0],
+            visibility: 2,
+        };
+        DepthSample {
+            intrinsics: k,
+            depth,
+            mask,
+            people: vec![vec![kp]],
+        }
+    }
+
+    fn k() -> Intrinsics {
+        Intrinsics {
+            width: 32,
+            height: 40,
+            fx: 30.0,
+            fy: 30.0,
+            cx: 15.5,
+            cy: 19.5,
+        }
+    }
+
+    #[test]
+    fn body_in_front_is_pasted_unchanged() {
+        let b = body(k(), 2.0);
+        let bg = vec![4.0; 32 * 40];
+        let Composited::Done { sample, scale } =
+            composite(&b, &bg, &CompositeConfig::default()).unwrap()
+        else {
+            panic!("rejected")
+        };
+        assert_eq!(scale, 1.0);
+        for i in 0..bg.len() {
+            let want = if b.mask[i] != 0 { b.depth[i] } else { 4.0 };
+            assert_eq!(sample.depth[i], want);
+        }
+        assert_eq!(sample.people, b.people);
+    }
+
+    #[test]
+    fn body_behind_a_wall_moves_closer_or_is_rejected() {
+        let b = body(k(), 3.0);
+        let bg = vec![2.5; 32 * 40];
+        let Composited::Done { sample, scale } =
+            composite(&b, &bg, &CompositeConfig::default()).unwrap()
+        else {
+            panic!("rejected")
+        };
+        assert!(scale < 0.82 && scale > 0.7, "{scale}");
+        for i in 0..bg.len() {
+            if b.mask[i] != 0 {
+                assert!(sample.depth[i] < bg[i] - 0.05 + 1e-5);
+            }
+        }
+        assert!((sample.people[0][0].camera[2] - 3.2 * scale).abs() < 1e-5);
+        let reject = CompositeConfig {
+            conflict: Conflict::Reject,
+            ..Default::default()
+        };
+        assert!(matches!(
+            composite(&b, &bg, &reject).unwrap(),
+            Composited::Rejected { .. }
+        ));
+        assert!(composite(&b, &bg[1..], &reject).is_err());
+    }
+
+    #[test]
+    fn keypoint_behind_background_clutter_becomes_occluded() {
+        let mut b = body(k(), 2.0);
+        // A keypoint just outside the silhouette where a near background object is.
+        b.people[0][0].pixel = [25.0, 12.0];
+        let mut bg = vec![4.0; 32 * 40];
+        bg[12 * 32 + 25] = 1.0;
+        let Composited::Done { sample, .. } =
+            composite(&b, &bg, &CompositeConfig::default()).unwrap()
+        else {
+            panic!("rejected")
+        };
+        assert_eq!(sample.people[0][0].visibility, 1);
+    }
+}
