@@ -1,1 +1,505 @@
+//! Depth-camera noise for clean synthetic depth, with Kinect v1 (structured light) and Kinect
+//! v2 (time of flight) presets. Each term follows a published model:
+//!
+//! - Axial noise σ(z, θ) = c0 + c1·z + c2·(z − z0)² + a·z^p·θ²/(π/2 − θ)² meters, θ the angle
+//!   between the surface normal and the viewing ray. Kinect v1: Nguyen, Izadi, Lovell 2012
+//!   ("Modeling Kinect sensor noise for improved 3D reconstruction and tracking"):
+//!   0.0012 + 0.0019 (z − 0.4)² + 0.0001 z^−½ θ²/(π/2 − θ)², which matches the quadratic growth
+//!   of Khoshelham & Elberink 2012 (≈ 1.5 mm at 0.5 m to ≈ 4 cm at 5 m). Kinect v2: Fankhauser
+//!   et al. 2015 ("Kinect v2 for mobile robot navigation: evaluation and modeling"):
+//!   0.0015 − 0.0005 z + 0.0003 z² + 0.0001 z^1.5 θ²/(π/2 − θ)².
+//! - Disparity quantization (structured light, Khoshelham & Elberink 2012): disparity f·b/z is
+//!   quantized to 1/8 pixel, so the depth step grows as z²/(8 f b) (≈ 7 cm at 5 m for
+//!   f = 580 px, b = 7.5 cm).
+//! - Missing data at depth discontinuities (structured light: the correlation window straddles
+//!   the edge, Khoshelham & Elberink 2012): pixels next to a jump larger than `edge_jump`
+//!   (relative) are dropped with probability `edge_dropout`.
+//! - Projector shadow (structured light): a pixel is invalid when the segment to the projector,
+//!   offset by the baseline along x, is blocked; computed per row in projector disparity.
+//! - Flying pixels (time of flight, mixed returns at edges; Fankhauser et al. 2015, Sarbolandi
+//!   et al. 2015): edge pixels take a depth uniformly between the two sides with probability
+//!   `flying_pixels`.
+//! - Grazing-angle dropout: Nguyen et al. 2012 and Fankhauser et al. 2015 both find the noise
+//!   diverging past about 70°; beyond `grazing_deg` a pixel is dropped with a probability rising
+//!   linearly to 1 at 90°.
+//! - Random dropout (low-reflectivity / dark surfaces, which the synthetic depth cannot
+//!   represent): each pixel is dropped with probability `random_dropout`.
+//! - Range: depth outside `range` is no data.
+//!
+//! Gaussian draws use an 8-term Irwin–Hall sum (unit variance, tails cut at ±4.9σ), cheap
+//! enough to noise every pixel of a frame in well under a millisecond.
 
+use glam::Vec3;
+
+use crate::camera::Intrinsics;
+use crate::rng::Rng;
+
+/// Axial noise model σ(z, θ) (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxialNoise {
+    pub c0: f32,
+    pub c1: f32,
+    pub c2: f32,
+    pub z0: f32,
+    pub angle_coeff: f32,
+    pub angle_pow: f32,
+}
+
+impl AxialNoise {
+    /// σ in meters at depth `z` (meters) and incidence angle `theta` (radians).
+    pub fn sigma(&self, z: f32, theta: f32) -> f32 {
+        let t = theta.clamp(0.0, 1.5);
+        let angle = self.angle_coeff * z.powf(self.angle_pow) * t * t
+            / ((std::f32::consts::FRAC_PI_2 - t) * (std::f32::consts::FRAC_PI_2 - t));
+        (self.c0 + self.c1 * z + self.c2 * (z - self.z0) * (z - self.z0) + angle).max(0.0)
+    }
+}
+
+/// A depth-camera noise model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseModel {
+    pub axial: AxialNoise,
+    /// Subpixel disparity step (1/8 for Kinect v1); `None` disables quantization.
+    pub disparity_step: Option<f32>,
+    /// Projector (or emitter) offset along the camera's x axis, meters; `None`: no shadow.
+    pub projector_baseline: Option<f32>,
+    /// Focal length used for disparity, pixels (the camera's fx when `None`).
+    pub disparity_focal: Option<f32>,
+    /// Relative depth jump between neighbours that counts as an edge.
+    pub edge_jump: f32,
+    /// Probability of dropping an edge pixel.
+    pub edge_dropout: f32,
+    /// Probability that an edge pixel becomes a flying pixel.
+    pub flying_pixels: f32,
+    /// Incidence angle beyond which dropout starts, degrees.
+    pub grazing_deg: f32,
+    pub random_dropout: f32,
+    /// Valid depth range, meters.
+    pub range: [f32; 2],
+}
+
+impl NoiseModel {
+    /// Kinect v1 (structured light, 7.5 cm baseline).
+    pub fn kinect_v1() -> Self {
+        Self {
+            axial: AxialNoise {
+                c0: 0.0012,
+                c1: 0.0,
+                c2: 0.0019,
+                z0: 0.4,
+                angle_coeff: 0.0001,
+                angle_pow: -0.5,
+            },
+            disparity_step: Some(0.125),
+            projector_baseline: Some(0.075),
+            disparity_focal: Some(580.0),
+            edge_jump: 0.05,
+            edge_dropout: 0.5,
+            flying_pixels: 0.0,
+            grazing_deg: 75.0,
+            random_dropout: 0.0,
+            range: [0.4, 8.0],
+        }
+    }
+
+    /// Kinect v2 (time of flight).
+    pub fn kinect_v2() -> Self {
+        Self {
+            axial: AxialNoise {
+                c0: 0.0015,
+                c1: -0.0005,
+                c2: 0.0003,
+                z0: 0.0,
+                angle_coeff: 0.0001,
+                angle_pow: 1.5,
+            },
+            disparity_step: None,
+            projector_baseline: None,
+            disparity_focal: None,
+            edge_jump: 0.05,
+            edge_dropout: 0.1,
+            flying_pixels: 0.3,
+            grazing_deg: 80.0,
+            random_dropout: 0.002,
+            range: [0.5, 8.0],
+        }
+    }
+}
+
+/// Standard normal from an 8-term Irwin–Hall sum of 16-bit uniforms.
+fn fast_normal(rng: &mut Rng) -> f32 {
+    let (a, b) = (rng.next_u64(), rng.next_u64());
+    let mut s = 0u32;
+    for k in 0..4 {
+        s += ((a >> (16 * k)) & 0xFFFF) as u32 + ((b >> (16 * k)) & 0xFFFF) as u32;
+    }
+    // Mean 8·32767.5, variance 8·(65536² − 1)/12.
+    (s as f32 - 262_140.0) * (1.0 / 53_509.9)
+}
+
+/// Uniform in [0, 1) as f32 (24 bits).
+fn unit(rng: &mut Rng) -> f32 {
+    (rng.next_u64() >> 40) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
+/// Reusable noise buffers.
+#[derive(Debug, Default)]
+pub struct Noiser {
+    out: Vec<f32>,
+    shadow: Vec<bool>,
+}
+
+impl Noiser {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Applies `model` to `depth` (meters, 0 = no data) in place. With `mask`, only pixels of
+    /// the mask and their 4-neighbours are noised, and only shadows cast by masked pixels are
+    /// applied (for a synthetic body composited over real depth, which has its own noise).
+    pub fn apply(
+        &mut self,
+        depth: &mut [f32],
+        mask: Option<&[u8]>,
+        k: &Intrinsics,
+        model: &NoiseModel,
+        rng: &mut Rng,
+    ) {
+        let (w, h) = (k.width as usize, k.height as usize);
+        self.out.clear();
+        self.out.extend_from_slice(depth);
+        if let Some(b) = model.projector_baseline {
+            self.shadows(depth, mask, k, b, model);
+        }
+        let fb = model.disparity_focal.unwrap_or(k.fx) * model.projector_baseline.unwrap_or(0.075);
+        let cos_graze = model.grazing_deg.to_radians().cos();
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let z = depth[i];
+                if z <= 0.0 {
+                    continue;
+                }
+                let l = if x > 0 { depth[i - 1] } else { 0.0 };
+                let r = if x + 1 < w { depth[i + 1] } else { 0.0 };
+                let u = if y > 0 { depth[i - w] } else { 0.0 };
+                let d = if y + 1 < h { depth[i + w] } else { 0.0 };
+                if !self.shadow.is_empty() && self.shadow[i] {
+                    self.out[i] = 0.0;
+                    continue;
+                }
+                if let Some(m) = mask {
+                    let near = |j: Option<usize>| j.is_some_and(|j| m[j] != 0);
+                    if m[i] == 0
+                        && !near((x > 0).then(|| i - 1))
+                        && !near((x + 1 < w).then(|| i + 1))
+                        && !near((y > 0).then(|| i - w))
+                        && !near((y + 1 < h).then(|| i + w))
+                    {
+                        continue;
+                    }
+                }
+                // The farthest neighbour across a jump (for flying pixels), if any.
+                let jump = model.edge_jump * z;
+                let (mut other, mut gap) = (0.0f32, jump);
+                for n in [l, r, u, d] {
+                    if n > 0.0 && (n - z).abs() > gap {
+                        other = n;
+                        gap = (n - z).abs();
+                    }
+                }
+                if other > 0.0 {
+                    let p = unit(rng);
+                    if p < model.edge_dropout {
+                        self.out[i] = 0.0;
+                        continue;
+                    }
+                    if p < model.edge_dropout + model.flying_pixels {
+                        self.out[i] = z + unit(rng) * (other - z);
+                        continue;
+                    }
+                }
+                // Incidence angle from the local surface (neighbours on the same surface).
+                let same = |n: f32| n > 0.0 && (n - z).abs() <= jump;
+                let theta = if (same(l) || same(r)) && (same(u) || same(d)) {
+                    let (zl, zr) = (if same(l) { l } else { z }, if same(r) { r } else { z });
+                    let (zu, zd) = (if same(u) { u } else { z }, if same(d) { d } else { z });
+                    let (xf, yf) = (x as f32, y as f32);
+                    let dx = k.unproject(xf + 1.0, yf, zr) - k.unproject(xf - 1.0, yf, zl);
+                    let dy = k.unproject(xf, yf + 1.0, zd) - k.unproject(xf, yf - 1.0, zu);
+                    let n = dx.cross(dy);
+                    let ray = k.unproject(xf, yf, 1.0);
+                    let c = (n.dot(ray).abs() / (n.length() * ray.length()).max(1e-12)).min(1.0);
+                    if c < cos_graze {
+                        let t = c.acos();
+                        let lim = model.grazing_deg.to_radians();
+                        let p = (t - lim) / (std::f32::consts::FRAC_PI_2 - lim);
+                        if unit(rng) < p {
+                            self.out[i] = 0.0;
+                            continue;
+                        }
+                    }
+                    c.acos()
+                } else {
+                    0.0
+                };
+                if model.random_dropout > 0.0 && unit(rng) < model.random_dropout {
+                    self.out[i] = 0.0;
+                    continue;
+                }
+                let mut zn = z + model.axial.sigma(z, theta) * fast_normal(rng);
+                if let Some(step) = model.disparity_step {
+                    let disp = fb / zn.max(1e-3);
+                    zn = fb / ((disp / step).round().max(1.0) * step);
+                }
+                self.out[i] = if (model.range[0]..=model.range[1]).contains(&zn) {
+                    zn
+                } else {
+                    0.0
+                };
+            }
+        }
+        depth.copy_from_slice(&self.out);
+    }
+
+    /// Marks pixels hidden from the projector at `baseline` along x: scanning each row away
+    /// from the projector, a pixel is shadowed when a pixel nearer the projector side has a
+    /// smaller projector coordinate u − f·b/z (it lies on the same projector ray, in front).
+    fn shadows(
+        &mut self,
+        depth: &[f32],
+        mask: Option<&[u8]>,
+        k: &Intrinsics,
+        baseline: f32,
+        model: &NoiseModel,
+    ) {
+        let (w, h) = (k.width as usize, k.height as usize);
+        let fb = model.disparity_focal.unwrap_or(k.fx) * baseline.abs();
+        self.shadow.clear();
+        self.shadow.resize(w * h, false);
+        for y in 0..h {
+            let row = &depth[y * w..(y + 1) * w];
+            // Projector on +x: occluders lie to the right; scan right to left. For −x mirror.
+            let mut best = f32::INFINITY;
+            let mut best_masked = false;
+            for s in 0..w {
+                let x = if baseline > 0.0 { w - 1 - s } else { s };
+                let z = row[x];
+                if z <= 0.0 {
+                    continue;
+                }
+                let xs = if baseline > 0.0 {
+                    x as f32
+                } else {
+                    -(x as f32)
+                };
+                let up = xs - fb / z;
+                if up > best + 0.5 {
+                    let by_body = mask.is_none() || best_masked;
+                    if by_body {
+                        self.shadow[y * w + x] = true;
+                    }
+                } else {
+                    best = up;
+                    best_masked = mask.is_some_and(|m| m[y * w + x] != 0);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn k() -> Intrinsics {
+        Intrinsics::kinect_v2()
+    }
+
+    fn plane(z: f32) -> Vec<f32> {
+        vec![z; (k().width * k().height) as usize]
+    }
+
+    fn stats(d: &[f32]) -> (f64, f64, usize) {
+        let v: Vec<f64> = d.iter().filter(|z| **z > 0.0).map(|z| *z as f64).collect();
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64;
+        (m, var.sqrt(), v.len())
+    }
+
+    #[test]
+    fn fast_normal_has_unit_variance() {
+        let mut rng = Rng::new(2);
+        let v: Vec<f32> = (0..200_000).map(|_| fast_normal(&mut rng)).collect();
+        let d: Vec<f32> = v.iter().map(|x| x + 10.0).collect();
+        let (m, s, _) = stats(&d);
+        assert!((m - 10.0).abs() < 0.01 && (s - 1.0).abs() < 0.01, "{m} {s}");
+    }
+
+    #[test]
+    fn axial_std_on_fronto_parallel_planes_matches_the_models() {
+        for model in [NoiseModel::kinect_v1(), NoiseModel::kinect_v2()] {
+            let m = NoiseModel {
+                disparity_step: None,
+                projector_baseline: None,
+                random_dropout: 0.0,
+                ..model
+            };
+            for z in [1.0f32, 3.0, 5.0] {
+                let mut d = plane(z);
+                Noiser::new().apply(&mut d, None, &k(), &m, &mut Rng::new(z as u64));
+                let (mean, std, n) = stats(&d);
+                let want = m.axial.sigma(z, 0.0) as f64;
+                assert!(n == d.len());
+                assert!((mean - z as f64).abs() < 0.001, "{mean}");
+                // The plane is fronto-parallel, so θ only deviates by the noise itself.
+                assert!(
+                    (std / want - 1.0).abs() < 0.05,
+                    "z {z}: std {std} want {want}"
+                );
+            }
+        }
+        // Published figures: Kinect v1 ≈ 1.4 cm at 3 m, ≈ 4 cm at 5 m.
+        let a = NoiseModel::kinect_v1().axial;
+        assert!((a.sigma(3.0, 0.0) - 0.0140).abs() < 5e-4);
+        assert!((a.sigma(5.0, 0.0) - 0.0414).abs() < 5e-4);
+    }
+
+    #[test]
+    fn quantization_puts_depth_on_the_disparity_lattice() {
+        let m = NoiseModel {
+            projector_baseline: None,
+            ..NoiseModel::kinect_v1()
+        };
+        let mut d = plane(3.0);
+        Noiser::new().apply(&mut d, None, &k(), &m, &mut Rng::new(1));
+        let fb = 580.0 * 0.075f32;
+        for z in d.iter().filter(|z| **z > 0.0) {
+            let steps = fb / z / 0.125;
+            assert!((steps - steps.round()).abs() < 1e-2, "{z}");
+        }
+        // Sheppard: var ≈ σ² + Δ²/12 with Δ = z²/(8 f b).
+        let (_, std, _) = stats(&d);
+        let (sigma, delta) = (m.axial.sigma(3.0, 0.0) as f64, 9.0 / (8.0 * fb as f64));
+        let want = (sigma * sigma + delta * delta / 12.0).sqrt();
+        assert!((std / want - 1.0).abs() < 0.05, "{std} {want}");
+    }
+
+    /// A box at 2 m in front of a wall at 4 m.
+    fn step_scene() -> (Vec<f32>, Vec<u8>) {
+        let k = k();
+        let mut d = plane(4.0);
+        let mut m = vec![0u8; d.len()];
+        for y in 100..300 {
+            for x in 200..300 {
+                d[y * k.width as usize + x] = 2.0;
+                m[y * k.width as usize + x] = 1;
+            }
+        }
+        (d, m)
+    }
+
+    #[test]
+    fn edge_hole_fraction_and_projector_shadow_match_the_configuration() {
+        let k = k();
+        let (clean, mask) = step_scene();
+        let m = NoiseModel {
+            disparity_step: None,
+            ..NoiseModel::kinect_v1()
+        };
+        let mut d = clean.clone();
+        Noiser::new().apply(&mut d, Some(&mask), &k, &m, &mut Rng::new(5));
+        let w = k.width as usize;
+        // Shadow: left of the box (projector at +x), f·b·(1/2 − 1/4) = 365·0.075/4 ≈ 6.8 px.
+        let fb = 580.0 * 0.075;
+        let width = (fb * (0.5 - 0.25)) as usize;
+        for y in 110..290 {
+            for x in 200 - width + 1..199 {
+                assert_eq!(d[y * w + x], 0.0, "({x},{y}) should be in shadow");
+            }
+            assert!(d[y * w + 200 - width - 2] > 0.0);
+            // No shadow on the right side.
+            assert!(d[y * w + 302] > 0.0);
+        }
+        // Edge pixels on the box's other three sides: dropped at the configured rate.
+        let mut edges = Vec::new();
+        for y in 110..290 {
+            edges.push(y * w + 299);
+            edges.push(y * w + 300);
+        }
+        let holes = edges.iter().filter(|i| d[**i] == 0.0).count() as f32 / edges.len() as f32;
+        assert!((holes - 0.5).abs() < 0.06, "edge hole fraction {holes}");
+        // Far from the box, the real background is untouched.
+        assert_eq!(d[10 * w + 10], clean[10 * w + 10]);
+    }
+
+    #[test]
+    fn flying_pixels_lie_between_the_two_sides() {
+        let k = k();
+        let (clean, _) = step_scene();
+        let m = NoiseModel {
+            axial: AxialNoise {
+                c0: 0.0,
+                c1: 0.0,
+                c2: 0.0,
+                z0: 0.0,
+                angle_coeff: 0.0,
+                angle_pow: 0.0,
+            },
+            edge_dropout: 0.0,
+            flying_pixels: 1.0,
+            random_dropout: 0.0,
+            ..NoiseModel::kinect_v2()
+        };
+        let mut d = clean.clone();
+        Noiser::new().apply(&mut d, None, &k, &m, &mut Rng::new(3));
+        let w = k.width as usize;
+        let mut flying = 0;
+        for y in 110..290 {
+            for x in [199, 200, 299, 300] {
+                let z = d[y * w + x];
+                assert!((2.0..=4.0).contains(&z));
+                if z > 2.01 && z < 3.99 {
+                    flying += 1;
+                }
+            }
+        }
+        assert!(flying > 600, "{flying} of 720 edge pixels fly");
+    }
+
+    #[test]
+    fn reproducible_with_a_seed_and_grazing_surfaces_drop_out() {
+        let k = k();
+        // A floor seen at a grazing angle: depth grows fast towards the top rows.
+        let mut d = vec![0f32; (k.width * k.height) as usize];
+        for v in 0..k.height as usize {
+            let ray_y = (v as f32 - k.cy) / k.fy;
+            let z = if ray_y > 0.005 { 0.3 / ray_y } else { 0.0 };
+            for u in 0..k.width as usize {
+                d[v * k.width as usize + u] = if z < 8.0 { z } else { 0.0 };
+            }
+        }
+        let m = NoiseModel::kinect_v2();
+        let run = |seed| {
+            let mut x = d.clone();
+            Noiser::new().apply(&mut x, None, &k, &m, &mut Rng::new(seed));
+            x
+        };
+        assert_eq!(run(1), run(1));
+        assert_ne!(run(1), run(2));
+        let out = run(1);
+        let row_holes = |v: usize| {
+            let r = &out[v * 512..(v + 1) * 512];
+            r.iter().filter(|z| **z == 0.0).count() as f32 / 512.0
+        };
+        // Row 250: incidence ≈ 84° (grazing) vs row 420: ≈ 30° … 60° below the limit.
+        let theta = |v: f32| {
+            let n = Vec3::new(0.0, -1.0, 0.0);
+            let r = k.unproject(256.0, v, 1.0).normalize();
+            n.dot(r).abs().acos().to_degrees()
+        };
+        assert!(theta(250.0) > 83.0 && theta(420.0) < 65.0);
+        assert!(row_holes(250) > 0.2, "{}", row_holes(250));
+        assert!(row_holes(420) < 0.01, "{}", row_holes(420));
+    }
+}
