@@ -219,9 +219,9 @@ mod tests {
             panic!("rejected")
         };
         assert!(scale < 0.82 && scale > 0.7, "{scale}");
-        for i in 0..bg.len() {
-            if b.mask[i] != 0 {
-                assert!(sample.depth[i] < bg[i] - 0.05 + 1e-5);
+        for ((m, d), g) in b.mask.iter().zip(&sample.depth).zip(&bg) {
+            if *m != 0 {
+                assert!(*d < g - 0.05 + 1e-5);
             }
         }
         assert!((sample.people[0][0].camera[2] - 3.2 * scale).abs() < 1e-5);

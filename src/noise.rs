@@ -29,8 +29,6 @@
 //! Gaussian draws use an 8-term Irwin–Hall sum (unit variance, tails cut at ±4.9σ), cheap
 //! enough to noise every pixel of a frame in well under a millisecond.
 
-use glam::Vec3;
-
 use crate::camera::Intrinsics;
 use crate::rng::Rng;
 
@@ -311,6 +309,7 @@ impl Noiser {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec3;
 
     fn k() -> Intrinsics {
         Intrinsics::kinect_v2()
