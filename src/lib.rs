@@ -7,6 +7,8 @@
 //! around the run.
 
 pub mod assets;
+pub mod augment;
+pub mod background;
 pub mod bench;
 pub mod bvh;
 pub mod camera;
@@ -14,12 +16,15 @@ pub mod cast;
 pub mod character;
 pub mod clothes;
 pub mod coco;
+pub mod composite;
 pub mod config;
 pub mod dataset;
 pub mod glb;
+pub mod inpaint;
 pub mod label;
 pub mod makehuman;
 pub mod motion;
+pub mod noise;
 pub mod pose_select;
 pub mod preview;
 pub mod render;
