@@ -1,10 +1,14 @@
 //! dihgen: synthetic depth datasets of people, and the tools around them.
 //!
 //! Data flows one way through the modules:
-//! assets (`bvh`, `character`, `makehuman`, `glb`, `motion`, `assets`) → posed body (`retarget`,
-//! `skin`) → camera (`camera`) → render (`render`) → labels (`label`, `sample`) → shards
-//! (`shard`, `dataset`) → exporters and viewers (`coco`, `preview`), with `config` and `bench`
-//! around the run.
+//! - assets: `bvh` (motion capture), `character` (rigged glTF), `makehuman`, `cast` and `clothes`
+//!   (the character builder), `glb` (its writer), `motion` (default clips), `assets` (embedded
+//!   defaults);
+//! - posed body: `retarget`, `pose_select`, `skin`;
+//! - camera: `camera`; render: `render`; labels: `label`, `sample`;
+//! - shards: `shard`, `dataset` (the render run), `split` (identity-disjoint folds);
+//! - training-time processing: `background`, `composite`, `augment`, `noise`, `inpaint`;
+//! - exporters and viewers: `coco`, `preview`; plus `config`, `rng` and `bench`.
 
 pub mod assets;
 pub mod augment;

@@ -50,6 +50,15 @@ enum Command {
         #[arg(long, default_value_t = 4)]
         columns: usize,
     },
+    /// Fill missing depth (0 / 65535 in a PNG in millimeters, 0 in an EXR in meters) by
+    /// fast-marching inpainting (Telea); writes PNG or EXR by the output's extension.
+    Inpaint {
+        input: PathBuf,
+        output: PathBuf,
+        /// Neighbourhood radius in pixels.
+        #[arg(long, default_value_t = 3)]
+        radius: u32,
+    },
     /// Measure performance.
     Bench {
         #[command(subcommand)]
@@ -347,6 +356,22 @@ fn run(cli: Cli) -> Result<()> {
             dihgen::preview::preview(&dataset, &out, count, columns)
                 .with_context(|| format!("preview of {}", dataset.display()))?;
             println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Inpaint {
+            input,
+            output,
+            radius,
+        } => {
+            let options = dihgen::inpaint::InpaintOptions { radius };
+            let report = dihgen::inpaint::inpaint_file(&input, &output, options)?;
+            println!(
+                "wrote {} ({}×{}, {} pixels filled)",
+                output.display(),
+                report.width,
+                report.height,
+                report.filled
+            );
             Ok(())
         }
         Command::Bench {
