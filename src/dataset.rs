@@ -319,8 +319,10 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     let config_json = serde_json::to_value(cfg)?;
     if options.out.join("manifest.json").exists() {
         let existing = shard::Manifest::read(&options.out)?;
+        // Compared as parsed configs: JSON float text need not round-trip bit for bit.
+        let same = serde_json::from_value::<RenderConfig>(existing.config).is_ok_and(|c| c == *cfg);
         anyhow::ensure!(
-            existing.config == config_json,
+            same,
             "{} holds a dataset made with a different configuration (see its manifest.json); \
              choose another --out, or render with the same settings to resume or extend it",
             options.out.display()
