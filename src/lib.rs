@@ -7,6 +7,7 @@
 //! around the run.
 
 pub mod assets;
+pub mod associate;
 pub mod bench;
 pub mod bvh;
 pub mod camera;
@@ -17,7 +18,9 @@ pub mod dataset;
 pub mod glb;
 pub mod label;
 pub mod makehuman;
+pub mod metrics;
 pub mod motion;
+pub mod predictions;
 pub mod preview;
 pub mod render;
 pub mod retarget;
