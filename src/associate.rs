@@ -7,8 +7,8 @@
 //! 1. **Upsampling.** Maps are upsampled bilinearly to the input size with the pixel-centre
 //!    convention of OpenCV `resize` and PyTorch `interpolate(align_corners = false)`: input pixel
 //!    `x` reads map coordinate `(x + 0.5) · w_map / w_in − 0.5`, clamped to the map. Part maps are
-//!    upsampled in full (rows whose source rows are all ≤ τ are left at 0: a bilinear value never
-//!    exceeds its sources, so this changes no peak). Affinity fields are read from the same
+//!    upsampled only where a source value exceeds τ (a bilinear value never exceeds its four
+//!    sources, so the skipped pixels can be neither peaks nor suppress one). Affinity fields are read from the same
 //!    bilinear field at each line-integral sample point, which is the upsampled field without
 //!    materialising 32 full-size channels.
 //! 2. **Peaks.** A part candidate is an input pixel above τ (`peak_threshold`) that is a maximum
@@ -26,6 +26,12 @@
 //!    end is free), merges two people that hold its ends when their parts are disjoint, or starts a
 //!    new person. A part candidate belongs to at most one person and each person has at most one
 //!    candidate per part. People with fewer than `min_parts` parts are dropped.
+//!
+//! Bilinear upsampling puts every maximum on the input pixels nearest a map pixel centre, so
+//! positions are quantised to the network stride. With `refine` (default), each candidate found
+//! on the upsampled map is moved to the vertex of a parabola fitted through the log values of its
+//! nearest map pixel and its 4-neighbours (exact for Gaussian peaks), per axis, by at most half a
+//! map pixel.
 //!
 //! People are returned by decreasing score (sum of their part and connection scores).
 
@@ -54,6 +60,8 @@ pub struct AssociationConfig {
     pub length_penalty: f32,
     /// People with fewer parts are dropped.
     pub min_parts: usize,
+    /// Refine each peak to sub-pixel precision (see the module doc).
+    pub refine: bool,
 }
 
 impl Default for AssociationConfig {
@@ -66,6 +74,7 @@ impl Default for AssociationConfig {
             min_sample_fraction: 0.8,
             length_penalty: 0.5,
             min_parts: 4,
+            refine: true,
         }
     }
 }
@@ -104,123 +113,107 @@ fn axis_weights(src: usize, dst: usize) -> Vec<(usize, usize, f32)> {
 
 /// Bilinear upsampling of one channel (`sw × sh` → `dw × dh`), convention as in the module doc.
 pub fn upsample_bilinear(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Vec<f32> {
-    let mut out = vec![0.0; dw * dh];
-    let mut rows = vec![0.0; sh * dw];
-    upsample_into(
-        src,
-        sw,
-        sh,
-        &axis_weights(sw, dw),
-        &axis_weights(sh, dh),
-        f32::NEG_INFINITY,
-        &mut rows,
-        &mut out,
-    );
+    let (xw, yw) = (axis_weights(sw, dw), axis_weights(sh, dh));
+    let mut out = Vec::with_capacity(dw * dh);
+    for &(j0, j1, ty) in &yw {
+        for &(i0, i1, tx) in &xw {
+            out.push(bilerp(src, sw, i0, i1, tx, j0, j1, ty));
+        }
+    }
     out
 }
 
-/// Upsamples into `out`, skipping work where it cannot matter: destination rows whose two source
-/// rows are all ≤ `skip_below` are set to 0 (bilinear values never exceed their sources). Returns
-/// which destination rows were computed.
+#[inline]
 #[allow(clippy::too_many_arguments)]
-fn upsample_into(
-    src: &[f32],
-    sw: usize,
-    sh: usize,
-    xw: &[(usize, usize, f32)],
-    yw: &[(usize, usize, f32)],
-    skip_below: f32,
-    rows: &mut [f32],
-    out: &mut [f32],
-) -> Vec<bool> {
-    let dw = xw.len();
-    let hot: Vec<bool> = (0..sh)
-        .map(|y| src[y * sw..(y + 1) * sw].iter().any(|&v| v > skip_below))
-        .collect();
-    // A source row is interpolated when it or a neighbour is hot (destination rows mix two
-    // adjacent source rows).
-    for y in 0..sh {
-        let needed = hot[y] || (y > 0 && hot[y - 1]) || (y + 1 < sh && hot[y + 1]);
-        if !needed {
-            continue;
-        }
-        let s = &src[y * sw..(y + 1) * sw];
-        for (o, &(i0, i1, t)) in rows[y * dw..(y + 1) * dw].iter_mut().zip(xw) {
-            *o = s[i0] + (s[i1] - s[i0]) * t;
-        }
-    }
-    let mut computed = vec![false; yw.len()];
-    for (dy, &(j0, j1, t)) in yw.iter().enumerate() {
-        let o = &mut out[dy * dw..(dy + 1) * dw];
-        if !hot[j0] && !hot[j1] {
-            o.fill(0.0);
-            continue;
-        }
-        computed[dy] = true;
-        let (r0, r1) = (&rows[j0 * dw..(j0 + 1) * dw], &rows[j1 * dw..(j1 + 1) * dw]);
-        for ((o, &a), &b) in o.iter_mut().zip(r0).zip(r1) {
-            *o = a + (b - a) * t;
-        }
-    }
-    computed
+fn bilerp(
+    s: &[f32],
+    w: usize,
+    i0: usize,
+    i1: usize,
+    tx: f32,
+    j0: usize,
+    j1: usize,
+    ty: f32,
+) -> f32 {
+    let a = s[j0 * w + i0] + (s[j0 * w + i1] - s[j0 * w + i0]) * tx;
+    let b = s[j1 * w + i0] + (s[j1 * w + i1] - s[j1 * w + i0]) * tx;
+    a + (b - a) * ty
 }
 
 /// Part candidates of one full-resolution map (`w × h`), strongest first.
 pub fn find_peaks(map: &[f32], w: usize, h: usize, config: &AssociationConfig) -> Vec<Peak> {
-    find_peaks_rows(map, w, h, None, config)
-}
-
-fn find_peaks_rows(
-    map: &[f32],
-    w: usize,
-    h: usize,
-    active: Option<&[bool]>,
-    config: &AssociationConfig,
-) -> Vec<Peak> {
-    let tau = config.peak_threshold;
     let mut peaks = Vec::new();
     for y in 0..h {
-        if active.is_some_and(|a| !a[y]) {
-            continue;
-        }
-        let row = &map[y * w..(y + 1) * w];
         for x in 0..w {
-            let v = row[x];
-            if v <= tau {
-                continue;
-            }
-            let mut is_max = true;
-            'n: for dy in -1i32..=1 {
-                let yy = y as i32 + dy;
-                if yy < 0 || yy >= h as i32 {
-                    continue;
-                }
-                for dx in -1i32..=1 {
-                    let xx = x as i32 + dx;
-                    if (dx == 0 && dy == 0) || xx < 0 || xx >= w as i32 {
-                        continue;
-                    }
-                    let n = map[yy as usize * w + xx as usize];
-                    // Earlier pixels in raster order win ties.
-                    let earlier = dy < 0 || (dy == 0 && dx < 0);
-                    if n > v || (earlier && n == v) {
-                        is_max = false;
-                        break 'n;
-                    }
-                }
-            }
-            if is_max {
-                peaks.push(Peak {
-                    x: x as f32,
-                    y: y as f32,
-                    score: v,
-                });
+            if let Some(p) = local_max(map, w, h, x, y, config.peak_threshold) {
+                peaks.push(p);
             }
         }
     }
-    // Stable sort keeps raster order among equal scores.
-    peaks.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let r2 = config.nms_radius * config.nms_radius;
+    suppress(peaks, config.nms_radius)
+}
+
+/// The pixel as a candidate if it is above τ and a 3×3 maximum.
+#[inline]
+fn local_max(map: &[f32], w: usize, h: usize, x: usize, y: usize, tau: f32) -> Option<Peak> {
+    let v = map[y * w + x];
+    (v > tau && is_local_max(v, x, y, w, h, &|x, y| map[y * w + x])).then_some(Peak {
+        x: x as f32,
+        y: y as f32,
+        score: v,
+    })
+}
+
+/// Whether `v` at (x, y) is a 3×3 maximum of `value`; earlier pixels in raster order win ties.
+#[inline]
+fn is_local_max(
+    v: f32,
+    x: usize,
+    y: usize,
+    w: usize,
+    h: usize,
+    value: &impl Fn(usize, usize) -> f32,
+) -> bool {
+    for yy in y.saturating_sub(1)..(y + 2).min(h) {
+        for xx in x.saturating_sub(1)..(x + 2).min(w) {
+            if xx == x && yy == y {
+                continue;
+            }
+            let n = value(xx, yy);
+            let earlier = yy < y || (yy == y && xx < x);
+            if n > v || (earlier && n == v) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Pixels that are first or last of their map cell along one axis, listed under the map pixel
+/// nearest to them.
+fn edge_pixels(w: &[(usize, usize, f32)], src: usize, dst: usize) -> Vec<Vec<usize>> {
+    let mut out = vec![Vec::new(); src];
+    let scale = src as f32 / dst as f32;
+    for k in 0..w.len() {
+        let edge = k == 0 || k + 1 == w.len() || w[k - 1].0 != w[k].0 || w[k + 1].0 != w[k].0;
+        if edge {
+            let s = ((k as f32 + 0.5) * scale - 0.5).clamp(0.0, (src - 1) as f32);
+            out[(s.round() as usize).min(src - 1)].push(k);
+        }
+    }
+    out
+}
+
+/// Non-maximum suppression: strongest first, dropping candidates within `radius` of a kept one.
+/// Equal scores keep raster order (the input order), so the result is deterministic.
+fn suppress(mut peaks: Vec<Peak>, radius: f32) -> Vec<Peak> {
+    peaks.sort_by(|a, b| {
+        b.score
+            .total_cmp(&a.score)
+            .then(a.y.total_cmp(&b.y))
+            .then(a.x.total_cmp(&b.x))
+    });
+    let r2 = radius * radius;
     let mut kept: Vec<Peak> = Vec::with_capacity(peaks.len());
     for p in peaks {
         if kept
@@ -240,45 +233,128 @@ fn sample(ch: &[f32], mw: usize, mh: usize, sx: f32, sy: f32, x: f32, y: f32) ->
     let v = ((y + 0.5) * sy - 0.5).clamp(0.0, (mh - 1) as f32);
     let (i0, j0) = (u as usize, v as usize);
     let (i1, j1) = ((i0 + 1).min(mw - 1), (j0 + 1).min(mh - 1));
-    let (tu, tv) = (u - i0 as f32, v - j0 as f32);
-    let a = ch[j0 * mw + i0] + (ch[j0 * mw + i1] - ch[j0 * mw + i0]) * tu;
-    let b = ch[j1 * mw + i0] + (ch[j1 * mw + i1] - ch[j1 * mw + i0]) * tu;
-    a + (b - a) * tv
+    bilerp(ch, mw, i0, i1, u - i0 as f32, j0, j1, v - j0 as f32)
 }
 
-/// Reusable peak finding and association (keeps its scratch buffers between frames).
+/// Vertex offset (−0.5..0.5) of the parabola through (−1, l), (0, c), (1, r).
+fn vertex(l: f32, c: f32, r: f32) -> f32 {
+    let (l, c, r) = if l > 1e-6 && c > 1e-6 && r > 1e-6 {
+        (l.ln(), c.ln(), r.ln())
+    } else {
+        (l, c, r)
+    };
+    let den = l - 2.0 * c + r;
+    if den < -1e-12 {
+        (0.5 * (l - r) / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    }
+}
+
+/// Sub-pixel position of a peak from the map channel it came from (module doc).
+fn refine(ch: &[f32], mw: usize, mh: usize, iw: usize, ih: usize, p: &mut Peak) {
+    let (sx, sy) = (mw as f32 / iw as f32, mh as f32 / ih as f32);
+    let i = (((p.x + 0.5) * sx - 0.5).round().max(0.0) as usize).min(mw - 1);
+    let j = (((p.y + 0.5) * sy - 0.5).round().max(0.0) as usize).min(mh - 1);
+    let at = |x: usize, y: usize| ch[y * mw + x];
+    let c = at(i, j);
+    let ox = if i > 0 && i + 1 < mw {
+        vertex(at(i - 1, j), c, at(i + 1, j))
+    } else {
+        0.0
+    };
+    let oy = if j > 0 && j + 1 < mh {
+        vertex(at(i, j - 1), c, at(i, j + 1))
+    } else {
+        0.0
+    };
+    p.x = ((i as f32 + ox + 0.5) / sx - 0.5).clamp(0.0, (iw - 1) as f32);
+    p.y = ((j as f32 + oy + 0.5) / sy - 0.5).clamp(0.0, (ih - 1) as f32);
+}
+
+/// Peak finding and association with one configuration.
 #[derive(Debug, Clone, Default)]
 pub struct Associator {
     pub config: AssociationConfig,
-    rows: Vec<f32>,
-    full: Vec<f32>,
 }
 
 impl Associator {
     pub fn new(config: AssociationConfig) -> Self {
-        Self {
-            config,
-            ..Self::default()
-        }
+        Self { config }
     }
 
     /// Part candidates of every part, at the input size `(iw, ih)`.
-    pub fn peaks(&mut self, maps: &Maps, iw: usize, ih: usize) -> Vec<Vec<Peak>> {
+    ///
+    /// Equal to `find_peaks` on `upsample_bilinear` of each map (then refined; a unit test checks
+    /// it), without materialising the upsampled maps:
+    /// - within one map cell the upsampled map is linear along rows and columns, so a pixel whose
+    ///   two neighbours on an axis lie in its cell has a larger neighbour or an equal earlier one;
+    ///   peaks are therefore among the first and last pixels of a cell on both axes, which lie
+    ///   next to a map pixel centre;
+    /// - a bilinear value never exceeds its four sources, so such a pixel can only exceed τ when a
+    ///   map pixel in the 3×3 neighbourhood of that centre does.
+    ///
+    /// Only those pixels are tested, reading the upsampled values they need on demand.
+    pub fn peaks(&self, maps: &Maps, iw: usize, ih: usize) -> Vec<Vec<Peak>> {
         let (mw, mh) = (maps.width, maps.height);
         let xw = axis_weights(mw, iw);
         let yw = axis_weights(mh, ih);
-        self.rows.resize(mh * iw, 0.0);
-        self.full.resize(iw * ih, 0.0);
+        let (ex, ey) = (edge_pixels(&xw, mw, iw), edge_pixels(&yw, mh, ih));
         let tau = self.config.peak_threshold;
+        let mut near = vec![false; mw * mh];
         (0..PART_CHANNELS)
             .map(|c| {
                 let ch = &maps.parts[c * mw * mh..(c + 1) * mw * mh];
-                if ch.iter().all(|&v| v <= tau) {
+                // near[j][i]: some map pixel in the 3×3 around (i, j) is above τ.
+                near.fill(false);
+                let mut any = false;
+                for j in 0..mh {
+                    for i in 0..mw {
+                        if ch[j * mw + i] > tau {
+                            any = true;
+                            for jj in j.saturating_sub(1)..(j + 2).min(mh) {
+                                near[jj * mw + i.saturating_sub(1)..jj * mw + (i + 2).min(mw)]
+                                    .fill(true);
+                            }
+                        }
+                    }
+                }
+                if !any {
                     return Vec::new();
                 }
-                let active =
-                    upsample_into(ch, mw, mh, &xw, &yw, tau, &mut self.rows, &mut self.full);
-                find_peaks_rows(&self.full, iw, ih, Some(&active), &self.config)
+                let value = |x: usize, y: usize| {
+                    let ((i0, i1, tx), (j0, j1, ty)) = (xw[x], yw[y]);
+                    bilerp(ch, mw, i0, i1, tx, j0, j1, ty)
+                };
+                let mut peaks = Vec::new();
+                for j in 0..mh {
+                    for i in 0..mw {
+                        if !near[j * mw + i] {
+                            continue;
+                        }
+                        for &y in &ey[j] {
+                            for &x in &ex[i] {
+                                let v = value(x, y);
+                                if v > tau && is_local_max(v, x, y, iw, ih, &value) {
+                                    peaks.push(Peak {
+                                        x: x as f32,
+                                        y: y as f32,
+                                        score: v,
+                                    });
+                                }
+                            }
+                        }
+                    }
+                }
+                // Raster order before suppression, as find_peaks produces.
+                peaks.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+                let mut peaks = suppress(peaks, self.config.nms_radius);
+                if self.config.refine {
+                    for p in &mut peaks {
+                        refine(ch, mw, mh, iw, ih, p);
+                    }
+                }
+                peaks
             })
             .collect()
     }
@@ -287,10 +363,14 @@ impl Associator {
     ///
     /// # Panics
     /// If the map slices do not hold `PART_CHANNELS` / `PAF_CHANNELS` channels of the given size.
-    pub fn run(&mut self, maps: &Maps, iw: usize, ih: usize) -> Vec<PredictedPerson> {
+    pub fn run(&self, maps: &Maps, iw: usize, ih: usize) -> Vec<PredictedPerson> {
         let (mw, mh) = (maps.width, maps.height);
         assert_eq!(maps.parts.len(), PART_CHANNELS * mw * mh, "part map size");
-        assert_eq!(maps.pafs.len(), PAF_CHANNELS * mw * mh, "affinity field size");
+        assert_eq!(
+            maps.pafs.len(),
+            PAF_CHANNELS * mw * mh,
+            "affinity field size"
+        );
         let peaks = self.peaks(maps, iw, ih);
         self.assemble(maps, iw, ih, &peaks)
     }
@@ -311,7 +391,8 @@ impl Associator {
         // people: part slots (candidate index per part), score.
         let mut people: Vec<([Option<usize>; 17], f32)> = Vec::new();
         // owner[part][candidate] = person index.
-        let mut owner: Vec<Vec<Option<usize>>> = peaks.iter().map(|p| vec![None; p.len()]).collect();
+        let mut owner: Vec<Vec<Option<usize>>> =
+            peaks.iter().map(|p| vec![None; p.len()]).collect();
         let mut cands: Vec<(f32, usize, usize)> = Vec::new();
         for (l, &(pa, pb)) in LIMBS.iter().enumerate() {
             let (ca, cb) = (&peaks[pa], &peaks[pb]);
@@ -341,8 +422,8 @@ impl Associator {
                             support += 1;
                         }
                     }
-                    let score = sum / n as f32
-                        + (cfg.length_penalty * ih as f32 / len - 1.0).min(0.0);
+                    let score =
+                        sum / n as f32 + (cfg.length_penalty * ih as f32 / len - 1.0).min(0.0);
                     if support as f32 >= need && score > 0.0 {
                         cands.push((score, i, j));
                     }
@@ -360,10 +441,11 @@ impl Associator {
                 match (owner[pa][i], owner[pb][j]) {
                     (Some(x), Some(y)) if x == y => {}
                     (Some(x), Some(y)) => {
-                        let disjoint = (0..17)
-                            .all(|k| people[x].0[k].is_none() || people[y].0[k].is_none());
+                        let disjoint =
+                            (0..17).all(|k| people[x].0[k].is_none() || people[y].0[k].is_none());
                         if disjoint {
-                            let (parts_y, score_y) = std::mem::replace(&mut people[y], ([None; 17], 0.0));
+                            let (parts_y, score_y) =
+                                std::mem::replace(&mut people[y], ([None; 17], 0.0));
                             for (k, slot) in parts_y.iter().enumerate() {
                                 if let Some(c) = slot {
                                     people[x].0[k] = Some(*c);
@@ -442,31 +524,54 @@ mod tests {
         // Source coordinates −0.25, 0.25, 0.75, 1.25 → clamped 0, 0.25, 0.75, 1.
         assert_eq!(up, vec![1.0, 1.5, 2.5, 3.0]);
         let c = vec![0.7; 6];
-        assert!(upsample_bilinear(&c, 3, 2, 7, 5).iter().all(|&v| (v - 0.7).abs() < 1e-6));
+        assert!(upsample_bilinear(&c, 3, 2, 7, 5)
+            .iter()
+            .all(|&v| (v - 0.7).abs() < 1e-6));
     }
 
     #[test]
-    fn row_skipping_matches_full_upsampling_above_threshold() {
-        let (w, h) = (6, 5);
-        let mut src = vec![0.0; w * h];
-        src[2 * w + 3] = 1.0;
-        src[2 * w + 4] = 0.4;
-        let full = upsample_bilinear(&src, w, h, 48, 40);
-        let mut rows = vec![0.0; h * 48];
-        let mut out = vec![0.0; 48 * 40];
-        upsample_into(
-            &src,
-            w,
-            h,
-            &axis_weights(w, 48),
-            &axis_weights(h, 40),
-            0.1,
-            &mut rows,
-            &mut out,
-        );
-        for (a, b) in full.iter().zip(&out) {
-            assert!(*a <= 0.1 && *b == 0.0 || a == b, "{a} vs {b}");
+    fn sparse_peaks_equal_peaks_of_the_full_upsampled_map() {
+        let (w, h) = (23, 17);
+        let mut parts = vec![0.0f32; PART_CHANNELS * w * h];
+        let mut rng = crate::rng::Rng::new(5);
+        for c in 0..PART_CHANNELS {
+            for _ in 0..6 {
+                let (u, v) = (
+                    rng.uniform(0.0, w as f64) as f32,
+                    rng.uniform(0.0, h as f64) as f32,
+                );
+                let a = rng.uniform(0.05, 1.0) as f32;
+                for y in 0..h {
+                    for x in 0..w {
+                        let d2 = (x as f32 - u).powi(2) + (y as f32 - v).powi(2);
+                        let g = a * (-d2 / 2.0).exp();
+                        let i = c * w * h + y * w + x;
+                        parts[i] = parts[i].max(g);
+                    }
+                }
+            }
         }
+        let pafs = vec![0.0f32; PAF_CHANNELS * w * h];
+        let maps = Maps {
+            width: w,
+            height: h,
+            parts: &parts,
+            pafs: &pafs,
+        };
+        let config = AssociationConfig {
+            refine: false,
+            ..AssociationConfig::default()
+        };
+        let (iw, ih) = (181, 140);
+        let sparse = Associator::new(config.clone()).peaks(&maps, iw, ih);
+        let mut total = 0;
+        for c in 0..PART_CHANNELS {
+            let up = upsample_bilinear(&parts[c * w * h..(c + 1) * w * h], w, h, iw, ih);
+            let full = find_peaks(&up, iw, ih, &config);
+            assert_eq!(sparse[c], full, "channel {c}");
+            total += full.len();
+        }
+        assert!(total > 40, "{total} peaks");
     }
 
     #[test]

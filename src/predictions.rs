@@ -99,9 +99,7 @@ impl Predictions {
                             keypoints: p
                                 .keypoints
                                 .iter()
-                                .map(|k| {
-                                    k.map(|k| vec![k.x as f64, k.y as f64, k.score as f64])
-                                })
+                                .map(|k| k.map(|k| vec![k.x as f64, k.y as f64, k.score as f64]))
                                 .collect(),
                         })
                         .collect();
@@ -153,7 +151,9 @@ impl Predictions {
                             v.len()
                         );
                     }
-                    if v.iter().any(|x| !x.is_finite() || x.abs() > f32::MAX as f64) {
+                    if v.iter()
+                        .any(|x| !x.is_finite() || x.abs() > f32::MAX as f64)
+                    {
                         bail!("{place}.keypoints[{j}] ({name}) is not finite: {v:?}");
                     }
                     keypoints[j] = Some(PredictedKeypoint {
@@ -174,8 +174,8 @@ impl Predictions {
 
     /// Reads and parses a predictions file.
     pub fn read(path: &Path) -> Result<Predictions> {
-        let bytes =
-            std::fs::read(path).with_context(|| format!("reading predictions {}", path.display()))?;
+        let bytes = std::fs::read(path)
+            .with_context(|| format!("reading predictions {}", path.display()))?;
         Self::from_json(&bytes, &path.display().to_string())
     }
 }
