@@ -263,7 +263,10 @@ fn score_image(img: &Image, config: &EvalConfig, sums: &mut Sums) {
                     acc[t].add(*p, *r);
                 }
             }
-            for (slot, set) in [(17, &(0..17).collect::<Vec<_>>()[..]), (18, &UPPER_BODY[..])] {
+            for (slot, set) in [
+                (17, &(0..17).collect::<Vec<_>>()[..]),
+                (18, &UPPER_BODY[..]),
+            ] {
                 let vals: Vec<(f64, f64)> = set.iter().filter_map(|&t| cells[t]).collect();
                 if !vals.is_empty() {
                     let n = vals.len() as f64;
@@ -463,7 +466,10 @@ impl Report {
             self.config.kappas.first().copied().unwrap_or(0.0),
             self.config.kappas.last().copied().unwrap_or(0.0),
         );
-        for (name, pr) in [("complete body", &self.complete), ("upper body", &self.upper)] {
+        for (name, pr) in [
+            ("complete body", &self.complete),
+            ("upper body", &self.upper),
+        ] {
             s += &format!("| {name} | {} | {} |\n", num(pr.precision), num(pr.recall));
         }
         s += "\n| κ | AP complete | AR complete | AP upper | AR upper |\n|---|---|---|---|---|\n";
@@ -488,7 +494,8 @@ impl Report {
                 num(r.recall)
             );
         }
-        s += "\nPlots: `pr_curve.png` (x recall, y precision, both 0–1; blue complete body, orange \
+        s +=
+            "\nPlots: `pr_curve.png` (x recall, y precision, both 0–1; blue complete body, orange \
               upper body; one point per τ), `per_landmark.png` (one pair of bars per landmark in \
               `label::KEYPOINTS` order; blue precision, orange recall; grid every 0.1).\n";
         s
@@ -512,9 +519,8 @@ impl Report {
 
     /// Precision–recall curve as CSV (one row per τ).
     pub fn pr_curve_csv(&self) -> String {
-        let mut s = String::from(
-            "tau,precision_complete,recall_complete,precision_upper,recall_upper\n",
-        );
+        let mut s =
+            String::from("tau,precision_complete,recall_complete,precision_upper,recall_upper\n");
         for p in &self.pr_curve {
             s += &format!(
                 "{:.4},{},{},{},{}\n",
@@ -530,9 +536,8 @@ impl Report {
 
     /// Per-κ summary as CSV.
     pub fn per_kappa_csv(&self) -> String {
-        let mut s = String::from(
-            "kappa,precision_complete,recall_complete,precision_upper,recall_upper\n",
-        );
+        let mut s =
+            String::from("kappa,precision_complete,recall_complete,precision_upper,recall_upper\n");
         for r in &self.per_kappa {
             s += &format!(
                 "{:.2},{},{},{},{}\n",
@@ -582,7 +587,11 @@ impl Canvas {
         // Grid every 0.1 and the frame.
         for i in 0..=10 {
             let f = i as f32 / 10.0;
-            let c = if i == 0 || i == 10 { [0, 0, 0] } else { [220, 220, 220] };
+            let c = if i == 0 || i == 10 {
+                [0, 0, 0]
+            } else {
+                [220, 220, 220]
+            };
             for k in 0..=(w as u32) {
                 put(&mut img, x0 + k as f32, y0 + h * (1.0 - f), c);
             }
