@@ -35,6 +35,8 @@
 //!
 //! People are returned by decreasing score (sum of their part and connection scores).
 
+use anyhow::{bail, Result};
+
 use crate::label::LIMBS;
 use crate::predictions::{PredictedKeypoint, PredictedPerson};
 
@@ -88,6 +90,32 @@ pub struct Maps<'a> {
     pub parts: &'a [f32],
     /// `PAF_CHANNELS` part affinity field channels.
     pub pafs: &'a [f32],
+}
+
+impl Maps<'_> {
+    /// Checks that the slices hold `PART_CHANNELS` and `PAF_CHANNELS` channels of a non-empty map
+    /// and that the input size `iw × ih` is not empty.
+    pub fn check(&self, iw: usize, ih: usize) -> Result<()> {
+        let (w, h) = (self.width, self.height);
+        if w == 0 || h == 0 || iw == 0 || ih == 0 {
+            bail!("empty maps ({w}×{h}) or input size ({iw}×{ih})");
+        }
+        if self.parts.len() != PART_CHANNELS * w * h {
+            bail!(
+                "part maps hold {} values, expected {PART_CHANNELS} channels of {w}×{h} = {}",
+                self.parts.len(),
+                PART_CHANNELS * w * h
+            );
+        }
+        if self.pafs.len() != PAF_CHANNELS * w * h {
+            bail!(
+                "affinity fields hold {} values, expected {PAF_CHANNELS} channels of {w}×{h} = {}",
+                self.pafs.len(),
+                PAF_CHANNELS * w * h
+            );
+        }
+        Ok(())
+    }
 }
 
 /// A part candidate in input pixels.
@@ -295,7 +323,12 @@ impl Associator {
     ///   map pixel in the 3×3 neighbourhood of that centre does.
     ///
     /// Only those pixels are tested, reading the upsampled values they need on demand.
-    pub fn peaks(&self, maps: &Maps, iw: usize, ih: usize) -> Vec<Vec<Peak>> {
+    pub fn peaks(&self, maps: &Maps, iw: usize, ih: usize) -> Result<Vec<Vec<Peak>>> {
+        maps.check(iw, ih)?;
+        Ok(self.peaks_unchecked(maps, iw, ih))
+    }
+
+    fn peaks_unchecked(&self, maps: &Maps, iw: usize, ih: usize) -> Vec<Vec<Peak>> {
         let (mw, mh) = (maps.width, maps.height);
         let xw = axis_weights(mw, iw);
         let yw = axis_weights(mh, ih);
@@ -359,24 +392,15 @@ impl Associator {
             .collect()
     }
 
-    /// People in a frame whose input image is `iw × ih` pixels.
-    ///
-    /// # Panics
-    /// If the map slices do not hold `PART_CHANNELS` / `PAF_CHANNELS` channels of the given size.
-    pub fn run(&self, maps: &Maps, iw: usize, ih: usize) -> Vec<PredictedPerson> {
-        let (mw, mh) = (maps.width, maps.height);
-        assert_eq!(maps.parts.len(), PART_CHANNELS * mw * mh, "part map size");
-        assert_eq!(
-            maps.pafs.len(),
-            PAF_CHANNELS * mw * mh,
-            "affinity field size"
-        );
-        let peaks = self.peaks(maps, iw, ih);
-        self.assemble(maps, iw, ih, &peaks)
+    /// People in a frame whose input image is `iw × ih` pixels; errors on inconsistent sizes.
+    pub fn run(&self, maps: &Maps, iw: usize, ih: usize) -> Result<Vec<PredictedPerson>> {
+        maps.check(iw, ih)?;
+        let peaks = self.peaks_unchecked(maps, iw, ih);
+        Ok(self.assemble(maps, iw, ih, &peaks))
     }
 
-    /// Association of given candidates with the affinity fields of `maps`.
-    pub fn assemble(
+    /// Association of the candidates with the affinity fields of `maps`.
+    fn assemble(
         &self,
         maps: &Maps,
         iw: usize,
@@ -509,7 +533,7 @@ pub fn associate(
     iw: usize,
     ih: usize,
     config: &AssociationConfig,
-) -> Vec<PredictedPerson> {
+) -> Result<Vec<PredictedPerson>> {
     Associator::new(config.clone()).run(maps, iw, ih)
 }
 
@@ -563,7 +587,9 @@ mod tests {
             ..AssociationConfig::default()
         };
         let (iw, ih) = (181, 140);
-        let sparse = Associator::new(config.clone()).peaks(&maps, iw, ih);
+        let sparse = Associator::new(config.clone())
+            .peaks(&maps, iw, ih)
+            .unwrap();
         let mut total = 0;
         for c in 0..PART_CHANNELS {
             let up = upsample_bilinear(&parts[c * w * h..(c + 1) * w * h], w, h, iw, ih);
@@ -572,6 +598,15 @@ mod tests {
             total += full.len();
         }
         assert!(total > 40, "{total} peaks");
+        let short = Maps {
+            pafs: &pafs[1..],
+            ..maps
+        };
+        let e = Associator::default()
+            .run(&short, iw, ih)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("affinity fields hold"), "{e}");
     }
 
     #[test]

@@ -98,7 +98,9 @@ fn run(people: &[[[f32; 2]; 17]], iw: usize, ih: usize, stride: usize) -> Vec<Pr
         parts: &m.parts,
         pafs: &m.pafs,
     };
-    Associator::new(AssociationConfig::default()).run(&maps, iw, ih)
+    Associator::new(AssociationConfig::default())
+        .run(&maps, iw, ih)
+        .unwrap()
 }
 
 /// Every truth person is found once, with all 17 parts within `tol` pixels, and nothing else.
@@ -194,11 +196,11 @@ fn empty_maps_and_too_few_parts_give_nobody() {
         pafs: &m.pafs,
     };
     let mut a = Associator::new(AssociationConfig::default());
-    let found = a.run(&maps, 448, 368);
+    let found = a.run(&maps, 448, 368).unwrap();
     assert_eq!(found.len(), 1);
     assert_eq!(found[0].parts(), 5);
     a.config.min_parts = 6;
-    assert!(a.run(&maps, 448, 368).is_empty());
+    assert!(a.run(&maps, 448, 368).unwrap().is_empty());
 }
 
 /// CPU time of this thread (Linux `schedstat`), so a loaded machine does not inflate timings.
@@ -229,7 +231,7 @@ fn bench_four_people() {
     let n = 1000;
     let (wall, cpu) = (Instant::now(), thread_cpu_ns());
     for _ in 0..n {
-        assert_eq!(a.run(&maps, 444, 368).len(), 4);
+        assert_eq!(a.run(&maps, 444, 368).unwrap().len(), 4);
     }
     let wall_ms = wall.elapsed().as_secs_f64() * 1e3 / n as f64;
     let cpu_ms = thread_cpu_ns()
@@ -237,7 +239,7 @@ fn bench_four_people() {
         .map(|(b, a)| (b - a) as f64 * 1e-6 / n as f64);
     let (wall_p, cpu_p) = (Instant::now(), thread_cpu_ns());
     for _ in 0..n {
-        assert_eq!(a.peaks(&maps, 444, 368)[0].len(), 4);
+        assert_eq!(a.peaks(&maps, 444, 368).unwrap()[0].len(), 4);
     }
     let peaks_wall = wall_p.elapsed().as_secs_f64() * 1e3 / n as f64;
     let peaks_cpu = thread_cpu_ns()
