@@ -7,10 +7,10 @@
 //! 1. **Upsampling.** Maps are upsampled bilinearly to the input size with the pixel-centre
 //!    convention of OpenCV `resize` and PyTorch `interpolate(align_corners = false)`: input pixel
 //!    `x` reads map coordinate `(x + 0.5) · w_map / w_in − 0.5`, clamped to the map. Part maps are
-//!    upsampled only where a source value exceeds τ (a bilinear value never exceeds its four
-//!    sources, so the skipped pixels can be neither peaks nor suppress one). Affinity fields are read from the same
-//!    bilinear field at each line-integral sample point, which is the upsampled field without
-//!    materialising 32 full-size channels.
+//!    evaluated only at the input pixels that can be peaks and their neighbours, with the same
+//!    result as full upsampling (`Associator::peaks` says why). Affinity fields are read from the
+//!    same bilinear field at each line-integral sample point, which is the upsampled field
+//!    without materialising 32 full-size channels.
 //! 2. **Peaks.** A part candidate is an input pixel above τ (`peak_threshold`) that is a maximum
 //!    of its 3×3 neighbourhood (plateaus keep their first pixel in raster order); candidates closer
 //!    than `nms_radius` to a stronger one of the same part are suppressed.
