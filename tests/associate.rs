@@ -251,3 +251,60 @@ fn bench_four_people() {
          of which upsampling + peaks {peaks_wall:.3} ms wall, {peaks_cpu:.3?} ms CPU"
     );
 }
+
+/// Association output scored by the evaluation protocol: the painted people score P = R = 1.
+#[test]
+fn associated_people_score_perfectly() {
+    use dihgen::metrics::{evaluate, EvalConfig};
+    use dihgen::predictions::Predictions;
+    use dihgen::sample::{Keypoint, Person, SampleMeta, SCHEMA};
+    let truth = [
+        person(60.0, 60.0, 260.0),
+        person(170.0, 40.0, 300.0),
+        person(280.0, 70.0, 240.0),
+    ];
+    let people = truth
+        .iter()
+        .map(|t| {
+            let keypoints: Vec<Keypoint> = (0..17)
+                .map(|k| Keypoint {
+                    name: KEYPOINTS[k].into(),
+                    world: [0.0; 3],
+                    camera: [0.0, 0.0, 3.0],
+                    pixel: t[k],
+                    visibility: 2,
+                })
+                .collect();
+            Person {
+                mask_id: 1,
+                character: "c".into(),
+                clip: "k".into(),
+                frame: 0,
+                bbox_keypoints: dihgen::label::keypoint_bbox(&keypoints),
+                keypoints,
+                bbox_mask: [0.0; 4],
+                mask_area: 0,
+            }
+        })
+        .collect();
+    let meta = SampleMeta {
+        schema: SCHEMA,
+        key: "s000000000".into(),
+        index: 0,
+        seed: 0,
+        intrinsics: dihgen::camera::Intrinsics::kinect_v2(),
+        world_to_camera: [[0.0; 4]; 4],
+        camera_position: [0.0; 3],
+        people,
+    };
+    let mut preds = Predictions::default();
+    preds
+        .images
+        .insert(meta.key.clone(), run(&truth, 444, 368, 8));
+    let json = preds.to_json().unwrap();
+    let preds = Predictions::from_json(&json, "mem").unwrap();
+    let r = evaluate([&meta], &preds, &EvalConfig::default()).unwrap();
+    assert_eq!(r.complete.precision, Some(1.0));
+    assert_eq!(r.complete.recall, Some(1.0));
+    assert_eq!(r.upper.recall, Some(1.0));
+}
