@@ -11,6 +11,7 @@
 //! - exporters and viewers: `coco`, `preview`; plus `config`, `rng` and `bench`.
 
 pub mod assets;
+pub mod associate;
 pub mod augment;
 pub mod background;
 pub mod bench;
@@ -27,9 +28,11 @@ pub mod glb;
 pub mod inpaint;
 pub mod label;
 pub mod makehuman;
+pub mod metrics;
 pub mod motion;
 pub mod noise;
 pub mod pose_select;
+pub mod predictions;
 pub mod preview;
 pub mod render;
 pub mod retarget;
