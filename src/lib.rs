@@ -8,6 +8,7 @@
 //! - camera: `camera`; render: `render`; labels: `label`, `sample`;
 //! - shards: `shard`, `dataset` (the render run), `split` (identity-disjoint folds);
 //! - training-time processing: `background`, `composite`, `augment`, `noise`, `inpaint`;
+//! - evaluation: `predictions` (pose results file), `associate` (part association), `metrics`;
 //! - exporters and viewers: `coco`, `preview`; plus `config`, `rng` and `bench`.
 
 pub mod assets;

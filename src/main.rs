@@ -50,6 +50,18 @@ enum Command {
         #[arg(long, default_value_t = 4)]
         columns: usize,
     },
+    /// Score pose predictions on a labelled dataset with the paper's precision/recall protocol.
+    Eval {
+        /// Labelled dataset folder.
+        #[arg(long)]
+        data: PathBuf,
+        /// Predictions JSON (see README, "Predictions file").
+        #[arg(long)]
+        predictions: PathBuf,
+        /// Folder for report.json, report.md, CSVs and plots.
+        #[arg(long, default_value = "eval")]
+        out: PathBuf,
+    },
     /// Fill missing depth (0 / 65535 in a PNG in millimeters, 0 in an EXR in meters) by
     /// fast-marching inpainting (Telea); writes PNG or EXR by the output's extension.
     Inpaint {
@@ -356,6 +368,16 @@ fn run(cli: Cli) -> Result<()> {
             dihgen::preview::preview(&dataset, &out, count, columns)
                 .with_context(|| format!("preview of {}", dataset.display()))?;
             println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Eval {
+            data,
+            predictions,
+            out,
+        } => {
+            let report = dihgen::metrics::eval_predictions(&data, &predictions, &out)?;
+            print!("{}", report.to_markdown());
+            println!("report written to {}", out.display());
             Ok(())
         }
         Command::Inpaint {
