@@ -361,3 +361,54 @@ fn cpu_rasteriser_gives_the_same_labels_and_masks_as_wgpu() {
         );
     }
 }
+
+#[test]
+fn eval_scores_ground_truth_predictions_perfectly_through_the_cli() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--count", "4"]);
+    let mut images = serde_json::Map::new();
+    for s in Dataset::open(&dir).unwrap().samples() {
+        let s = s.unwrap();
+        let people: Vec<serde_json::Value> = s
+            .meta
+            .people
+            .iter()
+            .map(|p| {
+                let kps: Vec<serde_json::Value> = p
+                    .keypoints
+                    .iter()
+                    .map(|k| match k.visibility {
+                        0 => serde_json::Value::Null,
+                        _ => serde_json::json!([k.pixel[0], k.pixel[1], 1.0]),
+                    })
+                    .collect();
+                serde_json::json!({ "score": 1.0, "keypoints": kps })
+            })
+            .collect();
+        images.insert(s.key.clone(), serde_json::Value::Array(people));
+    }
+    let preds = tmp.path().join("preds.json");
+    let body = serde_json::json!({ "schema": 1, "images": images });
+    std::fs::write(&preds, serde_json::to_vec(&body).unwrap()).unwrap();
+    let out_dir = tmp.path().join("eval");
+    let out = common::dihgen()
+        .args(["eval", "--data"])
+        .arg(&dir)
+        .arg("--predictions")
+        .arg(&preds)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["images"], 4);
+    assert_eq!(report["complete"]["precision"], 1.0, "{report}");
+    assert_eq!(report["complete"]["recall"], 1.0, "{report}");
+}
