@@ -64,7 +64,7 @@ pub struct RunSummary {
 
 /// The rasteriser of a run.
 enum Raster {
-    Wgpu(Renderer),
+    Wgpu(Box<Renderer>),
     Cpu(SoftRenderer),
 }
 
@@ -78,7 +78,7 @@ impl Raster {
     fn new(kind: RendererKind, intrinsics: crate::camera::Intrinsics) -> Result<Self> {
         let options = render::RenderOptions::default();
         Ok(match kind {
-            RendererKind::Wgpu => Raster::Wgpu(Renderer::new(intrinsics, options)?),
+            RendererKind::Wgpu => Raster::Wgpu(Box::new(Renderer::new(intrinsics, options)?)),
             RendererKind::Cpu => Raster::Cpu(SoftRenderer::new(intrinsics, options)?),
         })
     }

@@ -88,8 +88,8 @@ fn check_len(what: &str, len: usize, width: u32, height: u32) -> Result<()> {
 /// Rounds to the nearest millimeter. Zero, negative and non-finite depths, and depths beyond
 /// [`MAX_DEPTH_M`] (which do not fit in 16 bits), become 0 = no data.
 pub fn depth_m_to_mm(depth_m: f32) -> u16 {
-    // `!(d > 0)` is also true for NaN. Most pixels of a render are background, so this is hot.
-    if !(depth_m > 0.0) {
+    // Most pixels of a render are background, so this is hot; NaN fails `is_gt` too.
+    if depth_m.partial_cmp(&0.0).is_none_or(|o| o.is_le()) {
         return 0;
     }
     // Adding 0.5 and truncating rounds half up, as `round` does for positive values.
