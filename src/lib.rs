@@ -17,6 +17,7 @@ pub mod dataset;
 pub mod glb;
 pub mod label;
 pub mod makehuman;
+pub mod maps;
 pub mod motion;
 pub mod preview;
 pub mod render;
