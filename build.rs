@@ -42,4 +42,22 @@ fn main() {
     }
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("embedded.rs");
     std::fs::write(out, code).unwrap();
+
+    if std::env::var_os("CARGO_FEATURE_TRAIN").is_some() {
+        libtorch_rpath();
+    }
+}
+
+/// `train` feature: bakes libtorch's lib folder (`$LIBTORCH/lib`, set by .cargo/config.toml to
+/// the venv of scripts/setup-torch.sh) into every linked target as an rpath, with symlinks
+/// resolved so that the wheel's own `$ORIGIN`-relative rpaths (CUDA libraries) resolve too.
+fn libtorch_rpath() {
+    println!("cargo:rerun-if-env-changed=LIBTORCH");
+    let Some(libtorch) = std::env::var_os("LIBTORCH") else {
+        return;
+    };
+    let lib = PathBuf::from(libtorch).join("lib");
+    println!("cargo:rerun-if-changed={}", lib.display());
+    let lib = std::fs::canonicalize(&lib).unwrap_or(lib);
+    println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
 }

@@ -13,8 +13,9 @@ if [ -x "$venv/bin/python3" ] && [ -f "$venv/torch-version" ] && [ "$(cat "$venv
 fi
 echo "setup-torch: installing torch==$want into $venv"
 python3 -m venv "$venv"
-"$venv/bin/pip" install -q --disable-pip-version-check "torch==$want"
-site=$("$venv/bin/python3" -c 'import torch, os; print(os.path.dirname(torch.__file__))')
+"$venv/bin/pip" install -q --disable-pip-version-check "torch==$want" 2>&1 | grep -v "Failed to initialize NumPy\|_conversion_method_template" || true
+"$venv/bin/python3" -c "import torch" 2>/dev/null || { echo "setup-torch: torch==$want did not install into $venv" >&2; exit 1; }
+site=$("$venv/bin/python3" -c 'import torch, os; print(os.path.relpath(os.path.dirname(torch.__file__), os.path.abspath(".deps/torch-venv/libtorch")))' 2>/dev/null)
 # A stable LIBTORCH layout (include/ and lib/) independent of the python version in the path.
 rm -rf "$venv/libtorch"
 mkdir -p "$venv/libtorch"

@@ -12,6 +12,8 @@ pub mod bvh;
 pub mod camera;
 pub mod character;
 pub mod coco;
+#[cfg(feature = "train")]
+pub mod cpm;
 pub mod config;
 pub mod dataset;
 pub mod glb;
@@ -19,10 +21,16 @@ pub mod label;
 pub mod makehuman;
 pub mod maps;
 pub mod motion;
+#[cfg(feature = "train")]
+pub mod net;
 pub mod preview;
 pub mod render;
 pub mod retarget;
+#[cfg(feature = "train")]
+pub mod rpm;
 pub mod rng;
 pub mod sample;
 pub mod shard;
 pub mod skin;
+#[cfg(feature = "train")]
+pub mod train;
