@@ -43,7 +43,10 @@ fn main() -> Result<()> {
         r.iterations_per_s
     );
     if let Some(s) = r.loader_samples_per_s {
-        println!("loader: {s:.1} samples/s ({} threads)", config.loader_threads);
+        println!(
+            "loader: {s:.1} samples/s ({} threads)",
+            config.loader_threads
+        );
     }
     Ok(())
 }

@@ -80,19 +80,17 @@ impl Cpm {
         for (i, layer) in self.vgg.iter_mut().enumerate() {
             for (kind, target) in [
                 ("weight", &mut layer.ws),
-                ("bias", layer.bs.as_mut().expect("VGG convolutions have biases")),
+                (
+                    "bias",
+                    layer.bs.as_mut().expect("VGG convolutions have biases"),
+                ),
             ] {
                 let names = [
                     format!("vgg.conv{i}.{kind}"),
                     format!("features.{}.{kind}", TORCHVISION_INDEX[i]),
                 ];
                 let Some(src) = find(names.clone()) else {
-                    bail!(
-                        "{}: no tensor {} or {}",
-                        file.display(),
-                        names[0],
-                        names[1]
-                    );
+                    bail!("{}: no tensor {} or {}", file.display(), names[0], names[1]);
                 };
                 ensure!(
                     src.size() == target.size(),

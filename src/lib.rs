@@ -12,9 +12,9 @@ pub mod bvh;
 pub mod camera;
 pub mod character;
 pub mod coco;
+pub mod config;
 #[cfg(feature = "train")]
 pub mod cpm;
-pub mod config;
 pub mod dataset;
 pub mod glb;
 pub mod label;
@@ -26,9 +26,9 @@ pub mod net;
 pub mod preview;
 pub mod render;
 pub mod retarget;
+pub mod rng;
 #[cfg(feature = "train")]
 pub mod rpm;
-pub mod rng;
 pub mod sample;
 pub mod shard;
 pub mod skin;

@@ -251,7 +251,10 @@ mod tests {
         b[1] = Some([13.0 * 8.0 + 3.5, 3.0 * 8.0 + 3.5]);
         let gt = ground_truth(&[a, b], 160, 96, &MapConfig::default());
         let v = gt.paf(0, 10, 3);
-        assert!((v[0] - 0.5).abs() < 1e-6 && (v[1] + 0.5).abs() < 1e-6, "{v:?}");
+        assert!(
+            (v[0] - 0.5).abs() < 1e-6 && (v[1] + 0.5).abs() < 1e-6,
+            "{v:?}"
+        );
         assert_eq!(gt.paf(0, 7, 3), [1.0, 0.0]);
         assert!((gt.heatmap(0, 10, 5) - 1.0).abs() < 1e-6);
         assert!((gt.heatmap(0, 7, 3) - 1.0).abs() < 1e-6);

@@ -58,7 +58,10 @@ impl Net {
 
 /// Number of trainable scalars (weights, biases, batch-norm scales and shifts) of a var store.
 pub fn parameter_count(vs: &nn::VarStore) -> i64 {
-    vs.trainable_variables().iter().map(|t| t.numel() as i64).sum()
+    vs.trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum()
 }
 
 /// Layers (variable groups) with their parameter shapes and counts, and the exact total.
@@ -88,7 +91,10 @@ pub fn summary(arch: Arch, stages: usize, width: i64) -> String {
     let mut out = format!("{title}\n");
     for (layer, params) in &layers {
         let n: i64 = params.iter().map(|p| p.2).sum();
-        let shapes: Vec<String> = params.iter().map(|p| format!("{} {:?}", p.0, p.1)).collect();
+        let shapes: Vec<String> = params
+            .iter()
+            .map(|p| format!("{} {:?}", p.0, p.1))
+            .collect();
         writeln!(out, "  {layer:<28} {n:>10}  {}", shapes.join(", ")).unwrap();
     }
     writeln!(out, "total parameters: {}", parameter_count(&vs)).unwrap();

@@ -222,9 +222,18 @@ impl TrainConfig {
         ensure!(self.batch >= 1, "batch must be at least 1");
         ensure!(self.lr > 0.0 && self.lr.is_finite(), "lr must be positive");
         ensure!(self.max_depth_m > 0.0, "max_depth_m must be positive");
-        ensure!(self.loader_threads >= 1, "loader_threads must be at least 1");
-        ensure!(self.checkpoint_every >= 1, "checkpoint_every must be at least 1");
-        ensure!(self.plateau_window >= 1, "plateau_window must be at least 1");
+        ensure!(
+            self.loader_threads >= 1,
+            "loader_threads must be at least 1"
+        );
+        ensure!(
+            self.checkpoint_every >= 1,
+            "checkpoint_every must be at least 1"
+        );
+        ensure!(
+            self.plateau_window >= 1,
+            "plateau_window must be at least 1"
+        );
         ensure!(self.maps.sigma > 0.0, "maps.sigma must be positive");
         Ok(())
     }
@@ -270,7 +279,8 @@ pub struct Index {
 impl Index {
     /// Scans every shard of the dataset at `dir`; fails on a folder with no samples.
     pub fn open(dir: &Path) -> Result<Self> {
-        let dataset = Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?;
+        let dataset =
+            Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?;
         let mut shards = Vec::new();
         let mut entries = Vec::new();
         for info in dataset.shards() {
@@ -299,9 +309,10 @@ impl Index {
                         entry
                             .read_to_end(&mut text)
                             .with_context(|| format!("{}: reading {name}", path.display()))?;
-                        let meta: SampleMeta = serde_json::from_slice(&text).with_context(|| {
-                            format!("{}: member {name}: invalid sample JSON", path.display())
-                        })?;
+                        let meta: SampleMeta =
+                            serde_json::from_slice(&text).with_context(|| {
+                                format!("{}: member {name}: invalid sample JSON", path.display())
+                            })?;
                         shard::validate_meta(&meta)
                             .with_context(|| format!("{}: member {name}", path.display()))?;
                         metas.insert(key.to_string(), meta);
@@ -394,7 +405,14 @@ fn epoch_order(n: usize, seed: u64, epoch: u64) -> Vec<u32> {
 
 /// Decodes, warps (resize and rotation, nearest neighbour) and scales one sample, and makes its
 /// ground truth; `k` is the sample's position in the run (for its augmentation stream).
-fn prepare(index: &Index, prep: &Prep, item: usize, k: u64, batch: &mut Batch, slot: usize) -> Result<()> {
+fn prepare(
+    index: &Index,
+    prep: &Prep,
+    item: usize,
+    k: u64,
+    batch: &mut Batch,
+    slot: usize,
+) -> Result<()> {
     let e = &index.entries[item];
     let shown = || format!("{} sample {}", index.shards[e.shard].display(), e.meta.key);
     let depth = shard::decode_depth_png(&index.read(e.shard, e.depth)?)
@@ -413,7 +431,8 @@ fn prepare(index: &Index, prep: &Prep, item: usize, k: u64, batch: &mut Batch, s
     let mut rng = Rng::for_item(prep.seed ^ AUG_STREAM, k);
     let a = &prep.augment;
     let angle = if a.rotation_probability > 0.0 && rng.f64() < a.rotation_probability as f64 {
-        rng.uniform(-a.max_rotation_deg as f64, a.max_rotation_deg as f64).to_radians() as f32
+        rng.uniform(-a.max_rotation_deg as f64, a.max_rotation_deg as f64)
+            .to_radians() as f32
     } else {
         0.0
     };
@@ -439,7 +458,10 @@ fn prepare(index: &Index, prep: &Prep, item: usize, k: u64, batch: &mut Batch, s
             if u >= 0.0 && v >= 0.0 && u < w0 && v < h0 {
                 let i = v as usize * depth.width as usize + u as usize;
                 mm = depth.data[i] as f32;
-                if mask.data[i] > 0 && a.silhouette_dropout > 0.0 && rng.f64() < a.silhouette_dropout as f64 {
+                if mask.data[i] > 0
+                    && a.silhouette_dropout > 0.0
+                    && rng.f64() < a.silhouette_dropout as f64
+                {
                     mm = 0.0;
                 }
             }
@@ -460,7 +482,12 @@ fn prepare(index: &Index, prep: &Prep, item: usize, k: u64, batch: &mut Batch, s
     Ok(())
 }
 
-fn make_batch(index: &Index, prep: &Prep, iteration: u64, order: &mut (u64, Vec<u32>)) -> Result<Batch> {
+fn make_batch(
+    index: &Index,
+    prep: &Prep,
+    iteration: u64,
+    order: &mut (u64, Vec<u32>),
+) -> Result<Batch> {
     let (w, h) = (prep.width as usize, prep.height as usize);
     let (mw, mh) = maps::output_size(prep.width, prep.height, prep.maps.stride);
     let b = prep.batch;
@@ -603,7 +630,11 @@ impl Sgd {
 
 /// Per-stage losses of a batch: (PAF, heatmap) squared L2 errors summed over pixels and
 /// channels, averaged over the batch.
-pub fn stage_losses(outputs: &[(Tensor, Tensor)], pafs: &Tensor, heatmaps: &Tensor) -> Vec<(Tensor, Tensor)> {
+pub fn stage_losses(
+    outputs: &[(Tensor, Tensor)],
+    pafs: &Tensor,
+    heatmaps: &Tensor,
+) -> Vec<(Tensor, Tensor)> {
     let n = pafs.size()[0] as f64;
     outputs
         .iter()
@@ -677,7 +708,12 @@ pub struct CheckpointState {
 const CHECKPOINT_FORMAT: u32 = 1;
 
 /// Writes model, momentum buffers and state to `path` atomically (temporary file + rename).
-pub fn save_checkpoint(path: &Path, vs: &nn::VarStore, sgd: &Sgd, state: &CheckpointState) -> Result<()> {
+pub fn save_checkpoint(
+    path: &Path,
+    vs: &nn::VarStore,
+    sgd: &Sgd,
+    state: &CheckpointState,
+) -> Result<()> {
     let vars = vs.variables();
     let mut names: Vec<&String> = vars.keys().collect();
     names.sort();
@@ -693,7 +729,8 @@ pub fn save_checkpoint(path: &Path, vs: &nn::VarStore, sgd: &Sgd, state: &Checkp
     let tmp = path.with_extension(format!("tmp{}", std::process::id()));
     Tensor::save_multi(&named, &tmp)
         .with_context(|| format!("writing checkpoint {}", tmp.display()))?;
-    fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }
 
@@ -706,9 +743,17 @@ pub struct Checkpoint {
 
 /// Reads a checkpoint, with errors naming the file.
 pub fn load_checkpoint(path: &Path) -> Result<Checkpoint> {
-    ensure!(path.is_file(), "checkpoint {} does not exist", path.display());
-    let tensors = Tensor::load_multi(path)
-        .map_err(|e| anyhow!("checkpoint {} is unreadable or corrupt: {e}", path.display()))?;
+    ensure!(
+        path.is_file(),
+        "checkpoint {} does not exist",
+        path.display()
+    );
+    let tensors = Tensor::load_multi(path).map_err(|e| {
+        anyhow!(
+            "checkpoint {} is unreadable or corrupt: {e}",
+            path.display()
+        )
+    })?;
     let mut state = None;
     let mut model = BTreeMap::new();
     let mut momentum = BTreeMap::new();
@@ -741,7 +786,12 @@ pub fn load_checkpoint(path: &Path) -> Result<Checkpoint> {
 
 /// Copies checkpoint tensors into `vs`; with `partial`, variables absent from the checkpoint
 /// (later stages in progressive training) keep their initialisation.
-fn restore_model(vs: &nn::VarStore, model: &BTreeMap<String, Tensor>, partial: bool, file: &Path) -> Result<usize> {
+fn restore_model(
+    vs: &nn::VarStore,
+    model: &BTreeMap<String, Tensor>,
+    partial: bool,
+    file: &Path,
+) -> Result<usize> {
     let mut copied = 0;
     let vars = vs.variables();
     let mut names: Vec<&String> = vars.keys().collect();
@@ -792,7 +842,9 @@ fn to_tensors(b: &Batch, config: &TrainConfig, device: Device) -> (Tensor, Tenso
     let (w, h) = (config.input_width as i64, config.input_height as i64);
     let (mw, mh) = maps::output_size(config.input_width, config.input_height, 8);
     let n = b.size as i64;
-    let x = Tensor::from_slice(&b.input).view([n, 1, h, w]).to_device(device);
+    let x = Tensor::from_slice(&b.input)
+        .view([n, 1, h, w])
+        .to_device(device);
     let p = Tensor::from_slice(&b.pafs)
         .view([n, PAFS as i64, mh as i64, mw as i64])
         .to_device(device);
@@ -807,7 +859,8 @@ fn to_tensors(b: &Batch, config: &TrainConfig, device: Device) -> (Tensor, Tenso
 pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
     config.validate()?;
     let device = config.device.device()?;
-    fs::create_dir_all(&config.out).with_context(|| format!("creating {}", config.out.display()))?;
+    fs::create_dir_all(&config.out)
+        .with_context(|| format!("creating {}", config.out.display()))?;
     let index = Arc::new(Index::open(&config.data)?);
     let val_index = match &config.val_data {
         Some(dir) if config.val_every > 0 => Some(Arc::new(Index::open(dir)?)),
@@ -847,10 +900,9 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         );
         restore_model(&vs, &ck.model, false, &ckpt_path)?;
         for (n, b) in sgd.names.iter().zip(&mut sgd.buffers) {
-            let src = ck
-                .momentum
-                .get(n)
-                .ok_or_else(|| anyhow!("checkpoint {}: no momentum for {n}", ckpt_path.display()))?;
+            let src = ck.momentum.get(n).ok_or_else(|| {
+                anyhow!("checkpoint {}: no momentum for {n}", ckpt_path.display())
+            })?;
             tch::no_grad(|| b.copy_(src));
         }
         state.iteration = ck.state.iteration;
@@ -988,7 +1040,11 @@ pub struct BenchReport {
 
 /// Times `iterations` training iterations (after one warm-up) of a network on random inputs of
 /// `config`'s size and batch, and the loader alone on `config.data` when it exists.
-pub fn bench_train(config: &TrainConfig, iterations: u64, with_loader: bool) -> Result<BenchReport> {
+pub fn bench_train(
+    config: &TrainConfig,
+    iterations: u64,
+    with_loader: bool,
+) -> Result<BenchReport> {
     config.validate()?;
     let device = config.device.device()?;
     tch::manual_seed(config.seed as i64);
@@ -999,8 +1055,14 @@ pub fn bench_train(config: &TrainConfig, iterations: u64, with_loader: bool) -> 
     let (mw, mh) = maps::output_size(config.input_width, config.input_height, 8);
     let n = config.batch as i64;
     let x = Tensor::rand([n, 1, h, w], (Kind::Float, device)) - 0.5;
-    let p = Tensor::zeros([n, PAFS as i64, mh as i64, mw as i64], (Kind::Float, device));
-    let hm = Tensor::zeros([n, HEATMAPS as i64, mh as i64, mw as i64], (Kind::Float, device));
+    let p = Tensor::zeros(
+        [n, PAFS as i64, mh as i64, mw as i64],
+        (Kind::Float, device),
+    );
+    let hm = Tensor::zeros(
+        [n, HEATMAPS as i64, mh as i64, mw as i64],
+        (Kind::Float, device),
+    );
     let mut step = || {
         let total = stage_losses(&net.forward(&x, true), &p, &hm)
             .iter()

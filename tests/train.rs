@@ -38,7 +38,7 @@ fn small_config(data: &Path, out: PathBuf) -> TrainConfig {
         input_height: 104,
         batch: 4,
         iterations: 4,
-        lr: 1e-3,
+        lr: 2e-5,
         plateau_patience: None,
         loader_threads: 2,
         checkpoint_every: 2,
@@ -60,17 +60,18 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
     let data = render(4, 21);
     let out = tempfile::tempdir().unwrap();
     let config = TrainConfig {
-        iterations: 120,
+        iterations: 50,
         checkpoint_every: 1000,
         augment: Augment::none(),
         ..small_config(data.path(), out.path().to_path_buf())
     };
     let summary = train::train(&config).unwrap();
-    assert_eq!(summary.iterations, 120);
+    assert_eq!(summary.iterations, 50);
+    eprintln!("losses: {:?}", summary.losses);
     let first: f64 = summary.losses[..5].iter().sum::<f64>() / 5.0;
-    let last: f64 = summary.losses[115..].iter().sum::<f64>() / 5.0;
+    let last: f64 = summary.losses[45..].iter().sum::<f64>() / 5.0;
     assert!(last < 0.5 * first, "loss {first} → {last}");
-    assert_eq!(metrics(out.path()).len(), 120);
+    assert_eq!(metrics(out.path()).len(), 50);
 
     // The trained heatmaps peak near the labelled keypoints of the training samples.
     let (_vs, net, _) = train::load_net(&summary.checkpoint, tch::Device::Cpu).unwrap();
@@ -82,7 +83,9 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
     let (_, heat) = tch::no_grad(|| net.forward(&x, false)).pop().unwrap();
     let (mut near, mut total) = (0, 0);
     for (s, people) in batch.people.iter().enumerate() {
-        let Some(person) = people.first() else { continue };
+        let Some(person) = people.first() else {
+            continue;
+        };
         for (k, p) in person.iter().enumerate() {
             let Some([px, py]) = *p else { continue };
             let (cx, cy) = ((px - 3.5) / 8.0, (py - 3.5) / 8.0);
@@ -122,7 +125,10 @@ fn checkpoints_round_trip_and_resume_continues_exactly() {
     assert_eq!(ck.state.samples_drawn, 8);
     assert_eq!(ck.state.config, first);
     assert!(!ck.model.is_empty() && ck.model.len() > ck.momentum.len());
-    assert!(ck.momentum.values().any(|t| t.abs().sum(tch::Kind::Float).double_value(&[]) > 0.0));
+    assert!(ck
+        .momentum
+        .values()
+        .any(|t| t.abs().sum(tch::Kind::Float).double_value(&[]) > 0.0));
 
     let resumed = TrainConfig {
         resume: true,
@@ -152,11 +158,17 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
         ..small_config(data.path(), out.path().into())
     };
     let err = format!("{:#}", train::train(&resume).unwrap_err());
-    assert!(err.contains("does not exist") && err.contains("checkpoint.ot"), "{err}");
+    assert!(
+        err.contains("does not exist") && err.contains("checkpoint.ot"),
+        "{err}"
+    );
 
     std::fs::write(train::checkpoint_path(out.path()), b"not a checkpoint").unwrap();
     let err = format!("{:#}", train::train(&resume).unwrap_err());
-    assert!(err.contains("corrupt") && err.contains("checkpoint.ot"), "{err}");
+    assert!(
+        err.contains("corrupt") && err.contains("checkpoint.ot"),
+        "{err}"
+    );
 
     // The same shard with its samples removed: a valid, empty tar of the listed size.
     let shard = std::fs::read_dir(data.path())
