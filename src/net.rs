@@ -34,16 +34,16 @@ impl std::str::FromStr for Arch {
 /// A constructed network.
 #[derive(Debug)]
 pub enum Net {
-    Rpm(Rpm),
-    Cpm(Cpm),
+    Rpm(Box<Rpm>),
+    Cpm(Box<Cpm>),
 }
 
 impl Net {
     /// Builds `arch` with `stages` stages (and `width` for RPM) under `p`.
     pub fn new(p: &nn::Path, arch: Arch, stages: usize, width: i64) -> Self {
         match arch {
-            Arch::Rpm => Net::Rpm(Rpm::new(p, stages, width)),
-            Arch::Cpm => Net::Cpm(Cpm::new(p, stages)),
+            Arch::Rpm => Net::Rpm(Box::new(Rpm::new(p, stages, width))),
+            Arch::Cpm => Net::Cpm(Box::new(Cpm::new(p, stages))),
         }
     }
 

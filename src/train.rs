@@ -1,6 +1,6 @@
 //! `dihgen train`: trains RPM or CPM on dihgen shards with intermediate supervision, SGD with
 //! momentum (state kept in our own tensors, so it can be checkpointed), on-the-fly loading and
-//! augmentation, atomic checkpoints with exact resume, and a JSON-lines metrics log.
+//! augmentation, atomic checkpoints with exact resume, a JSON-lines metrics log and a loss plot.
 //!
 //! Determinism: the samples and augmentations of iteration `i` depend only on the seed and `i`
 //! (sample `k = i·batch + j` of the run is item `k % N` of epoch `k / N`'s shuffle), so the
@@ -661,7 +661,7 @@ impl Schedule {
     /// Updates after iteration `iteration` (1-based count of finished iterations) with its loss.
     fn update(&mut self, config: &TrainConfig, iteration: u64, loss: f64) {
         if let Some(step) = config.lr_step.filter(|&s| s > 0) {
-            if iteration % step == 0 {
+            if iteration.is_multiple_of(step) {
                 self.lr /= 10.0;
             }
         }
@@ -976,7 +976,7 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         state.schedule.update(config, state.iteration, loss);
         sgd.lr = state.schedule.lr;
         let val_loss = match &val_index {
-            Some(vi) if state.iteration % config.val_every == 0 => {
+            Some(vi) if state.iteration.is_multiple_of(config.val_every) => {
                 Some(validate(&net, vi.clone(), config, device)?)
             }
             _ => None,
@@ -992,8 +992,18 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         writeln!(log, "{}", serde_json::to_string(&m)?)
             .with_context(|| format!("writing {}", log_path.display()))?;
         losses.push(loss);
-        if state.iteration % config.checkpoint_every == 0 || state.iteration == config.iterations {
+        if state.iteration.is_multiple_of(config.checkpoint_every)
+            || state.iteration == config.iterations
+        {
             save_checkpoint(&ckpt_path, &vs, &sgd, &state)?;
+            let text = fs::read_to_string(&log_path)
+                .with_context(|| format!("reading {}", log_path.display()))?;
+            let all: Vec<f64> = text
+                .lines()
+                .filter_map(|l| serde_json::from_str::<Metrics>(l).ok())
+                .map(|m| m.loss)
+                .collect();
+            plot_losses(&plot_path(&config.out), &all)?;
         }
     }
     Ok(TrainSummary {
@@ -1109,4 +1119,55 @@ pub fn load_net(path: &Path, device: Device) -> Result<(nn::VarStore, Net, Check
     let net = Net::new(&vs.root(), c.arch, c.stages, c.width);
     restore_model(&vs, &ck.model, false, path)?;
     Ok((vs, net, ck.state))
+}
+
+/// Draws the training loss (log scale) against the iteration as a PNG: a quick look at a run.
+pub fn plot_losses(path: &Path, losses: &[f64]) -> Result<()> {
+    let (w, h, margin) = (640u32, 320u32, 20u32);
+    let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
+    let logs: Vec<f64> = losses
+        .iter()
+        .filter(|l| l.is_finite() && **l > 0.0)
+        .map(|l| l.log10())
+        .collect();
+    if logs.len() >= 2 {
+        let lo = logs.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let span = (hi - lo).max(1e-9);
+        let (pw, ph) = ((w - 2 * margin) as f64, (h - 2 * margin) as f64);
+        let at = |i: usize, v: f64| {
+            let x = margin as f64 + pw * i as f64 / (logs.len() - 1) as f64;
+            let y = margin as f64 + ph * (hi - v) / span;
+            (x, y)
+        };
+        for i in 1..logs.len() {
+            let (x0, y0) = at(i - 1, logs[i - 1]);
+            let (x1, y1) = at(i, logs[i]);
+            let steps = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
+            for s in 0..=steps {
+                let t = s as f64 / steps as f64;
+                let (x, y) = (x0 + (x1 - x0) * t, y0 + (y1 - y0) * t);
+                img.put_pixel(
+                    x.round() as u32,
+                    y.round() as u32,
+                    image::Rgb([200, 30, 30]),
+                );
+            }
+        }
+    }
+    for x in margin..w - margin {
+        img.put_pixel(x, h - margin, image::Rgb([0, 0, 0]));
+    }
+    for y in margin..=h - margin {
+        img.put_pixel(margin, y, image::Rgb([0, 0, 0]));
+    }
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .with_context(|| format!("encoding {}", path.display()))?;
+    shard::write_atomic(path, &png)
+}
+
+/// File of the loss-curve plot in an output folder.
+pub fn plot_path(out: &Path) -> PathBuf {
+    out.join("loss.png")
 }

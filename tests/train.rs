@@ -72,6 +72,8 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
     let last: f64 = summary.losses[45..].iter().sum::<f64>() / 5.0;
     assert!(last < 0.5 * first, "loss {first} → {last}");
     assert_eq!(metrics(out.path()).len(), 50);
+    let plot = image::open(train::plot_path(out.path())).unwrap();
+    assert_eq!((plot.width(), plot.height()), (640, 320));
 
     // The trained heatmaps peak near the labelled keypoints of the training samples.
     let (_vs, net, _) = train::load_net(&summary.checkpoint, tch::Device::Cpu).unwrap();
