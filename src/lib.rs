@@ -8,6 +8,7 @@
 //! - camera: `camera`; render: `render`; labels: `label`, `sample`;
 //! - shards: `shard`, `dataset` (the render run), `split` (identity-disjoint folds);
 //! - training-time processing: `background`, `composite`, `augment`, `noise`, `inpaint`;
+//! - training (feature `train`, tch): `maps` (ground truth), `net`, `rpm`, `cpm`, `train`;
 //! - evaluation: `predictions` (pose results file), `associate` (part association), `metrics`;
 //! - exporters and viewers: `coco`, `preview`; plus `config`, `rng` and `bench`.
 
@@ -24,13 +25,18 @@ pub mod clothes;
 pub mod coco;
 pub mod composite;
 pub mod config;
+#[cfg(feature = "train")]
+pub mod cpm;
 pub mod dataset;
 pub mod glb;
 pub mod inpaint;
 pub mod label;
 pub mod makehuman;
+pub mod maps;
 pub mod metrics;
 pub mod motion;
+#[cfg(feature = "train")]
+pub mod net;
 pub mod noise;
 pub mod pose_select;
 pub mod predictions;
@@ -38,7 +44,11 @@ pub mod preview;
 pub mod render;
 pub mod retarget;
 pub mod rng;
+#[cfg(feature = "train")]
+pub mod rpm;
 pub mod sample;
 pub mod shard;
 pub mod skin;
 pub mod split;
+#[cfg(feature = "train")]
+pub mod train;
