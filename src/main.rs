@@ -50,6 +50,13 @@ enum Command {
         #[arg(long, default_value_t = 4)]
         columns: usize,
     },
+    /// Train RPM or the CPM baseline on dihgen shards (a build with `--features train`).
+    Train(TrainArgs),
+    /// Pose network models (a build with `--features train`).
+    Model {
+        #[command(subcommand)]
+        command: ModelCommand,
+    },
     /// Score pose predictions on a labelled dataset with the paper's precision/recall protocol.
     Eval {
         /// Labelled dataset folder.
@@ -120,6 +127,56 @@ enum ExportCommand {
 }
 
 #[derive(Subcommand)]
+enum ModelCommand {
+    /// Print the layers and exact parameter counts of a network.
+    Summary {
+        /// rpm or cpm.
+        #[arg(long, default_value = "rpm")]
+        arch: String,
+        #[arg(long, default_value_t = 2)]
+        stages: usize,
+        /// RPM width w (ignored by CPM).
+        #[arg(long, default_value_t = 64)]
+        width: i64,
+    },
+}
+
+/// Training settings: a TOML file, overridden by flags.
+#[derive(Args)]
+struct TrainArgs {
+    /// TOML training config (see README, "Training").
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Training dataset folder (dihgen shards).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Output folder: checkpoint.ot, metrics.jsonl, loss.png.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// rpm or cpm.
+    #[arg(long)]
+    arch: Option<String>,
+    #[arg(long)]
+    stages: Option<usize>,
+    /// RPM width w.
+    #[arg(long)]
+    width: Option<i64>,
+    #[arg(long)]
+    batch: Option<usize>,
+    #[arg(long)]
+    iterations: Option<u64>,
+    /// Initial learning rate.
+    #[arg(long)]
+    lr: Option<f64>,
+    /// auto, cpu or cuda.
+    #[arg(long)]
+    device: Option<String>,
+    /// Continue from the checkpoint in --out.
+    #[arg(long)]
+    resume: bool,
+}
+
+#[derive(Subcommand)]
 enum BenchCommand {
     /// End-to-end images/s of `render` (skinning + render + labels + encode + write) and stage times.
     Render {
@@ -128,6 +185,15 @@ enum BenchCommand {
         /// Repetitions; the median is reported.
         #[arg(long, default_value_t = 3)]
         runs: usize,
+    },
+    /// Training iterations/s of a network on random input, and the data loader's samples/s
+    /// when --data is given (a build with `--features train`).
+    Train {
+        #[command(flatten)]
+        settings: TrainArgs,
+        /// Timed iterations (after one warm-up iteration).
+        #[arg(long, default_value_t = 5)]
+        timed: u64,
     },
 }
 
@@ -296,6 +362,117 @@ fn quiet_wayland_probe() {
     }
 }
 
+#[cfg(feature = "train")]
+mod training {
+    //! The `train`, `model` and `bench train` commands (feature `train`).
+
+    use anyhow::Result;
+    use dihgen::train::TrainConfig;
+
+    use super::TrainArgs;
+
+    fn config(a: TrainArgs) -> Result<TrainConfig> {
+        let mut c = match &a.config {
+            Some(p) => TrainConfig::load(p)?,
+            None => TrainConfig::default(),
+        };
+        if let Some(v) = a.data {
+            c.data = v;
+        }
+        if let Some(v) = a.out {
+            c.out = v;
+        }
+        if let Some(v) = a.arch {
+            c.arch = v.parse()?;
+        }
+        if let Some(v) = a.stages {
+            c.stages = v;
+        }
+        if let Some(v) = a.width {
+            c.width = v;
+        }
+        if let Some(v) = a.batch {
+            c.batch = v;
+        }
+        if let Some(v) = a.iterations {
+            c.iterations = v;
+        }
+        if let Some(v) = a.lr {
+            c.lr = v;
+        }
+        if let Some(v) = a.device {
+            c.device = v.parse()?;
+        }
+        c.resume |= a.resume;
+        Ok(c)
+    }
+
+    pub fn train(a: TrainArgs) -> Result<()> {
+        let s = dihgen::train::train(&config(a)?)?;
+        println!(
+            "trained {} iterations, final loss {:.4}; checkpoint {}",
+            s.iterations,
+            s.final_loss,
+            s.checkpoint.display()
+        );
+        Ok(())
+    }
+
+    pub fn summary(arch: &str, stages: usize, width: i64) -> Result<()> {
+        print!(
+            "{}",
+            dihgen::train::model_summary(arch.parse()?, stages, width)
+        );
+        Ok(())
+    }
+
+    pub fn bench(a: TrainArgs, timed: u64) -> Result<()> {
+        let with_loader = a.data.is_some();
+        let c = config(a)?;
+        let r = dihgen::train::bench_train(&c, timed, with_loader)?;
+        println!(
+            "{:?}-{}S w={} batch {} at {}×{} on {}: {:.3} s/iteration, {:.3} iterations/s",
+            c.arch,
+            c.stages,
+            c.width,
+            c.batch,
+            c.input_width,
+            c.input_height,
+            r.device,
+            r.seconds_per_iteration,
+            r.iterations_per_s
+        );
+        if let Some(s) = r.loader_samples_per_s {
+            println!("loader: {s:.1} samples/s with {} threads", c.loader_threads);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(not(feature = "train"))]
+mod training {
+    //! Stand-ins that explain how to get the training commands.
+
+    use anyhow::{bail, Result};
+
+    use super::TrainArgs;
+
+    const HOW: &str = "this dihgen was built without the `train` feature (libtorch): run \
+                       scripts/setup-torch.sh, then use `cargo run --release --features train -- ...`";
+
+    pub fn train(_: TrainArgs) -> Result<()> {
+        bail!(HOW)
+    }
+
+    pub fn summary(_: &str, _: usize, _: i64) -> Result<()> {
+        bail!(HOW)
+    }
+
+    pub fn bench(_: TrainArgs, _: u64) -> Result<()> {
+        bail!(HOW)
+    }
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(args) => render(args),
@@ -370,6 +547,18 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {}", out.display());
             Ok(())
         }
+        Command::Train(args) => training::train(args),
+        Command::Model {
+            command:
+                ModelCommand::Summary {
+                    arch,
+                    stages,
+                    width,
+                },
+        } => training::summary(&arch, stages, width),
+        Command::Bench {
+            command: BenchCommand::Train { settings, timed },
+        } => training::bench(settings, timed),
         Command::Eval {
             data,
             predictions,
