@@ -45,8 +45,32 @@ pub fn expand(paths: &[PathBuf], exts: &[&str]) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// Loads characters from paths, or the embedded defaults when `paths` is empty.
-pub fn characters(paths: &[PathBuf]) -> Result<Vec<Character>> {
+/// A character with the build parameters its glTF file records.
+pub struct CastMember {
+    pub character: Character,
+    /// The scene `extras` written by `dihgen character build` (macro sliders, outfit), without
+    /// the id; `None` for characters made elsewhere.
+    pub params: Option<serde_json::Value>,
+}
+
+/// The build parameters in the first scene's `extras` of a glTF file's JSON (or `.glb` bytes).
+pub fn gltf_params(bytes: &[u8]) -> Option<serde_json::Value> {
+    let gltf = gltf::Gltf::from_slice_without_validation(bytes).ok()?;
+    let raw = gltf
+        .document
+        .scenes()
+        .next()?
+        .extras()
+        .as_ref()?
+        .get()
+        .to_string();
+    let mut extras: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&raw).ok()?;
+    extras.remove("dihgen_character");
+    (!extras.is_empty()).then_some(serde_json::Value::Object(extras))
+}
+
+/// Loads characters with their build parameters, or the embedded defaults when `paths` is empty.
+pub fn cast(paths: &[PathBuf]) -> Result<Vec<CastMember>> {
     if paths.is_empty() {
         anyhow::ensure!(
             !embedded::CHARACTERS.is_empty(),
@@ -55,14 +79,31 @@ pub fn characters(paths: &[PathBuf]) -> Result<Vec<Character>> {
         return embedded::CHARACTERS
             .iter()
             .map(|(id, bytes)| {
-                Character::from_glb(bytes, id).with_context(|| format!("embedded character {id}"))
+                let character = Character::from_glb(bytes, id)
+                    .with_context(|| format!("embedded character {id}"))?;
+                Ok(CastMember {
+                    character,
+                    params: gltf_params(bytes),
+                })
             })
             .collect();
     }
     expand(paths, &["glb", "gltf"])?
         .iter()
-        .map(|p| Character::load(p))
+        .map(|p| {
+            let character = Character::load(p)?;
+            let bytes = std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?;
+            Ok(CastMember {
+                character,
+                params: gltf_params(&bytes),
+            })
+        })
         .collect()
+}
+
+/// Loads characters from paths, or the embedded defaults when `paths` is empty.
+pub fn characters(paths: &[PathBuf]) -> Result<Vec<Character>> {
+    Ok(cast(paths)?.into_iter().map(|m| m.character).collect())
 }
 
 /// A motion clip with its identifier (the file stem).

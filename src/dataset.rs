@@ -131,6 +131,8 @@ struct Encoded {
 pub struct Generator {
     config: RenderConfig,
     characters: Vec<Character>,
+    /// Build parameters of each character, recorded in the sample JSON.
+    params: Vec<Option<serde_json::Value>>,
     clips: Vec<Clip>,
     /// `retargets[character][clip]`.
     retargets: Vec<Vec<Retarget>>,
@@ -146,7 +148,10 @@ impl Generator {
     /// Loads characters and clips and retargets every clip onto every character.
     pub fn new(config: RenderConfig) -> Result<Self> {
         config.validate()?;
-        let characters = assets::characters(&config.characters)?;
+        let (characters, params): (Vec<_>, Vec<_>) = assets::cast(&config.characters)?
+            .into_iter()
+            .map(|m| (m.character, m.params))
+            .unzip();
         let clips = assets::clips(&config.mocap)?;
         let mapping = config
             .mocap_mapping
@@ -174,6 +179,7 @@ impl Generator {
         Ok(Self {
             config,
             characters,
+            params,
             clips,
             retargets,
             rigs,
@@ -276,6 +282,7 @@ impl Generator {
             people: vec![Person {
                 mask_id: 1,
                 character: self.characters[drawn.character].id.clone(),
+                character_params: self.params[drawn.character].clone(),
                 clip: self.clips[drawn.clip].id.clone(),
                 frame: drawn.frame,
                 bbox_keypoints: label::keypoint_bbox(&keypoints),

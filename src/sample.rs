@@ -36,6 +36,10 @@ pub struct Person {
     pub mask_id: u8,
     /// Character identifier (file stem of the character's glTF).
     pub character: String,
+    /// The character's build parameters (MakeHuman macro sliders, outfit) as its glTF scene
+    /// `extras` record them; absent for characters without such extras.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub character_params: Option<serde_json::Value>,
     /// Motion clip identifier (file stem of the BVH).
     pub clip: String,
     /// Frame of the clip.

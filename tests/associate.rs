@@ -278,6 +278,7 @@ fn associated_people_score_perfectly() {
             Person {
                 mask_id: 1,
                 character: "c".into(),
+                character_params: None,
                 clip: "k".into(),
                 frame: 0,
                 bbox_keypoints: dihgen::label::keypoint_bbox(&keypoints),

@@ -230,6 +230,7 @@ pub fn sample(seed: u64, index: u64, people: usize) -> (SampleMeta, Vec<f32>, Ve
         persons.push(Person {
             mask_id,
             character: format!("synthetic_{:02}", rng.below(20)),
+            character_params: None,
             clip: "02_01".to_string(),
             frame: rng.below(300) as u32,
             keypoints,
