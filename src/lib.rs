@@ -29,6 +29,8 @@ pub mod config;
 pub mod cpm;
 pub mod dataset;
 pub mod glb;
+#[cfg(feature = "train")]
+pub mod infer;
 pub mod inpaint;
 pub mod label;
 pub mod makehuman;

@@ -436,9 +436,11 @@ fn prepare(
     } else {
         0.0
     };
-    let (w0, h0) = (depth.width as f32, depth.height as f32);
     let (w, h) = (prep.width as usize, prep.height as usize);
-    let (sx, sy) = (prep.width as f32 / w0, prep.height as f32 / h0);
+    let (sx, sy) = (
+        prep.width as f32 / depth.width as f32,
+        prep.height as f32 / depth.height as f32,
+    );
     let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
     let (sin, cos) = angle.sin_cos();
     // Source pixel → input pixel: scale (pixel centres), then rotate about the input centre.
@@ -447,27 +449,16 @@ fn prepare(
         [cos * x - sin * y + cx, sin * x + cos * y + cy]
     };
     let input = &mut batch.input[slot * w * h..(slot + 1) * w * h];
-    let scale = 1.0 / (prep.max_depth_m * 1000.0);
-    for y in 0..h {
-        for x in 0..w {
-            let (qx, qy) = (x as f32 - cx, y as f32 - cy);
-            let (rx, ry) = (cos * qx + sin * qy + cx, -sin * qx + cos * qy + cy);
-            let u = ((rx + 0.5) / sx - 0.5).round();
-            let v = ((ry + 0.5) / sy - 0.5).round();
-            let mut mm = 0.0f32;
-            if u >= 0.0 && v >= 0.0 && u < w0 && v < h0 {
-                let i = v as usize * depth.width as usize + u as usize;
-                mm = depth.data[i] as f32;
-                if mask.data[i] > 0
-                    && a.silhouette_dropout > 0.0
-                    && rng.f64() < a.silhouette_dropout as f64
-                {
-                    mm = 0.0;
-                }
-            }
-            input[y * w + x] = (mm * scale).min(1.0) - 0.5;
-        }
-    }
+    let dropout = a.silhouette_dropout;
+    depth_input(
+        &depth,
+        prep.width,
+        prep.height,
+        prep.max_depth_m,
+        angle,
+        input,
+        |i| mask.data[i] > 0 && dropout > 0.0 && rng.f64() < dropout as f64,
+    );
     let people: Vec<Points> = e
         .meta
         .people
@@ -480,6 +471,46 @@ fn prepare(
     batch.pafs[slot * n_p..(slot + 1) * n_p].copy_from_slice(&gt.pafs);
     batch.people[slot] = people;
     Ok(())
+}
+
+/// The network input of a millimeter depth image: resized (nearest neighbour, pixel centres) to
+/// `width × height`, rotated by `angle` (radians) about the input centre, depth clipped to
+/// `[0, max_depth_m]` and scaled to `[−0.5, 0.5]` (no data is −0.5). `drop(i)` is asked in raster
+/// order of the input for each source pixel `i` it reads and blanks it when true (silhouette
+/// dropout); training and inference share this so their inputs agree.
+pub fn depth_input(
+    depth: &shard::Plane<u16>,
+    width: u32,
+    height: u32,
+    max_depth_m: f32,
+    angle: f32,
+    out: &mut [f32],
+    mut drop: impl FnMut(usize) -> bool,
+) {
+    let (w0, h0) = (depth.width as f32, depth.height as f32);
+    let (w, h) = (width as usize, height as usize);
+    debug_assert_eq!(out.len(), w * h, "depth_input: output buffer size");
+    let (sx, sy) = (width as f32 / w0, height as f32 / h0);
+    let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
+    let (sin, cos) = angle.sin_cos();
+    let scale = 1.0 / (max_depth_m * 1000.0);
+    for y in 0..h {
+        for x in 0..w {
+            let (qx, qy) = (x as f32 - cx, y as f32 - cy);
+            let (rx, ry) = (cos * qx + sin * qy + cx, -sin * qx + cos * qy + cy);
+            let u = ((rx + 0.5) / sx - 0.5).round();
+            let v = ((ry + 0.5) / sy - 0.5).round();
+            let mut mm = 0.0f32;
+            if u >= 0.0 && v >= 0.0 && u < w0 && v < h0 {
+                let i = v as usize * depth.width as usize + u as usize;
+                mm = depth.data[i] as f32;
+                if drop(i) {
+                    mm = 0.0;
+                }
+            }
+            out[y * w + x] = (mm * scale).min(1.0) - 0.5;
+        }
+    }
 }
 
 fn make_batch(
