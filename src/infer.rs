@@ -75,6 +75,8 @@ pub struct InferSummary {
     pub forward_ms: f64,
     /// Peak finding and association.
     pub association_ms: f64,
+    /// Median over frames of forward pass plus association (robust to the first frame's warm-up).
+    pub median_ms_per_frame: f64,
 }
 
 impl InferSummary {
@@ -216,6 +218,7 @@ pub fn infer(options: &InferOptions) -> Result<InferSummary> {
     let mut predictions = Predictions::default();
     let mut first_source = std::collections::BTreeMap::<String, String>::new();
     let (mut t_pre, mut t_fwd, mut t_assoc, mut people) = (0f64, 0f64, 0f64, 0usize);
+    let mut per_frame = Vec::new();
 
     let mut process = |frame: Frame, t0: Instant| -> Result<()> {
         if let Some(prev) = first_source.insert(frame.key.clone(), frame.source.clone()) {
@@ -254,6 +257,7 @@ pub fn infer(options: &InferOptions) -> Result<InferSummary> {
         t_pre += (t1 - t0).as_secs_f64();
         t_fwd += (t2 - t1).as_secs_f64();
         t_assoc += (t3 - t2).as_secs_f64();
+        per_frame.push(1e3 * (t3 - t1).as_secs_f64());
         people += found.len();
         if options.per_image_json {
             let mut one = Predictions::default();
@@ -294,6 +298,12 @@ pub fn infer(options: &InferOptions) -> Result<InferSummary> {
     let frames = predictions.images.len();
     let path = options.out.join("predictions.json");
     predictions.write(&path)?;
+    per_frame.sort_by(f64::total_cmp);
+    let median = match per_frame.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => per_frame[n / 2],
+        n => 0.5 * (per_frame[n / 2 - 1] + per_frame[n / 2]),
+    };
     let per = |t: f64| {
         if frames == 0 {
             0.0
@@ -309,5 +319,6 @@ pub fn infer(options: &InferOptions) -> Result<InferSummary> {
         preprocess_ms: per(t_pre),
         forward_ms: per(t_fwd),
         association_ms: per(t_assoc),
+        median_ms_per_frame: median,
     })
 }

@@ -66,12 +66,13 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
     let out = run.path().join("infer");
     let summary = infer::infer(&options(&model, data.path(), &out)).unwrap();
     eprintln!(
-        "{} frames on {}: preprocess {:.2} ms, forward {:.2} ms, association {:.2} ms per frame",
+        "{} frames on {}: preprocess {:.2} ms, forward {:.2} ms, association {:.2} ms per frame (means); median forward + association {:.2} ms",
         summary.frames,
         summary.device,
         summary.preprocess_ms,
         summary.forward_ms,
-        summary.association_ms
+        summary.association_ms,
+        summary.median_ms_per_frame
     );
     assert_eq!(summary.frames, 4);
     assert!(summary.forward_ms > 0.0);
