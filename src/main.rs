@@ -52,6 +52,9 @@ enum Command {
     },
     /// Train RPM or the CPM baseline on dihgen shards (a build with `--features train`).
     Train(TrainArgs),
+    /// Estimate poses in depth images with a trained model: part maps, then part association
+    /// (a build with `--features train`).
+    Infer(InferArgs),
     /// Pose network models (a build with `--features train`).
     Model {
         #[command(subcommand)]
@@ -124,6 +127,25 @@ enum ExportCommand {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+#[derive(Args)]
+struct InferArgs {
+    /// Checkpoint written by `dihgen train` (checkpoint.ot).
+    #[arg(long)]
+    model: PathBuf,
+    /// Dihgen dataset folders, folders of depth PNGs (16-bit millimeters) or PNG files.
+    #[arg(long, num_args = 1.., required = true)]
+    input: Vec<PathBuf>,
+    /// Output folder: predictions.json (the `eval --predictions` format) and images/<key>.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// auto, cpu or cuda.
+    #[arg(long, default_value = "auto")]
+    device: String,
+    /// Do not write one JSON per image.
+    #[arg(long)]
+    no_image_json: bool,
 }
 
 #[derive(Subcommand)]
@@ -369,7 +391,7 @@ mod training {
     use anyhow::Result;
     use dihgen::train::TrainConfig;
 
-    use super::TrainArgs;
+    use super::{InferArgs, TrainArgs};
 
     fn config(a: TrainArgs) -> Result<TrainConfig> {
         let mut c = match &a.config {
@@ -418,6 +440,24 @@ mod training {
         Ok(())
     }
 
+    pub fn infer(a: InferArgs) -> Result<()> {
+        let options = dihgen::infer::InferOptions {
+            device: a.device.parse()?,
+            per_image_json: !a.no_image_json,
+            ..dihgen::infer::InferOptions::new(a.model, a.input, a.out)
+        };
+        let s = dihgen::infer::infer(&options)?;
+        println!(
+            "{} frames, {} people on {}: {:.1} ms/frame (forward + association); wrote {}",
+            s.frames,
+            s.people,
+            s.device,
+            s.ms_per_frame(),
+            s.predictions.display()
+        );
+        Ok(())
+    }
+
     pub fn summary(arch: &str, stages: usize, width: i64) -> Result<()> {
         print!(
             "{}",
@@ -455,12 +495,16 @@ mod training {
 
     use anyhow::{bail, Result};
 
-    use super::TrainArgs;
+    use super::{InferArgs, TrainArgs};
 
     const HOW: &str = "this dihgen was built without the `train` feature (libtorch): run \
                        scripts/setup-torch.sh, then use `cargo run --release --features train -- ...`";
 
     pub fn train(_: TrainArgs) -> Result<()> {
+        bail!(HOW)
+    }
+
+    pub fn infer(_: InferArgs) -> Result<()> {
         bail!(HOW)
     }
 
@@ -548,6 +592,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Train(args) => training::train(args),
+        Command::Infer(args) => training::infer(args),
         Command::Model {
             command:
                 ModelCommand::Summary {

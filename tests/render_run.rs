@@ -149,7 +149,10 @@ fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
         }
         let person = &s.meta.people[0];
         assert!(person.character.starts_with("mh_"), "{}", person.character);
-        let params = person.character_params.as_ref().expect("character parameters recorded");
+        let params = person
+            .character_params
+            .as_ref()
+            .expect("character parameters recorded");
         assert!(params["params"]["height"].is_number(), "{params}");
         let area = s.mask.iter().filter(|m| **m == 1).count() as u32;
         assert_eq!(person.mask_area, area);
