@@ -69,6 +69,13 @@ fn main() {
     let mut out = body.clone();
     let n = 1000;
     let (mut t_c, mut t_a, mut t_n) = (0.0, 0.0, 0.0);
+    // FNV-1a over every output, to check that optimisations leave the results unchanged.
+    let mut hash = 0xcbf2_9ce4_8422_2325u64;
+    let mut mix = |bytes: &[u8]| {
+        for b in bytes {
+            hash = (hash ^ *b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    };
     for i in 0..n {
         let mut rng = Rng::for_item(1, i);
         let t0 = Instant::now();
@@ -78,6 +85,10 @@ fn main() {
         let t2 = Instant::now();
         aug.apply(&mut out, &ac, &mut rng);
         let t3 = Instant::now();
+        if i % 50 == 0 {
+            mix(bytemuck::cast_slice(&out.depth));
+            mix(&out.mask);
+        }
         t_c += (t1 - t0).as_secs_f64();
         t_n += (t2 - t1).as_secs_f64();
         t_a += (t3 - t2).as_secs_f64();
@@ -92,6 +103,9 @@ fn main() {
     for i in 0..100 {
         let mut d = bg.clone();
         noiser.apply(&mut d, None, &k, &model, &mut Rng::new(i));
+        if i % 10 == 0 {
+            mix(bytemuck::cast_slice(&d));
+        }
     }
     println!(
         "whole-frame Kinect v1 noise: {:.3} ms",
@@ -135,6 +149,8 @@ fn main() {
         )
         .unwrap();
     }
+    mix(bytemuck::cast_slice(&img));
+    println!("output checksum {hash:016x}");
     println!(
         "inpaint 512x424, {missing} px missing (10%), radius 3: {:.2} ms",
         t0.elapsed().as_secs_f64() * 1e3 / runs as f64

@@ -67,6 +67,8 @@ pub struct Augmenter {
     depth: Vec<f32>,
     mask: Vec<u8>,
     idx: Vec<u32>,
+    /// Per output column: (cos θ · px, sin θ · px).
+    col: Vec<(f32, f32)>,
 }
 
 impl Augmenter {
@@ -140,18 +142,30 @@ impl Augmenter {
         self.mask.clear();
         self.mask.resize(ow * oh, 0);
         let inv_s = 1.0 / scale;
+        // The inverse map's column and row terms, each computed once (same arithmetic as per
+        // pixel: c·px, sn·px per column; c·py, sn·py per row).
+        self.col.clear();
+        self.col.extend((0..ow).map(|u| {
+            let px = (u as u32 + origin[0]) as f32 - k.cx;
+            (c * px, sn * px)
+        }));
+        let iwu = k.width as usize;
         for v in 0..oh {
-            for u in 0..ow {
+            let py = (v as u32 + origin[1]) as f32 - k.cy;
+            let (cpy, spy) = (c * py, sn * py);
+            let (drow, mrow) = (
+                &mut self.depth[v * ow..(v + 1) * ow],
+                &mut self.mask[v * ow..(v + 1) * ow],
+            );
+            for (u, &(cpx, spx)) in self.col.iter().enumerate() {
                 // Output pixel → offset in the full warped frame → source offset (inverse map).
-                let px = (u as u32 + origin[0]) as f32 - k.cx;
-                let py = (v as u32 + origin[1]) as f32 - k.cy;
-                let (rx, ry) = (inv_s * (c * px + sn * py), inv_s * (-sn * px + c * py));
+                let (rx, ry) = (inv_s * (cpx + spy), inv_s * (-spx + cpy));
                 let sx = (f * rx + k.cx).round() as i32;
                 let sy = (ry + k.cy).round() as i32;
                 if sx >= 0 && sy >= 0 && sx < iw && sy < ih {
-                    let j = sy as usize * k.width as usize + sx as usize;
-                    self.depth[v * ow + u] = s.depth[j];
-                    self.mask[v * ow + u] = s.mask[j];
+                    let j = sy as usize * iwu + sx as usize;
+                    drow[u] = s.depth[j];
+                    mrow[u] = s.mask[j];
                 }
             }
         }

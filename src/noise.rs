@@ -143,8 +143,32 @@ fn unit(rng: &mut Rng) -> f32 {
 /// Reusable noise buffers.
 #[derive(Debug, Default)]
 pub struct Noiser {
+    /// Noised copy of the processed region (row-major, region width).
     out: Vec<f32>,
+    /// Projector-shadow flags for the whole frame; all false between calls.
     shadow: Vec<bool>,
+    /// Indices set in `shadow` by the current call.
+    shadowed: Vec<u32>,
+    /// (u − cx)/fx for u = −1 ..= width and (v − cy)/fy for v = −1 ..= height.
+    ray_x: Vec<f32>,
+    ray_y: Vec<f32>,
+}
+
+/// Bounding box `[x0, x1) × [y0, y1)` of the nonzero pixels of `mask`, or `None` when empty.
+fn mask_bounds(mask: &[u8], w: usize, h: usize) -> Option<[usize; 4]> {
+    let (mut x0, mut x1, mut y0, mut y1) = (w, 0, h, 0);
+    for y in 0..h {
+        let row = &mask[y * w..(y + 1) * w];
+        let Some(first) = row.iter().position(|m| *m != 0) else {
+            continue;
+        };
+        let last = row.iter().rposition(|m| *m != 0).unwrap_or(first);
+        x0 = x0.min(first);
+        x1 = x1.max(last + 1);
+        y0 = y0.min(y);
+        y1 = y + 1;
+    }
+    (x0 < x1).then_some([x0, x1, y0, y1])
 }
 
 impl Noiser {
@@ -164,39 +188,71 @@ impl Noiser {
         rng: &mut Rng,
     ) {
         let (w, h) = (k.width as usize, k.height as usize);
-        self.out.clear();
-        self.out.extend_from_slice(depth);
+        // Work only where anything can change: the whole frame, or the mask's bounding box
+        // (shadow rows) and that box grown by one pixel (noised pixels). Pixels are visited in
+        // the same row-major order either way, so the draws from `rng` do not depend on it.
+        let bounds = match mask {
+            None => [0, w, 0, h],
+            Some(m) => match mask_bounds(m, w, h) {
+                Some(b) => b,
+                None => return,
+            },
+        };
+        if self.shadow.len() != w * h {
+            self.shadow.clear();
+            self.shadow.resize(w * h, false);
+        }
+        self.shadowed.clear();
         if let Some(b) = model.projector_baseline {
-            self.shadows(depth, mask, k, b, model);
+            self.shadows(depth, mask, k, b, model, bounds[2]..bounds[3]);
+        }
+        let x0 = bounds[0].saturating_sub(1);
+        let x1 = (bounds[1] + 1).min(w);
+        let y0 = bounds[2].saturating_sub(1);
+        let y1 = (bounds[3] + 1).min(h);
+        let rw = x1 - x0;
+        self.out.clear();
+        for y in y0..y1 {
+            self.out.extend_from_slice(&depth[y * w + x0..y * w + x1]);
         }
         let fb = model.disparity_focal.unwrap_or(k.fx) * model.projector_baseline.unwrap_or(0.075);
         let cos_graze = model.grazing_deg.to_radians().cos();
-        for y in 0..h {
-            for x in 0..w {
+        let lim = model.grazing_deg.to_radians();
+        let any_shadow = !self.shadowed.is_empty();
+        // The same arithmetic as `Intrinsics::unproject`, once per column and row.
+        self.ray_x.clear();
+        self.ray_x
+            .extend((-1..=w as i64).map(|u| (u as f32 - k.cx) / k.fx));
+        self.ray_y.clear();
+        self.ray_y
+            .extend((-1..=h as i64).map(|v| (v as f32 - k.cy) / k.fy));
+        let at = |rx: f32, ry: f32, z: f32| glam::Vec3::new(rx * z, ry * z, z);
+        for y in y0..y1 {
+            for x in x0..x1 {
                 let i = y * w + x;
+                let o = (y - y0) * rw + (x - x0);
                 let z = depth[i];
                 if z <= 0.0 {
                     continue;
+                }
+                if any_shadow && self.shadow[i] {
+                    self.out[o] = 0.0;
+                    continue;
+                }
+                if let Some(m) = mask {
+                    let near = m[i] != 0
+                        || (x > 0 && m[i - 1] != 0)
+                        || (x + 1 < w && m[i + 1] != 0)
+                        || (y > 0 && m[i - w] != 0)
+                        || (y + 1 < h && m[i + w] != 0);
+                    if !near {
+                        continue;
+                    }
                 }
                 let l = if x > 0 { depth[i - 1] } else { 0.0 };
                 let r = if x + 1 < w { depth[i + 1] } else { 0.0 };
                 let u = if y > 0 { depth[i - w] } else { 0.0 };
                 let d = if y + 1 < h { depth[i + w] } else { 0.0 };
-                if !self.shadow.is_empty() && self.shadow[i] {
-                    self.out[i] = 0.0;
-                    continue;
-                }
-                if let Some(m) = mask {
-                    let near = |j: Option<usize>| j.is_some_and(|j| m[j] != 0);
-                    if m[i] == 0
-                        && !near((x > 0).then(|| i - 1))
-                        && !near((x + 1 < w).then(|| i + 1))
-                        && !near((y > 0).then(|| i - w))
-                        && !near((y + 1 < h).then(|| i + w))
-                    {
-                        continue;
-                    }
-                }
                 // The farthest neighbour across a jump (for flying pixels), if any.
                 let jump = model.edge_jump * z;
                 let (mut other, mut gap) = (0.0f32, jump);
@@ -209,11 +265,11 @@ impl Noiser {
                 if other > 0.0 {
                     let p = unit(rng);
                     if p < model.edge_dropout {
-                        self.out[i] = 0.0;
+                        self.out[o] = 0.0;
                         continue;
                     }
                     if p < model.edge_dropout + model.flying_pixels {
-                        self.out[i] = z + unit(rng) * (other - z);
+                        self.out[o] = z + unit(rng) * (other - z);
                         continue;
                     }
                 }
@@ -222,27 +278,27 @@ impl Noiser {
                 let theta = if (same(l) || same(r)) && (same(u) || same(d)) {
                     let (zl, zr) = (if same(l) { l } else { z }, if same(r) { r } else { z });
                     let (zu, zd) = (if same(u) { u } else { z }, if same(d) { d } else { z });
-                    let (xf, yf) = (x as f32, y as f32);
-                    let dx = k.unproject(xf + 1.0, yf, zr) - k.unproject(xf - 1.0, yf, zl);
-                    let dy = k.unproject(xf, yf + 1.0, zd) - k.unproject(xf, yf - 1.0, zu);
+                    // ray_x[x + 1] is column x (the tables start at −1).
+                    let (rx, ry) = (&self.ray_x[x..x + 3], &self.ray_y[y..y + 3]);
+                    let dx = at(rx[2], ry[1], zr) - at(rx[0], ry[1], zl);
+                    let dy = at(rx[1], ry[2], zd) - at(rx[1], ry[0], zu);
                     let n = dx.cross(dy);
-                    let ray = k.unproject(xf, yf, 1.0);
+                    let ray = at(rx[1], ry[1], 1.0);
                     let c = (n.dot(ray).abs() / (n.length() * ray.length()).max(1e-12)).min(1.0);
+                    let t = c.acos();
                     if c < cos_graze {
-                        let t = c.acos();
-                        let lim = model.grazing_deg.to_radians();
                         let p = (t - lim) / (std::f32::consts::FRAC_PI_2 - lim);
                         if unit(rng) < p {
-                            self.out[i] = 0.0;
+                            self.out[o] = 0.0;
                             continue;
                         }
                     }
-                    c.acos()
+                    t
                 } else {
                     0.0
                 };
                 if model.random_dropout > 0.0 && unit(rng) < model.random_dropout {
-                    self.out[i] = 0.0;
+                    self.out[o] = 0.0;
                     continue;
                 }
                 let mut zn = z + model.axial.sigma(z, theta) * fast_normal(rng);
@@ -250,19 +306,28 @@ impl Noiser {
                     let disp = fb / zn.max(1e-3);
                     zn = fb / ((disp / step).round().max(1.0) * step);
                 }
-                self.out[i] = if (model.range[0]..=model.range[1]).contains(&zn) {
+                self.out[o] = if (model.range[0]..=model.range[1]).contains(&zn) {
                     zn
                 } else {
                     0.0
                 };
             }
         }
-        depth.copy_from_slice(&self.out);
+        for (y, row) in (y0..y1).zip(self.out.chunks_exact(rw)) {
+            depth[y * w + x0..y * w + x1].copy_from_slice(row);
+        }
+        // Shadowed pixels outside the noised region, and the flags back to all false.
+        for &i in &self.shadowed {
+            depth[i as usize] = 0.0;
+            self.shadow[i as usize] = false;
+        }
     }
 
-    /// Marks pixels hidden from the projector at `baseline` along x: scanning each row away
-    /// from the projector, a pixel is shadowed when a pixel nearer the projector side has a
-    /// smaller projector coordinate u − f·b/z (it lies on the same projector ray, in front).
+    /// Marks pixels of rows `rows` hidden from the projector at `baseline` along x: scanning
+    /// each row away from the projector, a pixel is shadowed when a pixel nearer the projector
+    /// side has a smaller projector coordinate u − f·b/z (it lies on the same projector ray, in
+    /// front). With a mask, only shadows cast by masked pixels count, so rows without a masked
+    /// pixel (outside `rows`) have none.
     fn shadows(
         &mut self,
         depth: &[f32],
@@ -270,12 +335,11 @@ impl Noiser {
         k: &Intrinsics,
         baseline: f32,
         model: &NoiseModel,
+        rows: std::ops::Range<usize>,
     ) {
-        let (w, h) = (k.width as usize, k.height as usize);
+        let w = k.width as usize;
         let fb = model.disparity_focal.unwrap_or(k.fx) * baseline.abs();
-        self.shadow.clear();
-        self.shadow.resize(w * h, false);
-        for y in 0..h {
+        for y in rows {
             let row = &depth[y * w..(y + 1) * w];
             // Projector on +x: occluders lie to the right; scan right to left. For −x mirror.
             let mut best = f32::INFINITY;
@@ -296,6 +360,7 @@ impl Noiser {
                     let by_body = mask.is_none() || best_masked;
                     if by_body {
                         self.shadow[y * w + x] = true;
+                        self.shadowed.push((y * w + x) as u32);
                     }
                 } else {
                     best = up;
