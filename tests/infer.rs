@@ -11,23 +11,6 @@ use dihgen::net::Arch;
 use dihgen::predictions::Predictions;
 use dihgen::train::{self, Augment, DeviceChoice, TrainConfig};
 
-/// Renders `count` samples with `seed` into a fresh folder.
-fn render(count: u32, seed: u32) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let out = common::dihgen()
-        .args(["render", "--no-progress", "--count", &count.to_string()])
-        .args(["--seed", &seed.to_string(), "--out"])
-        .arg(dir.path())
-        .output()
-        .expect("run dihgen");
-    assert!(
-        out.status.success(),
-        "dihgen render failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    dir
-}
-
 /// Trains RPM-1S (w = 32) at 128×104 on the CPU for a few iterations; returns the checkpoint.
 fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
     let config = TrainConfig {
@@ -60,7 +43,7 @@ fn options(model: &Path, input: &Path, out: &Path) -> InferOptions {
 
 #[test]
 fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
-    let data = render(4, 31);
+    let data = common::render_dataset(4, 31);
     let run = tempfile::tempdir().unwrap();
     let model = tiny_model(data.path(), &run.path().join("train"));
     let out = run.path().join("infer");
@@ -118,7 +101,7 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
 
 #[test]
 fn unreadable_images_and_foreign_checkpoints_are_clear_errors() {
-    let data = render(1, 32);
+    let data = common::render_dataset(1, 32);
     let run = tempfile::tempdir().unwrap();
     let model = tiny_model(data.path(), &run.path().join("train"));
 

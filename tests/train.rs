@@ -9,23 +9,6 @@ use std::path::{Path, PathBuf};
 use dihgen::net::Arch;
 use dihgen::train::{self, Augment, DeviceChoice, Metrics, TrainConfig};
 
-/// Renders `count` samples with `seed` into a fresh folder.
-fn render(count: u32, seed: u32) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let out = common::dihgen()
-        .args(["render", "--no-progress", "--count", &count.to_string()])
-        .args(["--seed", &seed.to_string(), "--out"])
-        .arg(dir.path())
-        .output()
-        .expect("run dihgen");
-    assert!(
-        out.status.success(),
-        "dihgen render failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    dir
-}
-
 /// A small, fast configuration: RPM-1S at 128×104 on the CPU.
 fn small_config(data: &Path, out: PathBuf) -> TrainConfig {
     TrainConfig {
@@ -57,7 +40,7 @@ fn metrics(out: &Path) -> Vec<Metrics> {
 
 #[test]
 fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints() {
-    let data = render(4, 21);
+    let data = common::render_dataset(4, 21);
     let out = tempfile::tempdir().unwrap();
     let config = TrainConfig {
         iterations: 50,
@@ -112,7 +95,7 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
 
 #[test]
 fn checkpoints_round_trip_and_resume_continues_exactly() {
-    let data = render(6, 22);
+    let data = common::render_dataset(6, 22);
     let straight = tempfile::tempdir().unwrap();
     let full = train::train(&small_config(data.path(), straight.path().into())).unwrap();
 
@@ -153,7 +136,7 @@ fn checkpoints_round_trip_and_resume_continues_exactly() {
 
 #[test]
 fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
-    let data = render(1, 23);
+    let data = common::render_dataset(1, 23);
     let out = tempfile::tempdir().unwrap();
     let resume = TrainConfig {
         resume: true,

@@ -47,3 +47,20 @@ pub fn python() -> std::process::Command {
         PathBuf::from("python3")
     })
 }
+
+/// Renders `count` samples with `seed` through the CLI into a fresh folder.
+pub fn render_dataset(count: u32, seed: u32) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dihgen()
+        .args(["render", "--no-progress", "--count", &count.to_string()])
+        .args(["--seed", &seed.to_string(), "--out"])
+        .arg(dir.path())
+        .output()
+        .expect("run dihgen");
+    assert!(
+        out.status.success(),
+        "dihgen render failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    dir
+}
