@@ -91,8 +91,8 @@ pub fn cast(paths: &[PathBuf]) -> Result<Vec<CastMember>> {
     expand(paths, &["glb", "gltf"])?
         .iter()
         .map(|p| {
-            let character = Character::load(p)?;
             let bytes = std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?;
+            let character = Character::from_file_bytes(&bytes, p)?;
             Ok(CastMember {
                 character,
                 params: gltf_params(&bytes),

@@ -108,12 +108,18 @@ impl Character {
     pub fn load(path: &Path) -> Result<Character> {
         let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        Self::from_file_bytes(&bytes, path)
+    }
+
+    /// As [`Character::load`], for the already read bytes of the file at `path` (its folder
+    /// holds any external buffers).
+    pub fn from_file_bytes(bytes: &[u8], path: &Path) -> Result<Character> {
         let id = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         let base = path.parent().unwrap_or_else(|| Path::new("."));
-        gltf_load::load(&bytes, &path.display().to_string(), base, id)
+        gltf_load::load(bytes, &path.display().to_string(), base, id)
     }
 
     /// Reads a character from the bytes of a self-contained `.glb` (e.g. one embedded in the
