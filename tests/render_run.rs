@@ -418,3 +418,19 @@ fn eval_scores_ground_truth_predictions_perfectly_through_the_cli() {
     assert_eq!(report["complete"]["precision"], 1.0, "{report}");
     assert_eq!(report["complete"]["recall"], 1.0, "{report}");
 }
+
+#[test]
+fn characters_from_files_carry_their_build_parameters() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    let male = common::repo().join("characters/mh_male.glb");
+    render(
+        &dir,
+        &["--count", "2", "--characters", male.to_str().unwrap()],
+    );
+    for s in Dataset::open(&dir).unwrap().samples() {
+        let person = s.unwrap().meta.people.remove(0);
+        assert_eq!(person.character, "mh_male");
+        assert_eq!(person.character_params.unwrap()["params"]["gender"], 1.0);
+    }
+}
