@@ -290,6 +290,8 @@ impl Generator {
                 bbox_mask,
                 mask_area,
             }],
+            fold: None,
+            background: None,
         };
         let record = SampleRecord::from_render(meta, &frame.depth, frame.mask, cfg.depth_exr)?;
         Ok(Encoded {

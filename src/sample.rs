@@ -27,6 +27,26 @@ pub struct SampleMeta {
     pub camera_position: [f32; 3],
     /// One entry per person; the mask value of person `i` is `people[i].mask_id`.
     pub people: Vec<Person>,
+    /// Identity-disjoint fold of this sample (`train`, `val` or `test`); absent in runs without
+    /// folds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fold: Option<String>,
+    /// The background this sample's camera was matched to; absent for bodies rendered on their
+    /// own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub background: Option<BackgroundRef>,
+}
+
+/// A background frame a sample belongs with: the body was rendered with this frame's intrinsics
+/// and a camera standing on its floor, so compositing over it needs no resampling.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BackgroundRef {
+    /// Frame id: its path relative to the background folder, or `default/<name>` for the embedded
+    /// set.
+    pub id: String,
+    /// Floor plane in this sample's camera frame, `[nx, ny, nz, d]` with `n·p + d = 0`, `n` unit
+    /// and pointing up (towards the camera side), meters.
+    pub floor: [f32; 4],
 }
 
 /// One person in a sample.

@@ -297,6 +297,8 @@ fn associated_people_score_perfectly() {
         world_to_camera: [[0.0; 4]; 4],
         camera_position: [0.0; 3],
         people,
+        fold: None,
+        background: None,
     };
     let mut preds = Predictions::default();
     preds

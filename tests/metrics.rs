@@ -44,6 +44,8 @@ fn meta(key: &str, people: Vec<Person>) -> SampleMeta {
         world_to_camera: [[0.0; 4]; 4],
         camera_position: [0.0; 3],
         people,
+        fold: None,
+        background: None,
     }
 }
 

@@ -249,6 +249,8 @@ pub fn sample(seed: u64, index: u64, people: usize) -> (SampleMeta, Vec<f32>, Ve
         world_to_camera: w2c.transpose().to_cols_array_2d(),
         camera_position: cam_to_world.transform_point3(Vec3::ZERO).to_array(),
         people: persons,
+        fold: None,
+        background: None,
     };
     (meta, depth, mask)
 }
