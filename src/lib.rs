@@ -9,7 +9,8 @@
 //! - shards: `shard`, `dataset` (the render run), `split` (identity-disjoint folds);
 //! - training-time processing: `background`, `composite`, `augment`, `noise`, `inpaint`;
 //! - training (feature `train`, tch): `maps` (ground truth), `net`, `rpm`, `cpm`, `train`;
-//! - evaluation: `predictions` (pose results file), `associate` (part association), `metrics`;
+//! - evaluation: `predictions` (pose results file), `associate` (part association), `metrics`,
+//!   `report` (the results table), `overlay` (skeleton images), `infer` and `fps` (feature `train`);
 //! - exporters and viewers: `coco`, `preview`; plus `config`, `rng` and `bench`.
 
 pub mod assets;
@@ -28,6 +29,8 @@ pub mod config;
 #[cfg(feature = "train")]
 pub mod cpm;
 pub mod dataset;
+#[cfg(feature = "train")]
+pub mod fps;
 pub mod glb;
 #[cfg(feature = "train")]
 pub mod infer;
@@ -40,10 +43,12 @@ pub mod motion;
 #[cfg(feature = "train")]
 pub mod net;
 pub mod noise;
+pub mod overlay;
 pub mod pose_select;
 pub mod predictions;
 pub mod preview;
 pub mod render;
+pub mod report;
 pub mod retarget;
 pub mod rng;
 #[cfg(feature = "train")]

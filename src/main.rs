@@ -60,18 +60,10 @@ enum Command {
         #[command(subcommand)]
         command: ModelCommand,
     },
-    /// Score pose predictions on a labelled dataset with the paper's precision/recall protocol.
-    Eval {
-        /// Labelled dataset folder.
-        #[arg(long)]
-        data: PathBuf,
-        /// Predictions JSON (see README, "Predictions file").
-        #[arg(long)]
-        predictions: PathBuf,
-        /// Folder for report.json, report.md, CSVs and plots.
-        #[arg(long, default_value = "eval")]
-        out: PathBuf,
-    },
+    /// Score pose predictions on a labelled dataset with the paper's precision/recall protocol:
+    /// from a predictions file, or by running checkpoints (--model, --compare; a build with
+    /// `--features train`) on the dataset's test fold, with the results table (Table I).
+    Eval(EvalArgs),
     /// Fill missing depth (0 / 65535 in a PNG in millimeters, 0 in an EXR in meters) by
     /// fast-marching inpainting (Telea); writes PNG or EXR by the output's extension.
     Inpaint {
@@ -134,18 +126,77 @@ struct InferArgs {
     /// Checkpoint written by `dihgen train` (checkpoint.ot).
     #[arg(long)]
     model: PathBuf,
-    /// Dihgen dataset folders, folders of depth PNGs (16-bit millimeters) or PNG files.
+    /// Dihgen dataset folders, depth PNG (16-bit millimeters) or EXR (float meters) files, or
+    /// folders of them.
     #[arg(long, num_args = 1.., required = true)]
     input: Vec<PathBuf>,
-    /// Output folder: predictions.json (the `eval --predictions` format) and images/<key>.json.
+    /// Output folder: predictions.json (the `eval --predictions` format), results_coco.json,
+    /// images/<key>.json and, with --overlay, overlay/<key>.png.
     #[arg(long)]
     out: PathBuf,
-    /// auto, cpu or cuda.
-    #[arg(long, default_value = "auto")]
-    device: String,
+    #[command(flatten)]
+    engine: EngineArgs,
     /// Do not write one JSON per image.
     #[arg(long)]
     no_image_json: bool,
+    /// Write overlay/<key>.png: colorized depth with the predicted skeletons.
+    #[arg(long)]
+    overlay: bool,
+}
+
+/// How checkpoints are run (infer, eval --model).
+#[derive(Args)]
+struct EngineArgs {
+    /// auto, cpu or cuda.
+    #[arg(long, default_value = "auto")]
+    device: String,
+    /// Expected architecture (rpm or cpm): a checkpoint of another one is an error.
+    #[arg(long)]
+    arch: Option<String>,
+    /// Fill missing depth (fast-marching inpainting) before the network.
+    #[arg(long)]
+    inpaint: bool,
+    /// Frames per forward pass.
+    #[arg(long, default_value_t = 1)]
+    batch: usize,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Labelled dataset folder.
+    #[arg(long)]
+    data: PathBuf,
+    /// Predictions JSON made elsewhere (see README, "Predictions file").
+    #[arg(long, conflicts_with_all = ["model", "compare"], required_unless_present_any = ["model", "compare"])]
+    predictions: Option<PathBuf>,
+    /// Checkpoint to run on the dataset's test fold (all samples when it has no folds).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Checkpoints to put side by side in the results table (after --model, if given).
+    #[arg(long, num_args = 1..)]
+    compare: Vec<PathBuf>,
+    /// Folder for report.json, report.md, CSVs and plots (with models: table.md, table.json,
+    /// and one folder per model when there are several).
+    #[arg(long, default_value = "eval")]
+    out: PathBuf,
+    #[command(flatten)]
+    engine: EngineArgs,
+    #[command(flatten)]
+    fps: FpsArgs,
+}
+
+/// The FPS protocol: forward pass only, batch 1, median after warm-up.
+#[derive(Args)]
+struct FpsArgs {
+    /// Timed forward passes (the median is reported).
+    #[arg(long, default_value_t = 2000)]
+    frames: usize,
+    /// Untimed passes before them.
+    #[arg(long, default_value_t = 20)]
+    warmup: usize,
+    /// Input width and height of the timed passes.
+    #[arg(long, num_args = 2, value_names = ["W", "H"], default_values_t = [444, 368])]
+    fps_size: Vec<u32>,
 }
 
 #[derive(Subcommand)]
@@ -216,6 +267,23 @@ enum BenchCommand {
         /// Timed iterations (after one warm-up iteration).
         #[arg(long, default_value_t = 5)]
         timed: u64,
+    },
+    /// Forward-pass FPS of a randomly initialised network as in the paper (median over
+    /// --frames passes at 444×368, batch 1; a build with `--features train`).
+    Fps {
+        /// rpm or cpm.
+        #[arg(long, default_value = "rpm")]
+        arch: String,
+        #[arg(long, default_value_t = 2)]
+        stages: usize,
+        /// RPM width w (ignored by CPM).
+        #[arg(long, default_value_t = 64)]
+        width: i64,
+        /// auto, cpu or cuda.
+        #[arg(long, default_value = "auto")]
+        device: String,
+        #[command(flatten)]
+        fps: FpsArgs,
     },
 }
 
@@ -441,19 +509,27 @@ mod training {
     }
 
     pub fn infer(a: InferArgs) -> Result<()> {
+        let e = super::evaluation::engine(&a.engine)?;
         let options = dihgen::infer::InferOptions {
-            device: a.device.parse()?,
+            device: e.device,
+            expect_arch: e.expect_arch,
+            inpaint: e.inpaint,
+            batch: e.batch,
             per_image_json: !a.no_image_json,
+            overlay: a.overlay,
             ..dihgen::infer::InferOptions::new(a.model, a.input, a.out)
         };
         let s = dihgen::infer::infer(&options)?;
         println!(
-            "{} frames, {} people on {}: {:.1} ms/frame (forward + association); wrote {}",
+            "{} frames, {} people on {}: {:.1} ms/frame (forward + association), {:.1} frames/s \
+             end to end (median); wrote {} and {}",
             s.frames,
             s.people,
             s.device,
             s.ms_per_frame(),
-            s.predictions.display()
+            s.end_to_end_fps,
+            s.predictions.display(),
+            s.coco_results.display()
         );
         Ok(())
     }
@@ -513,6 +589,95 @@ mod training {
     }
 
     pub fn bench(_: TrainArgs, _: u64) -> Result<()> {
+        bail!(HOW)
+    }
+}
+
+#[cfg(feature = "train")]
+mod evaluation {
+    //! `eval --model/--compare` and `bench fps` (feature `train`).
+
+    use anyhow::Result;
+    use dihgen::fps::FpsConfig;
+    use dihgen::infer::{EngineOptions, EvalModelOptions};
+
+    use super::{EngineArgs, EvalArgs, FpsArgs};
+
+    pub fn engine(a: &EngineArgs) -> Result<EngineOptions> {
+        Ok(EngineOptions {
+            device: a.device.parse()?,
+            expect_arch: a.arch.as_deref().map(str::parse).transpose()?,
+            inpaint: a.inpaint,
+            batch: a.batch,
+            ..EngineOptions::default()
+        })
+    }
+
+    fn fps(a: &FpsArgs) -> FpsConfig {
+        FpsConfig {
+            frames: a.frames,
+            warmup: a.warmup,
+            width: a.fps_size[0],
+            height: a.fps_size[1],
+        }
+    }
+
+    pub fn eval_models(a: EvalArgs) -> Result<()> {
+        let models: Vec<_> = a.model.iter().chain(&a.compare).cloned().collect();
+        let options = EvalModelOptions {
+            data: a.data,
+            engine: engine(&a.engine)?,
+            fps: fps(&a.fps),
+            eval: dihgen::metrics::EvalConfig::default(),
+        };
+        let table = dihgen::infer::eval_models(&models, &options, &a.out)?;
+        print!("{}", table.to_markdown());
+        println!("results written to {}", a.out.display());
+        Ok(())
+    }
+
+    pub fn bench_fps(
+        arch: &str,
+        stages: usize,
+        width: i64,
+        device: &str,
+        a: &FpsArgs,
+    ) -> Result<()> {
+        let arch: dihgen::net::Arch = arch.parse()?;
+        let device = device.parse::<dihgen::train::DeviceChoice>()?.device()?;
+        let c = fps(a);
+        let (r, params) = dihgen::fps::bench_fps(arch, stages, width, device, &c)?;
+        let name = dihgen::report::architecture_name(&format!("{arch:?}"), stages);
+        let w = match arch {
+            dihgen::net::Arch::Rpm => format!(" w={width}"),
+            dihgen::net::Arch::Cpm => String::new(),
+        };
+        println!(
+            "{name}{w} ({params} parameters) at {}×{}, batch 1, {} frames after {} warm-up: \
+             median {:.2} ms ({:.1} FPS), mean {:.2} ms, min {:.2} ms, max {:.2} ms on {}",
+            r.width, r.height, r.frames, r.warmup, r.median_ms, r.fps, r.mean_ms, r.min_ms,
+            r.max_ms, r.device
+        );
+        Ok(())
+    }
+}
+
+#[cfg(not(feature = "train"))]
+mod evaluation {
+    //! Stand-ins that explain how to get the network evaluation commands.
+
+    use anyhow::{bail, Result};
+
+    use super::{EvalArgs, FpsArgs};
+
+    const HOW: &str = "this dihgen was built without the `train` feature (libtorch): run \
+                       scripts/setup-torch.sh, then use `cargo run --release --features train -- ...`";
+
+    pub fn eval_models(_: EvalArgs) -> Result<()> {
+        bail!(HOW)
+    }
+
+    pub fn bench_fps(_: &str, _: usize, _: i64, _: &str, _: &FpsArgs) -> Result<()> {
         bail!(HOW)
     }
 }
@@ -604,16 +769,25 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench {
             command: BenchCommand::Train { settings, timed },
         } => training::bench(settings, timed),
-        Command::Eval {
-            data,
-            predictions,
-            out,
-        } => {
-            let report = dihgen::metrics::eval_predictions(&data, &predictions, &out)?;
-            print!("{}", report.to_markdown());
-            println!("report written to {}", out.display());
-            Ok(())
-        }
+        Command::Eval(args) => match &args.predictions {
+            Some(predictions) => {
+                let report = dihgen::metrics::eval_predictions(&args.data, predictions, &args.out)?;
+                print!("{}", report.to_markdown());
+                println!("report written to {}", args.out.display());
+                Ok(())
+            }
+            None => evaluation::eval_models(args),
+        },
+        Command::Bench {
+            command:
+                BenchCommand::Fps {
+                    arch,
+                    stages,
+                    width,
+                    device,
+                    fps,
+                },
+        } => evaluation::bench_fps(&arch, stages, width, &device, &fps),
         Command::Inpaint {
             input,
             output,

@@ -180,6 +180,44 @@ impl Predictions {
     }
 }
 
+/// One detection of a COCO keypoints results file.
+#[derive(Serialize)]
+struct CocoResult {
+    image_id: u64,
+    category_id: u32,
+    keypoints: Vec<f32>,
+    score: f32,
+}
+
+/// A COCO keypoints results file (`results_coco.json`, what pycocotools' `COCO.loadRes` reads):
+/// one object per predicted person with `image_id`, `category_id` 1 (person), `keypoints` as
+/// 17 `[x, y, score]` triples in `label::KEYPOINTS` order (`0, 0, 0` for a missing keypoint)
+/// and the person's `score`. `images` gives each image's COCO id with its people, in output
+/// order; the ids are the caller's (`dihgen infer` uses `dihgen export coco`'s).
+pub fn coco_results<'a>(
+    images: impl IntoIterator<Item = (u64, &'a [PredictedPerson])>,
+) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    for (image_id, people) in images {
+        for p in people {
+            let mut keypoints = Vec::with_capacity(3 * KEYPOINTS.len());
+            for k in &p.keypoints {
+                match k {
+                    Some(k) => keypoints.extend([k.x, k.y, k.score]),
+                    None => keypoints.extend([0.0, 0.0, 0.0]),
+                }
+            }
+            out.push(CocoResult {
+                image_id,
+                category_id: 1,
+                keypoints,
+                score: p.score,
+            });
+        }
+    }
+    serde_json::to_vec(&out).context("serializing COCO results")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -210,5 +248,22 @@ mod tests {
         let back = Predictions::from_json(&json, "x.json").unwrap();
         assert_eq!(back, p);
         assert_eq!(back.to_json().unwrap(), json);
+
+        let coco = coco_results([(7, &p.images["s1"][..]), (8, &p.images["s0"][..])]).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&coco).unwrap();
+        let a = v.as_array().unwrap();
+        assert_eq!(a.len(), 1);
+        assert_eq!(a[0]["image_id"], 7);
+        assert_eq!(a[0]["category_id"], 1);
+        assert_eq!(a[0]["score"], 3.0);
+        let k: Vec<f64> = a[0]["keypoints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(k.len(), 51);
+        assert_eq!(&k[..6], &[1.5, 2.25, 0.5, 0.0, 0.0, 0.0]);
+        assert_eq!(&k[48..], &[0.0, -3.0, 0.0]);
     }
 }

@@ -6,6 +6,7 @@ mod common;
 
 use std::path::Path;
 
+use dihgen::associate::AssociationConfig;
 use dihgen::infer::{self, InferOptions};
 use dihgen::net::Arch;
 use dihgen::predictions::Predictions;
@@ -41,13 +42,41 @@ fn options(model: &Path, input: &Path, out: &Path) -> InferOptions {
     }
 }
 
+/// Association settings under which even a barely trained network yields people: every local
+/// maximum is a candidate and every pair with a positive line integral a connection.
+fn permissive() -> AssociationConfig {
+    AssociationConfig {
+        peak_threshold: -10.0,
+        paf_sample_threshold: -10.0,
+        min_sample_fraction: 0.0,
+        length_penalty: 10.0,
+        min_parts: 2,
+        ..AssociationConfig::default()
+    }
+}
+
+/// Writes `w × h` depth PNGs with a ramp.
+fn write_png(path: &Path, w: u32, h: u32) {
+    let depth: Vec<u16> = (0..w * h).map(|i| 1000 + (i % w) as u16).collect();
+    let png = dihgen::shard::encode_depth_mm_png(&depth, w, h).unwrap();
+    std::fs::write(path, png).unwrap();
+}
+
+fn err_of(r: anyhow::Result<infer::InferSummary>) -> String {
+    format!("{:#}", r.err().expect("an error"))
+}
+
 #[test]
 fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
     let data = common::render_dataset(4, 31);
     let run = tempfile::tempdir().unwrap();
     let model = tiny_model(data.path(), &run.path().join("train"));
     let out = run.path().join("infer");
-    let summary = infer::infer(&options(&model, data.path(), &out)).unwrap();
+    let with_overlay = InferOptions {
+        overlay: true,
+        ..options(&model, data.path(), &out)
+    };
+    let summary = infer::infer(&with_overlay).unwrap();
     eprintln!(
         "{} frames on {}: preprocess {:.2} ms, forward {:.2} ms, association {:.2} ms per frame (means); median forward + association {:.2} ms",
         summary.frames,
@@ -77,7 +106,21 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
         }
         let one = Predictions::read(&out.join("images").join(format!("{}.json", meta.key)));
         assert_eq!(one.unwrap().images[&meta.key], preds.images[&meta.key]);
+        let overlay = image::open(out.join("overlay").join(format!("{}.png", meta.key)));
+        let overlay = overlay.unwrap().to_rgb8();
+        assert_eq!(
+            overlay.dimensions(),
+            (meta.intrinsics.width, meta.intrinsics.height)
+        );
+        // The person is colored, the empty background black.
+        assert!(overlay.pixels().any(|p| p.0 == [0, 0, 0]));
+        assert!(overlay.pixels().any(|p| p.0 != [0, 0, 0]));
     }
+    let coco: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&summary.coco_results).unwrap()).unwrap();
+    let people: usize = preds.images.values().map(Vec::len).sum();
+    assert_eq!(coco.as_array().unwrap().len(), people);
+    assert!(summary.end_to_end_fps > 0.0 && summary.median_end_to_end_ms > 0.0);
     let report =
         dihgen::metrics::evaluate(&metas, &preds, &dihgen::metrics::EvalConfig::default()).unwrap();
     assert!(report.to_json().unwrap().contains("precision"));
@@ -130,6 +173,236 @@ fn unreadable_images_and_foreign_checkpoints_are_clear_errors() {
     let err = format!("{err:#}");
     assert!(
         err.contains("foreign.ot") && err.contains("not a usable dihgen checkpoint"),
+        "{err}"
+    );
+}
+
+#[test]
+fn exr_inputs_batches_and_inpainting() {
+    let data = common::render_dataset(4, 33);
+    let run = tempfile::tempdir().unwrap();
+    let model = tiny_model(data.path(), &run.path().join("train"));
+    let base = infer::infer(&InferOptions {
+        association: permissive(),
+        ..options(&model, data.path(), &run.path().join("base"))
+    })
+    .unwrap();
+    let base_preds = Predictions::read(&base.predictions).unwrap();
+    assert!(base.people > 0, "the permissive association finds people");
+
+    // EXR files in meters give exactly the dataset's predictions.
+    let exrs = run.path().join("exr");
+    std::fs::create_dir_all(&exrs).unwrap();
+    let dataset = dihgen::shard::Dataset::open(data.path()).unwrap();
+    for r in dataset.samples() {
+        let r = r.unwrap();
+        let (w, h) = r.size();
+        let m: Vec<f32> = r.depth_mm.iter().map(|&d| d as f32 / 1000.0).collect();
+        let exr = dihgen::shard::encode_depth_exr(&m, w, h).unwrap();
+        std::fs::write(exrs.join(format!("{}.exr", r.key)), exr).unwrap();
+    }
+    let from_exr = infer::infer(&InferOptions {
+        association: permissive(),
+        ..options(&model, &exrs, &run.path().join("from-exr"))
+    })
+    .unwrap();
+    assert_eq!(
+        std::fs::read(&from_exr.predictions).unwrap(),
+        std::fs::read(&base.predictions).unwrap()
+    );
+
+    // Batches of 3 (a full and a partial one) find the same people, up to float rounding.
+    let batched = infer::infer(&InferOptions {
+        association: permissive(),
+        batch: 3,
+        ..options(&model, data.path(), &run.path().join("batched"))
+    })
+    .unwrap();
+    let batched = Predictions::read(&batched.predictions).unwrap();
+    assert_eq!(batched.images.len(), 4);
+    for (key, people) in &base_preds.images {
+        let other = &batched.images[key];
+        assert_eq!(other.len(), people.len(), "{key}");
+        for (a, b) in people.iter().zip(other) {
+            for (p, q) in a.keypoints.iter().zip(&b.keypoints) {
+                match (p, q) {
+                    (Some(p), Some(q)) => {
+                        assert!((p.x - q.x).abs() < 0.05 && (p.y - q.y).abs() < 0.05, "{key}")
+                    }
+                    (None, None) => {}
+                    _ => panic!("{key}: a keypoint differs between batch 1 and 3"),
+                }
+            }
+        }
+    }
+
+    // Inpainting fills the empty background with depth, which changes what the network sees.
+    let inpainted = infer::infer(&InferOptions {
+        association: permissive(),
+        inpaint: true,
+        overlay: true,
+        ..options(&model, data.path(), &run.path().join("inpainted"))
+    })
+    .unwrap();
+    assert_eq!(inpainted.frames, 4);
+    assert_ne!(
+        std::fs::read(&inpainted.predictions).unwrap(),
+        std::fs::read(&base.predictions).unwrap()
+    );
+    // The overlay shows the frame as the network saw it: no black (no data) pixel is left.
+    let key = base_preds.images.keys().next().unwrap();
+    let overlay = image::open(run.path().join("inpainted/overlay").join(format!("{key}.png")));
+    assert!(overlay.unwrap().to_rgb8().pixels().all(|p| p.0 != [0, 0, 0]));
+}
+
+#[test]
+fn coco_results_use_the_image_ids_of_export_coco() {
+    let data = common::render_dataset(3, 34);
+    let run = tempfile::tempdir().unwrap();
+    let model = tiny_model(data.path(), &run.path().join("train"));
+    let s = infer::infer(&InferOptions {
+        association: permissive(),
+        ..options(&model, data.path(), &run.path().join("infer"))
+    })
+    .unwrap();
+    let gt = run.path().join("gt.json");
+    dihgen::coco::export_coco(data.path(), &gt).unwrap();
+    let gt_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&gt).unwrap()).unwrap();
+    let ids: Vec<(u64, String)> = gt_json["images"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| {
+            let name = i["file_name"].as_str().unwrap();
+            let key = name.rsplit('/').next().unwrap().trim_end_matches(".depth.png");
+            (i["id"].as_u64().unwrap(), key.to_string())
+        })
+        .collect();
+    let preds = Predictions::read(&s.predictions).unwrap();
+    let results: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&s.coco_results).unwrap()).unwrap();
+    let results = results.as_array().unwrap();
+    // Results come image by image in dataset order, each with its export id.
+    let mut expected = Vec::new();
+    for (id, key) in &ids {
+        expected.extend(std::iter::repeat_n(*id, preds.images[key].len()));
+    }
+    let got: Vec<u64> = results
+        .iter()
+        .map(|r| r["image_id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(got, expected);
+    assert!(!got.is_empty());
+
+    // pycocotools loads the results against the export and evaluates them.
+    let check = common::python()
+        .args(["-c", "import pycocotools"])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !check {
+        if std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref() == Ok("1") {
+            panic!("pycocotools is not importable by python3 (DIHGEN_REQUIRE_TEST_ASSETS=1)");
+        }
+        eprintln!("skipped: pycocotools check (pip install pycocotools)");
+        return;
+    }
+    let script = r#"
+import sys, json, contextlib, io
+import numpy as np
+from pycocotools.coco import COCO
+from pycocotools.cocoeval import COCOeval
+with contextlib.redirect_stdout(io.StringIO()):
+    gt = COCO(sys.argv[1])
+    dt = gt.loadRes(sys.argv[2])
+    e = COCOeval(gt, dt, "keypoints")
+    e.params.kpt_oks_sigmas = np.full(17, 0.08)
+    e.evaluate(); e.accumulate(); e.summarize()
+print(json.dumps({"detections": len(dt.getAnnIds()), "ap": float(e.stats[0])}))
+"#;
+    let out = common::python()
+        .args(["-c", script])
+        .arg(&gt)
+        .arg(&s.coco_results)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "pycocotools: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["detections"].as_u64(), Some(results.len() as u64));
+    let ap = report["ap"].as_f64().unwrap();
+    assert!((-1.0..=1.0).contains(&ap), "{ap}");
+}
+
+#[test]
+fn mismatched_sizes_and_checkpoints_are_clear_errors() {
+    let data = common::render_dataset(1, 35);
+    let run = tempfile::tempdir().unwrap();
+    let model = tiny_model(data.path(), &run.path().join("train"));
+    let out = run.path().join("out");
+
+    // Images of one run must share one size.
+    let mixed = run.path().join("mixed");
+    std::fs::create_dir_all(&mixed).unwrap();
+    write_png(&mixed.join("a.png"), 128, 104);
+    write_png(&mixed.join("b.png"), 256, 208);
+    let err = err_of(infer::infer(&options(&model, &mixed, &out)));
+    assert!(
+        err.contains("b.png") && err.contains("256×208") && err.contains("128×104"),
+        "{err}"
+    );
+
+    // An aspect ratio far from the network input's (128×104) is refused.
+    let tall = run.path().join("tall.png");
+    write_png(&tall, 100, 200);
+    let err = err_of(infer::infer(&options(&model, &tall, &out)));
+    assert!(
+        err.contains("tall.png") && err.contains("100×200") && err.contains("aspect"),
+        "{err}"
+    );
+
+    // A checkpoint of another architecture than asked for.
+    let err = err_of(infer::infer(&InferOptions {
+        expect_arch: Some(Arch::Cpm),
+        ..options(&model, data.path(), &out)
+    }));
+    assert!(
+        err.contains("checkpoint.ot") && err.contains("RPM-1S") && err.contains("--arch cpm"),
+        "{err}"
+    );
+
+    // Tensors that do not fit the checkpoint's own recorded network: name and shapes.
+    let edit = |name: &str, change: &dyn Fn(&mut serde_json::Value)| {
+        let tensors = tch::Tensor::load_multi(&model).unwrap();
+        let edited: Vec<(String, tch::Tensor)> = tensors
+            .into_iter()
+            .map(|(n, t)| {
+                if n != "state" {
+                    return (n, t);
+                }
+                let bytes: Vec<u8> = Vec::try_from(&t).unwrap();
+                let mut state: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+                change(&mut state);
+                (n, tch::Tensor::from_slice(&serde_json::to_vec(&state).unwrap()))
+            })
+            .collect();
+        let path = run.path().join(name);
+        tch::Tensor::save_multi(&edited, &path).unwrap();
+        path
+    };
+    let narrow = edit("narrow.ot", &|s| s["config"]["width"] = 16.into());
+    let err = err_of(infer::infer(&options(&narrow, data.path(), &out)));
+    assert!(
+        err.contains("narrow.ot") && err.contains("has shape [32") && err.contains("the network [16"),
+        "{err}"
+    );
+    let relabelled = edit("relabelled.ot", &|s| s["config"]["arch"] = "cpm".into());
+    let err = err_of(infer::infer(&options(&relabelled, data.path(), &out)));
+    assert!(
+        err.contains("relabelled.ot") && err.contains("no tensor for vgg"),
         "{err}"
     );
 }
