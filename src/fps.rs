@@ -125,7 +125,10 @@ fn sync(device: Device) {
 
 /// Times `net`'s forward pass on `device` (see the module doc).
 pub fn forward_fps(net: &Net, device: Device, config: &FpsConfig) -> Result<FpsReport> {
-    ensure!(config.frames >= 1, "FPS: at least one timed frame is needed");
+    ensure!(
+        config.frames >= 1,
+        "FPS: at least one timed frame is needed"
+    );
     ensure!(
         config.width >= 16 && config.height >= 16,
         "FPS: input size {}×{} is below 16×16",
@@ -212,7 +215,10 @@ mod tests {
         assert!((r.fps - 1e3 / r.median_ms).abs() < 1e-9);
         assert!(r.device.starts_with("CPU: "), "{}", r.device);
         assert!(r.device.contains("threads"), "{}", r.device);
-        let bad = FpsConfig { frames: 0, ..config };
+        let bad = FpsConfig {
+            frames: 0,
+            ..config
+        };
         assert!(bench_fps(Arch::Rpm, 1, 8, Device::Cpu, &bad).is_err());
     }
 }

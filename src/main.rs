@@ -655,8 +655,16 @@ mod evaluation {
         println!(
             "{name}{w} ({params} parameters) at {}×{}, batch 1, {} frames after {} warm-up: \
              median {:.2} ms ({:.1} FPS), mean {:.2} ms, min {:.2} ms, max {:.2} ms on {}",
-            r.width, r.height, r.frames, r.warmup, r.median_ms, r.fps, r.mean_ms, r.min_ms,
-            r.max_ms, r.device
+            r.width,
+            r.height,
+            r.frames,
+            r.warmup,
+            r.median_ms,
+            r.fps,
+            r.mean_ms,
+            r.min_ms,
+            r.max_ms,
+            r.device
         );
         Ok(())
     }

@@ -215,8 +215,14 @@ mod tests {
             ),
             "{md}"
         );
-        assert!(md.contains("| cpm1 | CPM-1S | 1 | -- | scratch | 8.38 M |"), "{md}");
-        assert!(md.contains("median over 2000 frames at 444×368, batch 1"), "{md}");
+        assert!(
+            md.contains("| cpm1 | CPM-1S | 1 | -- | scratch | 8.38 M |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("median over 2000 frames at 444×368, batch 1"),
+            "{md}"
+        );
         assert_eq!(md.matches("Device: ").count(), 1, "{md}");
         let back: ResultsTable = serde_json::from_str(&table.to_json().unwrap()).unwrap();
         assert_eq!(back, table);

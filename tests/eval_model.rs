@@ -86,7 +86,10 @@ fn eval_model_and_compare_write_table_one() {
             .arg("--out")
             .arg(&out),
     );
-    assert!(stdout.contains("| rpm1s | RPM-1S | 1 | 32 | scratch |"), "{stdout}");
+    assert!(
+        stdout.contains("| rpm1s | RPM-1S | 1 | 32 | scratch |"),
+        "{stdout}"
+    );
     let table: ResultsTable =
         serde_json::from_slice(&std::fs::read(out.join("table.json")).unwrap()).unwrap();
     assert_eq!(table.rows.len(), 1);
@@ -101,7 +104,10 @@ fn eval_model_and_compare_write_table_one() {
     assert_eq!(table.protocol.frames, 3);
     assert_eq!((table.protocol.width, table.protocol.height), (128, 104));
     let md = std::fs::read_to_string(out.join("table.md")).unwrap();
-    assert!(md.contains("median over 3 frames at 128×104, batch 1"), "{md}");
+    assert!(
+        md.contains("median over 3 frames at 128×104, batch 1"),
+        "{md}"
+    );
     // The per-model report scores exactly the test fold's images.
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
@@ -143,7 +149,10 @@ fn eval_model_and_compare_write_table_one() {
         .unwrap();
     let err = String::from_utf8_lossy(&out3.stderr);
     assert!(!out3.status.success());
-    assert!(err.contains("RPM-1S") && err.contains("--arch cpm"), "{err}");
+    assert!(
+        err.contains("RPM-1S") && err.contains("--arch cpm"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -156,5 +165,8 @@ fn bench_fps_times_a_random_network() {
         stdout.contains("RPM-1S w=16") && stdout.contains("at 444×368, batch 1, 3 frames"),
         "{stdout}"
     );
-    assert!(stdout.contains("FPS") && stdout.contains("on CPU: "), "{stdout}");
+    assert!(
+        stdout.contains("FPS") && stdout.contains("on CPU: "),
+        "{stdout}"
+    );
 }

@@ -63,7 +63,7 @@ fn write_png(path: &Path, w: u32, h: u32) {
 }
 
 fn err_of(r: anyhow::Result<infer::InferSummary>) -> String {
-    format!("{:#}", r.err().expect("an error"))
+    format!("{:#}", r.expect_err("an error"))
 }
 
 #[test]
@@ -228,7 +228,10 @@ fn exr_inputs_batches_and_inpainting() {
             for (p, q) in a.keypoints.iter().zip(&b.keypoints) {
                 match (p, q) {
                     (Some(p), Some(q)) => {
-                        assert!((p.x - q.x).abs() < 0.5 && (p.y - q.y).abs() < 0.5, "{key}: {p:?} {q:?}")
+                        assert!(
+                            (p.x - q.x).abs() < 0.5 && (p.y - q.y).abs() < 0.5,
+                            "{key}: {p:?} {q:?}"
+                        )
                     }
                     (None, None) => {}
                     _ => panic!("{key}: a keypoint differs between batch 1 and 3"),
@@ -252,8 +255,16 @@ fn exr_inputs_batches_and_inpainting() {
     );
     // The overlay shows the frame as the network saw it: no black (no data) pixel is left.
     let key = base_preds.images.keys().next().unwrap();
-    let overlay = image::open(run.path().join("inpainted/overlay").join(format!("{key}.png")));
-    assert!(overlay.unwrap().to_rgb8().pixels().all(|p| p.0 != [0, 0, 0]));
+    let overlay = image::open(
+        run.path()
+            .join("inpainted/overlay")
+            .join(format!("{key}.png")),
+    );
+    assert!(overlay
+        .unwrap()
+        .to_rgb8()
+        .pixels()
+        .all(|p| p.0 != [0, 0, 0]));
 }
 
 #[test]
@@ -275,7 +286,11 @@ fn coco_results_use_the_image_ids_of_export_coco() {
         .iter()
         .map(|i| {
             let name = i["file_name"].as_str().unwrap();
-            let key = name.rsplit('/').next().unwrap().trim_end_matches(".depth.png");
+            let key = name
+                .rsplit('/')
+                .next()
+                .unwrap()
+                .trim_end_matches(".depth.png");
             (i["id"].as_u64().unwrap(), key.to_string())
         })
         .collect();
@@ -387,7 +402,10 @@ fn mismatched_sizes_and_checkpoints_are_clear_errors() {
                 let bytes: Vec<u8> = Vec::try_from(&t).unwrap();
                 let mut state: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
                 change(&mut state);
-                (n, tch::Tensor::from_slice(&serde_json::to_vec(&state).unwrap()))
+                (
+                    n,
+                    tch::Tensor::from_slice(&serde_json::to_vec(&state).unwrap()),
+                )
             })
             .collect();
         let path = run.path().join(name);
@@ -397,7 +415,9 @@ fn mismatched_sizes_and_checkpoints_are_clear_errors() {
     let narrow = edit("narrow.ot", &|s| s["config"]["width"] = 16.into());
     let err = err_of(infer::infer(&options(&narrow, data.path(), &out)));
     assert!(
-        err.contains("narrow.ot") && err.contains("has shape [32") && err.contains("the network [16"),
+        err.contains("narrow.ot")
+            && err.contains("has shape [32")
+            && err.contains("the network [16"),
         "{err}"
     );
     let relabelled = edit("relabelled.ot", &|s| s["config"]["arch"] = "cpm".into());
