@@ -654,7 +654,7 @@ mod evaluation {
         };
         println!(
             "{name}{w} ({params} parameters) at {}×{}, batch 1, {} frames after {} warm-up: \
-             median {:.2} ms ({:.1} FPS), mean {:.2} ms, min {:.2} ms, max {:.2} ms on {}",
+             median {:.2} ms ({:.3} FPS), mean {:.2} ms, min {:.2} ms, max {:.2} ms on {}",
             r.width,
             r.height,
             r.frames,

@@ -4,7 +4,8 @@
 //!
 //! Conventions of the Markdown table (the JSON holds the unrounded values): parameters in
 //! millions with two decimals as in the paper ("2.84 M"); FPS (forward pass, the paper's
-//! protocol, see `fps`) and end-to-end frames/s with one decimal; AP/AR in percent with two
+//! protocol, see `fps`) and end-to-end frames/s with one decimal (three significant digits below
+//! 10 frames/s); AP/AR in percent with two
 //! decimals; `--` for CPM's w and for a value that could not be computed; the initialisation of
 //! each network from its checkpoint's training config (VGG-19 weights, a checkpoint with fewer
 //! stages, or scratch).
@@ -91,9 +92,13 @@ fn pct(v: Option<f64>) -> String {
     v.map_or_else(|| "--".to_string(), |v| format!("{:.2}", 100.0 * v))
 }
 
+/// Frames/s with one decimal as in the paper, or three significant digits below 10 (CPU rates).
 fn rate(v: f64) -> String {
-    if v.is_finite() && v > 0.0 {
+    if v.is_finite() && v >= 10.0 {
         format!("{v:.1}")
+    } else if v.is_finite() && v > 0.0 {
+        let decimals = (2.0 - v.log10().floor()).clamp(0.0, 6.0) as usize;
+        format!("{v:.decimals$}")
     } else {
         "--".to_string()
     }
@@ -130,8 +135,9 @@ impl ResultsTable {
         }
         s += &format!(
             "\nFPS: forward pass only, median over {} frames at {}×{}, batch {}, after {} \
-             warm-up passes. End-to-end FPS: median per frame of decoding, preprocessing, \
-             forward pass, map upsampling and association over the evaluated images. AP/AR in \
+             warm-up passes. End-to-end FPS: median per frame of decoding, preprocessing \
+             (to each checkpoint's input size), forward pass, map upsampling and association \
+             over the evaluated images. AP/AR in \
              percent, averaged over κ (the paper's protocol, `report.md` of each model).\n\n",
             p.frames, p.width, p.height, p.batch, p.warmup
         );
@@ -224,6 +230,9 @@ mod tests {
             "{md}"
         );
         assert_eq!(md.matches("Device: ").count(), 1, "{md}");
+        assert_eq!(rate(0.14893), "0.149");
+        assert_eq!(rate(5.0), "5.00");
+        assert_eq!(rate(0.0), "--");
         let back: ResultsTable = serde_json::from_str(&table.to_json().unwrap()).unwrap();
         assert_eq!(back, table);
     }
