@@ -162,12 +162,14 @@ struct EngineArgs {
 }
 
 #[derive(Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).multiple(true)
+    .args(["predictions", "model", "compare"])))]
 struct EvalArgs {
     /// Labelled dataset folder.
     #[arg(long)]
     data: PathBuf,
     /// Predictions JSON made elsewhere (see README, "Predictions file").
-    #[arg(long, conflicts_with_all = ["model", "compare"], required_unless_present_any = ["model", "compare"])]
+    #[arg(long, conflicts_with_all = ["model", "compare"])]
     predictions: Option<PathBuf>,
     /// Checkpoint to run on the dataset's test fold (all samples when it has no folds).
     #[arg(long)]
