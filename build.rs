@@ -40,6 +40,32 @@ fn main() {
         }
         writeln!(code, "];").unwrap();
     }
+    // The default backgrounds: depth PNGs, their JSON sidecars and camera-intrinsics.txt, by
+    // file name (README.md stays out).
+    let dir = root.join("backgrounds");
+    println!("cargo:rerun-if-changed={}", dir.display());
+    writeln!(
+        code,
+        "/// Embedded files of `{}` (depth PNGs, sidecars, intrinsics): (file name, bytes).",
+        dir.display()
+    )
+    .unwrap();
+    writeln!(code, "pub const BACKGROUNDS: &[(&str, &[u8])] = &[").unwrap();
+    let mut files: Vec<PathBuf> = ["png", "json", "txt"]
+        .iter()
+        .flat_map(|ext| listing(&dir, ext))
+        .collect();
+    files.sort();
+    for f in files {
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        writeln!(
+            code,
+            "    ({name:?}, include_bytes!({:?})),",
+            f.display().to_string()
+        )
+        .unwrap();
+    }
+    writeln!(code, "];").unwrap();
     let out = PathBuf::from(std::env::var("OUT_DIR").unwrap()).join("embedded.rs");
     std::fs::write(out, code).unwrap();
 

@@ -3,11 +3,16 @@
 //! A background folder holds depth images (16-bit PNG in millimeters, or float EXR in meters)
 //! and optionally `camera-intrinsics.txt` (a 3×3 matrix, as in the 7-Scenes data). Depth is
 //! returned in meters with 0 = no data.
+//!
+//! A frame may have a sidecar `<stem>.json` ([`BackgroundMeta`], written by
+//! `dihgen backgrounds build` for procedural rooms) that gives its floor plane exactly; frames
+//! without one get their floor from the RANSAC fit [`fit_floor`].
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, ensure, Context, Result};
 use glam::Vec3;
+use serde::{Deserialize, Serialize};
 
 use crate::camera::Intrinsics;
 use crate::rng::Rng;
@@ -65,6 +70,111 @@ pub struct Background {
     pub height: u32,
     /// Depth in meters, row-major, 0 = no data.
     pub depth: Vec<f32>,
+    /// The floor in the camera frame: the sidecar's known plane, else the RANSAC fit (`None`
+    /// when the fit finds none, or for [`load_frame`], which does not look for floors).
+    pub floor: Option<FloorPlane>,
+    /// The sidecar of a procedural frame, `None` for frames without one.
+    pub meta: Option<BackgroundMeta>,
+}
+
+/// Sidecar `<stem>.json` of a procedural background frame (`dihgen backgrounds build`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackgroundMeta {
+    /// What wrote the frame (`"dihgen backgrounds build"`).
+    pub generator: String,
+    /// Seed of the set and index of the frame: the frame depends only on these two (and the
+    /// intrinsics).
+    pub seed: u64,
+    pub index: u64,
+    pub intrinsics: Intrinsics,
+    /// Camera z beyond which depth is 0 (no data), meters.
+    pub max_range_m: f32,
+    /// The floor plane in the camera frame: `normal · p + offset = 0`, `normal` unit and
+    /// pointing up, meters (so `offset` is the camera height).
+    pub floor: FloorSidecar,
+    /// The camera's pose relative to the floor.
+    pub camera: CameraPose,
+    /// Row-major world-to-camera matrix in the room's world frame (Y up, floor y = 0).
+    pub world_to_camera: [[f32; 4]; 4],
+    /// Free floor areas in view where a person can stand: no furniture on them or between
+    /// them and the camera.
+    pub stand: Vec<StandArea>,
+    /// What the room contains.
+    pub room: RoomSummary,
+}
+
+/// A known floor plane as stored in a sidecar.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FloorSidecar {
+    pub normal: [f32; 3],
+    pub offset: f32,
+}
+
+/// Camera pose relative to the floor (degrees; pitch > 0 looks up, roll > 0 turns the image
+/// clockwise as seen by the camera, i.e. about the optical axis +z).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraPose {
+    pub height_m: f32,
+    pub pitch_deg: f32,
+    pub roll_deg: f32,
+}
+
+/// A free disk on the floor where a person can stand.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StandArea {
+    /// Centre on the floor in the camera frame, meters.
+    pub centre_camera: [f32; 3],
+    /// The same centre in the frame of [`FloorPlane::world_to_camera`] (y = 0).
+    pub centre_floor_frame: [f32; 3],
+    /// Radius of the free disk, meters.
+    pub radius_m: f32,
+}
+
+/// Summary of a procedural room.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoomSummary {
+    /// `"rectangle"` or `"l-shape"`.
+    pub shape: String,
+    /// Bounding box of the room's floor (x and z extent) and its height, meters.
+    pub size_m: [f32; 3],
+    /// Furniture pieces (tables, chairs, shelves, cabinets, sofas, boxes, ...), in placement
+    /// order.
+    pub furniture: Vec<String>,
+    pub doors: usize,
+    pub windows: usize,
+    pub recesses: usize,
+}
+
+impl FloorSidecar {
+    /// The plane as a [`FloorPlane`] (`inliers` 0, `inlier_fraction` 1: it is exact, not fitted).
+    pub fn plane(&self) -> FloorPlane {
+        FloorPlane {
+            normal: Vec3::from_array(self.normal),
+            offset: self.offset,
+            inliers: 0,
+            inlier_fraction: 1.0,
+        }
+    }
+}
+
+impl BackgroundMeta {
+    /// Parses a sidecar, naming `what` (its file) in errors.
+    pub fn parse(bytes: &[u8], what: &str) -> Result<Self> {
+        let meta: BackgroundMeta =
+            serde_json::from_slice(bytes).with_context(|| format!("parsing {what}"))?;
+        let n = Vec3::from_array(meta.floor.normal);
+        ensure!(
+            n.is_finite() && (n.length() - 1.0).abs() < 1e-3 && meta.floor.offset.is_finite(),
+            "{what}: floor.normal must be a unit vector and floor.offset finite, got {:?}",
+            meta.floor
+        );
+        Ok(meta)
+    }
 }
 
 /// A folder of backgrounds: sorted frame paths, intrinsics and folds (frames load on demand).
@@ -72,9 +182,31 @@ pub struct Background {
 pub struct BackgroundSet {
     pub dir: PathBuf,
     pub intrinsics: Intrinsics,
-    /// Frame files sorted by name, with their fold.
+    /// Frame files sorted by name, with their fold (for the embedded set: file names).
     pub frames: Vec<(PathBuf, Fold)>,
     config: BackgroundConfig,
+    /// Frames come from [`crate::assets::embedded::BACKGROUNDS`], not from `dir`.
+    embedded: bool,
+}
+
+/// Name of the folder shown for the embedded default set.
+pub const EMBEDDED_DIR: &str = "<embedded backgrounds>";
+
+/// The bytes of a file of the embedded default set, by file name.
+fn embedded_file(name: &str) -> Option<&'static [u8]> {
+    crate::assets::embedded::BACKGROUNDS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, b)| *b)
+}
+
+/// Sidecar file name of a frame: `<stem>.json` (a `.depth` before the extension stays).
+pub fn sidecar_name(frame_name: &str) -> String {
+    let stem = frame_name
+        .rsplit_once('.')
+        .map(|(s, _)| s)
+        .unwrap_or(frame_name);
+    format!("{stem}.json")
 }
 
 /// Parses a 3×3 intrinsics matrix (whitespace-separated, row-major) into fx, fy, cx, cy.
@@ -106,17 +238,24 @@ pub fn parse_intrinsics_matrix(text: &str, what: &str) -> Result<[f32; 4]> {
     Ok([v[0] as f32, v[4] as f32, v[2] as f32, v[5] as f32])
 }
 
-/// Loads one depth frame (PNG in mm with `invalid_mm` as no data, or EXR in meters).
+/// Loads one depth frame (PNG in mm with `invalid_mm` as no data, or EXR in meters); its floor
+/// and sidecar are left `None` (see [`BackgroundSet::load`]).
 pub fn load_frame(path: &Path, invalid_mm: &[u16]) -> Result<Background> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
+    decode_frame(&name, &bytes, invalid_mm, &path.display().to_string())
+}
+
+/// Decodes a depth frame named `name` (its extension picks the format); `path` names it in errors.
+fn decode_frame(name: &str, bytes: &[u8], invalid_mm: &[u16], path: &str) -> Result<Background> {
+    let name = name.to_string();
     let lower = name.to_ascii_lowercase();
     let (width, height, depth) = if lower.ends_with(".png") {
-        let p = crate::shard::decode_depth_png(&bytes)
-            .with_context(|| format!("decoding {}", path.display()))?;
+        let p =
+            crate::shard::decode_depth_png(bytes).with_context(|| format!("decoding {path}"))?;
         let d = p
             .data
             .iter()
@@ -130,8 +269,8 @@ pub fn load_frame(path: &Path, invalid_mm: &[u16]) -> Result<Background> {
             .collect();
         (p.width, p.height, d)
     } else if lower.ends_with(".exr") {
-        let p = crate::shard::decode_depth_exr(&bytes)
-            .with_context(|| format!("decoding {}", path.display()))?;
+        let p =
+            crate::shard::decode_depth_exr(bytes).with_context(|| format!("decoding {path}"))?;
         let d = p
             .data
             .iter()
@@ -139,16 +278,15 @@ pub fn load_frame(path: &Path, invalid_mm: &[u16]) -> Result<Background> {
             .collect();
         (p.width, p.height, d)
     } else {
-        bail!(
-            "{}: not a depth image (expected .png or .exr)",
-            path.display()
-        );
+        bail!("{path}: not a depth image (expected .png or .exr)");
     };
     Ok(Background {
         name,
         width,
         height,
         depth,
+        floor: None,
+        meta: None,
     })
 }
 
@@ -185,12 +323,6 @@ impl BackgroundSet {
     /// intrinsics (config override, else `camera-intrinsics.txt`; the size comes from the first
     /// frame).
     pub fn open(dir: &Path, config: &BackgroundConfig) -> Result<Self> {
-        let sum: f64 = config.folds.iter().sum();
-        ensure!(
-            config.folds.iter().all(|f| *f >= 0.0) && (sum - 1.0).abs() < 1e-9,
-            "background folds must be non-negative and sum to 1, got {:?}",
-            config.folds
-        );
         let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
             .with_context(|| format!("listing background folder {}", dir.display()))?
             .map(|e| e.map(|e| e.path()))
@@ -201,23 +333,69 @@ impl BackgroundSet {
             p.is_file() && (n.ends_with(".png") || n.ends_with(".exr"))
         });
         paths.sort();
+        Self::from_listing(dir, paths, config, false)
+    }
+
+    /// The default procedural backgrounds compiled into the binary (backgrounds/ of the
+    /// repository, Kinect v2 intrinsics), with their known floors.
+    pub fn embedded(config: &BackgroundConfig) -> Result<Self> {
+        let mut names: Vec<PathBuf> = crate::assets::embedded::BACKGROUNDS
+            .iter()
+            .filter(|(n, _)| n.ends_with(".png") || n.ends_with(".exr"))
+            .map(|(n, _)| PathBuf::from(n))
+            .collect();
+        names.sort();
+        Self::from_listing(Path::new(EMBEDDED_DIR), names, config, true)
+    }
+
+    /// Reads a file of the set: from disk, or from the embedded table. `Ok(None)` if absent.
+    fn read(&self, path: &Path) -> Result<Option<Vec<u8>>> {
+        read_file(&self.dir, path, self.embedded)
+    }
+
+    fn from_listing(
+        dir: &Path,
+        paths: Vec<PathBuf>,
+        config: &BackgroundConfig,
+        embedded: bool,
+    ) -> Result<Self> {
+        let sum: f64 = config.folds.iter().sum();
+        ensure!(
+            config.folds.iter().all(|f| *f >= 0.0) && (sum - 1.0).abs() < 1e-9,
+            "background folds must be non-negative and sum to 1, got {:?}",
+            config.folds
+        );
         ensure!(
             !paths.is_empty(),
             "background folder {} has no .png or .exr depth images",
             dir.display()
         );
-        let first = load_frame(&paths[0], &config.invalid_mm)?;
+        let first_bytes = read_file(dir, &paths[0], embedded)?
+            .with_context(|| format!("{}: missing", paths[0].display()))?;
+        let first = decode_frame(
+            &paths[0].file_name().unwrap_or_default().to_string_lossy(),
+            &first_bytes,
+            &config.invalid_mm,
+            &display(dir, &paths[0], embedded),
+        )?;
         let intrinsics = match config.intrinsics {
             Some(k) => k,
             None => {
                 let f = dir.join("camera-intrinsics.txt");
-                let text = std::fs::read_to_string(&f).with_context(|| {
+                let name = if embedded {
+                    PathBuf::from("camera-intrinsics.txt")
+                } else {
+                    f.clone()
+                };
+                let what = display(dir, &name, embedded);
+                let bytes = read_file(dir, &name, embedded)?.with_context(|| {
                     format!(
-                        "reading {} (a background folder needs it, or intrinsics in the config)",
-                        f.display()
+                        "reading {what} (a background folder needs it, or intrinsics in the config)"
                     )
                 })?;
-                let [fx, fy, cx, cy] = parse_intrinsics_matrix(&text, &f.display().to_string())?;
+                let text =
+                    String::from_utf8(bytes).with_context(|| format!("{what}: not UTF-8 text"))?;
+                let [fx, fy, cx, cy] = parse_intrinsics_matrix(&text, &what)?;
                 Intrinsics {
                     width: first.width,
                     height: first.height,
@@ -231,7 +409,7 @@ impl BackgroundSet {
         ensure!(
             (intrinsics.width, intrinsics.height) == (first.width, first.height),
             "{}: frame is {}×{}, intrinsics say {}×{}",
-            paths[0].display(),
+            display(dir, &paths[0], embedded),
             first.width,
             first.height,
             intrinsics.width,
@@ -257,6 +435,7 @@ impl BackgroundSet {
             intrinsics,
             frames,
             config: config.clone(),
+            embedded,
         })
     }
 
@@ -269,7 +448,9 @@ impl BackgroundSet {
             .collect()
     }
 
-    /// Loads frame `index` (in name order), checking its size against the intrinsics.
+    /// Loads frame `index` (in name order), checking its size against the intrinsics, with its
+    /// floor: the sidecar's known plane when `<stem>.json` exists, else [`fit_floor`] with
+    /// [`FloorFit::default`] (a few ms per frame).
     pub fn load(&self, index: usize) -> Result<Background> {
         let (path, _) = self.frames.get(index).with_context(|| {
             format!(
@@ -278,17 +459,70 @@ impl BackgroundSet {
                 self.frames.len()
             )
         })?;
-        let b = load_frame(path, &self.config.invalid_mm)?;
+        let what = display(&self.dir, path, self.embedded);
+        let bytes = self
+            .read(path)?
+            .with_context(|| format!("reading {what}: missing"))?;
+        let name = path
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy()
+            .into_owned();
+        let mut b = decode_frame(&name, &bytes, &self.config.invalid_mm, &what)?;
         ensure!(
             (b.width, b.height) == (self.intrinsics.width, self.intrinsics.height),
-            "{}: frame is {}×{}, the folder's intrinsics are {}×{}",
-            path.display(),
+            "{what}: frame is {}×{}, the folder's intrinsics are {}×{}",
             b.width,
             b.height,
             self.intrinsics.width,
             self.intrinsics.height
         );
+        let side = path.with_file_name(sidecar_name(&name));
+        if let Some(json) = self.read(&side)? {
+            let side_what = display(&self.dir, &side, self.embedded);
+            let meta = BackgroundMeta::parse(&json, &side_what)?;
+            ensure!(
+                (meta.intrinsics.width, meta.intrinsics.height) == (b.width, b.height),
+                "{side_what}: sidecar is for a {}×{} frame, {what} is {}×{}",
+                meta.intrinsics.width,
+                meta.intrinsics.height,
+                b.width,
+                b.height
+            );
+            b.floor = Some(meta.floor.plane());
+            b.meta = Some(meta);
+        } else {
+            b.floor = fit_floor(&b.depth, &self.intrinsics, &FloorFit::default());
+        }
         Ok(b)
+    }
+
+    /// Whether the frames come from the embedded default set.
+    pub fn is_embedded(&self) -> bool {
+        self.embedded
+    }
+}
+
+/// Reads `path` (a file name when `embedded`); `Ok(None)` when it does not exist.
+fn read_file(dir: &Path, path: &Path, embedded: bool) -> Result<Option<Vec<u8>>> {
+    if embedded {
+        return Ok(embedded_file(&path.to_string_lossy()).map(<[u8]>::to_vec));
+    }
+    match std::fs::read(path) {
+        Ok(b) => Ok(Some(b)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => {
+            Err(e).with_context(|| format!("reading {} (in {})", path.display(), dir.display()))
+        }
+    }
+}
+
+/// How a file of a set is named in messages.
+fn display(dir: &Path, path: &Path, embedded: bool) -> String {
+    if embedded {
+        format!("{} {}", dir.display(), path.display())
+    } else {
+        path.display().to_string()
     }
 }
 

@@ -7,7 +7,8 @@
 //! - posed body: `retarget`, `pose_select`, `skin`;
 //! - camera: `camera`; render: `render`; labels: `label`, `sample`;
 //! - shards: `shard`, `dataset` (the render run), `split` (identity-disjoint folds);
-//! - training-time processing: `background`, `composite`, `augment`, `noise`, `inpaint`;
+//! - training-time processing: `background` (with `room`, procedural backgrounds), `composite`,
+//!   `augment`, `noise`, `inpaint`;
 //! - training (feature `train`, tch): `maps` (ground truth), `net`, `rpm`, `cpm`, `train`;
 //! - evaluation: `predictions` (pose results file), `associate` (part association), `metrics`;
 //! - exporters and viewers: `coco`, `preview`; plus `config`, `rng` and `bench`.
@@ -46,6 +47,7 @@ pub mod preview;
 pub mod render;
 pub mod retarget;
 pub mod rng;
+pub mod room;
 #[cfg(feature = "train")]
 pub mod rpm;
 pub mod sample;
