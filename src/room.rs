@@ -780,7 +780,7 @@ impl Pose {
         Mat4::from_mat3(self.rotation) * Mat4::from_translation(-self.eye)
     }
 
-    fn to_camera(&self, p: Vec3) -> Vec3 {
+    fn camera_point(&self, p: Vec3) -> Vec3 {
         self.rotation * (p - self.eye)
     }
 }
@@ -1144,7 +1144,7 @@ fn sample_pose(rng: &mut Rng, room: &Room, o: &RoomOptions) -> Option<(Pose, Vec
             if !room.disk_inside(spot, r) || !room.segment_inside(pos, spot) {
                 continue;
             }
-            let c = pose.to_camera(Vec3::new(spot.x, 0.0, spot.y));
+            let c = pose.camera_point(Vec3::new(spot.x, 0.0, spot.y));
             if c.z < 0.5 {
                 continue;
             }
@@ -1301,7 +1301,7 @@ pub fn generate(seed: u64, index: u64, options: &RoomOptions) -> Result<RoomFram
     };
     let to_floor_frame = floor.world_to_camera().inverse();
     let stand_area = |p: Vec2, radius: f32| {
-        let c = pose.to_camera(Vec3::new(p.x, 0.0, p.y));
+        let c = pose.camera_point(Vec3::new(p.x, 0.0, p.y));
         StandArea {
             centre_camera: c.to_array(),
             centre_floor_frame: to_floor_frame.transform_point3(c).to_array(),
@@ -1319,7 +1319,7 @@ pub fn generate(seed: u64, index: u64, options: &RoomOptions) -> Result<RoomFram
             uniform(&mut rng, 0.0, room.size.x),
             uniform(&mut rng, 0.0, room.size.y),
         );
-        let c = pose.to_camera(Vec3::new(p.x, 0.0, p.y));
+        let c = pose.camera_point(Vec3::new(p.x, 0.0, p.y));
         if c.z < 1.0 || c.z > o.max_range_m - 1.0 {
             continue;
         }
@@ -1506,7 +1506,7 @@ mod tests {
         let want = Vec3::new(-r.sin() * p.cos(), -r.cos() * p.cos(), p.sin());
         assert!((n - want).length() < 1e-5, "{n} {want}");
         // A floor point is on the plane n·p + h = 0 in the camera frame.
-        let q = pose.to_camera(Vec3::new(3.0, 0.0, 5.0));
+        let q = pose.camera_point(Vec3::new(3.0, 0.0, 5.0));
         assert!((n.dot(q) + 1.3).abs() < 1e-5);
     }
 
