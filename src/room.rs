@@ -412,6 +412,20 @@ impl Room {
             && !self.polygon.iter().any(|v| f.contains(*v))
     }
 
+    /// Whether a piece would stand within 0.6 m of a doorway, or reach up into a window or
+    /// recess it stands in front of (within 0.1 m).
+    fn blocks_opening(&self, f: &Footprint, height: f32) -> bool {
+        self.walls.iter().any(|w| {
+            w.openings.iter().any(|o| {
+                let d = f.distance_to_segment(w.a + w.dir * o.u0, w.a + w.dir * o.u1);
+                match o.kind {
+                    OpeningKind::Door => d < 0.6,
+                    _ => d < 0.1 && height + 0.05 > o.v0,
+                }
+            })
+        })
+    }
+
     /// Whether the segment stays inside the room (crosses no wall).
     fn segment_inside(&self, p: Vec2, q: Vec2) -> bool {
         self.inside(p)
@@ -886,14 +900,6 @@ fn place(
                 continue;
             }
             let u = uniform(rng, hx + 0.05, wall.len - hx - 0.05);
-            // Doors stay clear; windows and recesses only above the piece.
-            let blocked = wall.openings.iter().any(|o| {
-                let overlap = u + hx > o.u0 - 0.1 && u - hx < o.u1 + 0.1;
-                overlap && (o.kind == OpeningKind::Door || o.v0 < height + 0.05)
-            });
-            if blocked {
-                continue;
-            }
             let gap = uniform(rng, 0.01, 0.06);
             let c = wall.a + wall.dir * u + wall.inner * (hz + gap);
             Footprint {
@@ -914,6 +920,7 @@ fn place(
         };
         if room.footprint_inside(&foot)
             && !keep_out(&foot)
+            && !room.blocks_opening(&foot, height)
             && placed.iter().all(|p| !p.foot.overlaps(&foot, 0.03))
         {
             return Some(Piece { kind, foot, height });
@@ -1185,77 +1192,14 @@ pub fn generate(seed: u64, index: u64, options: &RoomOptions) -> Result<RoomFram
         },
     )?;
     let mut rng = Rng::for_item(seed, index);
-    // A room may leave no valid camera pose (rare: a high camera with a small room); draw anew.
-    let (room, pose, spot) = (|| {
-        for _ in 0..100 {
-            let room = sample_room(&mut rng);
-            if let Some((pose, spot)) = sample_pose(&mut rng, &room, o) {
-                return Ok((room, pose, spot));
-            }
-        }
-        bail!("room {index} (seed {seed}): no camera pose found with the stand area in view")
-    })()?;
+    let Layout {
+        room,
+        pose,
+        spot,
+        pieces,
+    } = layout(&mut rng, seed, index, o)?;
     let cam2 = Vec2::new(pose.eye.x, pose.eye.z);
     let r = o.stand_radius_m;
-    let keep_out = |f: &Footprint| {
-        f.distance_to_segment(cam2, cam2) < 0.45
-            || f.distance_to_segment(spot, spot) < r
-            || f.distance_to_segment(cam2, spot) < 0.35
-    };
-    let area: f32 = room
-        .rects
-        .iter()
-        .map(|q| (q.hi - q.lo).x * (q.hi - q.lo).y)
-        .sum();
-    let wanted = ((area / 3.5) as u64 + 2 + rng.below(5)).min(28);
-    let mut pieces: Vec<Piece> = Vec::new();
-    for _ in 0..wanted {
-        let kind = match rng.below(100) {
-            0..14 => Kind::Table,
-            14..19 => Kind::RoundTable,
-            19..35 => Kind::Chair,
-            35..50 => Kind::Shelf,
-            50..64 => Kind::Cabinet,
-            64..72 => Kind::Sofa,
-            72..78 => Kind::Radiator,
-            78..86 => Kind::Bin,
-            _ => Kind::Boxes,
-        };
-        if let Some(p) = place(&mut rng, &room, &pieces, &keep_out, kind) {
-            pieces.push(p);
-            // Chairs pulled up to a free-standing table, facing it.
-            if kind == Kind::Table || kind == Kind::RoundTable {
-                for side in [1.0f32, -1.0] {
-                    if !chance(&mut rng, 0.6) {
-                        continue;
-                    }
-                    let (hx, hz, ch) = Kind::Chair.size(&mut rng, room.height);
-                    let [_, az] = p.foot.axes();
-                    let off = p.foot.half.y + hz + uniform(&mut rng, 0.03, 0.2);
-                    let foot = Footprint {
-                        centre: p.foot.centre + az * side * off,
-                        half: Vec2::new(hx, hz),
-                        yaw: p.foot.yaw
-                            + if side > 0.0 {
-                                0.0
-                            } else {
-                                std::f32::consts::PI
-                            },
-                    };
-                    if room.footprint_inside(&foot)
-                        && !keep_out(&foot)
-                        && pieces.iter().all(|q| !q.foot.overlaps(&foot, 0.03))
-                    {
-                        pieces.push(Piece {
-                            kind: Kind::Chair,
-                            foot,
-                            height: ch,
-                        });
-                    }
-                }
-            }
-        }
-    }
     let mut g = Geometry::default();
     build_shell(&room, &mut g);
     for p in &pieces {
@@ -1376,6 +1320,97 @@ pub fn generate(seed: u64, index: u64, options: &RoomOptions) -> Result<RoomFram
         depth: frame.depth,
         labels: frame.mask,
         meta,
+    })
+}
+
+/// A room with its camera, primary stand spot and furniture, before geometry is built.
+struct Layout {
+    room: Room,
+    pose: Pose,
+    spot: Vec2,
+    pieces: Vec<Piece>,
+}
+
+/// Draws the room, the camera pose, the stand spot and the furniture.
+fn layout(rng: &mut Rng, seed: u64, index: u64, o: &RoomOptions) -> Result<Layout> {
+    // A room may leave no valid camera pose (rare: a high camera with a small room); draw anew.
+    let (room, pose, spot) = (|| {
+        for _ in 0..100 {
+            let room = sample_room(rng);
+            if let Some((pose, spot)) = sample_pose(rng, &room, o) {
+                return Ok((room, pose, spot));
+            }
+        }
+        bail!("room {index} (seed {seed}): no camera pose found with the stand area in view")
+    })()?;
+    let cam2 = Vec2::new(pose.eye.x, pose.eye.z);
+    let r = o.stand_radius_m;
+    let keep_out = |f: &Footprint| {
+        f.distance_to_segment(cam2, cam2) < 0.45
+            || f.distance_to_segment(spot, spot) < r
+            || f.distance_to_segment(cam2, spot) < 0.35
+    };
+    let area: f32 = room
+        .rects
+        .iter()
+        .map(|q| (q.hi - q.lo).x * (q.hi - q.lo).y)
+        .sum();
+    let wanted = ((area / 3.5) as u64 + 2 + rng.below(5)).min(28);
+    let mut pieces: Vec<Piece> = Vec::new();
+    for _ in 0..wanted {
+        let kind = match rng.below(100) {
+            0..14 => Kind::Table,
+            14..19 => Kind::RoundTable,
+            19..35 => Kind::Chair,
+            35..50 => Kind::Shelf,
+            50..64 => Kind::Cabinet,
+            64..72 => Kind::Sofa,
+            72..78 => Kind::Radiator,
+            78..86 => Kind::Bin,
+            _ => Kind::Boxes,
+        };
+        if let Some(p) = place(rng, &room, &pieces, &keep_out, kind) {
+            pieces.push(p);
+            // Chairs pulled up to a free-standing table, facing it.
+            if kind == Kind::Table || kind == Kind::RoundTable {
+                for side in [1.0f32, -1.0] {
+                    if !chance(rng, 0.6) {
+                        continue;
+                    }
+                    let (hx, hz, ch) = Kind::Chair.size(rng, room.height);
+                    let [_, az] = p.foot.axes();
+                    let off = p.foot.half.y + hz + uniform(rng, 0.03, 0.2);
+                    let foot = Footprint {
+                        centre: p.foot.centre + az * side * off,
+                        half: Vec2::new(hx, hz),
+                        // The chair's front (+z) faces the table.
+                        yaw: p.foot.yaw
+                            + if side > 0.0 {
+                                std::f32::consts::PI
+                            } else {
+                                0.0
+                            },
+                    };
+                    if room.footprint_inside(&foot)
+                        && !keep_out(&foot)
+                        && !room.blocks_opening(&foot, ch)
+                        && pieces.iter().all(|q| !q.foot.overlaps(&foot, 0.03))
+                    {
+                        pieces.push(Piece {
+                            kind: Kind::Chair,
+                            foot,
+                            height: ch,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    Ok(Layout {
+        room,
+        pose,
+        spot,
+        pieces,
     })
 }
 
@@ -1526,6 +1561,49 @@ mod tests {
                     .all(|r| !r.overlaps(n, room.thickness - 0.02)));
             }
         }
+    }
+
+    #[test]
+    fn furniture_never_interpenetrates_and_keeps_the_stand_area_free() {
+        let o = RoomOptions::default();
+        let mut kinds = std::collections::BTreeSet::new();
+        for i in 0..60 {
+            let mut rng = Rng::for_item(8, i);
+            let l = layout(&mut rng, 8, i, &o).unwrap();
+            let cam = Vec2::new(l.pose.eye.x, l.pose.eye.z);
+            assert!(l.room.disk_inside(l.spot, o.stand_radius_m), "room {i}");
+            assert!(l.room.segment_inside(cam, l.spot), "room {i}");
+            for (a, p) in l.pieces.iter().enumerate() {
+                kinds.insert(p.kind.name());
+                assert!(
+                    l.room.footprint_inside(&p.foot),
+                    "room {i}: {:?} outside",
+                    p.kind
+                );
+                assert!(p.foot.distance_to_segment(l.spot, l.spot) >= o.stand_radius_m);
+                assert!(p.foot.distance_to_segment(cam, l.spot) >= 0.35);
+                for q in &l.pieces[a + 1..] {
+                    assert!(
+                        !p.foot.overlaps(&q.foot, 0.0),
+                        "room {i}: {p:?} meets {q:?}"
+                    );
+                }
+                // Nothing stands in a doorway or reaches up into a window or recess.
+                for w in &l.room.walls {
+                    for op in &w.openings {
+                        let d = p
+                            .foot
+                            .distance_to_segment(w.a + w.dir * op.u0, w.a + w.dir * op.u1);
+                        let ok = match op.kind {
+                            OpeningKind::Door => d >= 0.6,
+                            _ => d >= 0.1 || p.height < op.v0,
+                        };
+                        assert!(ok, "room {i}: {:?} at {d} m blocks a {:?}", p.kind, op.kind);
+                    }
+                }
+            }
+        }
+        assert_eq!(kinds.len(), 9, "{kinds:?}");
     }
 
     #[test]
