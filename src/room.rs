@@ -1414,8 +1414,10 @@ fn layout(rng: &mut Rng, seed: u64, index: u64, o: &RoomOptions) -> Result<Layou
     })
 }
 
-/// Encodes depth in meters as a 16-bit millimeter PNG with strong compression (the committed
-/// default set must stay small); same pixel values as [`crate::shard::encode_depth_png`].
+/// Encodes depth in meters as a 16-bit millimeter PNG, compressed harder than
+/// [`crate::shard::encode_depth_png`] (same pixel values) so that the committed default set stays
+/// small: zlib's default level with the Sub filter gives ~33 KiB per 512×424 room in ~50 ms,
+/// against ~190 KiB for the shards' fast setting and ~28 KiB in ~230 ms for the best one.
 pub fn encode_depth_png_small(depth_m: &[f32], width: u32, height: u32) -> Result<Vec<u8>> {
     use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     use image::{ExtendedColorType, ImageEncoder};
@@ -1427,7 +1429,7 @@ pub fn encode_depth_png_small(depth_m: &[f32], width: u32, height: u32) -> Resul
     let mm = crate::shard::depth_image_m_to_mm(depth_m);
     let mut out = Vec::new();
     // The encoder takes native-endian samples (and writes them big-endian, as PNG wants).
-    PngEncoder::new_with_quality(&mut out, CompressionType::Best, FilterType::Adaptive)
+    PngEncoder::new_with_quality(&mut out, CompressionType::Default, FilterType::Sub)
         .write_image(
             bytemuck::cast_slice(&mm),
             width,
