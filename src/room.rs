@@ -386,7 +386,16 @@ struct Room {
     polygon: Vec<Vec2>,
     rects: Vec<Rect>,
     walls: Vec<Wall>,
-    neighbours: Vec<Rect>,
+    neighbours: Vec<Neighbour>,
+}
+
+/// A space seen through a doorway.
+#[derive(Debug, Clone, Copy)]
+struct Neighbour {
+    rect: Rect,
+    /// Unit direction from the room into the space, and along the doorway's wall.
+    out: Vec2,
+    along: Vec2,
 }
 
 impl Room {
@@ -580,10 +589,14 @@ fn sample_room(rng: &mut Rng) -> Room {
                 let clear = room
                     .rects
                     .iter()
-                    .chain(&room.neighbours)
+                    .chain(room.neighbours.iter().map(|n| &n.rect))
                     .all(|r| !r.overlaps(&space, thickness - 0.01));
                 if clear {
-                    room.neighbours.push(space);
+                    room.neighbours.push(Neighbour {
+                        rect: space,
+                        out: -wall.inner,
+                        along: wall.dir,
+                    });
                     wall.openings.push(Opening {
                         kind: OpeningKind::Door,
                         u0,
@@ -729,7 +742,7 @@ fn build_shell(room: &Room, g: &mut Geometry) {
             }
         }
     }
-    for r in &room.neighbours {
+    for r in room.neighbours.iter().map(|n| &n.rect) {
         horizontal(g.mesh(LABEL_FLOOR), r, 0.0);
         horizontal(g.mesh(LABEL_CEILING), r, h);
         let c = [
@@ -1108,6 +1121,89 @@ fn build_piece(g: &mut Geometry, rng: &mut Rng, p: &Piece) {
     }
 }
 
+/// Adds things on the walls (pictures, screens, boards) and the ceiling (lamps), and furniture
+/// against the far wall of the spaces behind doorways; returns the names of what it added.
+fn decorate(g: &mut Geometry, rng: &mut Rng, room: &Room, pieces: &[Piece]) -> Vec<String> {
+    let mut names = Vec::new();
+    let h = room.height;
+    for wall in &room.walls {
+        if !chance(rng, 0.5) {
+            continue;
+        }
+        for _ in 0..1 + rng.below(2) {
+            let width = uniform(rng, 0.3, 1.5);
+            let tall = uniform(rng, 0.3, 1.0);
+            let bottom = uniform(rng, 0.9, 1.6);
+            let depth = uniform(rng, 0.015, 0.06);
+            if wall.len < width + 0.4 || bottom + tall > h - 0.15 {
+                continue;
+            }
+            let u0 = uniform(rng, 0.2, wall.len - width - 0.2);
+            let u1 = u0 + width;
+            let (a, b) = (wall.a + wall.dir * u0, wall.a + wall.dir * u1);
+            let free = wall
+                .openings
+                .iter()
+                .all(|o| u1 + 0.1 < o.u0 || o.u1 + 0.1 < u0)
+                && pieces.iter().all(|p| {
+                    p.height < bottom - 0.02 || p.foot.distance_to_segment(a, b) > depth + 0.02
+                });
+            if !free {
+                continue;
+            }
+            let lo = wall.point(u0, bottom, 0.0);
+            let hi = wall.point(u1, bottom + tall, -depth);
+            g.mesh(LABEL_FURNITURE)
+                .cuboid(&Affine3A::IDENTITY, lo.min(hi), lo.max(hi));
+            names.push("wall picture".to_string());
+        }
+    }
+    // Lamps, high enough to clear anyone standing below (bottom at least 2.15 m).
+    for _ in 0..rng.below(3) {
+        let p = Vec2::new(
+            uniform(rng, 0.0, room.size.x),
+            uniform(rng, 0.0, room.size.y),
+        );
+        let (r, shade) = (uniform(rng, 0.12, 0.3), uniform(rng, 0.06, 0.2));
+        let drop = uniform(rng, 0.0, 0.5).min(h - 2.15 - shade).max(0.0);
+        if !room.disk_inside(p, r + 0.2) {
+            continue;
+        }
+        let xf = Affine3A::from_translation(Vec3::new(p.x, 0.0, p.y));
+        let m = g.mesh(LABEL_FURNITURE);
+        m.cylinder(&xf, Vec3::new(0.0, h - drop - shade, 0.0), r, shade);
+        if drop > 0.0 {
+            m.cylinder(&xf, Vec3::new(0.0, h - drop, 0.0), 0.012, drop);
+        }
+        names.push("lamp".to_string());
+    }
+    for nb in &room.neighbours {
+        let ext = nb.rect.hi - nb.rect.lo;
+        let centre = (nb.rect.lo + nb.rect.hi) * 0.5;
+        let (half_depth, half_width) = (ext.dot(nb.out).abs() * 0.5, ext.dot(nb.along).abs() * 0.5);
+        let far = centre + nb.out * half_depth;
+        let mut u = -half_width + uniform(rng, 0.05, 0.5);
+        loop {
+            let kind = [Kind::Shelf, Kind::Cabinet, Kind::Boxes, Kind::Sofa][rng.below(4) as usize];
+            let (hx, hz, height) = kind.size(rng, h);
+            if u + 2.0 * hx > half_width - 0.05 || 2.0 * hz > half_depth {
+                break;
+            }
+            if chance(rng, 0.6) {
+                let foot = Footprint {
+                    centre: far + nb.along * (u + hx) - nb.out * (hz + 0.02),
+                    half: Vec2::new(hx, hz),
+                    yaw: (-nb.out.x).atan2(-nb.out.y),
+                };
+                build_piece(g, rng, &Piece { kind, foot, height });
+                names.push(format!("{} (next room)", kind.name()));
+            }
+            u += 2.0 * hx + uniform(rng, 0.1, 1.0);
+        }
+    }
+    names
+}
+
 /// Draws the camera and the stand area in front of it; `None` if this room gave no pose.
 fn sample_pose(rng: &mut Rng, room: &Room, o: &RoomOptions) -> Option<(Pose, Vec2)> {
     let k = &o.intrinsics;
@@ -1205,6 +1301,8 @@ pub fn generate(seed: u64, index: u64, options: &RoomOptions) -> Result<RoomFram
     for p in &pieces {
         build_piece(&mut g, &mut rng, p);
     }
+    let mut furniture: Vec<String> = pieces.iter().map(|p| p.kind.name().to_string()).collect();
+    furniture.extend(decorate(&mut g, &mut rng, &room, &pieces));
     // Into the camera frame, and render.
     let w2c = pose.world_to_camera();
     let cam_meshes: Vec<(u8, Vec<Vec3>, &Vec<u32>)> = LABELS
@@ -1310,7 +1408,7 @@ pub fn generate(seed: u64, index: u64, options: &RoomOptions) -> Result<RoomFram
         room: RoomSummary {
             shape: room.shape.to_string(),
             size_m: [room.size.x, room.size.y, room.height],
-            furniture: pieces.iter().map(|p| p.kind.name().to_string()).collect(),
+            furniture,
             doors: count(|k| *k == OpeningKind::Door),
             windows: count(|k| *k == OpeningKind::Window),
             recesses: count(|k| matches!(k, OpeningKind::Recess { .. })),
@@ -1556,11 +1654,15 @@ mod tests {
                 let mid = w.a + w.dir * (w.len * 0.5) + w.inner * 0.05;
                 assert!(room.inside(mid), "room {i}: wall normal points out");
             }
-            for n in &room.neighbours {
-                assert!(room
-                    .rects
+            for (a, n) in room.neighbours.iter().enumerate() {
+                let gap = room.thickness - 0.02;
+                assert!(room.rects.iter().all(|r| !r.overlaps(&n.rect, gap)));
+                assert!(room.neighbours[a + 1..]
                     .iter()
-                    .all(|r| !r.overlaps(n, room.thickness - 0.02)));
+                    .all(|m| !m.rect.overlaps(&n.rect, gap)));
+                // The space lies beyond its doorway's wall.
+                let c = (n.rect.lo + n.rect.hi) * 0.5;
+                assert!(!room.inside(c) && n.out.length() > 0.99);
             }
         }
     }
