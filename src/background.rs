@@ -112,8 +112,9 @@ pub struct FloorSidecar {
     pub offset: f32,
 }
 
-/// Camera pose relative to the floor (degrees; pitch > 0 looks up, roll > 0 turns the image
-/// clockwise as seen by the camera, i.e. about the optical axis +z).
+/// Camera pose relative to the floor (degrees; pitch > 0 looks up; roll > 0 turns the camera's
+/// x axis toward its y axis about the optical axis, i.e. its right side down). The floor normal
+/// in the camera frame is (−sin roll·cos pitch, −cos roll·cos pitch, sin pitch).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraPose {
