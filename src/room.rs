@@ -1711,6 +1711,33 @@ mod tests {
     }
 
     #[test]
+    fn every_layout_finds_a_pose_for_common_cameras() {
+        let narrow = Intrinsics {
+            width: 320,
+            height: 240,
+            fx: 400.0,
+            fy: 400.0,
+            cx: 159.5,
+            cy: 119.5,
+        };
+        for (k, n) in [
+            (Intrinsics::kinect_v2(), 1000),
+            (kinect_v1(), 300),
+            (narrow, 300),
+        ] {
+            let o = RoomOptions {
+                intrinsics: k,
+                ..RoomOptions::default()
+            };
+            for i in 0..n {
+                let mut rng = Rng::for_item(99, i);
+                let l = layout(&mut rng, 99, i, &o).unwrap();
+                assert!(l.pose.eye.y >= 0.5 && l.pose.eye.y <= 1.8);
+            }
+        }
+    }
+
+    #[test]
     fn intrinsics_arguments_parse() {
         assert_eq!(
             parse_intrinsics("kinect_v2").unwrap(),
