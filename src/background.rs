@@ -451,8 +451,34 @@ impl BackgroundSet {
 
     /// Loads frame `index` (in name order), checking its size against the intrinsics, with its
     /// floor: the sidecar's known plane when `<stem>.json` exists, else [`fit_floor`] with
-    /// [`FloorFit::default`] (a few ms per frame).
+    /// [`FloorFit::default`] (several ms per frame; see [`BackgroundSet::load_depth`]).
     pub fn load(&self, index: usize) -> Result<Background> {
+        let mut b = self.load_depth(index)?;
+        let (path, _) = &self.frames[index];
+        let side = path.with_file_name(sidecar_name(&b.name));
+        if let Some(json) = self.read(&side)? {
+            let side_what = display(&self.dir, &side, self.embedded);
+            let meta = BackgroundMeta::parse(&json, &side_what)?;
+            ensure!(
+                (meta.intrinsics.width, meta.intrinsics.height) == (b.width, b.height),
+                "{side_what}: sidecar is for a {}×{} frame, {} is {}×{}",
+                meta.intrinsics.width,
+                meta.intrinsics.height,
+                display(&self.dir, path, self.embedded),
+                b.width,
+                b.height
+            );
+            b.floor = Some(meta.floor.plane());
+            b.meta = Some(meta);
+        } else {
+            b.floor = fit_floor(&b.depth, &self.intrinsics, &FloorFit::default());
+        }
+        Ok(b)
+    }
+
+    /// Loads frame `index` like [`BackgroundSet::load`] but only its depth (`floor` and `meta`
+    /// stay `None`): for callers that need no floor and should not pay for the RANSAC fit.
+    pub fn load_depth(&self, index: usize) -> Result<Background> {
         let (path, _) = self.frames.get(index).with_context(|| {
             format!(
                 "background {}: no frame {index} (it has {})",
@@ -469,7 +495,7 @@ impl BackgroundSet {
             .unwrap_or_default()
             .to_string_lossy()
             .into_owned();
-        let mut b = decode_frame(&name, &bytes, &self.config.invalid_mm, &what)?;
+        let b = decode_frame(&name, &bytes, &self.config.invalid_mm, &what)?;
         ensure!(
             (b.width, b.height) == (self.intrinsics.width, self.intrinsics.height),
             "{what}: frame is {}×{}, the folder's intrinsics are {}×{}",
@@ -478,23 +504,6 @@ impl BackgroundSet {
             self.intrinsics.width,
             self.intrinsics.height
         );
-        let side = path.with_file_name(sidecar_name(&name));
-        if let Some(json) = self.read(&side)? {
-            let side_what = display(&self.dir, &side, self.embedded);
-            let meta = BackgroundMeta::parse(&json, &side_what)?;
-            ensure!(
-                (meta.intrinsics.width, meta.intrinsics.height) == (b.width, b.height),
-                "{side_what}: sidecar is for a {}×{} frame, {what} is {}×{}",
-                meta.intrinsics.width,
-                meta.intrinsics.height,
-                b.width,
-                b.height
-            );
-            b.floor = Some(meta.floor.plane());
-            b.meta = Some(meta);
-        } else {
-            b.floor = fit_floor(&b.depth, &self.intrinsics, &FloorFit::default());
-        }
         Ok(b)
     }
 

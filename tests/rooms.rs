@@ -234,7 +234,11 @@ fn real_frames_without_sidecars_get_a_fitted_floor() {
     let b = set.load(0).unwrap();
     assert!(b.meta.is_none());
     let want = fit_floor(&b.depth, &set.intrinsics, &FloorFit::default());
+    assert!(want.is_some());
     assert_eq!(b.floor, want);
+    // load_depth: the same pixels, no floor.
+    let d = set.load_depth(0).unwrap();
+    assert_eq!((d.depth, d.floor, d.meta), (b.depth, None, None));
 }
 
 #[test]
@@ -275,6 +279,7 @@ fn cli_writes_a_loadable_set_and_rejects_bad_input() {
     for i in 0..3 {
         let b = set.load(i).unwrap();
         assert_eq!(b.floor, Some(b.meta.unwrap().floor.plane()));
+        assert_eq!(set.load_depth(i).unwrap().depth, b.depth);
     }
     let bad = common::dihgen()
         .args([
