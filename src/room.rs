@@ -1541,8 +1541,11 @@ pub fn encode_depth_png_small(depth_m: &[f32], width: u32, height: u32) -> Resul
 /// Result of [`build_set`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct BuildReport {
+    /// Frames written.
     pub frames: u64,
+    /// Bytes written (PNGs, sidecars and the intrinsics file).
     pub bytes: u64,
+    /// Wall time of the build.
     pub seconds: f64,
 }
 
