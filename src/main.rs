@@ -81,6 +81,23 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         radius: u32,
     },
+    /// Browse a dataset (and eval/infer results) in a local web viewer.
+    View {
+        /// Dataset folder (holds manifest.json and the shards).
+        dataset: PathBuf,
+        /// Output folder of `dihgen eval` (report.json) and/or `dihgen infer` (predictions.json).
+        #[arg(long)]
+        results: Option<PathBuf>,
+        /// Address to bind.
+        #[arg(long, default_value = "127.0.0.1")]
+        host: String,
+        /// Port; 0 picks a free one.
+        #[arg(long, default_value_t = 8080)]
+        port: u16,
+        /// HTTP worker threads.
+        #[arg(long, default_value_t = 4)]
+        workers: usize,
+    },
     /// Measure performance.
     Bench {
         #[command(subcommand)]
@@ -207,6 +224,12 @@ enum BenchCommand {
         /// Repetitions; the median is reported.
         #[arg(long, default_value_t = 3)]
         runs: usize,
+    },
+    /// Start-up time of `dihgen view` on a synthetic index: load + first gallery page.
+    View {
+        /// Samples in the synthetic index.
+        #[arg(long, default_value_t = 200_000)]
+        samples: usize,
     },
     /// Training iterations/s of a network on random input, and the data loader's samples/s
     /// when --data is given (a build with `--features train`).
@@ -628,6 +651,25 @@ fn run(cli: Cli) -> Result<()> {
                 report.height,
                 report.filled
             );
+            Ok(())
+        }
+        Command::View {
+            dataset,
+            results,
+            host,
+            port,
+            workers,
+        } => dihgen::view::serve(&dihgen::view::ViewOptions {
+            dataset,
+            results,
+            host,
+            port,
+            workers,
+        }),
+        Command::Bench {
+            command: BenchCommand::View { samples },
+        } => {
+            print!("{}", dihgen::view::bench(samples)?);
             Ok(())
         }
         Command::Bench {

@@ -441,6 +441,78 @@ pub fn eval_predictions(
     Ok(report)
 }
 
+/// Per-type outcome of one image's matching at one κ (see the module doc): ground-truth
+/// keypoints in the image, predictions, and how many of each were left unmatched.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ImageMatch {
+    pub ground_truth: [u32; 17],
+    pub predictions: [u32; 17],
+    /// Unmatched ground truth (false negatives).
+    pub missed: [u32; 17],
+    /// Unmatched predictions (false positives).
+    pub spurious: [u32; 17],
+}
+
+impl ImageMatch {
+    /// Total missed keypoints.
+    pub fn missed_total(&self) -> u32 {
+        self.missed.iter().sum()
+    }
+
+    /// Total spurious keypoints.
+    pub fn spurious_total(&self) -> u32 {
+        self.spurious.iter().sum()
+    }
+}
+
+/// Matches the predictions of one image against its labels at distance threshold `kappa·h`,
+/// with the protocol's greedy rule (every prediction given, no score threshold).
+pub fn match_image(
+    meta: &SampleMeta,
+    people: &[crate::predictions::PredictedPerson],
+    kappa: f32,
+) -> ImageMatch {
+    let mut out = ImageMatch::default();
+    for t in 0..17 {
+        let gt: Vec<(f32, f32, f32)> = meta
+            .people
+            .iter()
+            .filter_map(|p| {
+                let kp = p.keypoints.get(t).filter(|k| k.visibility > 0)?;
+                Some((kp.pixel[0], kp.pixel[1], keypoint_bbox(&p.keypoints)[3]))
+            })
+            .collect();
+        let pred: Vec<(f32, f32)> = people
+            .iter()
+            .filter_map(|p| p.keypoints[t].map(|k| (k.x, k.y)))
+            .collect();
+        let mut pairs = Vec::new();
+        for (gi, &(gx, gy, h)) in gt.iter().enumerate() {
+            for (pi, &(px, py)) in pred.iter().enumerate() {
+                let d = (gx - px).hypot(gy - py);
+                if d <= kappa * h {
+                    pairs.push((d, gi, pi));
+                }
+            }
+        }
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let (mut used_g, mut used_p) = (vec![false; gt.len()], vec![false; pred.len()]);
+        let mut tp = 0u32;
+        for (_, gi, pi) in pairs {
+            if !used_g[gi] && !used_p[pi] {
+                used_g[gi] = true;
+                used_p[pi] = true;
+                tp += 1;
+            }
+        }
+        out.ground_truth[t] = gt.len() as u32;
+        out.predictions[t] = pred.len() as u32;
+        out.missed[t] = gt.len() as u32 - tp;
+        out.spurious[t] = pred.len() as u32 - tp;
+    }
+    out
+}
+
 fn num(v: Option<f64>) -> String {
     v.map_or_else(|| "n/a".to_string(), |v| format!("{v:.4}"))
 }

@@ -1,0 +1,587 @@
+//! The viewer's sample index: one compact entry per sample with where its tar members lie and
+//! the figures the filters, sort orders and dashboard need, built once and cached beside the
+//! dataset in `.dihgen-view/index.json` (keyed by the SHA-256 of `manifest.json`).
+//!
+//! Per-person figures: `height_px` is the height of the person's mask bounding box; `distance`
+//! is the distance in meters from the camera centre to the mid-hip point; `azimuth` is the
+//! horizontal angle in degrees of the camera as seen from the body (0 = in front, +90 = on the
+//! person's left, ±180 = behind), the body's facing taken from its hips.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, ensure, Context, Result};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::label::KEYPOINTS;
+use crate::sample::SampleMeta;
+use crate::shard::{decode_depth_png, decode_mask_png, write_atomic, Dataset, MANIFEST_FILE};
+
+/// Version of the cached index layout; a different version rebuilds the cache.
+pub const INDEX_SCHEMA: u32 = 1;
+
+/// Folder of the viewer's cache inside a dataset directory.
+pub const CACHE_DIR: &str = ".dihgen-view";
+
+/// Byte range `[offset, length]` of a tar member inside its shard.
+pub type Span = [u64; 2];
+
+/// One person of an indexed sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PersonEntry {
+    /// Index into [`Index::characters`].
+    pub character: u32,
+    /// Index into [`Index::clips`].
+    pub clip: u32,
+    pub frame: u32,
+    /// Visibility digits of the 17 keypoints (`'0'`, `'1'` or `'2'`), in `KEYPOINTS` order.
+    pub vis: String,
+    /// Height of the mask bounding box, pixels.
+    pub height_px: f32,
+    /// Camera-to-mid-hip distance, meters.
+    pub distance: f32,
+    /// Camera azimuth relative to the body, degrees in (-180, 180].
+    pub azimuth: f32,
+}
+
+impl PersonEntry {
+    /// Number of keypoints with visibility 2.
+    pub fn visible(&self) -> usize {
+        self.vis.bytes().filter(|&b| b == b'2').count()
+    }
+}
+
+/// One indexed sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Entry {
+    pub key: String,
+    /// Index into [`Index::shards`].
+    pub shard: u32,
+    pub json: Span,
+    pub depth: Span,
+    pub mask: Span,
+    pub width: u32,
+    pub height: u32,
+    /// Index into [`Index::folds`]; absent for samples without a fold.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fold: Option<u32>,
+    pub people: Vec<PersonEntry>,
+    /// Height of the camera above the floor, meters.
+    pub camera_height: f32,
+    /// Minimum, median and maximum depth of the person pixels, meters; absent without any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_m: Option<[f32; 3]>,
+}
+
+impl Entry {
+    /// Fraction of the sample's keypoints (17 per person) that are visible; 0 without people.
+    pub fn visible_fraction(&self) -> f32 {
+        let total = self.people.len() * KEYPOINTS.len();
+        if total == 0 {
+            return 0.0;
+        }
+        self.people.iter().map(PersonEntry::visible).sum::<usize>() as f32 / total as f32
+    }
+}
+
+/// Pose diversity of one motion clip over the dataset.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ClipStats {
+    /// People rendered with this clip.
+    pub people: u64,
+    /// Distinct frames of the clip used.
+    pub distinct_frames: u64,
+    /// RMS distance in meters of a keypoint from its mean position over the clip's people, with
+    /// the poses taken relative to the mid hip and the body's facing.
+    pub spread_m: f64,
+}
+
+/// The whole index of a dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Index {
+    pub schema: u32,
+    /// SHA-256 (hex) of the dataset's `manifest.json` the index was built from.
+    pub manifest_sha256: String,
+    /// Dataset name (from the manifest).
+    pub name: String,
+    /// Shard file names.
+    pub shards: Vec<String>,
+    pub folds: Vec<String>,
+    pub characters: Vec<String>,
+    pub clips: Vec<String>,
+    /// Per clip, aligned with `clips`.
+    pub clip_stats: Vec<ClipStats>,
+    pub entries: Vec<Entry>,
+}
+
+/// A string table built in first-seen order, then sorted so that ids are deterministic.
+#[derive(Default)]
+struct Table(BTreeSet<String>);
+
+impl Table {
+    fn ids(&self) -> (Vec<String>, BTreeMap<String, u32>) {
+        let names: Vec<String> = self.0.iter().cloned().collect();
+        let ids = names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.clone(), i as u32))
+            .collect();
+        (names, ids)
+    }
+}
+
+/// A sample read from a shard, before its strings are interned.
+struct Raw {
+    meta: SampleMeta,
+    shard: u32,
+    json: Span,
+    depth: Span,
+    mask: Span,
+    depth_m: Option<[f32; 3]>,
+}
+
+/// SHA-256 of the dataset's manifest file, hex.
+pub fn manifest_hash(dir: &Path) -> Result<String> {
+    let path = dir.join(MANIFEST_FILE);
+    let bytes = fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(hex(&Sha256::digest(&bytes)))
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Path of the cached index of dataset `dir`.
+pub fn cache_path(dir: &Path) -> PathBuf {
+    dir.join(CACHE_DIR).join("index.json")
+}
+
+/// Reads the member table of a tar shard: (name, data offset, length) in file order.
+fn tar_members(path: &Path, bytes: &[u8]) -> Result<Vec<(String, u64, u64)>> {
+    let mut archive = tar::Archive::new(bytes);
+    let mut out = Vec::new();
+    for entry in archive
+        .entries()
+        .with_context(|| format!("{}: not a tar archive", path.display()))?
+    {
+        let entry = entry.with_context(|| format!("{}: corrupt tar", path.display()))?;
+        let name = String::from_utf8_lossy(&entry.path_bytes()).into_owned();
+        let (start, len) = (entry.raw_file_position(), entry.size());
+        ensure!(
+            start + len <= bytes.len() as u64,
+            "{}: member {name} is truncated",
+            path.display()
+        );
+        out.push((name, start, len));
+    }
+    Ok(out)
+}
+
+fn median_range(mut values: Vec<u16>) -> Option<[f32; 3]> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_unstable();
+    let m = |v: u16| v as f32 / 1000.0;
+    Some([
+        m(values[0]),
+        m(values[values.len() / 2]),
+        m(values[values.len() - 1]),
+    ])
+}
+
+/// Reads one shard's samples (members must be consecutive per key, as `shard` writes them).
+fn read_shard(dir: &Path, file: &str, shard: u32) -> Result<Vec<Raw>> {
+    let path = dir.join(file);
+    let bytes = fs::read(&path).with_context(|| format!("reading shard {}", path.display()))?;
+    let members = tar_members(&path, &bytes)?;
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < members.len() {
+        let key = members[i]
+            .0
+            .split_once('.')
+            .map(|(k, _)| k.to_string())
+            .ok_or_else(|| {
+                anyhow!(
+                    "{}: member {} has no type suffix",
+                    path.display(),
+                    members[i].0
+                )
+            })?;
+        let mut parts: BTreeMap<&str, Span> = BTreeMap::new();
+        while i < members.len() && members[i].0.split_once('.').map(|(k, _)| k) == Some(&key) {
+            let (name, start, len) = &members[i];
+            parts.insert(&name[key.len() + 1..], [*start, *len]);
+            i += 1;
+        }
+        let get = |suffix: &str| {
+            parts
+                .get(suffix)
+                .copied()
+                .ok_or_else(|| anyhow!("{}: sample {key}: missing {key}.{suffix}", path.display()))
+        };
+        let (json, depth, mask) = (get("json")?, get("depth.png")?, get("mask.png")?);
+        let slice = |s: Span| &bytes[s[0] as usize..(s[0] + s[1]) as usize];
+        let meta: SampleMeta = serde_json::from_slice(slice(json))
+            .with_context(|| format!("{}: member {key}.json: invalid sample JSON", path.display()))?;
+        ensure!(
+            meta.key == key,
+            "{}: member {key}.json holds key {:?}",
+            path.display(),
+            meta.key
+        );
+        let d = decode_depth_png(slice(depth))
+            .with_context(|| format!("{}: member {key}.depth.png", path.display()))?;
+        let m = decode_mask_png(slice(mask))
+            .with_context(|| format!("{}: member {key}.mask.png", path.display()))?;
+        ensure!(
+            (d.width, d.height) == (m.width, m.height),
+            "{}: sample {key}: depth is {}×{} but mask is {}×{}",
+            path.display(),
+            d.width,
+            d.height,
+            m.width,
+            m.height
+        );
+        let person_depth: Vec<u16> = d
+            .data
+            .iter()
+            .zip(&m.data)
+            .filter(|(&z, &id)| z != 0 && id != 0)
+            .map(|(&z, _)| z)
+            .collect();
+        out.push(Raw {
+            meta,
+            shard,
+            json,
+            depth,
+            mask,
+            depth_m: median_range(person_depth),
+        });
+    }
+    Ok(out)
+}
+
+/// Unit vectors (lateral = towards the person's left, forward) of the body on the floor plane
+/// from its hips; `None` when the hips coincide horizontally.
+fn body_frame(meta: &crate::sample::Person) -> Option<([f64; 3], [f64; 3], [f64; 3])> {
+    let l = meta.keypoints.get(3)?.world;
+    let r = meta.keypoints.get(9)?.world;
+    let mid = [
+        (l[0] + r[0]) as f64 / 2.0,
+        (l[1] + r[1]) as f64 / 2.0,
+        (l[2] + r[2]) as f64 / 2.0,
+    ];
+    let (lx, lz) = ((l[0] - r[0]) as f64, (l[2] - r[2]) as f64);
+    let n = lx.hypot(lz);
+    if n < 1e-6 {
+        return None;
+    }
+    let lateral = [lx / n, 0.0, lz / n];
+    let forward = [-lz / n, 0.0, lx / n];
+    Some((mid, lateral, forward))
+}
+
+fn person_entry(
+    meta: &SampleMeta,
+    p: &crate::sample::Person,
+    characters: &BTreeMap<String, u32>,
+    clips: &BTreeMap<String, u32>,
+) -> PersonEntry {
+    let vis: String = p
+        .keypoints
+        .iter()
+        .map(|k| char::from(b'0' + k.visibility.min(2)))
+        .collect();
+    let (mut distance, mut azimuth) = (f32::NAN, f32::NAN);
+    if let (Some(l), Some(r)) = (p.keypoints.get(3), p.keypoints.get(9)) {
+        let c: Vec<f32> = (0..3).map(|i| (l.camera[i] + r.camera[i]) / 2.0).collect();
+        distance = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+    }
+    if let Some((mid, lateral, forward)) = body_frame(p) {
+        let cam = meta.camera_position;
+        let to = [cam[0] as f64 - mid[0], cam[2] as f64 - mid[2]];
+        let x = to[0] * lateral[0] + to[1] * lateral[2];
+        let z = to[0] * forward[0] + to[1] * forward[2];
+        azimuth = x.atan2(z).to_degrees() as f32;
+        if azimuth <= -180.0 {
+            azimuth += 360.0;
+        }
+    }
+    PersonEntry {
+        character: characters[&p.character],
+        clip: clips[&p.clip],
+        frame: p.frame,
+        vis,
+        height_px: p.bbox_mask[3],
+        distance,
+        azimuth,
+    }
+}
+
+/// Accumulates body-frame, root-relative poses per clip.
+#[derive(Default, Clone)]
+struct PoseAcc {
+    n: u64,
+    sum: Vec<f64>,
+    sumsq: f64,
+    frames: BTreeSet<u32>,
+}
+
+impl PoseAcc {
+    fn add(&mut self, p: &crate::sample::Person) {
+        self.frames.insert(p.frame);
+        let Some((mid, lateral, forward)) = body_frame(p) else {
+            return;
+        };
+        if self.sum.is_empty() {
+            self.sum = vec![0.0; 3 * KEYPOINTS.len()];
+        }
+        for (k, kp) in p.keypoints.iter().take(KEYPOINTS.len()).enumerate() {
+            let d = [
+                kp.world[0] as f64 - mid[0],
+                kp.world[1] as f64 - mid[1],
+                kp.world[2] as f64 - mid[2],
+            ];
+            let v = [
+                d[0] * lateral[0] + d[2] * lateral[2],
+                d[1],
+                d[0] * forward[0] + d[2] * forward[2],
+            ];
+            for a in 0..3 {
+                self.sum[3 * k + a] += v[a];
+                self.sumsq += v[a] * v[a];
+            }
+        }
+        self.n += 1;
+    }
+
+    fn stats(&self) -> ClipStats {
+        let spread_m = if self.n == 0 {
+            0.0
+        } else {
+            let n = self.n as f64;
+            let mean_sq: f64 = self.sum.iter().map(|s| (s / n) * (s / n)).sum();
+            ((self.sumsq / n - mean_sq).max(0.0) / KEYPOINTS.len() as f64).sqrt()
+        };
+        ClipStats {
+            people: self.n,
+            distinct_frames: self.frames.len() as u64,
+            spread_m,
+        }
+    }
+}
+
+impl Index {
+    /// Builds the index of an opened dataset by reading every shard once.
+    pub fn build(dataset: &Dataset) -> Result<Index> {
+        let dir = dataset.dir();
+        let shards: Vec<String> = dataset.shards().iter().map(|s| s.file.clone()).collect();
+        let per_shard: Vec<Vec<Raw>> = shards
+            .par_iter()
+            .enumerate()
+            .map(|(i, f)| read_shard(dir, f, i as u32))
+            .collect::<Result<_>>()?;
+        for (info, raws) in dataset.shards().iter().zip(&per_shard) {
+            ensure!(
+                raws.len() as u64 == info.samples,
+                "{}: shard holds {} samples, the manifest says {}",
+                dir.join(&info.file).display(),
+                raws.len(),
+                info.samples
+            );
+        }
+        let raws: Vec<Raw> = per_shard.into_iter().flatten().collect();
+        let (mut folds, mut characters, mut clips) =
+            (Table::default(), Table::default(), Table::default());
+        for r in &raws {
+            if let Some(f) = &r.meta.fold {
+                folds.0.insert(f.clone());
+            }
+            for p in &r.meta.people {
+                characters.0.insert(p.character.clone());
+                clips.0.insert(p.clip.clone());
+            }
+        }
+        let (folds, fold_ids) = folds.ids();
+        let (characters, character_ids) = characters.ids();
+        let (clips, clip_ids) = clips.ids();
+        let mut acc = vec![PoseAcc::default(); clips.len()];
+        let mut entries = Vec::with_capacity(raws.len());
+        for r in raws {
+            for p in &r.meta.people {
+                acc[clip_ids[&p.clip] as usize].add(p);
+            }
+            let people = r
+                .meta
+                .people
+                .iter()
+                .map(|p| person_entry(&r.meta, p, &character_ids, &clip_ids))
+                .collect();
+            entries.push(Entry {
+                key: r.meta.key.clone(),
+                shard: r.shard,
+                json: r.json,
+                depth: r.depth,
+                mask: r.mask,
+                width: r.meta.intrinsics.width,
+                height: r.meta.intrinsics.height,
+                fold: r.meta.fold.as_ref().map(|f| fold_ids[f]),
+                people,
+                camera_height: r.meta.camera_position[1],
+                depth_m: r.depth_m,
+            });
+        }
+        Ok(Index {
+            schema: INDEX_SCHEMA,
+            manifest_sha256: manifest_hash(dir)?,
+            name: dataset.manifest().name.clone(),
+            shards,
+            folds,
+            characters,
+            clips,
+            clip_stats: acc.iter().map(PoseAcc::stats).collect(),
+            entries,
+        })
+    }
+
+    /// Loads the cached index of `dir` when it matches the manifest, else builds and caches it
+    /// (written under a temporary name and renamed). Returns the index and whether it was built.
+    pub fn open(dir: &Path) -> Result<(Index, bool)> {
+        let dataset = Dataset::open(dir)?;
+        let hash = manifest_hash(dir)?;
+        let path = cache_path(dir);
+        if let Ok(bytes) = fs::read(&path) {
+            if let Ok(index) = serde_json::from_slice::<Index>(&bytes) {
+                if index.schema == INDEX_SCHEMA && index.manifest_sha256 == hash {
+                    index
+                        .check()
+                        .with_context(|| format!("{}: inconsistent index", path.display()))?;
+                    return Ok((index, false));
+                }
+            }
+        }
+        let index = Index::build(&dataset)?;
+        index.save(&path)?;
+        Ok((index, true))
+    }
+
+    /// Writes the index to `path` atomically (creating its folder).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        if let Some(parent) = path.parent() {
+            fs::create_dir_all(parent)
+                .with_context(|| format!("creating {}", parent.display()))?;
+        }
+        let json = serde_json::to_vec(self)?;
+        write_atomic(path, &json).with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// Reads an index file written by [`save`](Self::save) and checks its references.
+    pub fn load(path: &Path) -> Result<Index> {
+        let bytes = fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let index: Index = serde_json::from_slice(&bytes)
+            .with_context(|| format!("{}: invalid index JSON", path.display()))?;
+        ensure!(
+            index.schema == INDEX_SCHEMA,
+            "{}: index schema {} (expected {INDEX_SCHEMA})",
+            path.display(),
+            index.schema
+        );
+        index
+            .check()
+            .with_context(|| format!("{}: inconsistent index", path.display()))?;
+        Ok(index)
+    }
+
+    /// Checks that every id in the entries refers to an existing table row.
+    pub fn check(&self) -> Result<()> {
+        ensure!(
+            self.clip_stats.len() == self.clips.len(),
+            "{} clip stats for {} clips",
+            self.clip_stats.len(),
+            self.clips.len()
+        );
+        for e in &self.entries {
+            ensure!(
+                (e.shard as usize) < self.shards.len(),
+                "sample {}: shard {} of {}",
+                e.key,
+                e.shard,
+                self.shards.len()
+            );
+            if let Some(f) = e.fold {
+                ensure!((f as usize) < self.folds.len(), "sample {}: fold {f}", e.key);
+            }
+            for p in &e.people {
+                if p.character as usize >= self.characters.len()
+                    || p.clip as usize >= self.clips.len()
+                    || p.vis.len() != KEYPOINTS.len()
+                {
+                    bail!("sample {}: bad person record", e.key);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Id (position) of the sample with `key`.
+    pub fn find(&self, key: &str) -> Option<usize> {
+        self.entries.iter().position(|e| e.key == key)
+    }
+
+    /// A synthetic index of `n` samples with varied figures, for benchmarks.
+    pub fn synthetic(n: usize) -> Index {
+        let mut rng = crate::rng::Rng::new(7);
+        let characters: Vec<String> = (0..40).map(|i| format!("char{i:03}")).collect();
+        let clips: Vec<String> = (0..60).map(|i| format!("clip{i:02}")).collect();
+        let per_shard = 1000;
+        let entries = (0..n)
+            .map(|i| {
+                let people = (0..1 + (i % 3))
+                    .map(|_| PersonEntry {
+                        character: rng.below(characters.len() as u64) as u32,
+                        clip: rng.below(clips.len() as u64) as u32,
+                        frame: rng.below(2000) as u32,
+                        vis: (0..17)
+                            .map(|_| char::from(b'0' + rng.below(3) as u8))
+                            .collect(),
+                        height_px: 40.0 + 300.0 * rng.f64() as f32,
+                        distance: 1.0 + 7.0 * rng.f64() as f32,
+                        azimuth: -180.0 + 360.0 * rng.f64() as f32,
+                    })
+                    .collect();
+                let o = (i % per_shard) as u64 * 60_000;
+                Entry {
+                    key: format!("s{i:09}"),
+                    shard: (i / per_shard) as u32,
+                    json: [o, 4000],
+                    depth: [o + 4608, 40_000],
+                    mask: [o + 45_056, 4000],
+                    width: 512,
+                    height: 424,
+                    fold: Some((i % 3) as u32),
+                    people,
+                    camera_height: 0.5 + 1.5 * rng.f64() as f32,
+                    depth_m: Some([2.0, 3.0, 4.0]),
+                }
+            })
+            .collect();
+        Index {
+            schema: INDEX_SCHEMA,
+            manifest_sha256: "0".repeat(64),
+            name: "synthetic".into(),
+            shards: (0..n.div_ceil(per_shard))
+                .map(|i| crate::shard::shard_file_name("synthetic", i as u64))
+                .collect(),
+            folds: vec!["test".into(), "train".into(), "val".into()],
+            characters,
+            clip_stats: vec![ClipStats::default(); clips.len()],
+            clips,
+            entries,
+        }
+    }
+}
