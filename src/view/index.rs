@@ -585,3 +585,202 @@ impl Index {
         }
     }
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::camera::Intrinsics;
+    use crate::sample::{Keypoint, Person};
+    use crate::shard::{write_manifest, Manifest, SampleRecord, ShardCounts, ShardWriter};
+
+    /// A person standing at the origin facing +z (left hip at +x), 17 keypoints with the given
+    /// visibilities, mask box `h` pixels tall.
+    fn person(mask_id: u8, character: &str, clip: &str, vis: [u8; 17], h: f32) -> Person {
+        let keypoints = KEYPOINTS
+            .iter()
+            .enumerate()
+            .map(|(k, name)| {
+                let x = match k {
+                    3 => 0.1,
+                    9 => -0.1,
+                    _ => 0.01 * k as f32,
+                };
+                Keypoint {
+                    name: name.to_string(),
+                    world: [x, 1.0 + 0.02 * k as f32, 0.0],
+                    camera: [x, 0.0, 3.0],
+                    pixel: [10.0 + k as f32, 5.0 + k as f32],
+                    visibility: vis[k],
+                }
+            })
+            .collect();
+        Person {
+            mask_id,
+            character: character.into(),
+            character_params: None,
+            clip: clip.into(),
+            frame: 7,
+            keypoints,
+            bbox_keypoints: [10.0, 5.0, 16.0, 16.0],
+            bbox_mask: [8.0, 4.0, 20.0, h],
+            mask_area: 10,
+        }
+    }
+
+    fn meta(i: u64, fold: Option<&str>, camera: [f32; 3], people: Vec<Person>) -> SampleMeta {
+        SampleMeta {
+            schema: crate::sample::SCHEMA,
+            key: format!("s{i:09}"),
+            index: i,
+            seed: 1,
+            intrinsics: Intrinsics {
+                width: 8,
+                height: 6,
+                fx: 5.0,
+                fy: 5.0,
+                cx: 3.5,
+                cy: 2.5,
+            },
+            world_to_camera: [
+                [1.0, 0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0],
+                [0.0, 0.0, 0.0, 1.0],
+            ],
+            camera_position: camera,
+            people,
+            fold: fold.map(str::to_string),
+            background: None,
+        }
+    }
+
+    /// Writes a 3-sample dataset in two shards: camera in front, on the left, and behind.
+    pub(crate) fn tiny_dataset(dir: &Path) {
+        let all = [2u8; 17];
+        let mut half = [2u8; 17];
+        half[..8].copy_from_slice(&[1; 8]);
+        half[16] = 0;
+        let samples = [
+            meta(
+                0,
+                Some("train"),
+                [0.0, 1.5, 3.0],
+                vec![person(1, "bob", "walk", all, 100.0)],
+            ),
+            meta(
+                1,
+                Some("test"),
+                [3.0, 0.8, 0.0],
+                vec![
+                    person(1, "amy", "walk", half, 50.0),
+                    person(2, "bob", "turn", all, 80.0),
+                ],
+            ),
+            meta(2, None, [0.0, 1.0, -3.0], vec![]),
+        ];
+        let mut infos = Vec::new();
+        for (s, chunk) in samples.chunks(2).enumerate() {
+            let mut w = ShardWriter::create(dir, "tiny", s as u64).unwrap();
+            for m in chunk {
+                let mut depth = vec![0u16; 48];
+                let mut mask = vec![0u8; 48];
+                for (p, person) in m.people.iter().enumerate() {
+                    for px in 0..4 {
+                        mask[p * 8 + px] = person.mask_id;
+                        depth[p * 8 + px] = 2000 + 500 * px as u16;
+                    }
+                }
+                depth[47] = 9000;
+                w.add(&SampleRecord {
+                    key: m.key.clone(),
+                    meta: m.clone(),
+                    depth_mm: depth,
+                    mask,
+                    depth_exr: None,
+                })
+                .unwrap();
+            }
+            infos.push(w.finish(&ShardCounts::default()).unwrap());
+        }
+        let manifest = Manifest::collect(dir, "tiny", serde_json::json!({}), 1, 2, 2).unwrap();
+        assert_eq!(manifest.shards, infos);
+        write_manifest(dir, &manifest).unwrap();
+    }
+
+    #[test]
+    fn index_records_figures_and_member_ranges() {
+        let dir = tempfile::tempdir().unwrap();
+        tiny_dataset(dir.path());
+        let index = Index::build(&Dataset::open(dir.path()).unwrap()).unwrap();
+        assert_eq!(index.entries.len(), 3);
+        assert_eq!(index.folds, ["test", "train"]);
+        assert_eq!(index.characters, ["amy", "bob"]);
+        assert_eq!(index.clips, ["turn", "walk"]);
+        let [a, b, c] = &index.entries[..] else {
+            panic!()
+        };
+        assert_eq!((a.key.as_str(), a.shard, b.shard, c.shard), ("s000000000", 0, 0, 1));
+        assert_eq!((a.fold, b.fold, c.fold), (Some(1), Some(0), None));
+        assert_eq!(a.visible_fraction(), 1.0);
+        assert!((b.visible_fraction() - 25.0 / 34.0).abs() < 1e-6);
+        assert_eq!(c.visible_fraction(), 0.0);
+        assert_eq!(b.people[0].vis, "11111111222222220");
+        assert_eq!(b.people[0].character, 0);
+        assert_eq!(b.people[1].clip, 0);
+        assert_eq!(a.people[0].height_px, 100.0);
+        assert!((a.people[0].distance - 3.0).abs() < 1e-6);
+        // Camera in front, on the person's left (+x), behind.
+        assert!(a.people[0].azimuth.abs() < 1e-3, "{}", a.people[0].azimuth);
+        assert!((b.people[0].azimuth - 90.0).abs() < 1e-3);
+        assert_eq!(a.camera_height, 1.5);
+        assert_eq!(a.depth_m, Some([2.0, 3.0, 3.5]));
+        assert_eq!(c.depth_m, None);
+        let walk = &index.clip_stats[1];
+        assert_eq!((walk.people, walk.distinct_frames), (2, 1));
+        assert!(walk.spread_m.abs() < 1e-6, "identical poses: {}", walk.spread_m);
+        // The recorded byte ranges hold the members.
+        let bytes = crate::view::read_span(&dir.path().join(&index.shards[1]), c.json).unwrap();
+        let back: SampleMeta = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(back.key, "s000000002");
+        let png = crate::view::read_span(&dir.path().join(&index.shards[0]), b.mask).unwrap();
+        let mask = decode_mask_png(&png).unwrap();
+        assert_eq!(&mask.data[..10], &[1, 1, 1, 1, 0, 0, 0, 0, 2, 2]);
+        index.check().unwrap();
+    }
+
+    #[test]
+    fn index_cache_is_reused_and_rebuilt_when_the_dataset_changes() {
+        let dir = tempfile::tempdir().unwrap();
+        tiny_dataset(dir.path());
+        let (first, built) = Index::open(dir.path()).unwrap();
+        assert!(built);
+        assert!(cache_path(dir.path()).is_file());
+        let (again, built) = Index::open(dir.path()).unwrap();
+        assert!(!built);
+        assert_eq!(again, first);
+        // A changed manifest (here: the same content re-serialized compactly) rebuilds.
+        let m = Manifest::read(dir.path()).unwrap();
+        fs::write(dir.path().join(MANIFEST_FILE), serde_json::to_vec(&m).unwrap()).unwrap();
+        let (rebuilt, built) = Index::open(dir.path()).unwrap();
+        assert!(built);
+        assert_ne!(rebuilt.manifest_sha256, first.manifest_sha256);
+        // A corrupt cache is rebuilt too.
+        fs::write(cache_path(dir.path()), b"{not json").unwrap();
+        assert!(Index::open(dir.path()).unwrap().1);
+        // An index whose ids point nowhere is refused on load.
+        let mut bad = rebuilt.clone();
+        bad.entries[0].people[0].character = 9;
+        bad.save(&dir.path().join("bad.json")).unwrap();
+        let err = Index::load(&dir.path().join("bad.json")).unwrap_err();
+        assert!(format!("{err:#}").contains("bad person record"), "{err:#}");
+    }
+
+    #[test]
+    fn synthetic_index_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let index = Index::synthetic(2500);
+        assert_eq!(index.shards.len(), 3);
+        index.save(&cache_path(dir.path())).unwrap();
+        assert_eq!(Index::load(&cache_path(dir.path())).unwrap(), index);
+    }
+}

@@ -370,3 +370,88 @@ pub fn stats(index: &Index, ids: &[u32]) -> Stats {
             .collect(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::shard::Dataset;
+
+    fn index() -> (tempfile::TempDir, Index) {
+        let dir = tempfile::tempdir().unwrap();
+        super::super::index::tests::tiny_dataset(dir.path());
+        let index = Index::build(&Dataset::open(dir.path()).unwrap()).unwrap();
+        (dir, index)
+    }
+
+    fn select(index: &Index, q: &str) -> Result<Vec<u32>, BadRequest> {
+        Ok(Filter::parse(&Query::parse(q)?, index)?.select(index))
+    }
+
+    #[test]
+    fn queries_decode_and_reject_malformed_input() {
+        let q = Query::parse("a=x%20y&b=1+2&c=").unwrap();
+        assert_eq!(q.str("a"), Some("x y"));
+        assert_eq!(q.str("b"), Some("1 2"));
+        assert_eq!(q.str("c"), None);
+        assert!(q.has("c"));
+        for bad in ["a=%zz", "a=%4", "a", "a=1&a=2", "a=%ff"] {
+            assert!(Query::parse(bad).is_err(), "{bad}");
+        }
+        assert!(q.only(&["a", "b"]).is_err());
+        assert!(q.only(&["a", "b", "c"]).is_ok());
+        let n = Query::parse("x=1.5&y=abc&z=inf&i=7&j=-1").unwrap();
+        assert_eq!(n.num("x").unwrap(), Some(1.5));
+        assert!(n.num("y").is_err() && n.num("z").is_err());
+        assert_eq!(n.int("i", 0, 0, 10).unwrap(), 7);
+        assert!(n.int("i", 0, 0, 5).is_err() && n.int("j", 0, 0, 5).is_err());
+        assert_eq!(n.int("missing", 3, 0, 5).unwrap(), 3);
+    }
+
+    #[test]
+    fn filters_select_samples() {
+        let (_dir, ix) = index();
+        assert_eq!(select(&ix, "").unwrap(), [0, 1, 2]);
+        assert_eq!(select(&ix, "fold=train").unwrap(), [0]);
+        assert_eq!(select(&ix, "fold=-").unwrap(), [2]);
+        assert_eq!(select(&ix, "character=bob").unwrap(), [0, 1]);
+        assert_eq!(select(&ix, "character=amy&clip=walk").unwrap(), [1]);
+        assert_eq!(select(&ix, "clip=turn").unwrap(), [1]);
+        assert_eq!(select(&ix, "people_min=1&people_max=1").unwrap(), [0]);
+        assert_eq!(select(&ix, "people_max=0").unwrap(), [2]);
+        assert_eq!(select(&ix, "visible_min=0.9").unwrap(), [0]);
+        assert_eq!(select(&ix, "visible_max=0.8").unwrap(), [1, 2]);
+        assert_eq!(select(&ix, "height_min=90").unwrap(), [0]);
+        assert_eq!(select(&ix, "height_min=60&height_max=85").unwrap(), [1]);
+        assert_eq!(select(&ix, "distance_min=2.5&distance_max=3.5").unwrap(), [0, 1]);
+        assert_eq!(select(&ix, "distance_min=4").unwrap(), Vec::<u32>::new());
+        for bad in [
+            "fold=nope",
+            "character=..%2f",
+            "people_min=x",
+            "visible_min=0.9&visible_max=0.1",
+        ] {
+            assert!(select(&ix, bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn stats_count_visibility_and_names() {
+        let (_dir, ix) = index();
+        let s = stats(&ix, &[0, 1, 2]);
+        assert_eq!((s.samples, s.people), (3, 3));
+        // LeftEye (15): visible for all 3 people; RightEye (16): outside for one.
+        assert_eq!(s.visibility[15], [1.0, 0.0, 0.0]);
+        assert!((s.visibility[16][2] - 1.0 / 3.0).abs() < 1e-9);
+        assert!((s.visibility[0][1] - 1.0 / 3.0).abs() < 1e-9);
+        let by_name: Vec<(&str, u64)> = s
+            .characters
+            .iter()
+            .map(|c| (c.name.as_str(), c.samples))
+            .collect();
+        assert_eq!(by_name, [("amy", 1), ("bob", 2)]);
+        assert_eq!(s.histograms[0].counts.iter().sum::<u64>(), 3);
+        assert_eq!(s.histograms[1].counts.iter().sum::<u64>(), 3);
+        assert_eq!(s.histograms[4].counts.iter().sum::<u64>(), 2);
+        assert_eq!(stats(&ix, &[2]).people, 0);
+    }
+}
