@@ -310,7 +310,7 @@ $("filters").addEventListener("submit", (e) => {
   if (location.hash.startsWith("#/sample") || location.hash === "#/results") location.hash = "#/gallery";
   else route();
 });
-$("reset").addEventListener("click", () => { $("filters").reset(); readFilters(); state.page = 0; route(); });
+$("clear").addEventListener("click", () => { $("filters").reset(); readFilters(); state.page = 0; route(); });
 $("page-prev").addEventListener("click", () => { if (state.page > 0) { state.page--; route(); } });
 $("page-next").addEventListener("click", () => { state.page++; route(); });
 $("back").addEventListener("click", () => { location.hash = "#/gallery"; });
