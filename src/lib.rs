@@ -52,6 +52,6 @@ pub mod sample;
 pub mod shard;
 pub mod skin;
 pub mod split;
-pub mod view;
 #[cfg(feature = "train")]
 pub mod train;
+pub mod view;

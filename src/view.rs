@@ -233,7 +233,8 @@ impl Viewer {
                 if let Some(id) = p.strip_prefix("/api/sample/") {
                     q.only(&[])?;
                     self.sample(self.id(id)?)
-                } else if let Some(id) = p.strip_prefix("/img/").and_then(|s| s.strip_suffix(".png"))
+                } else if let Some(id) =
+                    p.strip_prefix("/img/").and_then(|s| s.strip_suffix(".png"))
                 {
                     self.image(self.id(id)?, &q)
                 } else if let Some(rel) = p.strip_prefix("/files/data/") {
@@ -294,11 +295,19 @@ impl Viewer {
         match q.str("sort").unwrap_or("index") {
             "index" => {}
             "error" => {
-                if self.results.as_ref().is_none_or(|r| r.predictions.is_none()) {
-                    return Err(Fail::Bad("sort=error needs --results with predictions".into()));
+                if self
+                    .results
+                    .as_ref()
+                    .is_none_or(|r| r.predictions.is_none())
+                {
+                    return Err(Fail::Bad(
+                        "sort=error needs --results with predictions".into(),
+                    ));
                 }
                 ids.sort_by_key(|&id| {
-                    let e = self.error_of(id as usize).map_or(-1, |(m, s)| (m + s) as i64);
+                    let e = self
+                        .error_of(id as usize)
+                        .map_or(-1, |(m, s)| (m + s) as i64);
                     (std::cmp::Reverse(e), id)
                 });
             }
@@ -326,9 +335,8 @@ impl Viewer {
     fn summary(&self, id: usize) -> serde_json::Value {
         let e = &self.index.entries[id];
         let ix = &self.index;
-        let names = |f: &dyn Fn(&index::PersonEntry) -> String| {
-            e.people.iter().map(f).collect::<Vec<_>>()
-        };
+        let names =
+            |f: &dyn Fn(&index::PersonEntry) -> String| e.people.iter().map(f).collect::<Vec<_>>();
         json!({
             "id": id,
             "key": e.key,
@@ -397,7 +405,12 @@ impl Viewer {
         };
         let scale = q.int("scale", 1, 1, 3)? as u32;
         let key = format!("{id}/{thumb}/{scale}/{}", layers.key());
-        if let Some(png) = self.cache.lock().map_err(|_| anyhow!("cache lock"))?.get(&key) {
+        if let Some(png) = self
+            .cache
+            .lock()
+            .map_err(|_| anyhow!("cache lock"))?
+            .get(&key)
+        {
             return Ok(png_response(png.as_ref().clone()));
         }
         let png = Arc::new(self.render(id, layers, thumb, scale)?);
@@ -484,7 +497,11 @@ pub fn serve(opts: &ViewOptions) -> Result<()> {
     let addr = listener.local_addr()?;
     eprintln!(
         "{} {} samples of {} in {:.2} s",
-        if built { "indexed" } else { "loaded the index of" },
+        if built {
+            "indexed"
+        } else {
+            "loaded the index of"
+        },
         viewer.index.entries.len(),
         opts.dataset.display(),
         t0.elapsed().as_secs_f64()

@@ -64,7 +64,11 @@ impl Server {
     fn get(&self, target: &str) -> (u16, Vec<u8>) {
         let mut s = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
         s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
-        write!(s, "GET {target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").unwrap();
+        write!(
+            s,
+            "GET {target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
         let mut raw = Vec::new();
         s.read_to_end(&mut raw).unwrap();
         let split = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
@@ -171,10 +175,11 @@ fn server_answers_the_api_and_confines_files() {
     let metas = metas(data.path());
     let results = make_results(data.path(), &metas);
     let tmp = tempfile::tempdir().unwrap();
-    let secret = data.path().parent().unwrap().join(format!(
-        "view-secret-{}.txt",
-        std::process::id()
-    ));
+    let secret = data
+        .path()
+        .parent()
+        .unwrap()
+        .join(format!("view-secret-{}.txt", std::process::id()));
     std::fs::write(&secret, "secret").unwrap();
     #[cfg(unix)]
     std::os::unix::fs::symlink(&secret, data.path().join("escape.txt")).unwrap();
@@ -203,7 +208,10 @@ fn server_answers_the_api_and_confines_files() {
     assert_eq!(s1["summary"]["error"]["missed"], 0);
     assert_eq!(s1["summary"]["error"]["spurious"], 1);
     assert_eq!(s1["meta"]["key"], metas[1].key.as_str());
-    assert_eq!(s1["predictions"].as_array().unwrap().len(), metas[1].people.len() + 1);
+    assert_eq!(
+        s1["predictions"].as_array().unwrap().len(),
+        metas[1].people.len() + 1
+    );
     let by_error = server.json("/api/samples?sort=error&limit=2");
     assert_eq!(by_error["items"][0]["id"], 0);
     assert_eq!(by_error["items"][1]["id"], 1);
@@ -216,7 +224,10 @@ fn server_answers_the_api_and_confines_files() {
     let img = image::load_from_memory(&png).unwrap();
     assert_eq!(
         (img.width(), img.height()),
-        (2 * metas[2].intrinsics.width, 2 * metas[2].intrinsics.height)
+        (
+            2 * metas[2].intrinsics.width,
+            2 * metas[2].intrinsics.height
+        )
     );
     let (status, thumb) = server.get("/img/2.png");
     assert_eq!(status, 200);
@@ -299,7 +310,11 @@ fn bench_view_prints_the_open_time() {
         .args(["bench", "view", "--samples", "3000"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.starts_with("view: 3000 samples, index ") && text.contains(" = open "),
@@ -355,7 +370,10 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     d.wait("sample 2", &ready("#/sample/2"), long);
     assert_eq!(d.text(&d.find("#sample-key")), metas[2].key);
     assert_eq!(d.text(&d.find("#sample-pos")), "3 / 12");
-    let json = d.script("return document.getElementById('sample-json').textContent;", json!([]));
+    let json = d.script(
+        "return document.getElementById('sample-json').textContent;",
+        json!([]),
+    );
     let shown: Value = serde_json::from_str(json.as_str().unwrap()).unwrap();
     assert_eq!(shown["key"], metas[2].key.as_str());
     assert_eq!(shown["people"][0]["clip"], metas[2].people[0].clip.as_str());
@@ -405,11 +423,23 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     d.wait("the filtered gallery", &ready("#/gallery"), long);
     assert_eq!(d.find_all(".thumb").len(), want);
     assert_eq!(d.text(&d.find("#count")), format!("{want} samples"));
-    let caps: Vec<String> = d.find_all(".thumb .cap").iter().map(|c| d.text(c)).collect();
-    assert!(caps.iter().filter(|c| !c.starts_with("missed")).all(|c| c.contains(&character)));
+    let caps: Vec<String> = d
+        .find_all(".thumb .cap")
+        .iter()
+        .map(|c| d.text(c))
+        .collect();
+    assert!(caps
+        .iter()
+        .filter(|c| !c.starts_with("missed"))
+        .all(|c| c.contains(&character)));
     d.click(&d.find("#clear"));
     let frac = |m: &SampleMeta| {
-        let v = m.people.iter().flat_map(|p| &p.keypoints).filter(|k| k.visibility == 2).count();
+        let v = m
+            .people
+            .iter()
+            .flat_map(|p| &p.keypoints)
+            .filter(|k| k.visibility == 2)
+            .count();
         v as f32 / (17 * m.people.len()).max(1) as f32
     };
     let mut fracs: Vec<f32> = metas.iter().map(frac).collect();
@@ -421,12 +451,19 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     d.click(&d.find("#apply"));
     d.wait("the visibility filter", &ready("#/gallery"), long);
     let q = d.script("return JSON.stringify(state.filters);", json!([]));
-    assert_eq!(d.text(&d.find("#count")), format!("{want} samples"), "{q} {fracs:?}");
+    assert_eq!(
+        d.text(&d.find("#count")),
+        format!("{want} samples"),
+        "{q} {fracs:?}"
+    );
     assert_eq!(d.find_all(".thumb").len(), want);
 
     // Sorted by error: sample 0 (everything missed) comes first.
     d.click(&d.find("#clear"));
-    d.script("document.getElementById('f-sort').value = 'error';", json!([]));
+    d.script(
+        "document.getElementById('f-sort').value = 'error';",
+        json!([]),
+    );
     d.script("document.body.dataset.ready = '';", json!([]));
     d.click(&d.find("#apply"));
     d.wait("the error order", &ready("#/gallery"), long);
@@ -440,9 +477,15 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     d.wait("the dashboard", &ready("#/dashboard"), long);
     assert_eq!(d.find_all("#visibility-chart rect").len(), 17 * 3);
     assert_eq!(d.find_all("svg.hist").len(), 5);
-    let labels: Vec<Option<String>> =
-        d.find_all("svg.hist").iter().map(|h| d.attr(h, "data-label")).collect();
-    assert!(labels.contains(&Some("camera distance".into())), "{labels:?}");
+    let labels: Vec<Option<String>> = d
+        .find_all("svg.hist")
+        .iter()
+        .map(|h| d.attr(h, "data-label"))
+        .collect();
+    assert!(
+        labels.contains(&Some("camera distance".into())),
+        "{labels:?}"
+    );
     assert!(d.text(&d.find("#dash-summary")).starts_with("12 samples"));
     let clips: std::collections::BTreeSet<&str> = metas
         .iter()
@@ -456,7 +499,9 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     d.wait("the results", &ready("#/results"), long);
     assert_eq!(d.find_all("#table-one tr").len(), 3);
     assert_eq!(d.find_all("#per-landmark tr").len(), 18);
-    let points = d.attr(&d.find("#pr-svg polyline.pr-complete"), "points").unwrap();
+    let points = d
+        .attr(&d.find("#pr-svg polyline.pr-complete"), "points")
+        .unwrap();
     assert!(points.split(' ').count() >= 2, "{points}");
     let shot = d.screenshot();
     assert_eq!(&shot[..8], b"\x89PNG\r\n\x1a\n");

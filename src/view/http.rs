@@ -136,7 +136,11 @@ fn handle_connection(stream: TcpStream, handler: &(dyn Fn(&Request) -> Response 
     let req = match read_request(&stream) {
         Ok(r) => r,
         Err(status) => {
-            write_response(&stream, &Response::error(status, "malformed request"), false);
+            write_response(
+                &stream,
+                &Response::error(status, "malformed request"),
+                false,
+            );
             return;
         }
     };
@@ -186,7 +190,10 @@ pub fn resolve_within(root: &Path, raw: &str) -> Option<PathBuf> {
     if rel.is_empty() || rel.contains('\0') || rel.contains('\\') || rel.starts_with('/') {
         return None;
     }
-    if rel.split('/').any(|c| c.is_empty() || c == "." || c == "..") {
+    if rel
+        .split('/')
+        .any(|c| c.is_empty() || c == "." || c == "..")
+    {
         return None;
     }
     let rel_path = Path::new(&rel);
@@ -220,7 +227,10 @@ mod tests {
     #[test]
     fn request_line_parsing() {
         let r = parse_request_line("GET /api/samples?page=2 HTTP/1.1\r\n").unwrap();
-        assert_eq!((r.method.as_str(), r.path.as_str()), ("GET", "/api/samples"));
+        assert_eq!(
+            (r.method.as_str(), r.path.as_str()),
+            ("GET", "/api/samples")
+        );
         assert_eq!(r.query, "page=2");
         assert!(parse_request_line("GET http://x/ HTTP/1.1").is_none());
         assert!(parse_request_line("GET / HTTP/1.1 extra").is_none());

@@ -1,6 +1,10 @@
 //! The viewer's sample index: one compact entry per sample with where its tar members lie and
 //! the figures the filters, sort orders and dashboard need, built once and cached beside the
-//! dataset in `.dihgen-view/index.json` (keyed by the SHA-256 of `manifest.json`).
+//! dataset in `.dihgen-view/index.bin` (keyed by the SHA-256 of `manifest.json`).
+//!
+//! The cache file is `DIHVIDX1`, a little-endian u32 length and the JSON of the index without
+//! its entries, then the entries in a fixed binary layout (see [`Index::encode`]), so that
+//! 200,000 entries load in a fraction of a second.
 //!
 //! Per-person figures: `height_px` is the height of the person's mask bounding box; `distance`
 //! is the distance in meters from the camera centre to the mid-hip point; `azimuth` is the
@@ -117,6 +121,39 @@ pub struct Index {
     pub entries: Vec<Entry>,
 }
 
+const MAGIC: &[u8; 8] = b"DIHVIDX1";
+
+/// Bounds-checked little-endian reader over the cache bytes.
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|&e| e <= self.b.len())
+            .ok_or_else(|| anyhow!("truncated at byte {} (wanted {n} more)", self.at))?;
+        let s = &self.b[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u16(&mut self) -> Result<u16> {
+        Ok(u16::from_le_bytes(self.take(2)?.try_into()?))
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into()?))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into()?))
+    }
+    fn f32(&mut self) -> Result<f32> {
+        Ok(f32::from_le_bytes(self.take(4)?.try_into()?))
+    }
+}
+
 /// A string table built in first-seen order, then sorted so that ids are deterministic.
 #[derive(Default)]
 struct Table(BTreeSet<String>);
@@ -156,7 +193,7 @@ fn hex(bytes: &[u8]) -> String {
 
 /// Path of the cached index of dataset `dir`.
 pub fn cache_path(dir: &Path) -> PathBuf {
-    dir.join(CACHE_DIR).join("index.json")
+    dir.join(CACHE_DIR).join("index.bin")
 }
 
 /// Reads the member table of a tar shard: (name, data offset, length) in file order.
@@ -226,8 +263,9 @@ fn read_shard(dir: &Path, file: &str, shard: u32) -> Result<Vec<Raw>> {
         };
         let (json, depth, mask) = (get("json")?, get("depth.png")?, get("mask.png")?);
         let slice = |s: Span| &bytes[s[0] as usize..(s[0] + s[1]) as usize];
-        let meta: SampleMeta = serde_json::from_slice(slice(json))
-            .with_context(|| format!("{}: member {key}.json: invalid sample JSON", path.display()))?;
+        let meta: SampleMeta = serde_json::from_slice(slice(json)).with_context(|| {
+            format!("{}: member {key}.json: invalid sample JSON", path.display())
+        })?;
         ensure!(
             meta.key == key,
             "{}: member {key}.json holds key {:?}",
@@ -456,7 +494,7 @@ impl Index {
         let hash = manifest_hash(dir)?;
         let path = cache_path(dir);
         if let Ok(bytes) = fs::read(&path) {
-            if let Ok(index) = serde_json::from_slice::<Index>(&bytes) {
+            if let Ok(index) = Index::decode(&bytes) {
                 if index.schema == INDEX_SCHEMA && index.manifest_sha256 == hash {
                     index
                         .check()
@@ -473,18 +511,16 @@ impl Index {
     /// Writes the index to `path` atomically (creating its folder).
     pub fn save(&self, path: &Path) -> Result<()> {
         if let Some(parent) = path.parent() {
-            fs::create_dir_all(parent)
-                .with_context(|| format!("creating {}", parent.display()))?;
+            fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
         }
-        let json = serde_json::to_vec(self)?;
-        write_atomic(path, &json).with_context(|| format!("writing {}", path.display()))
+        write_atomic(path, &self.encode()?).with_context(|| format!("writing {}", path.display()))
     }
 
     /// Reads an index file written by [`save`](Self::save) and checks its references.
     pub fn load(path: &Path) -> Result<Index> {
         let bytes = fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-        let index: Index = serde_json::from_slice(&bytes)
-            .with_context(|| format!("{}: invalid index JSON", path.display()))?;
+        let index = Index::decode(&bytes)
+            .with_context(|| format!("{}: invalid index file", path.display()))?;
         ensure!(
             index.schema == INDEX_SCHEMA,
             "{}: index schema {} (expected {INDEX_SCHEMA})",
@@ -514,7 +550,11 @@ impl Index {
                 self.shards.len()
             );
             if let Some(f) = e.fold {
-                ensure!((f as usize) < self.folds.len(), "sample {}: fold {f}", e.key);
+                ensure!(
+                    (f as usize) < self.folds.len(),
+                    "sample {}: fold {f}",
+                    e.key
+                );
             }
             for p in &e.people {
                 if p.character as usize >= self.characters.len()
@@ -526,6 +566,155 @@ impl Index {
             }
         }
         Ok(())
+    }
+
+    /// The cache file bytes: magic, header JSON (everything but the entries), then per entry:
+    /// key (u16 length + bytes), shard u32, json/depth/mask spans 6×u64, width u32, height u32,
+    /// fold i32 (−1: none), camera height f32, depth flag u8 + 3×f32, people u16, and per person
+    /// character u32, clip u32, frame u32, 17 visibility bytes, height, distance, azimuth f32.
+    pub fn encode(&self) -> Result<Vec<u8>> {
+        let header = Index {
+            entries: Vec::new(),
+            ..self.clone_header()
+        };
+        let head = serde_json::to_vec(&header)?;
+        let mut out = Vec::with_capacity(head.len() + self.entries.len() * 140);
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&(head.len() as u32).to_le_bytes());
+        out.extend_from_slice(&head);
+        out.extend_from_slice(&(self.entries.len() as u64).to_le_bytes());
+        let u32s = |out: &mut Vec<u8>, v: u32| out.extend_from_slice(&v.to_le_bytes());
+        let f32s = |out: &mut Vec<u8>, v: f32| out.extend_from_slice(&v.to_le_bytes());
+        for e in &self.entries {
+            ensure!(
+                e.key.len() <= u16::MAX as usize,
+                "sample key {} is too long",
+                e.key
+            );
+            ensure!(
+                e.people.len() <= u16::MAX as usize,
+                "sample {}: too many people",
+                e.key
+            );
+            out.extend_from_slice(&(e.key.len() as u16).to_le_bytes());
+            out.extend_from_slice(e.key.as_bytes());
+            u32s(&mut out, e.shard);
+            for span in [e.json, e.depth, e.mask] {
+                for v in span {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            u32s(&mut out, e.width);
+            u32s(&mut out, e.height);
+            out.extend_from_slice(&e.fold.map_or(-1i32, |f| f as i32).to_le_bytes());
+            f32s(&mut out, e.camera_height);
+            out.push(e.depth_m.is_some() as u8);
+            for v in e.depth_m.unwrap_or([0.0; 3]) {
+                f32s(&mut out, v);
+            }
+            out.extend_from_slice(&(e.people.len() as u16).to_le_bytes());
+            for p in &e.people {
+                ensure!(
+                    p.vis.len() == KEYPOINTS.len(),
+                    "sample {}: bad visibility",
+                    e.key
+                );
+                u32s(&mut out, p.character);
+                u32s(&mut out, p.clip);
+                u32s(&mut out, p.frame);
+                out.extend_from_slice(p.vis.as_bytes());
+                f32s(&mut out, p.height_px);
+                f32s(&mut out, p.distance);
+                f32s(&mut out, p.azimuth);
+            }
+        }
+        Ok(out)
+    }
+
+    fn clone_header(&self) -> Index {
+        Index {
+            schema: self.schema,
+            manifest_sha256: self.manifest_sha256.clone(),
+            name: self.name.clone(),
+            shards: self.shards.clone(),
+            folds: self.folds.clone(),
+            characters: self.characters.clone(),
+            clips: self.clips.clone(),
+            clip_stats: self.clip_stats.clone(),
+            entries: Vec::new(),
+        }
+    }
+
+    /// Parses bytes written by [`encode`](Self::encode); errors name the byte offset.
+    pub fn decode(bytes: &[u8]) -> Result<Index> {
+        let mut r = Reader { b: bytes, at: 0 };
+        ensure!(
+            r.take(MAGIC.len())? == MAGIC,
+            "not a dihgen view index (bad magic)"
+        );
+        let n = r.u32()? as usize;
+        let mut index: Index =
+            serde_json::from_slice(r.take(n)?).context("invalid index header JSON")?;
+        let count = r.u64()?;
+        ensure!(
+            count <= (bytes.len() / 60) as u64,
+            "entry count {count} does not fit the file size {}",
+            bytes.len()
+        );
+        let mut entries = Vec::with_capacity(count as usize);
+        for _ in 0..count {
+            let klen = r.u16()? as usize;
+            let key = std::str::from_utf8(r.take(klen)?)
+                .map_err(|_| anyhow!("sample key at byte {} is not UTF-8", r.at))?
+                .to_string();
+            let shard = r.u32()?;
+            let mut spans = [[0u64; 2]; 3];
+            for s in &mut spans {
+                *s = [r.u64()?, r.u64()?];
+            }
+            let (width, height) = (r.u32()?, r.u32()?);
+            let fold = r.u32()? as i32;
+            let camera_height = r.f32()?;
+            let has_depth = r.take(1)?[0] != 0;
+            let d = [r.f32()?, r.f32()?, r.f32()?];
+            let np = r.u16()? as usize;
+            let mut people = Vec::with_capacity(np);
+            for _ in 0..np {
+                let (character, clip, frame) = (r.u32()?, r.u32()?, r.u32()?);
+                let vis = std::str::from_utf8(r.take(KEYPOINTS.len())?)
+                    .map_err(|_| anyhow!("visibility at byte {} is not text", r.at))?
+                    .to_string();
+                people.push(PersonEntry {
+                    character,
+                    clip,
+                    frame,
+                    vis,
+                    height_px: r.f32()?,
+                    distance: r.f32()?,
+                    azimuth: r.f32()?,
+                });
+            }
+            entries.push(Entry {
+                key,
+                shard,
+                json: spans[0],
+                depth: spans[1],
+                mask: spans[2],
+                width,
+                height,
+                fold: (fold >= 0).then_some(fold as u32),
+                people,
+                camera_height,
+                depth_m: has_depth.then_some(d),
+            });
+        }
+        ensure!(
+            r.at == bytes.len(),
+            "{} trailing bytes after the entries",
+            bytes.len() - r.at
+        );
+        index.entries = entries;
+        Ok(index)
     }
 
     /// Id (position) of the sample with `key`.
@@ -719,7 +908,10 @@ pub(crate) mod tests {
         let [a, b, c] = &index.entries[..] else {
             panic!()
         };
-        assert_eq!((a.key.as_str(), a.shard, b.shard, c.shard), ("s000000000", 0, 0, 1));
+        assert_eq!(
+            (a.key.as_str(), a.shard, b.shard, c.shard),
+            ("s000000000", 0, 0, 1)
+        );
         assert_eq!((a.fold, b.fold, c.fold), (Some(1), Some(0), None));
         assert_eq!(a.visible_fraction(), 1.0);
         assert!((b.visible_fraction() - 25.0 / 34.0).abs() < 1e-6);
@@ -737,7 +929,11 @@ pub(crate) mod tests {
         assert_eq!(c.depth_m, None);
         let walk = &index.clip_stats[1];
         assert_eq!((walk.people, walk.distinct_frames), (2, 1));
-        assert!(walk.spread_m.abs() < 1e-6, "identical poses: {}", walk.spread_m);
+        assert!(
+            walk.spread_m.abs() < 1e-6,
+            "identical poses: {}",
+            walk.spread_m
+        );
         // The recorded byte ranges hold the members.
         let bytes = crate::view::read_span(&dir.path().join(&index.shards[1]), c.json).unwrap();
         let back: SampleMeta = serde_json::from_slice(&bytes).unwrap();
@@ -760,19 +956,27 @@ pub(crate) mod tests {
         assert_eq!(again, first);
         // A changed manifest (here: the same content re-serialized compactly) rebuilds.
         let m = Manifest::read(dir.path()).unwrap();
-        fs::write(dir.path().join(MANIFEST_FILE), serde_json::to_vec(&m).unwrap()).unwrap();
+        fs::write(
+            dir.path().join(MANIFEST_FILE),
+            serde_json::to_vec(&m).unwrap(),
+        )
+        .unwrap();
         let (rebuilt, built) = Index::open(dir.path()).unwrap();
         assert!(built);
         assert_ne!(rebuilt.manifest_sha256, first.manifest_sha256);
         // A corrupt cache is rebuilt too.
-        fs::write(cache_path(dir.path()), b"{not json").unwrap();
+        fs::write(cache_path(dir.path()), b"DIHVIDX1garbage").unwrap();
         assert!(Index::open(dir.path()).unwrap().1);
         // An index whose ids point nowhere is refused on load.
         let mut bad = rebuilt.clone();
         bad.entries[0].people[0].character = 9;
-        bad.save(&dir.path().join("bad.json")).unwrap();
-        let err = Index::load(&dir.path().join("bad.json")).unwrap_err();
+        bad.save(&dir.path().join("bad.bin")).unwrap();
+        let err = Index::load(&dir.path().join("bad.bin")).unwrap_err();
         assert!(format!("{err:#}").contains("bad person record"), "{err:#}");
+        // A truncated file is refused with the place it ends.
+        let bytes = rebuilt.encode().unwrap();
+        let err = Index::decode(&bytes[..bytes.len() - 3]).unwrap_err();
+        assert!(format!("{err:#}").contains("truncated at byte"), "{err:#}");
     }
 
     #[test]

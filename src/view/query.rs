@@ -84,7 +84,10 @@ impl Query {
 
     /// The raw value of `name`; empty values count as absent.
     pub fn str(&self, name: &str) -> Option<&str> {
-        self.0.get(name).map(String::as_str).filter(|v| !v.is_empty())
+        self.0
+            .get(name)
+            .map(String::as_str)
+            .filter(|v| !v.is_empty())
     }
 
     /// A finite number, or an error naming the parameter.
@@ -104,7 +107,9 @@ impl Query {
             None => Ok(default),
             Some(v) => match v.parse::<u64>() {
                 Ok(x) if (lo..=hi).contains(&x) => Ok(x),
-                _ => Err(bad(format!("{name}={v:?} is not an integer in {lo}..={hi}"))),
+                _ => Err(bad(format!(
+                    "{name}={v:?} is not an integer in {lo}..={hi}"
+                ))),
             },
         }
     }
@@ -422,7 +427,10 @@ mod tests {
         assert_eq!(select(&ix, "visible_max=0.8").unwrap(), [1, 2]);
         assert_eq!(select(&ix, "height_min=90").unwrap(), [0]);
         assert_eq!(select(&ix, "height_min=60&height_max=85").unwrap(), [1]);
-        assert_eq!(select(&ix, "distance_min=2.5&distance_max=3.5").unwrap(), [0, 1]);
+        assert_eq!(
+            select(&ix, "distance_min=2.5&distance_max=3.5").unwrap(),
+            [0, 1]
+        );
         assert_eq!(select(&ix, "distance_min=4").unwrap(), Vec::<u32>::new());
         for bad in [
             "fold=nope",

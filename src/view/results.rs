@@ -107,6 +107,11 @@ pub fn read_meta(index: &Index, data_dir: &Path, id: usize) -> Result<SampleMeta
     let e = &index.entries[id];
     let path = data_dir.join(&index.shards[e.shard as usize]);
     let bytes = super::read_span(&path, e.json)?;
-    serde_json::from_slice(&bytes)
-        .with_context(|| format!("{}: member {}.json: invalid sample JSON", path.display(), e.key))
+    serde_json::from_slice(&bytes).with_context(|| {
+        format!(
+            "{}: member {}.json: invalid sample JSON",
+            path.display(),
+            e.key
+        )
+    })
 }

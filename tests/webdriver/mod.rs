@@ -28,7 +28,8 @@ pub fn browser() -> Result<(PathBuf, PathBuf), String> {
         .iter()
         .find_map(|n| which(n))
         .ok_or("no chromium on PATH (apt install chromium)")?;
-    let driver = which("chromedriver").ok_or("no chromedriver on PATH (apt install chromium-driver)")?;
+    let driver =
+        which("chromedriver").ok_or("no chromedriver on PATH (apt install chromium-driver)")?;
     Ok((chrome, driver))
 }
 
@@ -41,7 +42,12 @@ fn free_port() -> u16 {
 }
 
 /// Sends one HTTP/1.1 request and returns (status, body).
-fn http(port: u16, method: &str, path: &str, body: Option<&Value>) -> std::io::Result<(u16, Vec<u8>)> {
+fn http(
+    port: u16,
+    method: &str,
+    path: &str,
+    body: Option<&Value>,
+) -> std::io::Result<(u16, Vec<u8>)> {
     let mut s = TcpStream::connect(("127.0.0.1", port))?;
     s.set_read_timeout(Some(Duration::from_secs(60)))?;
     let payload = body.map(|b| b.to_string()).unwrap_or_default();
@@ -61,7 +67,9 @@ fn http(port: u16, method: &str, path: &str, body: Option<&Value>) -> std::io::R
         }
         let n = s.read(&mut buf)?;
         if n == 0 {
-            return Err(std::io::Error::other("connection closed before the HTTP head"));
+            return Err(std::io::Error::other(
+                "connection closed before the HTTP head",
+            ));
         }
         raw.extend_from_slice(&buf[..n]);
     };
@@ -101,7 +109,8 @@ fn http(port: u16, method: &str, path: &str, body: Option<&Value>) -> std::io::R
 fn dechunk(mut b: &[u8]) -> Vec<u8> {
     let mut out = Vec::new();
     while let Some(eol) = b.windows(2).position(|w| w == b"\r\n") {
-        let size = usize::from_str_radix(String::from_utf8_lossy(&b[..eol]).trim(), 16).unwrap_or(0);
+        let size =
+            usize::from_str_radix(String::from_utf8_lossy(&b[..eol]).trim(), 16).unwrap_or(0);
         if size == 0 {
             break;
         }
@@ -158,7 +167,10 @@ impl Driver {
                     break;
                 }
             }
-            assert!(t0.elapsed() < Duration::from_secs(30), "chromedriver did not become ready");
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "chromedriver did not become ready"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
         let caps = json!({"capabilities": {"alwaysMatch": {
@@ -202,7 +214,11 @@ impl Driver {
 
     /// Runs a synchronous script and returns its result.
     pub fn script(&self, js: &str, args: Value) -> Value {
-        self.call("POST", &self.s("/execute/sync"), Some(json!({"script": js, "args": args})))
+        self.call(
+            "POST",
+            &self.s("/execute/sync"),
+            Some(json!({"script": js, "args": args})),
+        )
     }
 
     /// Element ids matching a CSS selector.
@@ -213,7 +229,11 @@ impl Driver {
             Some(json!({"using": "css selector", "value": css})),
         );
         v.as_array()
-            .map(|a| a.iter().filter_map(|e| e[ELEMENT].as_str().map(String::from)).collect())
+            .map(|a| {
+                a.iter()
+                    .filter_map(|e| e[ELEMENT].as_str().map(String::from))
+                    .collect()
+            })
             .unwrap_or_default()
     }
 
@@ -237,9 +257,13 @@ impl Driver {
     }
 
     pub fn attr(&self, element: &str, name: &str) -> Option<String> {
-        self.call("GET", &self.s(&format!("/element/{element}/attribute/{name}")), None)
-            .as_str()
-            .map(String::from)
+        self.call(
+            "GET",
+            &self.s(&format!("/element/{element}/attribute/{name}")),
+            None,
+        )
+        .as_str()
+        .map(String::from)
     }
 
     /// Types `text` into an input element.
@@ -253,7 +277,11 @@ impl Driver {
 
     /// PNG screenshot of the page.
     pub fn screenshot(&self) -> Vec<u8> {
-        base64_decode(self.call("GET", &self.s("/screenshot"), None).as_str().unwrap_or(""))
+        base64_decode(
+            self.call("GET", &self.s("/screenshot"), None)
+                .as_str()
+                .unwrap_or(""),
+        )
     }
 
     /// Polls `cond` (a script returning a boolean) until true; panics after `timeout`.
@@ -278,7 +306,12 @@ impl Driver {
 impl Drop for Driver {
     fn drop(&mut self) {
         if !self.session.is_empty() {
-            let _ = http(self.port, "DELETE", &format!("/session/{}", self.session), None);
+            let _ = http(
+                self.port,
+                "DELETE",
+                &format!("/session/{}", self.session),
+                None,
+            );
         }
         let _ = self.child.kill();
         let _ = self.child.wait();

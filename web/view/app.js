@@ -168,7 +168,7 @@ async function showSample(id) {
     KEYPOINTS.forEach((k, i) => t.append(el("tr", {}, el("td", {}, k),
       el("td", { class: "num" }, s.match.ground_truth[i]), el("td", { class: "num" }, s.match.predictions[i]),
       el("td", { class: "num" }, s.match.missed[i]), el("td", { class: "num" }, s.match.spurious[i]))));
-    errs.append(el("p", { id: "sample-error-total" }, `κ = ${state.info.results.error_kappa}: missed ` +
+    errs.append(el("p", { id: "sample-error-total" }, `κ = ${state.info.results.error_kappa.toFixed(2)}: missed ` +
       `${s.summary.error.missed}, spurious ${s.summary.error.spurious}`), t);
   } else if (state.info.results.predictions) errs.append(el("p", {}, "no predictions for this image"));
   $("sample-json").textContent = JSON.stringify(m, null, 1);
@@ -220,9 +220,9 @@ function nameTable(table, head, rows) {
 async function showDashboard() {
   const st = await api("/api/stats?" + filterQuery());
   $("dash-summary").textContent = `${st.samples} samples, ${st.people} people (filters apply)`;
-  const W = 720, H = 180, L = 40, B = 60;
+  const W = 780, H = 190, L = 40, B = 64;
   const vis = svg("svg", { width: W, height: H, id: "visibility-chart" });
-  const bw = (W - L) / st.keypoints.length;
+  const bw = (W - L - 50) / st.keypoints.length;
   st.visibility.forEach((v, i) => {
     let y = H - B;
     [["bar-v", v[0], "visible"], ["bar-o", v[1], "occluded"], ["bar-x", v[2], "outside"]].forEach(([cls, f, name]) => {
