@@ -390,9 +390,9 @@ impl PoseAcc {
                 d[1],
                 d[0] * forward[0] + d[2] * forward[2],
             ];
-            for a in 0..3 {
-                self.sum[3 * k + a] += v[a];
-                self.sumsq += v[a] * v[a];
+            for (a, x) in v.iter().enumerate() {
+                self.sum[3 * k + a] += x;
+                self.sumsq += x * x;
             }
         }
         self.n += 1;
