@@ -504,7 +504,10 @@ impl Index {
             }
         }
         let index = Index::build(&dataset)?;
-        index.save(&path)?;
+        if let Err(e) = index.save(&path) {
+            // A read-only dataset still opens; it is just indexed again next time.
+            eprintln!("warning: could not cache the index: {e:#}");
+        }
         Ok((index, true))
     }
 
@@ -784,7 +787,13 @@ pub(crate) mod tests {
 
     /// A person standing at the origin facing +z (left hip at +x), 17 keypoints with the given
     /// visibilities, mask box `h` pixels tall.
-    fn person(mask_id: u8, character: &str, clip: &str, vis: [u8; 17], h: f32) -> Person {
+    pub(crate) fn person(
+        mask_id: u8,
+        character: &str,
+        clip: &str,
+        vis: [u8; 17],
+        h: f32,
+    ) -> Person {
         let keypoints = KEYPOINTS
             .iter()
             .enumerate()
@@ -816,7 +825,12 @@ pub(crate) mod tests {
         }
     }
 
-    fn meta(i: u64, fold: Option<&str>, camera: [f32; 3], people: Vec<Person>) -> SampleMeta {
+    pub(crate) fn meta(
+        i: u64,
+        fold: Option<&str>,
+        camera: [f32; 3],
+        people: Vec<Person>,
+    ) -> SampleMeta {
         SampleMeta {
             schema: crate::sample::SCHEMA,
             key: format!("s{i:09}"),

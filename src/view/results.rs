@@ -115,3 +115,91 @@ pub fn read_meta(index: &Index, data_dir: &Path, id: usize) -> Result<SampleMeta
         )
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::{evaluate, EvalConfig};
+    use crate::predictions::PredictedKeypoint;
+    use crate::view::index::tests::{meta, person, tiny_dataset};
+
+    fn kp(x: f32, y: f32) -> Option<PredictedKeypoint> {
+        Some(PredictedKeypoint { x, y, score: 1.0 })
+    }
+
+    #[test]
+    fn image_matching_counts_missed_and_spurious() {
+        // Keypoint k of the person is at (10 + k, 5 + k); its height h is 16 px, so κh = 1.6.
+        let m = meta(
+            0,
+            None,
+            [0.0, 1.5, 3.0],
+            vec![person(1, "a", "c", [2; 17], 90.0)],
+        );
+        let mut first = [None; 17];
+        for (k, slot) in first.iter_mut().enumerate().take(10) {
+            let shift = if k < 5 { 0.5 } else { 5.0 };
+            *slot = kp(10.0 + k as f32 + shift, 5.0 + k as f32);
+        }
+        let mut second = [None; 17];
+        second[0] = kp(200.0, 200.0);
+        let people = vec![
+            PredictedPerson {
+                keypoints: first,
+                score: 1.0,
+            },
+            PredictedPerson {
+                keypoints: second,
+                score: 1.0,
+            },
+        ];
+        let got = match_image(&m, &people, ERROR_KAPPA);
+        assert_eq!(got.missed_total(), 12);
+        assert_eq!(got.spurious_total(), 6);
+        assert_eq!((got.ground_truth[0], got.predictions[0]), (1, 2));
+        assert_eq!((got.missed[0], got.spurious[0]), (0, 1));
+        assert_eq!((got.missed[7], got.spurious[7]), (1, 1));
+        assert_eq!((got.missed[12], got.spurious[12]), (1, 0));
+        // The same outcome as the evaluator's: at κ = 0.10 the Neck has precision 1/2, recall 1.
+        let mut preds = Predictions::default();
+        preds.images.insert(m.key.clone(), people);
+        let config = EvalConfig {
+            kappas: vec![ERROR_KAPPA],
+            taus: vec![],
+        };
+        let report = evaluate([&m], &preds, &config).unwrap();
+        let neck = &report.per_landmark[0];
+        assert_eq!((neck.precision, neck.recall), (Some(0.5), Some(1.0)));
+        let wrist = &report.per_landmark[8];
+        assert_eq!((wrist.precision, wrist.recall), (Some(0.0), Some(0.0)));
+    }
+
+    #[test]
+    fn results_folder_is_checked_against_the_dataset() {
+        let data = tempfile::tempdir().unwrap();
+        tiny_dataset(data.path());
+        let (index, _) = Index::open(data.path()).unwrap();
+        let res = tempfile::tempdir().unwrap();
+        let err = Results::load(res.path(), &index, data.path())
+            .err()
+            .unwrap();
+        assert!(
+            format!("{err:#}").contains("neither report.json"),
+            "{err:#}"
+        );
+        let mut preds = Predictions::default();
+        preds.images.insert("s000000001".into(), vec![]);
+        preds.write(&res.path().join("predictions.json")).unwrap();
+        let r = Results::load(res.path(), &index, data.path()).unwrap();
+        assert!(r.report.is_none());
+        assert!(r.errors[0].is_none() && r.people(0).is_none());
+        let m = r.errors[1].as_ref().unwrap();
+        assert_eq!((m.missed_total(), m.spurious_total()), (16 + 17, 0));
+        preds.images.insert("s999".into(), vec![]);
+        preds.write(&res.path().join("predictions.json")).unwrap();
+        let err = Results::load(res.path(), &index, data.path())
+            .err()
+            .unwrap();
+        assert!(format!("{err:#}").contains("first: s999"), "{err:#}");
+    }
+}
