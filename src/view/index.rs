@@ -171,14 +171,17 @@ impl Table {
 }
 
 /// A sample read from a shard, before its strings are interned.
+/// (Only the compact entry is kept, so memory stays proportional to the index size.)
 struct Raw {
-    meta: SampleMeta,
-    shard: u32,
-    json: Span,
-    depth: Span,
-    mask: Span,
-    depth_m: Option<[f32; 3]>,
+    /// The entry with its fold, character and clip ids still unset.
+    entry: Entry,
+    fold: Option<String>,
+    /// Character and clip of each person.
+    names: Vec<(String, String)>,
 }
+
+/// One shard's samples and its per-clip pose accumulators.
+type ShardScan = (Vec<Raw>, BTreeMap<String, PoseAcc>);
 
 /// SHA-256 of the dataset's manifest file, hex.
 pub fn manifest_hash(dir: &Path) -> Result<String> {
@@ -231,11 +234,12 @@ fn median_range(mut values: Vec<u16>) -> Option<[f32; 3]> {
 }
 
 /// Reads one shard's samples (members must be consecutive per key, as `shard` writes them).
-fn read_shard(dir: &Path, file: &str, shard: u32) -> Result<Vec<Raw>> {
+fn read_shard(dir: &Path, file: &str, shard: u32) -> Result<ShardScan> {
     let path = dir.join(file);
     let bytes = fs::read(&path).with_context(|| format!("reading shard {}", path.display()))?;
     let members = tar_members(&path, &bytes)?;
-    let mut out = Vec::new();
+    // Group the members by sample, then decode the samples in parallel.
+    let mut groups: Vec<(String, BTreeMap<String, Span>)> = Vec::new();
     let mut i = 0;
     while i < members.len() {
         let key = members[i]
@@ -249,59 +253,95 @@ fn read_shard(dir: &Path, file: &str, shard: u32) -> Result<Vec<Raw>> {
                     members[i].0
                 )
             })?;
-        let mut parts: BTreeMap<&str, Span> = BTreeMap::new();
+        let mut parts = BTreeMap::new();
         while i < members.len() && members[i].0.split_once('.').map(|(k, _)| k) == Some(&key) {
             let (name, start, len) = &members[i];
-            parts.insert(&name[key.len() + 1..], [*start, *len]);
+            parts.insert(name[key.len() + 1..].to_string(), [*start, *len]);
             i += 1;
         }
-        let get = |suffix: &str| {
-            parts
-                .get(suffix)
-                .copied()
-                .ok_or_else(|| anyhow!("{}: sample {key}: missing {key}.{suffix}", path.display()))
-        };
-        let (json, depth, mask) = (get("json")?, get("depth.png")?, get("mask.png")?);
-        let slice = |s: Span| &bytes[s[0] as usize..(s[0] + s[1]) as usize];
-        let meta: SampleMeta = serde_json::from_slice(slice(json)).with_context(|| {
-            format!("{}: member {key}.json: invalid sample JSON", path.display())
-        })?;
-        ensure!(
-            meta.key == key,
-            "{}: member {key}.json holds key {:?}",
-            path.display(),
-            meta.key
-        );
-        let d = decode_depth_png(slice(depth))
-            .with_context(|| format!("{}: member {key}.depth.png", path.display()))?;
-        let m = decode_mask_png(slice(mask))
-            .with_context(|| format!("{}: member {key}.mask.png", path.display()))?;
-        ensure!(
-            (d.width, d.height) == (m.width, m.height),
-            "{}: sample {key}: depth is {}×{} but mask is {}×{}",
-            path.display(),
-            d.width,
-            d.height,
-            m.width,
-            m.height
-        );
-        let person_depth: Vec<u16> = d
-            .data
-            .iter()
-            .zip(&m.data)
-            .filter(|(&z, &id)| z != 0 && id != 0)
-            .map(|(&z, _)| z)
-            .collect();
-        out.push(Raw {
-            meta,
+        groups.push((key, parts));
+    }
+    let decoded: Vec<(Raw, SampleMeta)> = groups
+        .par_iter()
+        .map(|(key, parts)| read_sample(&path, &bytes, shard, key, parts))
+        .collect::<Result<_>>()?;
+    let mut poses: BTreeMap<String, PoseAcc> = BTreeMap::new();
+    let mut out = Vec::with_capacity(decoded.len());
+    for (raw, meta) in decoded {
+        for p in &meta.people {
+            poses.entry(p.clip.clone()).or_default().add(p);
+        }
+        out.push(raw);
+    }
+    Ok((out, poses))
+}
+
+/// Decodes one sample's members into its entry (and its labels, for the pose statistics).
+fn read_sample(
+    path: &Path,
+    bytes: &[u8],
+    shard: u32,
+    key: &str,
+    parts: &BTreeMap<String, Span>,
+) -> Result<(Raw, SampleMeta)> {
+    let get = |suffix: &str| {
+        parts
+            .get(suffix)
+            .copied()
+            .ok_or_else(|| anyhow!("{}: sample {key}: missing {key}.{suffix}", path.display()))
+    };
+    let (json, depth, mask) = (get("json")?, get("depth.png")?, get("mask.png")?);
+    let slice = |s: Span| &bytes[s[0] as usize..(s[0] + s[1]) as usize];
+    let meta: SampleMeta = serde_json::from_slice(slice(json))
+        .with_context(|| format!("{}: member {key}.json: invalid sample JSON", path.display()))?;
+    ensure!(
+        meta.key == key,
+        "{}: member {key}.json holds key {:?}",
+        path.display(),
+        meta.key
+    );
+    let d = decode_depth_png(slice(depth))
+        .with_context(|| format!("{}: member {key}.depth.png", path.display()))?;
+    let m = decode_mask_png(slice(mask))
+        .with_context(|| format!("{}: member {key}.mask.png", path.display()))?;
+    ensure!(
+        (d.width, d.height) == (m.width, m.height),
+        "{}: sample {key}: depth is {}×{} but mask is {}×{}",
+        path.display(),
+        d.width,
+        d.height,
+        m.width,
+        m.height
+    );
+    let person_depth: Vec<u16> = d
+        .data
+        .iter()
+        .zip(&m.data)
+        .filter(|(&z, &id)| z != 0 && id != 0)
+        .map(|(&z, _)| z)
+        .collect();
+    let raw = Raw {
+        entry: Entry {
+            key: meta.key.clone(),
             shard,
             json,
             depth,
             mask,
+            width: meta.intrinsics.width,
+            height: meta.intrinsics.height,
+            fold: None,
+            people: meta.people.iter().map(|p| person_entry(&meta, p)).collect(),
+            camera_height: meta.camera_position[1],
             depth_m: median_range(person_depth),
-        });
-    }
-    Ok(out)
+        },
+        fold: meta.fold.clone(),
+        names: meta
+            .people
+            .iter()
+            .map(|p| (p.character.clone(), p.clip.clone()))
+            .collect(),
+    };
+    Ok((raw, meta))
 }
 
 /// Unit vectors (lateral = towards the person's left, forward) of the body on the floor plane
@@ -324,12 +364,8 @@ fn body_frame(meta: &crate::sample::Person) -> Option<([f64; 3], [f64; 3], [f64;
     Some((mid, lateral, forward))
 }
 
-fn person_entry(
-    meta: &SampleMeta,
-    p: &crate::sample::Person,
-    characters: &BTreeMap<String, u32>,
-    clips: &BTreeMap<String, u32>,
-) -> PersonEntry {
+/// A person's entry, with character and clip ids left 0 (set when the tables are known).
+fn person_entry(meta: &SampleMeta, p: &crate::sample::Person) -> PersonEntry {
     let vis: String = p
         .keypoints
         .iter()
@@ -351,8 +387,8 @@ fn person_entry(
         }
     }
     PersonEntry {
-        character: characters[&p.character],
-        clip: clips[&p.clip],
+        character: 0,
+        clip: 0,
         frame: p.frame,
         vis,
         height_px: p.bbox_mask[3],
@@ -398,6 +434,18 @@ impl PoseAcc {
         self.n += 1;
     }
 
+    fn merge(&mut self, o: &PoseAcc) {
+        if self.sum.is_empty() {
+            self.sum = vec![0.0; 3 * KEYPOINTS.len()];
+        }
+        for (a, b) in self.sum.iter_mut().zip(&o.sum) {
+            *a += b;
+        }
+        self.n += o.n;
+        self.sumsq += o.sumsq;
+        self.frames.extend(&o.frames);
+    }
+
     fn stats(&self) -> ClipStats {
         let spread_m = if self.n == 0 {
             0.0
@@ -419,12 +467,12 @@ impl Index {
     pub fn build(dataset: &Dataset) -> Result<Index> {
         let dir = dataset.dir();
         let shards: Vec<String> = dataset.shards().iter().map(|s| s.file.clone()).collect();
-        let per_shard: Vec<Vec<Raw>> = shards
+        let per_shard: Vec<ShardScan> = shards
             .par_iter()
             .enumerate()
             .map(|(i, f)| read_shard(dir, f, i as u32))
             .collect::<Result<_>>()?;
-        for (info, raws) in dataset.shards().iter().zip(&per_shard) {
+        for (info, (raws, _)) in dataset.shards().iter().zip(&per_shard) {
             ensure!(
                 raws.len() as u64 == info.samples,
                 "{}: shard holds {} samples, the manifest says {}",
@@ -433,46 +481,41 @@ impl Index {
                 info.samples
             );
         }
-        let raws: Vec<Raw> = per_shard.into_iter().flatten().collect();
         let (mut folds, mut characters, mut clips) =
             (Table::default(), Table::default(), Table::default());
-        for r in &raws {
-            if let Some(f) = &r.meta.fold {
-                folds.0.insert(f.clone());
+        let mut poses: BTreeMap<String, PoseAcc> = BTreeMap::new();
+        for (raws, acc) in &per_shard {
+            for r in raws {
+                if let Some(f) = &r.fold {
+                    folds.0.insert(f.clone());
+                }
+                for (c, k) in &r.names {
+                    characters.0.insert(c.clone());
+                    clips.0.insert(k.clone());
+                }
             }
-            for p in &r.meta.people {
-                characters.0.insert(p.character.clone());
-                clips.0.insert(p.clip.clone());
+            for (clip, a) in acc {
+                poses.entry(clip.clone()).or_default().merge(a);
             }
         }
         let (folds, fold_ids) = folds.ids();
         let (characters, character_ids) = characters.ids();
         let (clips, clip_ids) = clips.ids();
-        let mut acc = vec![PoseAcc::default(); clips.len()];
-        let mut entries = Vec::with_capacity(raws.len());
-        for r in raws {
-            for p in &r.meta.people {
-                acc[clip_ids[&p.clip] as usize].add(p);
+        let acc: Vec<PoseAcc> = clips
+            .iter()
+            .map(|c| poses.remove(c).unwrap_or_default())
+            .collect();
+        let mut entries = Vec::with_capacity(dataset.len() as usize);
+        for (raws, _) in per_shard {
+            for r in raws {
+                let mut e = r.entry;
+                e.fold = r.fold.as_ref().map(|f| fold_ids[f]);
+                for (p, (c, k)) in e.people.iter_mut().zip(&r.names) {
+                    p.character = character_ids[c];
+                    p.clip = clip_ids[k];
+                }
+                entries.push(e);
             }
-            let people = r
-                .meta
-                .people
-                .iter()
-                .map(|p| person_entry(&r.meta, p, &character_ids, &clip_ids))
-                .collect();
-            entries.push(Entry {
-                key: r.meta.key.clone(),
-                shard: r.shard,
-                json: r.json,
-                depth: r.depth,
-                mask: r.mask,
-                width: r.meta.intrinsics.width,
-                height: r.meta.intrinsics.height,
-                fold: r.meta.fold.as_ref().map(|f| fold_ids[f]),
-                people,
-                camera_height: r.meta.camera_position[1],
-                depth_m: r.depth_m,
-            });
         }
         Ok(Index {
             schema: INDEX_SCHEMA,
