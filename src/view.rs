@@ -580,3 +580,71 @@ pub fn bench(samples: usize) -> Result<BenchView> {
         first_page_s: t1.elapsed().as_secs_f64(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn get(v: &Viewer, target: &str) -> Response {
+        let (path, query) = target.split_once('?').unwrap_or((target, ""));
+        v.handle(&Request {
+            method: "GET".into(),
+            path: path.into(),
+            query: query.into(),
+        })
+    }
+
+    #[test]
+    fn handler_answers_every_request_with_a_status() {
+        let dir = tempfile::tempdir().unwrap();
+        index::tests::tiny_dataset(dir.path());
+        let (v, built) = Viewer::open(dir.path(), None).unwrap();
+        assert!(built);
+        for (target, status) in [
+            ("/", 200),
+            ("/app.js", 200),
+            ("/api/info", 200),
+            ("/api/samples?fold=train", 200),
+            ("/api/samples?sort=visible&limit=1", 200),
+            ("/api/stats?character=bob", 200),
+            ("/api/sample/2", 200),
+            (
+                "/img/1.png?size=full&layers=depth,mask,outline,keypoints,limbs,bbox,parts",
+                200,
+            ),
+            ("/img/2.png?layers=", 200),
+            ("/files/data/manifest.json", 200),
+            ("/api/samples?sort=error", 400),
+            ("/api/samples?offset=1e3", 400),
+            ("/api/sample/3", 404),
+            ("/api/sample/18446744073709551616", 400),
+            ("/api/report", 404),
+            ("/files/results/report.json", 404),
+            ("/files/data/.%2e/x", 404),
+            ("/img/1.png?layers=%", 400),
+            ("/nothing", 404),
+        ] {
+            let r = get(&v, target);
+            assert_eq!(
+                r.status,
+                status,
+                "{target}: {}",
+                String::from_utf8_lossy(&r.body)
+            );
+        }
+        let page: serde_json::Value =
+            serde_json::from_slice(&get(&v, "/api/samples?sort=visible").body).unwrap();
+        let ids: Vec<u64> = page["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["id"].as_u64().unwrap())
+            .collect();
+        assert_eq!(ids, [2, 1, 0]);
+        // Rendering is cached: the same request gives the same bytes.
+        let a = get(&v, "/img/0.png?size=full&scale=2").body;
+        assert_eq!(a, get(&v, "/img/0.png?size=full&scale=2").body);
+        let img = image::load_from_memory(&a).unwrap();
+        assert_eq!((img.width(), img.height()), (16, 12));
+    }
+}

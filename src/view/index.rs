@@ -546,6 +546,12 @@ impl Index {
                 }
             }
         }
+        eprintln!(
+            "indexing {} samples of {} (once; cached in {})",
+            dataset.len(),
+            dir.display(),
+            path.display()
+        );
         let index = Index::build(&dataset)?;
         if let Err(e) = index.save(&path) {
             // A read-only dataset still opens; it is just indexed again next time.
