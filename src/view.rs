@@ -49,6 +49,9 @@ pub const THUMB_WIDTH: u32 = 192;
 /// Bytes of rendered PNGs kept in memory.
 pub const CACHE_BYTES: usize = 48 << 20;
 
+/// Largest file served from `/files/...` (keeps memory bounded; shards are not downloads).
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
+
 /// Largest page of `/api/samples`.
 pub const MAX_LIMIT: u64 = 500;
 
@@ -473,6 +476,14 @@ fn png_response(body: Vec<u8>) -> Response {
 fn serve_file(root: &Path, rel: &str) -> Result<Response, Fail> {
     let path = http::resolve_within(root, rel)
         .ok_or_else(|| Fail::NotFound(format!("no file {rel:?} in the served folder")))?;
+    let len = std::fs::metadata(&path)
+        .with_context(|| format!("reading {}", path.display()))?
+        .len();
+    if len > MAX_FILE_BYTES {
+        return Err(Fail::NotFound(format!(
+            "{rel:?} is {len} bytes; the viewer serves files up to {MAX_FILE_BYTES} bytes"
+        )));
+    }
     let body = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
     Ok(Response::ok(http::content_type(&path), body))
 }
