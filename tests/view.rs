@@ -432,7 +432,10 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
         .iter()
         .filter(|c| !c.starts_with("missed"))
         .all(|c| c.contains(&character)));
+    d.script("document.body.dataset.ready = '';", json!([]));
     d.click(&d.find("#clear"));
+    d.wait("the cleared gallery", &ready("#/gallery"), long);
+    assert_eq!(d.text(&d.find("#count")), "12 samples");
     let frac = |m: &SampleMeta| {
         let v = m
             .people
@@ -459,7 +462,10 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     assert_eq!(d.find_all(".thumb").len(), want);
 
     // Sorted by error: sample 0 (everything missed) comes first.
+    d.script("document.body.dataset.ready = '';", json!([]));
     d.click(&d.find("#clear"));
+    d.wait("the cleared gallery", &ready("#/gallery"), long);
+    assert_eq!(d.text(&d.find("#count")), "12 samples");
     d.script(
         "document.getElementById('f-sort').value = 'error';",
         json!([]),
