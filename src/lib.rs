@@ -61,3 +61,4 @@ pub mod skin;
 pub mod split;
 #[cfg(feature = "train")]
 pub mod train;
+pub mod view;
