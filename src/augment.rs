@@ -19,6 +19,15 @@ use crate::camera::Intrinsics;
 use crate::composite::DepthSample;
 use crate::rng::Rng;
 
+/// Nearest integer, halves up (`floor(x + 0.5)`), without a libm call (`f32::round` is one on
+/// baseline x86-64); saturates outside the i32 range.
+#[inline]
+fn round_i32(x: f32) -> i32 {
+    let t = x + 0.5;
+    let i = t as i32;
+    i - ((i as f32) > t) as i32
+}
+
 /// Augmentation settings (defaults: the paper's pixel noise and rotation only).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AugmentConfig {
@@ -69,6 +78,8 @@ pub struct Augmenter {
     idx: Vec<u32>,
     /// Per output column: (cos θ · px, sin θ · px).
     col: Vec<(f32, f32)>,
+    /// Per output column of an unrotated, unscaled warp: the source column (`u32::MAX`: none).
+    src_col: Vec<u32>,
 }
 
 impl Augmenter {
@@ -150,22 +161,61 @@ impl Augmenter {
             (c * px, sn * px)
         }));
         let iwu = k.width as usize;
-        for v in 0..oh {
-            let py = (v as u32 + origin[1]) as f32 - k.cy;
-            let (cpy, spy) = (c * py, sn * py);
-            let (drow, mrow) = (
-                &mut self.depth[v * ow..(v + 1) * ow],
-                &mut self.mask[v * ow..(v + 1) * ow],
-            );
-            for (u, &(cpx, spx)) in self.col.iter().enumerate() {
-                // Output pixel → offset in the full warped frame → source offset (inverse map).
-                let (rx, ry) = (inv_s * (cpx + spy), inv_s * (-spx + cpy));
-                let sx = (f * rx + k.cx).round() as i32;
-                let sy = (ry + k.cy).round() as i32;
-                if sx >= 0 && sy >= 0 && sx < iw && sy < ih {
-                    let j = sy as usize * iwu + sx as usize;
-                    drow[u] = s.depth[j];
-                    mrow[u] = s.mask[j];
+        if rotation_deg == 0.0 && scale == 1.0 {
+            // Flip and crop only: the source column depends on u alone and the source row on v
+            // alone, so both are computed once (with the same arithmetic as the general path)
+            // and each row is an index copy.
+            self.src_col.clear();
+            self.src_col.extend(self.col.iter().map(|&(cpx, _)| {
+                let rx = inv_s * cpx;
+                let sx = round_i32(f * rx + k.cx);
+                if sx >= 0 && sx < iw {
+                    sx as u32
+                } else {
+                    u32::MAX
+                }
+            }));
+            for v in 0..oh {
+                let py = (v as u32 + origin[1]) as f32 - k.cy;
+                let ry = inv_s * (c * py);
+                let sy = round_i32(ry + k.cy);
+                if sy < 0 || sy >= ih {
+                    continue;
+                }
+                let (srow, smrow) = (
+                    &s.depth[sy as usize * iwu..(sy as usize + 1) * iwu],
+                    &s.mask[sy as usize * iwu..(sy as usize + 1) * iwu],
+                );
+                let (drow, mrow) = (
+                    &mut self.depth[v * ow..(v + 1) * ow],
+                    &mut self.mask[v * ow..(v + 1) * ow],
+                );
+                for ((d, m), &j) in drow.iter_mut().zip(mrow.iter_mut()).zip(&self.src_col) {
+                    if j != u32::MAX {
+                        *d = srow[j as usize];
+                        *m = smrow[j as usize];
+                    }
+                }
+            }
+        } else {
+            for v in 0..oh {
+                let py = (v as u32 + origin[1]) as f32 - k.cy;
+                let (cpy, spy) = (c * py, sn * py);
+                let (drow, mrow) = (
+                    &mut self.depth[v * ow..(v + 1) * ow],
+                    &mut self.mask[v * ow..(v + 1) * ow],
+                );
+                for (u, &(cpx, spx)) in self.col.iter().enumerate() {
+                    // Output pixel → offset in the full warped frame → source offset (inverse
+                    // map).
+                    let (rx, ry) = (inv_s * (cpx + spy), inv_s * (-spx + cpy));
+                    let sx = round_i32(f * rx + k.cx);
+                    let sy = round_i32(ry + k.cy);
+                    if sx >= 0 && sy >= 0 && sx < iw && sy < ih {
+                        let j = sy as usize * iwu + sx as usize;
+                        drow[u] = s.depth[j];
+                        mrow[u] = s.mask[j];
+                    }
                 }
             }
         }
@@ -213,13 +263,24 @@ impl Augmenter {
             return 0;
         }
         self.idx.clear();
-        self.idx.extend(
-            s.mask
-                .iter()
-                .enumerate()
-                .filter(|(_, m)| **m != 0)
-                .map(|(i, _)| i as u32),
-        );
+        // Silhouette pixels in index order, skipping empty 8-pixel words.
+        let mut chunks = s.mask.chunks_exact(8);
+        let mut base = 0u32;
+        for c in chunks.by_ref() {
+            if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
+                for (j, m) in c.iter().enumerate() {
+                    if *m != 0 {
+                        self.idx.push(base + j as u32);
+                    }
+                }
+            }
+            base += 8;
+        }
+        for (j, m) in chunks.remainder().iter().enumerate() {
+            if *m != 0 {
+                self.idx.push(base + j as u32);
+            }
+        }
         let n = self.idx.len();
         let k = ((fraction.min(1.0) as f64 * n as f64).round() as usize).min(n);
         for i in 0..k {
@@ -351,6 +412,31 @@ mod tests {
             assert_eq!(s.depth[v * 64 + u], 2.0);
         }
         assert_eq!(s.intrinsics.fx, 60.0 * 1.2);
+    }
+
+    #[test]
+    fn a_flip_alone_mirrors_every_row_about_the_principal_point() {
+        let cfg = AugmentConfig {
+            pixel_noise: 0.0,
+            rotation_probability: 0.0,
+            flip_probability: 1.0,
+            ..Default::default()
+        };
+        let mut before = sample();
+        // Asymmetric content, so that a mirror is not the identity.
+        for (i, d) in before.depth.iter_mut().enumerate() {
+            *d += 0.001 * (i % 64) as f32;
+        }
+        let mut s = before.clone();
+        let applied = Augmenter::new().apply(&mut s, &cfg, &mut Rng::new(4));
+        assert!(applied.flipped);
+        // cx = 31.5 on a 64-pixel row: column u comes from column 63 − u.
+        for v in 0..48 {
+            for u in 0..64 {
+                assert_eq!(s.depth[v * 64 + u], before.depth[v * 64 + 63 - u]);
+                assert_eq!(s.mask[v * 64 + u], before.mask[v * 64 + 63 - u]);
+            }
+        }
     }
 
     #[test]

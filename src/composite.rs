@@ -82,11 +82,32 @@ pub fn composite(
 }
 
 fn needed_scale(body: &DepthSample, background: &[f32], margin: f32) -> f32 {
-    let mut scale = 1.0f32;
-    for ((&m, &z), &b) in body.mask.iter().zip(&body.depth).zip(background) {
-        if m != 0 && z > 0.0 && b > 0.0 && z > b - margin {
-            scale = scale.min((b - margin) / z);
+    // Branch-free per pixel, eight independent running minima (vectorisable), then reduced.
+    let one = |m: u8, z: f32, b: f32| {
+        let c = b - margin;
+        if m != 0 && z > 0.0 && b > 0.0 && z > c {
+            c / z
+        } else {
+            1.0
         }
+    };
+    let n = body.mask.len().min(body.depth.len()).min(background.len());
+    let (mask, depth, bg) = (&body.mask[..n], &body.depth[..n], &background[..n]);
+    let mut lanes = [1.0f32; 8];
+    let mut chunks = mask.chunks_exact(8).zip(depth.chunks_exact(8).zip(bg.chunks_exact(8)));
+    for (m, (z, b)) in chunks.by_ref() {
+        if u64::from_ne_bytes(m.try_into().unwrap_or([0; 8])) == 0 {
+            continue;
+        }
+        for j in 0..8 {
+            let s = one(m[j], z[j], b[j]);
+            lanes[j] = if s < lanes[j] { s } else { lanes[j] };
+        }
+    }
+    let mut scale = lanes.iter().copied().fold(1.0f32, f32::min);
+    let tail = n - n % 8;
+    for i in tail..n {
+        scale = scale.min(one(mask[i], depth[i], bg[i]));
     }
     scale
 }

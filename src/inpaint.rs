@@ -14,8 +14,6 @@
 //! clamped to the range of the known values in the window, so a fill never leaves the range of
 //! its neighbours.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::path::Path;
 
 use anyhow::{ensure, Context, Result};
@@ -33,41 +31,35 @@ impl Default for InpaintOptions {
     }
 }
 
-const KNOWN: u8 = 0;
-const BAND: u8 = 1;
-const INSIDE: u8 = 2;
+/// Pixel state bits. A pixel without `HOLE` has a value (known, or filled); `FROZEN` marks
+/// pixels whose arrival time is final (popped from the queue, or known and not on the front);
+/// `GRAD` marks pixels whose value gradient is cached in `vgrad`.
+const HOLE: u8 = 1;
+const FROZEN: u8 = 2;
+const GRAD: u8 = 4;
+/// Original (not filled) pixel: its arrival time is 0 and `t` is not read for it.
+const ORIGINAL: u8 = 8;
 
-/// One offset of the fill window with its precomputed distance weights.
+/// Width of one bucket of the arrival-time queue, pixels. Pixels are processed bucket by
+/// bucket, first in first out within a bucket, so the marching order deviates from the exact
+/// arrival order by less than this (an "untidy" priority queue, as in Yatziv et al. 2006,
+/// "O(N) implementation of the fast marching algorithm").
+const BUCKET: f32 = 0.125;
+/// Buckets in the ring: a new arrival time is at most 1 above the one being processed.
+const RING: usize = 16;
+
+/// One offset of the fill window with its precomputed weights.
 #[derive(Debug, Clone, Copy)]
 struct Offset {
     dx: i32,
     dy: i32,
+    /// Linear index offset `dy · width + dx` for the current width.
+    di: isize,
+    /// r = p − q as floats.
+    rx: f32,
+    ry: f32,
     inv_d2: f32,
     inv_d: f32,
-}
-
-/// Heap entry: pixel index ordered by arrival time (smallest first), ties by index.
-#[derive(Clone, Copy, PartialEq)]
-struct Entry {
-    t: f32,
-    idx: u32,
-}
-
-impl Eq for Entry {}
-
-impl Ord for Entry {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .t
-            .total_cmp(&self.t)
-            .then_with(|| other.idx.cmp(&self.idx))
-    }
-}
-
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
 }
 
 /// Reusable inpainting state: keeps its buffers between frames so that repeated calls (one per
@@ -75,18 +67,16 @@ impl PartialOrd for Entry {
 #[derive(Debug, Default)]
 pub struct Inpainter {
     flags: Vec<u8>,
+    /// Arrival time of filled pixels (not read for original pixels, whose time is 0).
     t: Vec<f32>,
-    heap: Vec<Entry>,
-    /// Slope-limited value gradient per pixel, computed at first use (NaN: not yet).
+    /// Slope-limited value gradient per pixel, valid where `GRAD` is set.
     vgrad: Vec<[f32; 2]>,
+    holes: Vec<u32>,
+    /// Ring of FIFO buckets of the arrival-time queue.
+    buckets: Vec<Vec<u32>>,
     window: Vec<Offset>,
     window_radius: u32,
-}
-
-impl std::fmt::Debug for Entry {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "({}, {})", self.idx, self.t)
-    }
+    window_width: usize,
 }
 
 /// Arrival time at a pixel from the arrival times of one horizontal and one vertical neighbour
@@ -123,11 +113,23 @@ impl Inpainter {
             values.len(),
             w * h
         );
-        self.prepare_window(options.radius);
+        // One pass: flags and the list of hole pixels. Original pixels start frozen; those on
+        // the front are unfrozen below.
         self.flags.clear();
-        self.flags
-            .extend((0..w * h).map(|i| if hole(i) { INSIDE } else { KNOWN }));
-        let holes = self.flags.iter().filter(|f| **f == INSIDE).count();
+        self.holes.clear();
+        self.flags.extend((0..w * h).map(|i| {
+            if hole(i) {
+                HOLE
+            } else {
+                ORIGINAL | FROZEN
+            }
+        }));
+        for (i, f) in self.flags.iter().enumerate() {
+            if *f == HOLE {
+                self.holes.push(i as u32);
+            }
+        }
+        let holes = self.holes.len();
         if holes == 0 {
             return Ok(0);
         }
@@ -135,68 +137,82 @@ impl Inpainter {
             holes < w * h,
             "inpaint: the {width}×{height} image has no valid pixel to fill from"
         );
-        self.t.clear();
-        self.t.extend(
-            self.flags
-                .iter()
-                .map(|f| if *f == INSIDE { 1e6 } else { 0.0 }),
-        );
-        self.vgrad.clear();
-        self.vgrad.resize(w * h, [f32::NAN; 2]);
-        self.heap.clear();
-        let mut heap = BinaryHeap::from(std::mem::take(&mut self.heap));
-        // Known pixels that touch a hole start the front.
-        for y in 0..h {
-            for x in 0..w {
-                let i = y * w + x;
-                if self.flags[i] != KNOWN {
-                    continue;
-                }
-                let touches = (x > 0 && self.flags[i - 1] == INSIDE)
-                    || (x + 1 < w && self.flags[i + 1] == INSIDE)
-                    || (y > 0 && self.flags[i - w] == INSIDE)
-                    || (y + 1 < h && self.flags[i + w] == INSIDE);
-                if touches {
-                    self.flags[i] = BAND;
-                    heap.push(Entry {
-                        t: 0.0,
-                        idx: i as u32,
-                    });
+        self.prepare_window(options.radius, w);
+        if self.t.len() < w * h {
+            self.t.resize(w * h, 0.0);
+            self.vgrad.resize(w * h, [0.0; 2]);
+        }
+        self.buckets.resize_with(RING, Vec::new);
+        for b in &mut self.buckets {
+            b.clear();
+        }
+        // The front: original pixels that touch a hole, at time 0, in bucket 0.
+        let mut front = std::mem::take(&mut self.buckets[0]);
+        for &i in &self.holes {
+            let (x, y) = (i as usize % w, i as usize / w);
+            let i = i as usize;
+            for (ok, n) in [
+                (y > 0, i.wrapping_sub(w)),
+                (x > 0, i.wrapping_sub(1)),
+                (x + 1 < w, i + 1),
+                (y + 1 < h, i + w),
+            ] {
+                if ok && self.flags[n] == ORIGINAL | FROZEN {
+                    self.flags[n] = ORIGINAL;
+                    front.push(n as u32);
                 }
             }
         }
+        self.buckets[0] = front;
         let mut filled = 0;
-        while let Some(Entry { idx, .. }) = heap.pop() {
-            let i = idx as usize;
-            if self.flags[i] == KNOWN {
-                continue;
-            }
-            self.flags[i] = KNOWN;
-            let (x, y) = (i % w, i / w);
-            let neighbours = [
-                (x > 0).then(|| i - 1),
-                (x + 1 < w).then(|| i + 1),
-                (y > 0).then(|| i - w),
-                (y + 1 < h).then(|| i + w),
-            ];
-            for n in neighbours.into_iter().flatten() {
-                if self.flags[n] != INSIDE {
-                    continue;
+        let mut current = 0usize;
+        let mut level = 0u64;
+        let mut pending = self.buckets[0].len();
+        while pending > 0 {
+            let mut bucket = std::mem::take(&mut self.buckets[current]);
+            let mut k = 0;
+            while k < bucket.len() {
+                let i = bucket[k] as usize;
+                k += 1;
+                pending -= 1;
+                self.flags[i] |= FROZEN;
+                let (x, y) = (i % w, i / w);
+                for (ok, n) in [
+                    (x > 0, i.wrapping_sub(1)),
+                    (x + 1 < w, i + 1),
+                    (y > 0, i.wrapping_sub(w)),
+                    (y + 1 < h, i + w),
+                ] {
+                    if !ok || self.flags[n] & HOLE == 0 {
+                        continue;
+                    }
+                    let t = self.arrival(n, w, h);
+                    self.t[n] = t;
+                    values[n] = self.fill_value(values, n, w, h);
+                    self.flags[n] = 0;
+                    filled += 1;
+                    // Times below the current bucket's end go to the current bucket.
+                    let b = ((t / BUCKET) as u64).max(level);
+                    debug_assert!(b - level < RING as u64);
+                    if b == level {
+                        bucket.push(n as u32);
+                    } else {
+                        self.buckets[(b % RING as u64) as usize].push(n as u32);
+                    }
+                    pending += 1;
                 }
-                let t = self.arrival(n, w, h);
-                self.t[n] = t;
-                values[n] = self.fill_value(values, n, w, h);
-                self.flags[n] = BAND;
-                filled += 1;
-                heap.push(Entry { t, idx: n as u32 });
             }
+            bucket.clear();
+            self.buckets[current] = bucket;
+            current = (current + 1) % RING;
+            level += 1;
         }
-        self.heap = heap.into_vec();
         Ok(filled)
     }
 
-    fn prepare_window(&mut self, radius: u32) {
-        if self.window_radius == radius && !self.window.is_empty() {
+    fn prepare_window(&mut self, radius: u32, width: usize) {
+        if self.window_radius == radius && self.window_width == width && !self.window.is_empty()
+        {
             return;
         }
         let r = radius.max(1) as i32;
@@ -208,6 +224,9 @@ impl Inpainter {
                     self.window.push(Offset {
                         dx,
                         dy,
+                        di: dy as isize * width as isize + dx as isize,
+                        rx: -dx as f32,
+                        ry: -dy as f32,
                         inv_d2: 1.0 / d2,
                         inv_d: 1.0 / d2.sqrt(),
                     });
@@ -215,70 +234,151 @@ impl Inpainter {
             }
         }
         self.window_radius = radius;
+        self.window_width = width;
+    }
+
+    /// Arrival time of a pixel with a value (0 for original pixels).
+    #[inline]
+    fn time(&self, j: usize) -> f32 {
+        if self.flags[j] & ORIGINAL != 0 {
+            0.0
+        } else {
+            self.t[j]
+        }
+    }
+
+    /// Arrival time of neighbour `j`, 1e6 when it is a hole.
+    #[inline]
+    fn time_or_far(&self, j: usize) -> f32 {
+        let f = self.flags[j];
+        if f & HOLE != 0 {
+            1e6
+        } else if f & ORIGINAL != 0 {
+            0.0
+        } else {
+            self.t[j]
+        }
     }
 
     /// Smallest eikonal solution over the four quadrants of non-hole neighbours.
     fn arrival(&self, i: usize, w: usize, h: usize) -> f32 {
         let (x, y) = (i % w, i / w);
-        let t_at = |j: usize| {
-            if self.flags[j] == INSIDE {
-                1e6
-            } else {
-                self.t[j]
-            }
+        let left = if x > 0 { self.time_or_far(i - 1) } else { 1e6 };
+        let right = if x + 1 < w {
+            self.time_or_far(i + 1)
+        } else {
+            1e6
         };
-        let left = if x > 0 { t_at(i - 1) } else { 1e6 };
-        let right = if x + 1 < w { t_at(i + 1) } else { 1e6 };
-        let up = if y > 0 { t_at(i - w) } else { 1e6 };
-        let down = if y + 1 < h { t_at(i + w) } else { 1e6 };
-        let horizontal = left.min(right);
-        let vertical = up.min(down);
-        solve_eikonal(horizontal, vertical)
+        let up = if y > 0 { self.time_or_far(i - w) } else { 1e6 };
+        let down = if y + 1 < h {
+            self.time_or_far(i + w)
+        } else {
+            1e6
+        };
+        solve_eikonal(left.min(right), up.min(down))
     }
 
-    /// Telea-weighted mean of the known pixels around hole pixel `i` (whose T is set).
+    /// ∇T along one axis at pixel `i` (time `ti`) from its neighbours `a` (before) and `b`
+    /// (after): central difference when both have a value, one-sided otherwise.
+    #[inline]
+    fn time_gradient(&self, ti: f32, a: Option<usize>, b: Option<usize>) -> f32 {
+        let a = a.filter(|&j| self.flags[j] & HOLE == 0);
+        let b = b.filter(|&j| self.flags[j] & HOLE == 0);
+        match (a, b) {
+            (Some(a), Some(b)) => (self.time(b) - self.time(a)) * 0.5,
+            (Some(a), None) => ti - self.time(a),
+            (None, Some(b)) => self.time(b) - ti,
+            (None, None) => 0.0,
+        }
+    }
+
+    /// Telea-weighted mean of the pixels with a value around hole pixel `i` (whose T is set).
     fn fill_value(&mut self, values: &[f32], i: usize, w: usize, h: usize) -> f32 {
         let (x, y) = ((i % w) as i32, (i / w) as i32);
         let ti = self.t[i];
-        // ∇T by central (or one-sided) differences over non-hole neighbours.
-        let grad = |a: Option<usize>, b: Option<usize>| -> f32 {
-            let ok = |j: Option<usize>| j.filter(|&j| self.flags[j] != INSIDE);
-            match (ok(a), ok(b)) {
-                (Some(a), Some(b)) => (self.t[b] - self.t[a]) * 0.5,
-                (Some(a), None) => ti - self.t[a],
-                (None, Some(b)) => self.t[b] - ti,
-                (None, None) => 0.0,
-            }
-        };
         let (xu, yu) = (x as usize, y as usize);
-        let gx = grad((xu > 0).then(|| i - 1), (xu + 1 < w).then(|| i + 1));
-        let gy = grad((yu > 0).then(|| i - w), (yu + 1 < h).then(|| i + w));
-        let (mut sum, mut wsum) = (0.0f32, 0.0f32);
-        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        let gx = self.time_gradient(ti, (xu > 0).then(|| i - 1), (xu + 1 < w).then(|| i + 1));
+        let gy = self.time_gradient(ti, (yu > 0).then(|| i - w), (yu + 1 < h).then(|| i + w));
         let r = self.window_radius.max(1) as i32;
         let interior = x >= r && y >= r && x + r < w as i32 && y + r < h as i32;
+        if !interior {
+            return self.fill_value_border(values, i, w, h, [gx, gy], ti);
+        }
+        // Away from the image border: first the gradients of the window's pixels with a value,
+        // then a branch-free weighted sum (holes get weight 0), which avoids mispredicted
+        // branches on the irregular hole pattern.
+        for k in 0..self.window.len() {
+            let q = (i as isize + self.window[k].di) as usize;
+            let f = self.flags[q];
+            if f & (HOLE | GRAD) == 0 {
+                self.vgrad[q] = self.value_gradient(values, q, w, h);
+                self.flags[q] = f | GRAD;
+            }
+        }
+        let (mut sum, mut wsum) = (0.0f32, 0.0f32);
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for o in &self.window {
+            let q = (i as isize + o.di) as usize;
+            let f = self.flags[q];
+            let known = f & HOLE == 0;
+            // r = p − q; direction weight |r·∇T| / |r| (floored so that flat fronts still fill).
+            let dir = ((o.rx * gx + o.ry * gy).abs() * o.inv_d).max(1e-3);
+            let tq = if f & ORIGINAL != 0 { 0.0 } else { self.t[q] };
+            let lev = 1.0 / (1.0 + (tq - ti).abs());
+            let wq = if known { dir * o.inv_d2 * lev } else { 0.0 };
+            let g = self.vgrad[q];
+            let vq = if known { values[q] } else { 0.0 };
+            let est = vq + g[0] * o.rx + g[1] * o.ry;
+            sum += wq * if known { est } else { 0.0 };
+            wsum += wq;
+            lo = lo.min(if known { vq } else { f32::INFINITY });
+            hi = hi.max(if known { vq } else { f32::NEG_INFINITY });
+        }
+        if wsum > 0.0 {
+            (sum / wsum).clamp(lo, hi)
+        } else {
+            0.0
+        }
+    }
+
+    /// [`Self::fill_value`] near the image border, where the window is clipped.
+    fn fill_value_border(
+        &mut self,
+        values: &[f32],
+        i: usize,
+        w: usize,
+        h: usize,
+        [gx, gy]: [f32; 2],
+        ti: f32,
+    ) -> f32 {
+        let (x, y) = ((i % w) as i32, (i / w) as i32);
+        let (mut sum, mut wsum) = (0.0f32, 0.0f32);
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
         for k in 0..self.window.len() {
             let o = self.window[k];
             let (qx, qy) = (x + o.dx, y + o.dy);
-            if !interior && (qx < 0 || qy < 0 || qx >= w as i32 || qy >= h as i32) {
+            if qx < 0 || qy < 0 || qx >= w as i32 || qy >= h as i32 {
                 continue;
             }
-            let q = qy as usize * w + qx as usize;
-            if self.flags[q] == INSIDE {
+            let q = (i as isize + o.di) as usize;
+            let f = self.flags[q];
+            if f & HOLE != 0 {
                 continue;
             }
-            // r = p − q; direction weight |r·∇T| / |r| (floored so that flat fronts still fill).
-            let (rx, ry) = (-o.dx as f32, -o.dy as f32);
-            let dir = ((rx * gx + ry * gy).abs() * o.inv_d).max(1e-3);
-            let lev = 1.0 / (1.0 + (self.t[q] - ti).abs());
+            let dir = ((o.rx * gx + o.ry * gy).abs() * o.inv_d).max(1e-3);
+            let tq = if f & ORIGINAL != 0 { 0.0 } else { self.t[q] };
+            let lev = 1.0 / (1.0 + (tq - ti).abs());
             let wq = dir * o.inv_d2 * lev;
             let vq = values[q];
-            let mut g = self.vgrad[q];
-            if g[0].is_nan() {
-                g = self.value_gradient(values, q, w, h);
+            let g = if f & GRAD != 0 {
+                self.vgrad[q]
+            } else {
+                let g = self.value_gradient(values, q, w, h);
                 self.vgrad[q] = g;
-            }
-            sum += wq * (vq + g[0] * rx + g[1] * ry);
+                self.flags[q] = f | GRAD;
+                g
+            };
+            sum += wq * (vq + g[0] * o.rx + g[1] * o.ry);
             wsum += wq;
             lo = lo.min(vq);
             hi = hi.max(vq);
@@ -295,7 +395,7 @@ impl Inpainter {
     /// is used as is. The limiter keeps depth edges from being extrapolated across.
     fn value_gradient(&self, values: &[f32], q: usize, w: usize, h: usize) -> [f32; 2] {
         let (x, y) = (q % w, q / w);
-        let known = |j: usize| self.flags[j] != INSIDE;
+        let known = |j: usize| self.flags[j] & HOLE == 0;
         let vq = values[q];
         let axis = |a: Option<usize>, b: Option<usize>| -> f32 {
             let back = a.filter(|&j| known(j)).map(|j| vq - values[j]);
@@ -464,6 +564,45 @@ mod tests {
             }
         }
         assert!(max_err < 0.06, "{max_err}");
+    }
+
+    #[test]
+    fn a_reused_inpainter_gives_the_same_fill_as_a_fresh_one() {
+        // Two differently sized frames through one inpainter, then the first again: stale
+        // buffers (times, gradients) from earlier calls must not leak into a fill.
+        let frame = |w: u32, h: u32, seed: u64| {
+            let mut rng = crate::rng::Rng::new(seed);
+            let d: Vec<f32> = (0..w * h)
+                .map(|i| {
+                    let v = 1.0 + 0.003 * (i % w) as f32 + 0.5 * ((i / w) as f32 / h as f32);
+                    if rng.f64() < 0.2 {
+                        0.0
+                    } else {
+                        v
+                    }
+                })
+                .collect();
+            d
+        };
+        let fresh = |mut d: Vec<f32>, w, h| {
+            inpaint_depth(&mut d, w, h, InpaintOptions::default()).unwrap();
+            d
+        };
+        let mut inp = Inpainter::new();
+        let mut reused = |mut d: Vec<f32>, w, h| {
+            let holes: Vec<bool> = d.iter().map(|v| is_missing(*v)).collect();
+            inp.inpaint_masked(&mut d, |i| holes[i], w, h, InpaintOptions::default())
+                .unwrap();
+            d
+        };
+        let (a, b) = (frame(64, 48, 1), frame(50, 70, 2));
+        let ra = reused(a.clone(), 64, 48);
+        let rb = reused(b.clone(), 50, 70);
+        let ra2 = reused(a.clone(), 64, 48);
+        assert_eq!(ra, fresh(a, 64, 48));
+        assert_eq!(ra2, ra);
+        assert_eq!(rb, fresh(b, 50, 70));
+        assert!(ra.iter().all(|v| *v > 0.0));
     }
 
     #[test]

@@ -208,6 +208,56 @@ enum BenchCommand {
         #[arg(long, default_value_t = 3)]
         runs: usize,
     },
+    /// Milliseconds per sample of compositing + sensor noise + augmentation (no PNG decode) on
+    /// one thread, on rendered bodies over real depth backgrounds.
+    Composite {
+        /// Folder of depth backgrounds (centre-cropped to --size).
+        #[arg(long, default_value = "../shared/assets/depth-backgrounds/7scenes")]
+        backgrounds: PathBuf,
+        /// A rendered dataset to take the bodies from (default: render --bodies with the CPU
+        /// rasteriser at the backgrounds' cropped intrinsics).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        #[arg(long, default_value_t = 24)]
+        bodies: u64,
+        /// Sample width and height.
+        #[arg(long, num_args = 2, value_names = ["W", "H"], default_values_t = [512, 424])]
+        size: Vec<u32>,
+        /// Timed samples per run.
+        #[arg(long, default_value_t = 2000)]
+        samples: usize,
+        /// Runs; best and median are reported.
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        /// Sensor noise preset on the body.
+        #[arg(long, value_enum, default_value_t = NoisePreset::KinectV1)]
+        noise: NoisePreset,
+        /// Probability of a horizontal flip (the paper's augmentation has none).
+        #[arg(long, default_value_t = 0.0)]
+        flip: f32,
+        /// Smallest depth scale by which a body behind the background is moved closer before
+        /// the pair is rejected.
+        #[arg(long, default_value_t = 0.1)]
+        min_scale: f32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Milliseconds to inpaint a real frame with --fraction of its pixels missing (its own
+    /// invalid pixels plus punched blobs), on one thread.
+    Inpaint {
+        /// Folder of depth backgrounds; its first frame is used unless --frame is given.
+        #[arg(long, default_value = "../shared/assets/depth-backgrounds/7scenes")]
+        backgrounds: PathBuf,
+        #[arg(long)]
+        frame: Option<PathBuf>,
+        /// Frame width and height (centre crop).
+        #[arg(long, num_args = 2, value_names = ["W", "H"], default_values_t = [512, 424])]
+        size: Vec<u32>,
+        #[arg(long, default_value_t = 0.1)]
+        fraction: f64,
+        #[arg(long, default_value_t = 50)]
+        runs: usize,
+    },
     /// Training iterations/s of a network on random input, and the data loader's samples/s
     /// when --data is given (a build with `--features train`).
     Train {
@@ -217,6 +267,13 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         timed: u64,
     },
+}
+
+/// Sensor noise presets of `bench composite`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum NoisePreset {
+    KinectV1,
+    KinectV2,
 }
 
 #[derive(Args)]
@@ -638,6 +695,67 @@ fn run(cli: Cli) -> Result<()> {
                 config.count = 500;
             }
             let report = dihgen::bench::render(config, runs)?;
+            print!("{report}");
+            Ok(())
+        }
+        Command::Bench {
+            command:
+                BenchCommand::Composite {
+                    backgrounds,
+                    data,
+                    bodies,
+                    size,
+                    samples,
+                    runs,
+                    noise,
+                    flip,
+                    min_scale,
+                    seed,
+                },
+        } => {
+            let (noise, noise_name) = match noise {
+                NoisePreset::KinectV1 => (dihgen::noise::NoiseModel::kinect_v1(), "kinect-v1"),
+                NoisePreset::KinectV2 => (dihgen::noise::NoiseModel::kinect_v2(), "kinect-v2"),
+            };
+            let options = dihgen::bench::CompositeBenchOptions {
+                backgrounds,
+                data,
+                bodies,
+                size: [size[0], size[1]],
+                samples,
+                runs,
+                noise,
+                noise_name: noise_name.into(),
+                augment: dihgen::augment::AugmentConfig {
+                    flip_probability: flip,
+                    ..Default::default()
+                },
+                composite: dihgen::composite::CompositeConfig {
+                    conflict: dihgen::composite::Conflict::MoveCloser { min_scale },
+                    ..Default::default()
+                },
+                seed,
+            };
+            print!("{}", dihgen::bench::composite(&options)?);
+            Ok(())
+        }
+        Command::Bench {
+            command:
+                BenchCommand::Inpaint {
+                    backgrounds,
+                    frame,
+                    size,
+                    fraction,
+                    runs,
+                },
+        } => {
+            let report = dihgen::bench::inpaint(
+                &backgrounds,
+                frame.as_deref(),
+                [size[0], size[1]],
+                fraction,
+                runs,
+            )?;
             print!("{report}");
             Ok(())
         }

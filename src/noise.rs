@@ -47,10 +47,37 @@ impl AxialNoise {
     /// σ in meters at depth `z` (meters) and incidence angle `theta` (radians).
     pub fn sigma(&self, z: f32, theta: f32) -> f32 {
         let t = theta.clamp(0.0, 1.5);
-        let angle = self.angle_coeff * z.powf(self.angle_pow) * t * t
+        let angle = self.angle_coeff * pow(z, self.angle_pow) * t * t
             / ((std::f32::consts::FRAC_PI_2 - t) * (std::f32::consts::FRAC_PI_2 - t));
         (self.c0 + self.c1 * z + self.c2 * (z - self.z0) * (z - self.z0) + angle).max(0.0)
     }
+}
+
+/// `z^p`, with the exponents of the presets done by square roots instead of `powf`.
+#[inline]
+fn pow(z: f32, p: f32) -> f32 {
+    if p == -0.5 {
+        1.0 / z.sqrt()
+    } else if p == 0.5 {
+        z.sqrt()
+    } else if p == 1.5 {
+        z * z.sqrt()
+    } else if p == 0.0 {
+        1.0
+    } else if p == 1.0 {
+        z
+    } else if p == 2.0 {
+        z * z
+    } else {
+        z.powf(p)
+    }
+}
+
+/// arccos of `c` in [0, 1] (Abramowitz & Stegun 4.4.45, error below 7·10⁻⁵ rad).
+#[inline]
+fn acos_unit(c: f32) -> f32 {
+    let c = c.clamp(0.0, 1.0);
+    (1.0 - c).sqrt() * (1.570_728_8 + c * (-0.212_114_4 + c * (0.074_261 - 0.018_729_3 * c)))
 }
 
 /// A depth-camera noise model.
@@ -152,23 +179,61 @@ pub struct Noiser {
     /// (u − cx)/fx for u = −1 ..= width and (v − cy)/fy for v = −1 ..= height.
     ray_x: Vec<f32>,
     ray_y: Vec<f32>,
+    /// Per row of the frame: the columns `[first, last + 1)` of its masked pixels (empty rows
+    /// have first ≥ last).
+    spans: Vec<(u32, u32)>,
 }
 
-/// Bounding box `[x0, x1) × [y0, y1)` of the nonzero pixels of `mask`, or `None` when empty.
-fn mask_bounds(mask: &[u8], w: usize, h: usize) -> Option<[usize; 4]> {
-    let (mut x0, mut x1, mut y0, mut y1) = (w, 0, h, 0);
-    for y in 0..h {
-        let row = &mask[y * w..(y + 1) * w];
-        let Some(first) = row.iter().position(|m| *m != 0) else {
+/// Column span `[first, last + 1)` of the nonzero pixels of each row of `mask` (empty rows get
+/// `(w, 0)`), and the bounding box `[x0, x1) × [y0, y1)` of all of them, `None` when empty.
+fn mask_spans(mask: &[u8], w: usize, spans: &mut Vec<(u32, u32)>) -> Option<[usize; 4]> {
+    spans.clear();
+    let (mut x0, mut x1, mut y0, mut y1) = (w, 0, usize::MAX, 0);
+    for (y, row) in mask.chunks_exact(w).enumerate() {
+        let Some(first) = first_nonzero(row) else {
+            spans.push((w as u32, 0));
             continue;
         };
-        let last = row.iter().rposition(|m| *m != 0).unwrap_or(first);
+        let last = last_nonzero(row).unwrap_or(first);
+        spans.push((first as u32, last as u32 + 1));
         x0 = x0.min(first);
         x1 = x1.max(last + 1);
         y0 = y0.min(y);
         y1 = y + 1;
     }
     (x0 < x1).then_some([x0, x1, y0, y1])
+}
+
+/// Index of the first nonzero byte, skipping zero words eight bytes at a time.
+fn first_nonzero(row: &[u8]) -> Option<usize> {
+    let mut chunks = row.chunks_exact(8);
+    let mut base = 0;
+    for c in chunks.by_ref() {
+        if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
+            return c.iter().position(|m| *m != 0).map(|p| base + p);
+        }
+        base += 8;
+    }
+    chunks
+        .remainder()
+        .iter()
+        .position(|m| *m != 0)
+        .map(|p| base + p)
+}
+
+/// Index of the last nonzero byte.
+fn last_nonzero(row: &[u8]) -> Option<usize> {
+    let tail = row.len() % 8;
+    if let Some(p) = row[row.len() - tail..].iter().rposition(|m| *m != 0) {
+        return Some(row.len() - tail + p);
+    }
+    let body = &row[..row.len() - tail];
+    for (k, c) in body.chunks_exact(8).enumerate().rev() {
+        if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
+            return c.iter().rposition(|m| *m != 0).map(|p| k * 8 + p);
+        }
+    }
+    None
 }
 
 impl Noiser {
@@ -188,12 +253,12 @@ impl Noiser {
         rng: &mut Rng,
     ) {
         let (w, h) = (k.width as usize, k.height as usize);
-        // Work only where anything can change: the whole frame, or the mask's bounding box
-        // (shadow rows) and that box grown by one pixel (noised pixels). Pixels are visited in
-        // the same row-major order either way, so the draws from `rng` do not depend on it.
+        // Work only where anything can change: the whole frame, or per row the span of the
+        // mask in that row and its neighbour rows, grown by one pixel. Pixels are visited in
+        // row-major order either way, so the draws from `rng` do not depend on it.
         let bounds = match mask {
             None => [0, w, 0, h],
-            Some(m) => match mask_bounds(m, w, h) {
+            Some(m) => match mask_spans(m, w, &mut self.spans) {
                 Some(b) => b,
                 None => return,
             },
@@ -228,7 +293,22 @@ impl Noiser {
             .extend((-1..=h as i64).map(|v| (v as f32 - k.cy) / k.fy));
         let at = |rx: f32, ry: f32, z: f32| glam::Vec3::new(rx * z, ry * z, z);
         for y in y0..y1 {
-            for x in x0..x1 {
+            // Columns to visit in this row: the union of the spans of rows y − 1 ..= y + 1.
+            let (lo, hi) = match mask {
+                None => (x0, x1),
+                Some(_) => {
+                    let (mut lo, mut hi) = (w, 0);
+                    for r in y.saturating_sub(1)..(y + 2).min(h) {
+                        let (a, b) = self.spans[r];
+                        if a < b {
+                            lo = lo.min(a as usize);
+                            hi = hi.max(b as usize);
+                        }
+                    }
+                    (lo.saturating_sub(1), (hi + 1).min(w))
+                }
+            };
+            for x in lo..hi {
                 let i = y * w + x;
                 let o = (y - y0) * rw + (x - x0);
                 let z = depth[i];
@@ -284,8 +364,10 @@ impl Noiser {
                     let dy = at(rx[1], ry[2], zd) - at(rx[1], ry[0], zu);
                     let n = dx.cross(dy);
                     let ray = at(rx[1], ry[1], 1.0);
-                    let c = (n.dot(ray).abs() / (n.length() * ray.length()).max(1e-12)).min(1.0);
-                    let t = c.acos();
+                    let c = (n.dot(ray).abs()
+                        / (n.length_squared() * ray.length_squared()).sqrt().max(1e-12))
+                    .min(1.0);
+                    let t = acos_unit(c);
                     if c < cos_graze {
                         let p = (t - lim) / (std::f32::consts::FRAC_PI_2 - lim);
                         if unit(rng) < p {
@@ -304,7 +386,10 @@ impl Noiser {
                 let mut zn = z + model.axial.sigma(z, theta) * fast_normal(rng);
                 if let Some(step) = model.disparity_step {
                     let disp = fb / zn.max(1e-3);
-                    zn = fb / ((disp / step).round().max(1.0) * step);
+                    // Nearest lattice step (disparity is positive, so truncating after adding
+                    // a half rounds to nearest, without a libm call).
+                    let steps = ((disp / step + 0.5) as i32).max(1) as f32;
+                    zn = fb / (steps * step);
                 }
                 self.out[o] = if (model.range[0]..=model.range[1]).contains(&zn) {
                     zn
@@ -326,8 +411,10 @@ impl Noiser {
     /// Marks pixels of rows `rows` hidden from the projector at `baseline` along x: scanning
     /// each row away from the projector, a pixel is shadowed when a pixel nearer the projector
     /// side has a smaller projector coordinate u − f·b/z (it lies on the same projector ray, in
-    /// front). With a mask, only shadows cast by masked pixels count, so rows without a masked
-    /// pixel (outside `rows`) have none.
+    /// front). With a mask, only shadows cast by masked pixels count: the scan of a row starts
+    /// at its first masked pixel (from the projector side) and ends once it is past the last
+    /// one and the front-most pixel is no longer a masked one; rows outside `rows` have no
+    /// masked pixel and so no shadow.
     fn shadows(
         &mut self,
         depth: &[f32],
@@ -339,32 +426,48 @@ impl Noiser {
     ) {
         let w = k.width as usize;
         let fb = model.disparity_focal.unwrap_or(k.fx) * baseline.abs();
+        // Projector on +x: occluders lie to the right; scan right to left. For −x mirror.
+        let right_to_left = baseline > 0.0;
         for y in rows {
             let row = &depth[y * w..(y + 1) * w];
-            // Projector on +x: occluders lie to the right; scan right to left. For −x mirror.
+            // Scan steps s = 0 .. w map to columns; with a mask, start at the row's first
+            // masked pixel in scan order and remember the step of its last one.
+            let (start, last_masked) = match mask {
+                None => (0, w),
+                Some(_) => {
+                    let (a, b) = self.spans[y];
+                    if a >= b {
+                        continue;
+                    }
+                    let (a, b) = (a as usize, b as usize);
+                    if right_to_left {
+                        (w - b, w - 1 - a)
+                    } else {
+                        (a, b - 1)
+                    }
+                }
+            };
             let mut best = f32::INFINITY;
             let mut best_masked = false;
-            for s in 0..w {
-                let x = if baseline > 0.0 { w - 1 - s } else { s };
+            for s in start..w {
+                let x = if right_to_left { w - 1 - s } else { s };
                 let z = row[x];
                 if z <= 0.0 {
                     continue;
                 }
-                let xs = if baseline > 0.0 {
-                    x as f32
-                } else {
-                    -(x as f32)
-                };
+                let xs = if right_to_left { x as f32 } else { -(x as f32) };
                 let up = xs - fb / z;
                 if up > best + 0.5 {
-                    let by_body = mask.is_none() || best_masked;
-                    if by_body {
+                    if mask.is_none() || best_masked {
                         self.shadow[y * w + x] = true;
                         self.shadowed.push((y * w + x) as u32);
                     }
                 } else {
                     best = up;
                     best_masked = mask.is_some_and(|m| m[y * w + x] != 0);
+                    if mask.is_some() && !best_masked && s > last_masked {
+                        break;
+                    }
                 }
             }
         }
@@ -389,6 +492,19 @@ mod tests {
         let m = v.iter().sum::<f64>() / v.len() as f64;
         let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64;
         (m, var.sqrt(), v.len())
+    }
+
+    #[test]
+    fn fast_acos_and_pow_match_the_library_functions() {
+        for i in 0..=1000 {
+            let c = i as f32 / 1000.0;
+            assert!((acos_unit(c) - c.acos()).abs() < 1e-4, "{c}");
+        }
+        for z in [0.4f32, 1.0, 2.7, 8.0] {
+            for p in [-0.5f32, 0.5, 1.5, 0.0, 1.0, 2.0, 0.7] {
+                assert!((pow(z, p) / z.powf(p) - 1.0).abs() < 1e-6, "{z}^{p}");
+            }
+        }
     }
 
     #[test]
