@@ -182,6 +182,9 @@ impl StageMs {
     }
 }
 
+/// Picks one stage's figure.
+type StageOf = fn(&StageMs) -> f64;
+
 /// Figures of [`composite`].
 #[derive(Debug, Clone)]
 pub struct CompositeBenchReport {
@@ -522,7 +525,7 @@ impl std::fmt::Display for CompositeBenchReport {
             "ms per sample   CPU best  CPU median  wall best  wall median"
         )?;
         let stage = |runs: &[StageMs], g: fn(&StageMs) -> f64| best_and_median(runs.iter().map(g));
-        let stages: [(&str, fn(&StageMs) -> f64); 4] = [
+        let stages: [(&str, StageOf); 4] = [
             ("composite", |s| s.composite),
             ("noise    ", |s| s.noise),
             ("augment  ", |s| s.augment),
@@ -531,7 +534,10 @@ impl std::fmt::Display for CompositeBenchReport {
         for (name, g) in stages {
             let (cb, cm) = stage(&self.cpu_runs, g);
             let (wb, wm) = stage(&self.runs, g);
-            writeln!(f, "  {name}    {cb:7.3}     {cm:7.3}    {wb:7.3}      {wm:7.3}")?;
+            writeln!(
+                f,
+                "  {name}    {cb:7.3}     {cm:7.3}    {wb:7.3}      {wm:7.3}"
+            )?;
         }
         writeln!(
             f,

@@ -94,14 +94,16 @@ fn needed_scale(body: &DepthSample, background: &[f32], margin: f32) -> f32 {
     let n = body.mask.len().min(body.depth.len()).min(background.len());
     let (mask, depth, bg) = (&body.mask[..n], &body.depth[..n], &background[..n]);
     let mut lanes = [1.0f32; 8];
-    let mut chunks = mask.chunks_exact(8).zip(depth.chunks_exact(8).zip(bg.chunks_exact(8)));
+    let mut chunks = mask
+        .chunks_exact(8)
+        .zip(depth.chunks_exact(8).zip(bg.chunks_exact(8)));
     for (m, (z, b)) in chunks.by_ref() {
         if u64::from_ne_bytes(m.try_into().unwrap_or([0; 8])) == 0 {
             continue;
         }
-        for j in 0..8 {
-            let s = one(m[j], z[j], b[j]);
-            lanes[j] = if s < lanes[j] { s } else { lanes[j] };
+        for (lane, ((&mj, &zj), &bj)) in lanes.iter_mut().zip(m.iter().zip(z).zip(b)) {
+            let s = one(mj, zj, bj);
+            *lane = if s < *lane { s } else { *lane };
         }
     }
     let mut scale = lanes.iter().copied().fold(1.0f32, f32::min);
@@ -150,14 +152,31 @@ pub fn composite_into(
         scale = 1.0;
     }
     out.intrinsics = k;
+    // The background, then the body's pixels over it (8-pixel mask words without a body pixel
+    // are skipped).
     out.depth.clear();
-    out.depth.extend(
-        body.depth
-            .iter()
-            .zip(&body.mask)
-            .zip(background)
-            .map(|((&z, &m), &b)| if m != 0 { z * scale } else { b }),
-    );
+    out.depth.extend_from_slice(background);
+    let words = n / 8;
+    for wi in 0..words {
+        let m = &body.mask[wi * 8..wi * 8 + 8];
+        if u64::from_ne_bytes(m.try_into().unwrap_or([0; 8])) == 0 {
+            continue;
+        }
+        let (src, dst) = (
+            &body.depth[wi * 8..wi * 8 + 8],
+            &mut out.depth[wi * 8..wi * 8 + 8],
+        );
+        for ((d, &z), &mj) in dst.iter_mut().zip(src).zip(m) {
+            if mj != 0 {
+                *d = z * scale;
+            }
+        }
+    }
+    for i in words * 8..n {
+        if body.mask[i] != 0 {
+            out.depth[i] = body.depth[i] * scale;
+        }
+    }
     out.mask.clear();
     out.mask.extend_from_slice(&body.mask);
     out.people.clear();

@@ -117,13 +117,8 @@ impl Inpainter {
         // the front are unfrozen below.
         self.flags.clear();
         self.holes.clear();
-        self.flags.extend((0..w * h).map(|i| {
-            if hole(i) {
-                HOLE
-            } else {
-                ORIGINAL | FROZEN
-            }
-        }));
+        self.flags
+            .extend((0..w * h).map(|i| if hole(i) { HOLE } else { ORIGINAL | FROZEN }));
         for (i, f) in self.flags.iter().enumerate() {
             if *f == HOLE {
                 self.holes.push(i as u32);
@@ -211,8 +206,7 @@ impl Inpainter {
     }
 
     fn prepare_window(&mut self, radius: u32, width: usize) {
-        if self.window_radius == radius && self.window_width == width && !self.window.is_empty()
-        {
+        if self.window_radius == radius && self.window_width == width && !self.window.is_empty() {
             return;
         }
         let r = radius.max(1) as i32;
@@ -317,22 +311,29 @@ impl Inpainter {
         }
         let (mut sum, mut wsum) = (0.0f32, 0.0f32);
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        let (flags, times, vgrad) = (&self.flags[..], &self.t[..], &self.vgrad[..]);
         for o in &self.window {
             let q = (i as isize + o.di) as usize;
-            let f = self.flags[q];
+            let f = flags[q];
             let known = f & HOLE == 0;
             // r = p − q; direction weight |r·∇T| / |r| (floored so that flat fronts still fill).
             let dir = ((o.rx * gx + o.ry * gy).abs() * o.inv_d).max(1e-3);
-            let tq = if f & ORIGINAL != 0 { 0.0 } else { self.t[q] };
+            let tq = if f & ORIGINAL != 0 { 0.0 } else { times[q] };
             let lev = 1.0 / (1.0 + (tq - ti).abs());
             let wq = if known { dir * o.inv_d2 * lev } else { 0.0 };
-            let g = self.vgrad[q];
+            let g = vgrad[q];
             let vq = if known { values[q] } else { 0.0 };
             let est = vq + g[0] * o.rx + g[1] * o.ry;
             sum += wq * if known { est } else { 0.0 };
             wsum += wq;
-            lo = lo.min(if known { vq } else { f32::INFINITY });
-            hi = hi.max(if known { vq } else { f32::NEG_INFINITY });
+            // Plain comparisons (no NaN handling needed: known values are finite).
+            let (vlo, vhi) = if known {
+                (vq, vq)
+            } else {
+                (f32::INFINITY, f32::NEG_INFINITY)
+            };
+            lo = if vlo < lo { vlo } else { lo };
+            hi = if vhi > hi { vhi } else { hi };
         }
         if wsum > 0.0 {
             (sum / wsum).clamp(lo, hi)

@@ -365,7 +365,9 @@ impl Noiser {
                     let n = dx.cross(dy);
                     let ray = at(rx[1], ry[1], 1.0);
                     let c = (n.dot(ray).abs()
-                        / (n.length_squared() * ray.length_squared()).sqrt().max(1e-12))
+                        / (n.length_squared() * ray.length_squared())
+                            .sqrt()
+                            .max(1e-12))
                     .min(1.0);
                     let t = acos_unit(c);
                     if c < cos_graze {

@@ -29,7 +29,10 @@ fn figures(text: &str, stage: &str) -> [f64; 4] {
         .map(|x| x.parse().unwrap())
         .collect();
     assert_eq!(v.len(), 4, "{l}");
-    assert!(v[0] > 0.0 && v[0] <= v[1] && v[2] > 0.0 && v[2] <= v[3], "{l}");
+    assert!(
+        v[0] > 0.0 && v[0] <= v[1] && v[2] > 0.0 && v[2] <= v[3],
+        "{l}"
+    );
     [v[0], v[1], v[2], v[3]]
 }
 
@@ -80,7 +83,10 @@ fn bench_inpaint_fills_a_real_frame_with_ten_percent_missing() {
     ];
     let a = run(&args);
     let head = line(&a, "inpaint");
-    assert!(head.contains("cropped to 512×424") && head.contains("(10.0 %"), "{a}");
+    assert!(
+        head.contains("cropped to 512×424") && head.contains("(10.0 %"),
+        "{a}"
+    );
     assert!(line(&a, "ms per frame").contains("(3 runs)"), "{a}");
     let b = run(&args);
     assert_eq!(line(&a, "output checksum"), line(&b, "output checksum"));
