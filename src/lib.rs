@@ -40,6 +40,7 @@ pub mod motion;
 #[cfg(feature = "train")]
 pub mod net;
 pub mod noise;
+pub mod pipeline;
 pub mod pose_select;
 pub mod predictions;
 pub mod preview;
