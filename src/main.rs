@@ -217,6 +217,19 @@ enum BenchCommand {
         #[arg(long, default_value_t = 5)]
         timed: u64,
     },
+    /// Samples/s of the training data loader (decode, data path, resize, ground truth) on
+    /// clean bodies and, with --backgrounds (or pipeline.backgrounds), composited (a build with
+    /// `--features train`).
+    Loader {
+        #[command(flatten)]
+        settings: TrainArgs,
+        /// Background folder to composite over.
+        #[arg(long)]
+        backgrounds: Option<PathBuf>,
+        /// Timed batches (after one warm-up batch).
+        #[arg(long, default_value_t = 20)]
+        batches: u64,
+    },
 }
 
 #[derive(Args)]
@@ -386,7 +399,9 @@ fn quiet_wayland_probe() {
 
 #[cfg(feature = "train")]
 mod training {
-    //! The `train`, `model` and `bench train` commands (feature `train`).
+    //! The `train`, `model`, `bench train` and `bench loader` commands (feature `train`).
+
+    use std::path::PathBuf;
 
     use anyhow::Result;
     use dihgen::train::TrainConfig;
@@ -487,6 +502,39 @@ mod training {
         }
         Ok(())
     }
+
+    pub fn bench_loader(a: TrainArgs, backgrounds: Option<PathBuf>, batches: u64) -> Result<()> {
+        let mut c = config(a)?;
+        if backgrounds.is_some() {
+            c.pipeline.backgrounds = backgrounds;
+        }
+        let mut runs = vec![("clean bodies", None)];
+        if let Some(dir) = c.pipeline.backgrounds.clone() {
+            runs.push(("composited", Some(dir)));
+        }
+        for (what, dir) in runs {
+            c.pipeline.backgrounds = dir;
+            let r = dihgen::train::bench_loader(&c, batches)?;
+            let per = |t: f64| 1e3 * t / r.stages.samples as f64;
+            println!(
+                "{what}: {:.0} samples/s with {} threads ({:.0} % composited; batch {}, {}×{}); \
+                 one thread per sample: read {:.3} ms, decode {:.3} ms, data path {:.3} ms, \
+                 input {:.3} ms, maps {:.3} ms",
+                r.samples_per_s,
+                r.threads,
+                100.0 * r.composited,
+                c.batch,
+                c.input_width,
+                c.input_height,
+                per(r.stages.read),
+                per(r.stages.decode),
+                per(r.stages.pipeline),
+                per(r.stages.input),
+                per(r.stages.maps)
+            );
+        }
+        Ok(())
+    }
 }
 
 #[cfg(not(feature = "train"))]
@@ -513,6 +561,10 @@ mod training {
     }
 
     pub fn bench(_: TrainArgs, _: u64) -> Result<()> {
+        bail!(HOW)
+    }
+
+    pub fn bench_loader(_: TrainArgs, _: Option<std::path::PathBuf>, _: u64) -> Result<()> {
         bail!(HOW)
     }
 }
@@ -604,6 +656,14 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench {
             command: BenchCommand::Train { settings, timed },
         } => training::bench(settings, timed),
+        Command::Bench {
+            command:
+                BenchCommand::Loader {
+                    settings,
+                    backgrounds,
+                    batches,
+                },
+        } => training::bench_loader(settings, backgrounds, batches),
         Command::Eval {
             data,
             predictions,

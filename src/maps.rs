@@ -91,6 +91,41 @@ pub fn ground_truth(
     config: &MapConfig,
 ) -> GroundTruth {
     let (w, h) = output_size(input_width, input_height, config.stride);
+    let mut heatmaps = vec![0f32; HEATMAPS * w * h];
+    let mut pafs = vec![0f32; PAFS * w * h];
+    ground_truth_into(
+        people,
+        input_width,
+        input_height,
+        config,
+        &mut heatmaps,
+        &mut pafs,
+    );
+    GroundTruth {
+        width: w,
+        height: h,
+        heatmaps,
+        pafs,
+    }
+}
+
+/// As [`ground_truth`], writing the maps into `heatmaps` (`HEATMAPS × h × w`) and `pafs`
+/// (`PAFS × h × w`), e.g. straight into a batch; only cells near the people are visited.
+pub fn ground_truth_into(
+    people: &[Points],
+    input_width: u32,
+    input_height: u32,
+    config: &MapConfig,
+    heatmaps: &mut [f32],
+    pafs: &mut [f32],
+) {
+    let (w, h) = output_size(input_width, input_height, config.stride);
+    assert!(
+        heatmaps.len() == HEATMAPS * w * h && pafs.len() == PAFS * w * h,
+        "ground_truth_into: map buffers must be {HEATMAPS} and {PAFS} maps of {w}×{h}"
+    );
+    heatmaps.fill(0.0);
+    pafs.fill(0.0);
     let s = config.stride as f32;
     let inside = |p: [f32; 2]| {
         p[0] >= -0.5
@@ -109,7 +144,6 @@ pub fn ground_truth(
         })
         .collect();
 
-    let mut heatmaps = vec![0f32; HEATMAPS * w * h];
     // Beyond this distance the peak is below 1e-6 of its height; skip those cells.
     let reach = (config.sigma * 6.0_f32 * std::f32::consts::LN_10).sqrt();
     for person in &cells {
@@ -129,10 +163,9 @@ pub fn ground_truth(
         }
     }
 
-    let mut pafs = vec![0f32; PAFS * w * h];
     let mut count = vec![0u32; w * h];
     for (l, &(a, b)) in LIMBS.iter().enumerate() {
-        count.iter_mut().for_each(|c| *c = 0);
+        count.fill(0);
         let (xs, ys) = pafs[2 * l * w * h..(2 * l + 2) * w * h].split_at_mut(w * h);
         for person in &cells {
             let (Some(pa), Some(pb)) = (person[a], person[b]) else {
@@ -167,12 +200,6 @@ pub fn ground_truth(
                 ys[i] /= c as f32;
             }
         }
-    }
-    GroundTruth {
-        width: w,
-        height: h,
-        heatmaps,
-        pafs,
     }
 }
 

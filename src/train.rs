@@ -20,8 +20,10 @@ use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
 
+use crate::background::Fold;
 use crate::maps::{self, MapConfig, Points, HEATMAPS, PAFS};
 use crate::net::{Arch, Net};
+use crate::pipeline::{Mode, Pipeline, PipelineConfig, Workspace};
 use crate::rng::Rng;
 use crate::sample::SampleMeta;
 use crate::shard::{self, Dataset};
@@ -60,38 +62,8 @@ impl DeviceChoice {
     }
 }
 
-/// Augmentations applied on the fly (small, replaceable by the augmentation module).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Augment {
-    /// Fraction of person (silhouette) pixels set to "no data".
-    pub silhouette_dropout: f32,
-    /// Probability of rotating a sample.
-    pub rotation_probability: f32,
-    /// Rotation angle range ±degrees.
-    pub max_rotation_deg: f32,
-}
-
-impl Default for Augment {
-    fn default() -> Self {
-        Self {
-            silhouette_dropout: 0.2,
-            rotation_probability: 0.1,
-            max_rotation_deg: 30.0,
-        }
-    }
-}
-
-impl Augment {
-    /// No augmentation (validation).
-    pub fn none() -> Self {
-        Self {
-            silhouette_dropout: 0.0,
-            rotation_probability: 0.0,
-            max_rotation_deg: 0.0,
-        }
-    }
-}
+/// Augmentation settings of the data path (`[pipeline.augment]`).
+pub use crate::pipeline::Augment;
 
 /// Everything a training run depends on; stored in every checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -99,7 +71,9 @@ impl Augment {
 pub struct TrainConfig {
     /// Training dataset (a dihgen render output folder).
     pub data: PathBuf,
-    /// Validation dataset, if any.
+    /// Validation dataset; without it, validation uses the `val` fold of `data` (samples whose
+    /// `fold` is `val`). Training reads only the `train` fold of `data` (and samples without a
+    /// fold); the `test` fold is never read.
     pub val_data: Option<PathBuf>,
     /// Output folder: checkpoint, metrics log.
     pub out: PathBuf,
@@ -125,7 +99,8 @@ pub struct TrainConfig {
     pub plateau_patience: Option<u64>,
     pub plateau_window: u64,
     pub maps: MapSettings,
-    pub augment: Augment,
+    /// The data path: backgrounds, compositing, sensor noise and augmentation (`[pipeline]`).
+    pub pipeline: PipelineConfig,
     pub seed: u64,
     /// Loader threads.
     pub loader_threads: usize,
@@ -181,7 +156,7 @@ impl Default for TrainConfig {
             plateau_patience: Some(5),
             plateau_window: 500,
             maps: MapSettings::default(),
-            augment: Augment::default(),
+            pipeline: PipelineConfig::default(),
             seed: 1,
             loader_threads: 2,
             checkpoint_every: 1000,
@@ -235,6 +210,7 @@ impl TrainConfig {
             "plateau_window must be at least 1"
         );
         ensure!(self.maps.sigma > 0.0, "maps.sigma must be positive");
+        self.pipeline.validate()?;
         Ok(())
     }
 
@@ -274,11 +250,36 @@ struct Entry {
 pub struct Index {
     shards: Vec<PathBuf>,
     entries: Vec<Entry>,
+    /// The fold these samples are drawn as (backgrounds come from its pool).
+    fold: Fold,
 }
 
 impl Index {
-    /// Scans every shard of the dataset at `dir`; fails on a folder with no samples.
+    /// Scans every shard of the dataset at `dir`; fails on a folder with no samples. Samples are
+    /// treated as the train fold unless they record another.
     pub fn open(dir: &Path) -> Result<Self> {
+        Self::scan(dir, Fold::Train, |_| true)
+    }
+
+    /// The samples of `dir` in `fold`: those recording it, plus those recording no fold when
+    /// `unlabelled` is set; fails when there are none.
+    pub fn open_fold(dir: &Path, fold: Fold, unlabelled: bool) -> Result<Self> {
+        let index = Self::scan(dir, fold, |f| f.map_or(unlabelled, |f| f == fold))?;
+        Ok(index)
+    }
+
+    /// The fold these samples are drawn as.
+    pub fn fold(&self) -> Fold {
+        self.fold
+    }
+
+    /// Labels of sample `i`.
+    pub fn meta(&self, i: usize) -> &SampleMeta {
+        &self.entries[i].meta
+    }
+
+    fn scan(dir: &Path, fold: Fold, keep: impl Fn(Option<Fold>) -> bool) -> Result<Self> {
+        let mut skipped = 0usize;
         let dataset =
             Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?;
         let mut shards = Vec::new();
@@ -330,6 +331,17 @@ impl Index {
                         path.display()
                     );
                 };
+                let sample_fold = match &meta.fold {
+                    Some(f) => Some(
+                        crate::pipeline::parse_fold(f)
+                            .with_context(|| format!("{}: sample {key}", path.display()))?,
+                    ),
+                    None => None,
+                };
+                if !keep(sample_fold) {
+                    skipped += 1;
+                    continue;
+                }
                 entries.push(Entry {
                     shard,
                     depth,
@@ -339,12 +351,22 @@ impl Index {
             }
         }
         ensure!(
-            !entries.is_empty(),
+            skipped > 0 || !entries.is_empty(),
             "dataset {} holds no samples (manifest lists {} shards)",
             dir.display(),
             shards.len()
         );
-        Ok(Self { shards, entries })
+        ensure!(
+            !entries.is_empty(),
+            "dataset {} holds no {} samples ({skipped} samples of other folds)",
+            dir.display(),
+            fold_name(fold)
+        );
+        Ok(Self {
+            shards,
+            entries,
+            fold,
+        })
     }
 
     /// Number of samples.
@@ -374,7 +396,8 @@ struct Prep {
     height: u32,
     max_depth_m: f32,
     maps: MapConfig,
-    augment: Augment,
+    pipeline: Arc<Pipeline>,
+    mode: Mode,
     batch: usize,
     seed: u64,
 }
@@ -386,11 +409,37 @@ pub struct Batch {
     pub input: Vec<f32>,
     pub pafs: Vec<f32>,
     pub heatmaps: Vec<f32>,
-    /// Keypoints of each sample in network-input pixels (after augmentation).
+    /// Keypoints of each sample in network-input pixels (after the data path).
     pub people: Vec<Vec<Points>>,
+    /// Background frame each sample was composited over (`None`: clean body).
+    pub backgrounds: Vec<Option<String>>,
+    /// Dataset item of each sample.
+    pub items: Vec<usize>,
 }
 
-const AUG_STREAM: u64 = 0xA5A5_0000_0000_0001;
+impl Prep {
+    fn new(config: &TrainConfig, pipeline: Arc<Pipeline>, mode: Mode) -> Self {
+        Self {
+            width: config.input_width,
+            height: config.input_height,
+            max_depth_m: config.max_depth_m,
+            maps: config.map_config(),
+            pipeline,
+            mode,
+            batch: config.batch,
+            seed: config.seed,
+        }
+    }
+}
+
+fn fold_name(f: Fold) -> &'static str {
+    match f {
+        Fold::Train => "train",
+        Fold::Val => "val",
+        Fold::Test => "test",
+    }
+}
+
 const ORDER_STREAM: u64 = 0x0DE5_0000_0000_0002;
 
 fn epoch_order(n: usize, seed: u64, epoch: u64) -> Vec<u32> {
@@ -403,74 +452,147 @@ fn epoch_order(n: usize, seed: u64, epoch: u64) -> Vec<u32> {
     order
 }
 
-/// Decodes, warps (resize and rotation, nearest neighbour) and scales one sample, and makes its
-/// ground truth; `k` is the sample's position in the run (for its augmentation stream).
+#[allow(clippy::too_many_arguments)]
+/// Decodes one sample, runs the data path (composite, noise, augmentation), resizes it to the
+/// network input and makes its ground truth; `k` is the sample's position in the run (its
+/// random streams).
 fn prepare(
     index: &Index,
     prep: &Prep,
+    ws: &mut Workspace,
     item: usize,
     k: u64,
     batch: &mut Batch,
     slot: usize,
+    times: &mut StageTimes,
 ) -> Result<()> {
     let e = &index.entries[item];
     let shown = || format!("{} sample {}", index.shards[e.shard].display(), e.meta.key);
-    let depth = shard::decode_depth_png(&index.read(e.shard, e.depth)?)
-        .with_context(|| format!("{}: depth.png", shown()))?;
-    let mask = shard::decode_mask_png(&index.read(e.shard, e.mask)?)
-        .with_context(|| format!("{}: mask.png", shown()))?;
-    ensure!(
-        (depth.width, depth.height) == (mask.width, mask.height),
-        "{}: depth is {}×{} but mask is {}×{}",
-        shown(),
-        depth.width,
-        depth.height,
-        mask.width,
-        mask.height
-    );
-    let mut rng = Rng::for_item(prep.seed ^ AUG_STREAM, k);
-    let a = &prep.augment;
-    let angle = if a.rotation_probability > 0.0 && rng.f64() < a.rotation_probability as f64 {
-        rng.uniform(-a.max_rotation_deg as f64, a.max_rotation_deg as f64)
-            .to_radians() as f32
-    } else {
-        0.0
+    let mut clock = Instant::now();
+    let mut lap = |slot: &mut f64| {
+        let now = Instant::now();
+        *slot += (now - clock).as_secs_f64();
+        clock = now;
     };
+    let depth_png = index.read(e.shard, e.depth)?;
+    let mask_png = index.read(e.shard, e.mask)?;
+    lap(&mut times.read);
+    let depth =
+        shard::decode_depth_png(&depth_png).with_context(|| format!("{}: depth.png", shown()))?;
+    let mask =
+        shard::decode_mask_png(&mask_png).with_context(|| format!("{}: mask.png", shown()))?;
+    lap(&mut times.decode);
+    let body = crate::pipeline::body_sample(&e.meta, &depth, &mask)
+        .with_context(|| index.shards[e.shard].display().to_string())?;
+    let outcome = prep
+        .pipeline
+        .process(ws, &body, &e.meta, index.fold, prep.seed, k, prep.mode)
+        .with_context(shown)?;
+    lap(&mut times.pipeline);
+    let s = ws.sample();
     let (w, h) = (prep.width as usize, prep.height as usize);
-    let (sx, sy) = (
-        prep.width as f32 / depth.width as f32,
-        prep.height as f32 / depth.height as f32,
-    );
-    let (cx, cy) = ((w as f32 - 1.0) / 2.0, (h as f32 - 1.0) / 2.0);
-    let (sin, cos) = angle.sin_cos();
-    // Source pixel → input pixel: scale (pixel centres), then rotate about the input centre.
-    let forward = |p: [f32; 2]| {
-        let (x, y) = ((p[0] + 0.5) * sx - 0.5 - cx, (p[1] + 0.5) * sy - 0.5 - cy);
-        [cos * x - sin * y + cx, sin * x + cos * y + cy]
-    };
     let input = &mut batch.input[slot * w * h..(slot + 1) * w * h];
-    let dropout = a.silhouette_dropout;
-    depth_input(
-        &depth,
+    let k0 = s.intrinsics;
+    sample_input(
+        &s.depth,
+        k0.width,
+        k0.height,
         prep.width,
         prep.height,
         prep.max_depth_m,
-        angle,
         input,
-        |i| mask.data[i] > 0 && dropout > 0.0 && rng.f64() < dropout as f64,
     );
-    let people: Vec<Points> = e
-        .meta
+    lap(&mut times.input);
+    // Sample pixel → input pixel (pixel centres scale).
+    let (sx, sy) = (
+        prep.width as f32 / k0.width as f32,
+        prep.height as f32 / k0.height as f32,
+    );
+    let people: Vec<Points> = s
         .people
         .iter()
-        .map(|p| maps::person_points(p).map(|q| q.map(forward)))
+        .map(|kps| {
+            let mut pts: Points = [None; HEATMAPS];
+            for (slot, kp) in pts.iter_mut().zip(kps) {
+                if kp.visibility > 0 && kp.pixel.iter().all(|c| c.is_finite()) {
+                    *slot = Some([
+                        (kp.pixel[0] + 0.5) * sx - 0.5,
+                        (kp.pixel[1] + 0.5) * sy - 0.5,
+                    ]);
+                }
+            }
+            pts
+        })
         .collect();
-    let gt = maps::ground_truth(&people, prep.width, prep.height, &prep.maps);
-    let (n_h, n_p) = (gt.heatmaps.len(), gt.pafs.len());
-    batch.heatmaps[slot * n_h..(slot + 1) * n_h].copy_from_slice(&gt.heatmaps);
-    batch.pafs[slot * n_p..(slot + 1) * n_p].copy_from_slice(&gt.pafs);
+    let (n_h, n_p) = (HEATMAPS * batch_cells(prep), PAFS * batch_cells(prep));
+    maps::ground_truth_into(
+        &people,
+        prep.width,
+        prep.height,
+        &prep.maps,
+        &mut batch.heatmaps[slot * n_h..(slot + 1) * n_h],
+        &mut batch.pafs[slot * n_p..(slot + 1) * n_p],
+    );
     batch.people[slot] = people;
+    lap(&mut times.maps);
+    batch.backgrounds[slot] = outcome.background;
+    batch.items[slot] = item;
+    times.samples += 1;
     Ok(())
+}
+
+/// Seconds spent per loader stage, summed over `samples` samples.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimes {
+    pub samples: u64,
+    /// Reading the PNG members from the shard file.
+    pub read: f64,
+    /// PNG decode of depth and mask.
+    pub decode: f64,
+    /// Conversion to meters and the data path (composite, noise, augmentation).
+    pub pipeline: f64,
+    /// Resize and depth normalisation to the network input.
+    pub input: f64,
+    /// Ground-truth maps at the output stride.
+    pub maps: f64,
+}
+
+fn batch_cells(prep: &Prep) -> usize {
+    let (mw, mh) = maps::output_size(prep.width, prep.height, prep.maps.stride);
+    mw * mh
+}
+
+/// Source index of each output position when resizing `from` pixels to `to` (nearest
+/// neighbour on pixel centres, as [`depth_input`]).
+fn resize_table(from: u32, to: u32) -> Vec<usize> {
+    let s = to as f32 / from as f32;
+    (0..to)
+        .map(|x| (((x as f32 + 0.5) / s - 0.5).round().max(0.0) as usize).min(from as usize - 1))
+        .collect()
+}
+
+/// The network input of a depth image in meters (`w0 × h0`, 0 = no data): resized to
+/// `width × height` (nearest neighbour on pixel centres, as [`depth_input`]), clipped to
+/// `[0, max_depth_m]` and scaled to `[−0.5, 0.5]`.
+pub fn sample_input(
+    depth_m: &[f32],
+    w0: u32,
+    h0: u32,
+    width: u32,
+    height: u32,
+    max_depth_m: f32,
+    out: &mut [f32],
+) {
+    debug_assert_eq!(out.len(), width as usize * height as usize);
+    let cols = resize_table(w0, width);
+    let rows = resize_table(h0, height);
+    let scale = 1.0 / max_depth_m;
+    for (orow, &v) in out.chunks_exact_mut(width as usize).zip(&rows) {
+        let src = &depth_m[v * w0 as usize..(v + 1) * w0 as usize];
+        for (o, &u) in orow.iter_mut().zip(&cols) {
+            *o = (src[u].max(0.0) * scale).min(1.0) - 0.5;
+        }
+    }
 }
 
 /// The network input of a millimeter depth image: resized (nearest neighbour, pixel centres) to
@@ -516,28 +638,38 @@ pub fn depth_input(
 fn make_batch(
     index: &Index,
     prep: &Prep,
+    ws: &mut Workspace,
     iteration: u64,
     order: &mut (u64, Vec<u32>),
+    times: &mut StageTimes,
 ) -> Result<Batch> {
     let (w, h) = (prep.width as usize, prep.height as usize);
-    let (mw, mh) = maps::output_size(prep.width, prep.height, prep.maps.stride);
+    let cells = batch_cells(prep);
     let b = prep.batch;
     let mut batch = Batch {
         size: b,
         input: vec![0.0; b * w * h],
-        pafs: vec![0.0; b * PAFS * mw * mh],
-        heatmaps: vec![0.0; b * HEATMAPS * mw * mh],
+        pafs: vec![0.0; b * PAFS * cells],
+        heatmaps: vec![0.0; b * HEATMAPS * cells],
         people: vec![Vec::new(); b],
+        backgrounds: vec![None; b],
+        items: vec![0; b],
     };
     let n = index.len() as u64;
     for slot in 0..b {
         let k = iteration * b as u64 + slot as u64;
-        let epoch = k / n;
-        if order.0 != epoch || order.1.is_empty() {
-            *order = (epoch, epoch_order(index.len(), prep.seed, epoch));
-        }
-        let item = order.1[(k % n) as usize] as usize;
-        prepare(index, prep, item, k, &mut batch, slot)?;
+        let item = match prep.mode {
+            Mode::Train => {
+                let epoch = k / n;
+                if order.0 != epoch || order.1.is_empty() {
+                    *order = (epoch, epoch_order(index.len(), prep.seed, epoch));
+                }
+                order.1[(k % n) as usize] as usize
+            }
+            // Validation walks the samples in order.
+            Mode::Eval => (k % n) as usize,
+        };
+        prepare(index, prep, ws, item, k, &mut batch, slot, times)?;
     }
     Ok(batch)
 }
@@ -551,17 +683,17 @@ pub struct Loader {
 }
 
 impl Loader {
-    /// Batches of `config.batch` samples from `index`, starting at iteration `first`.
-    pub fn new(index: Arc<Index>, config: &TrainConfig, augment: Augment, first: u64) -> Self {
-        let prep = Arc::new(Prep {
-            width: config.input_width,
-            height: config.input_height,
-            max_depth_m: config.max_depth_m,
-            maps: config.map_config(),
-            augment,
-            batch: config.batch,
-            seed: config.seed,
-        });
+    /// Batches of `config.batch` samples from `index` through `pipeline`, starting at iteration
+    /// `first`. In [`Mode::Train`] the samples of each epoch are shuffled; in [`Mode::Eval`] they
+    /// come in order and unaugmented, so every validation sees the same inputs.
+    pub fn new(
+        index: Arc<Index>,
+        pipeline: Arc<Pipeline>,
+        config: &TrainConfig,
+        mode: Mode,
+        first: u64,
+    ) -> Self {
+        let prep = Arc::new(Prep::new(config, pipeline, mode));
         let threads = config.loader_threads;
         let (tx, rx) = sync_channel(threads * 2);
         let claim = Arc::new(AtomicU64::new(first));
@@ -569,9 +701,11 @@ impl Loader {
             let (tx, claim, index, prep) = (tx.clone(), claim.clone(), index.clone(), prep.clone());
             std::thread::spawn(move || {
                 let mut order = (u64::MAX, Vec::new());
+                let mut ws = Workspace::new();
+                let mut times = StageTimes::default();
                 loop {
                     let i = claim.fetch_add(1, Ordering::Relaxed);
-                    let batch = make_batch(&index, &prep, i, &mut order);
+                    let batch = make_batch(&index, &prep, &mut ws, i, &mut order, &mut times);
                     if tx.send((i, batch)).is_err() {
                         break;
                     }
@@ -892,11 +1026,16 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
     let device = config.device.device()?;
     fs::create_dir_all(&config.out)
         .with_context(|| format!("creating {}", config.out.display()))?;
-    let index = Arc::new(Index::open(&config.data)?);
-    let val_index = match &config.val_data {
-        Some(dir) if config.val_every > 0 => Some(Arc::new(Index::open(dir)?)),
-        _ => None,
+    let index = Arc::new(Index::open_fold(&config.data, Fold::Train, true)?);
+    let val_index = match config.val_every {
+        0 => None,
+        _ => Some(Arc::new(validation_index(config)?)),
     };
+    let pipeline = Arc::new(Pipeline::open(&config.pipeline)?);
+    pipeline.check_fold(Fold::Train)?;
+    if val_index.is_some() {
+        pipeline.check_fold(Fold::Val)?;
+    }
     tch::manual_seed(config.seed as i64);
     let vs = nn::VarStore::new(device);
     let mut net = Net::new(&vs.root(), config.arch, config.stages, config.width);
@@ -975,7 +1114,13 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         .open(&log_path)
         .with_context(|| format!("opening {}", log_path.display()))?;
 
-    let mut loader = Loader::new(index, config, config.augment.clone(), state.iteration);
+    let mut loader = Loader::new(
+        index,
+        pipeline.clone(),
+        config,
+        Mode::Train,
+        state.iteration,
+    );
     let mut losses = Vec::new();
     while state.iteration < config.iterations {
         let t0 = Instant::now();
@@ -1006,12 +1151,13 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         state.samples_drawn += config.batch as u64;
         state.schedule.update(config, state.iteration, loss);
         sgd.lr = state.schedule.lr;
-        let val_loss = match &val_index {
-            Some(vi) if state.iteration.is_multiple_of(config.val_every) => {
-                Some(validate(&net, vi.clone(), config, device)?)
-            }
-            _ => None,
-        };
+        let val_loss =
+            match &val_index {
+                Some(vi) if state.iteration.is_multiple_of(config.val_every) => Some(
+                    validation_loss(&net, vi.clone(), pipeline.clone(), config, device)?,
+                ),
+                _ => None,
+            };
         let m = Metrics {
             iteration: state.iteration,
             loss,
@@ -1045,10 +1191,31 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
     })
 }
 
-/// Mean total loss over the first `val_batches` batches of the validation set, unaugmented,
-/// with batch norm in inference mode.
-fn validate(net: &Net, index: Arc<Index>, config: &TrainConfig, device: Device) -> Result<f64> {
-    let mut loader = Loader::new(index, config, Augment::none(), 0);
+/// The validation samples of a run: `val_data` (its `val` fold and unlabelled samples), else
+/// the `val` fold of `data`.
+pub fn validation_index(config: &TrainConfig) -> Result<Index> {
+    match &config.val_data {
+        Some(dir) => Index::open_fold(dir, Fold::Val, true),
+        None => Index::open_fold(&config.data, Fold::Val, false).with_context(|| {
+            format!(
+                "val_every = {} needs validation data: set val_data or train on a dataset \
+                 rendered with folds",
+                config.val_every
+            )
+        }),
+    }
+}
+
+/// Mean total loss over the first `val_batches` batches of the validation samples (in order,
+/// composited and noised deterministically, unaugmented), with batch norm in inference mode.
+pub fn validation_loss(
+    net: &Net,
+    index: Arc<Index>,
+    pipeline: Arc<Pipeline>,
+    config: &TrainConfig,
+    device: Device,
+) -> Result<f64> {
+    let mut loader = Loader::new(index, pipeline, config, Mode::Eval, 0);
     let mut sum = 0.0;
     for _ in 0..config.val_batches.max(1) {
         let b = loader.next_batch()?;
@@ -1122,15 +1289,7 @@ pub fn bench_train(
     }
     let spi = t0.elapsed().as_secs_f64() / iterations.max(1) as f64;
     let loader_samples_per_s = if with_loader {
-        let index = Arc::new(Index::open(&config.data)?);
-        let mut loader = Loader::new(index, config, config.augment.clone(), 0);
-        loader.next_batch()?;
-        let t0 = Instant::now();
-        let batches = 5;
-        for _ in 0..batches {
-            loader.next_batch()?;
-        }
-        Some((batches * config.batch) as f64 / t0.elapsed().as_secs_f64())
+        Some(bench_loader(config, 5)?.samples_per_s)
     } else {
         None
     };
@@ -1139,6 +1298,53 @@ pub fn bench_train(
         seconds_per_iteration: spi,
         iterations_per_s: 1.0 / spi,
         loader_samples_per_s,
+    })
+}
+
+/// Data-loader throughput and where its time goes (`dihgen bench loader`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoaderBench {
+    /// Samples/s of the multithreaded loader (`loader_threads` threads), batches in order.
+    pub samples_per_s: f64,
+    pub threads: usize,
+    /// Fraction of the timed samples composited over a background.
+    pub composited: f64,
+    /// Stage times of the same number of samples on one thread (seconds, summed).
+    pub stages: StageTimes,
+}
+
+/// Times `batches` batches of the training loader on `config.data` through `config.pipeline`
+/// (after one warm-up batch), and the same batches' stages on a single thread.
+pub fn bench_loader(config: &TrainConfig, batches: u64) -> Result<LoaderBench> {
+    config.validate()?;
+    let index = Arc::new(Index::open_fold(&config.data, Fold::Train, true)?);
+    let pipeline = Arc::new(Pipeline::open(&config.pipeline)?);
+    pipeline.check_fold(Fold::Train)?;
+    let batches = batches.max(1);
+    let prep = Prep::new(config, pipeline.clone(), Mode::Train);
+    let (mut ws, mut order, mut stages) = (
+        Workspace::new(),
+        (u64::MAX, Vec::new()),
+        StageTimes::default(),
+    );
+    make_batch(&index, &prep, &mut ws, 0, &mut order, &mut stages)?;
+    stages = StageTimes::default();
+    for i in 1..=batches {
+        make_batch(&index, &prep, &mut ws, i, &mut order, &mut stages)?;
+    }
+    let mut loader = Loader::new(index, pipeline, config, Mode::Train, 0);
+    loader.next_batch()?;
+    let (t0, mut composited, mut total) = (Instant::now(), 0usize, 0usize);
+    for _ in 0..batches {
+        let b = loader.next_batch()?;
+        composited += b.backgrounds.iter().filter(|b| b.is_some()).count();
+        total += b.size;
+    }
+    Ok(LoaderBench {
+        samples_per_s: total as f64 / t0.elapsed().as_secs_f64(),
+        threads: config.loader_threads,
+        composited: composited as f64 / total as f64,
+        stages,
     })
 }
 

@@ -9,7 +9,7 @@ use std::path::Path;
 use dihgen::infer::{self, InferOptions};
 use dihgen::net::Arch;
 use dihgen::predictions::Predictions;
-use dihgen::train::{self, Augment, DeviceChoice, TrainConfig};
+use dihgen::train::{self, DeviceChoice, TrainConfig};
 
 /// Trains RPM-1S (w = 32) at 128×104 on the CPU for a few iterations; returns the checkpoint.
 fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
@@ -27,7 +27,7 @@ fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
         plateau_patience: None,
         loader_threads: 2,
         checkpoint_every: 1000,
-        augment: Augment::none(),
+        pipeline: dihgen::pipeline::PipelineConfig::clean(),
         device: DeviceChoice::Cpu,
         ..Default::default()
     };

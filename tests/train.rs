@@ -7,7 +7,8 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use dihgen::net::Arch;
-use dihgen::train::{self, Augment, DeviceChoice, Metrics, TrainConfig};
+use dihgen::pipeline::{Mode, Pipeline, PipelineConfig};
+use dihgen::train::{self, DeviceChoice, Metrics, TrainConfig};
 
 /// A small, fast configuration: RPM-1S at 128×104 on the CPU.
 fn small_config(data: &Path, out: PathBuf) -> TrainConfig {
@@ -45,7 +46,7 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
     let config = TrainConfig {
         iterations: 50,
         checkpoint_every: 1000,
-        augment: Augment::none(),
+        pipeline: PipelineConfig::clean(),
         ..small_config(data.path(), out.path().to_path_buf())
     };
     let summary = train::train(&config).unwrap();
@@ -61,7 +62,8 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
     // The trained heatmaps peak near the labelled keypoints of the training samples.
     let (_vs, net, _) = train::load_net(&summary.checkpoint, tch::Device::Cpu).unwrap();
     let index = std::sync::Arc::new(train::Index::open(data.path()).unwrap());
-    let mut loader = train::Loader::new(index, &config, Augment::none(), 0);
+    let pipeline = std::sync::Arc::new(Pipeline::open(&config.pipeline).unwrap());
+    let mut loader = train::Loader::new(index, pipeline, &config, Mode::Eval, 0);
     let batch = loader.next_batch().unwrap();
     let (mw, mh) = dihgen::maps::output_size(128, 104, 8);
     let x = tch::Tensor::from_slice(&batch.input).view([4, 1, 104, 128]);
