@@ -216,6 +216,9 @@ enum BenchCommand {
         /// Timed iterations (after one warm-up iteration).
         #[arg(long, default_value_t = 5)]
         timed: u64,
+        /// Also time this many single-frame forward passes (median, frames/s); 0 skips.
+        #[arg(long, default_value_t = 0)]
+        fps_frames: u64,
     },
     /// Samples/s of the training data loader (decode, data path, resize, ground truth) on
     /// clean bodies and, with --backgrounds (or pipeline.backgrounds), composited (a build with
@@ -481,7 +484,7 @@ mod training {
         Ok(())
     }
 
-    pub fn bench(a: TrainArgs, timed: u64) -> Result<()> {
+    pub fn bench(a: TrainArgs, timed: u64, fps_frames: u64) -> Result<()> {
         let with_loader = a.data.is_some();
         let c = config(a)?;
         let r = dihgen::train::bench_train(&c, timed, with_loader)?;
@@ -499,6 +502,14 @@ mod training {
         );
         if let Some(s) = r.loader_samples_per_s {
             println!("loader: {s:.1} samples/s with {} threads", c.loader_threads);
+        }
+        if fps_frames > 0 {
+            let f = dihgen::train::bench_forward(&c, fps_frames)?;
+            println!(
+                "forward, batch 1 at {}×{} on {}: median {:.2} ms over {} frames = {:.1} FPS \
+                 (network only, no part association)",
+                c.input_width, c.input_height, f.device, f.median_ms, f.frames, f.fps
+            );
         }
         Ok(())
     }
@@ -560,7 +571,7 @@ mod training {
         bail!(HOW)
     }
 
-    pub fn bench(_: TrainArgs, _: u64) -> Result<()> {
+    pub fn bench(_: TrainArgs, _: u64, _: u64) -> Result<()> {
         bail!(HOW)
     }
 
@@ -654,8 +665,13 @@ fn run(cli: Cli) -> Result<()> {
                 },
         } => training::summary(&arch, stages, width),
         Command::Bench {
-            command: BenchCommand::Train { settings, timed },
-        } => training::bench(settings, timed),
+            command:
+                BenchCommand::Train {
+                    settings,
+                    timed,
+                    fps_frames,
+                },
+        } => training::bench(settings, timed, fps_frames),
         Command::Bench {
             command:
                 BenchCommand::Loader {

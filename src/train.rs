@@ -982,6 +982,39 @@ fn restore_model(
     Ok(copied)
 }
 
+/// Progressive training: copies the features and stages of a trained network with fewer stages
+/// (same architecture and width) from checkpoint `file` into the variables `vs` of the network
+/// `config` describes; the later stages keep their fresh initialisation. Returns the number of
+/// tensors copied.
+pub fn init_from(vs: &nn::VarStore, config: &TrainConfig, file: &Path) -> Result<usize> {
+    let ck = load_checkpoint(file)?;
+    let c = &ck.state.config;
+    ensure!(
+        c.arch == config.arch
+            && (config.arch == Arch::Cpm || c.width == config.width)
+            && c.stages < config.stages,
+        "init_from {}: the checkpoint is a {:?} network with {} stages of width {}; a {:?} network \
+         with {} stages of width {} can only start from the same architecture and width with \
+         fewer stages",
+        file.display(),
+        c.arch,
+        c.stages,
+        c.width,
+        config.arch,
+        config.stages,
+        config.width
+    );
+    let vars = vs.variables();
+    if let Some(extra) = ck.model.keys().find(|n| !vars.contains_key(*n)) {
+        bail!(
+            "init_from {}: tensor {extra} has no counterpart in the {}-stage network",
+            file.display(),
+            config.stages
+        );
+    }
+    restore_model(vs, &ck.model, true, file)
+}
+
 /// One metrics record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
@@ -1091,20 +1124,7 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         }
     } else {
         if let Some(file) = &config.init_from {
-            let ck = load_checkpoint(file)?;
-            ensure!(
-                ck.state.config.arch == config.arch
-                    && ck.state.config.width == config.width
-                    && ck.state.config.stages < config.stages,
-                "init_from {}: a {:?} network with {} stages of width {}, expected the same \
-                 architecture and width with fewer than {} stages",
-                file.display(),
-                ck.state.config.arch,
-                ck.state.config.stages,
-                ck.state.config.width,
-                config.stages
-            );
-            restore_model(&vs, &ck.model, true, file)?;
+            init_from(&vs, config, file)?;
         }
         shard::write_atomic(&log_path, b"")?;
     }
@@ -1298,6 +1318,52 @@ pub fn bench_train(
         seconds_per_iteration: spi,
         iterations_per_s: 1.0 / spi,
         loader_samples_per_s,
+    })
+}
+
+/// Network forward speed on single frames (`dihgen bench train --fps-frames N`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForwardBench {
+    pub device: String,
+    pub frames: u64,
+    /// Median time of one forward pass (batch 1, inference mode, all stages), milliseconds.
+    pub median_ms: f64,
+    /// 1000 / `median_ms`.
+    pub fps: f64,
+}
+
+/// Times `frames` forward passes of single `input_width × input_height` frames (after 5
+/// warm-up passes) with batch norm in inference mode and no gradients; each pass waits for its
+/// result, so the figure holds on CUDA too. Part association is not included.
+pub fn bench_forward(config: &TrainConfig, frames: u64) -> Result<ForwardBench> {
+    config.validate()?;
+    let device = config.device.device()?;
+    tch::manual_seed(config.seed as i64);
+    let vs = nn::VarStore::new(device);
+    let net = Net::new(&vs.root(), config.arch, config.stages, config.width);
+    let (w, h) = (config.input_width as i64, config.input_height as i64);
+    let x = Tensor::rand([1, 1, h, w], (Kind::Float, device)) - 0.5;
+    let frames = frames.max(1);
+    let mut times = Vec::with_capacity(frames as usize);
+    tch::no_grad(|| {
+        for i in 0..frames + 5 {
+            let t0 = Instant::now();
+            let out = net.forward(&x, false);
+            let (_, heat) = out.last().expect("at least one stage");
+            // Reading a value waits for the device.
+            let _ = heat.sum(Kind::Float).double_value(&[]);
+            if i >= 5 {
+                times.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+    });
+    times.sort_by(f64::total_cmp);
+    let median_ms = times[times.len() / 2];
+    Ok(ForwardBench {
+        device: format!("{device:?}"),
+        frames,
+        median_ms,
+        fps: 1e3 / median_ms,
     })
 }
 

@@ -133,7 +133,10 @@ fn checkpoints_round_trip_and_resume_continues_exactly() {
             i + 1
         );
     }
-    assert_eq!(full.losses, a);
+    // The log holds the same losses (JSON parsing may differ in the last bit).
+    for (x, y) in full.losses.iter().zip(&a) {
+        assert!((x - y).abs() <= 1e-12 * x.abs(), "{x} returned, {y} logged");
+    }
 }
 
 #[test]
@@ -168,4 +171,224 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
     let config = small_config(data.path(), out.path().join("fresh"));
     let err = format!("{:#}", train::train(&config).unwrap_err());
     assert!(err.contains("holds no samples"), "{err}");
+}
+
+/// A copy of the dataset at `src` whose sample `i` records fold `folds[i % folds.len()]`.
+fn with_folds(src: &Path, folds: &[&str]) -> tempfile::TempDir {
+    use dihgen::shard::{self, Dataset, Manifest, ShardCounts, ShardWriter};
+    let ds = Dataset::open(src).unwrap();
+    let m = ds.manifest().clone();
+    let dir = tempfile::tempdir().unwrap();
+    let mut w = ShardWriter::create(dir.path(), &m.name, 0).unwrap();
+    let mut n = 0;
+    for (i, r) in ds.samples().enumerate() {
+        let mut r = r.unwrap();
+        r.meta.fold = Some(folds[i % folds.len()].to_string());
+        w.add(&r).unwrap();
+        n += 1;
+    }
+    w.finish(&ShardCounts::default()).unwrap();
+    let manifest = Manifest::collect(
+        dir.path(),
+        &m.name,
+        m.config.clone(),
+        m.seed,
+        n.max(m.samples_per_shard),
+        1,
+    )
+    .unwrap();
+    shard::write_manifest(dir.path(), &manifest).unwrap();
+    dir
+}
+
+#[test]
+fn validation_loss_every_m_iterations_is_computed_on_the_val_fold() {
+    let plain = common::render_dataset(6, 24);
+    let data = with_folds(
+        plain.path(),
+        &["train", "train", "val", "train", "test", "val"],
+    );
+    let out = tempfile::tempdir().unwrap();
+    let config = TrainConfig {
+        val_every: 2,
+        val_batches: 1,
+        ..small_config(data.path(), out.path().into())
+    };
+    // Training reads the train fold only, validation the val fold only; test is never read.
+    let fold_of = |i: &train::Index| -> Vec<String> {
+        (0..i.len())
+            .map(|k| i.meta(k).fold.clone().unwrap())
+            .collect()
+    };
+    let train_index =
+        train::Index::open_fold(data.path(), dihgen::background::Fold::Train, true).unwrap();
+    assert_eq!(fold_of(&train_index), ["train"; 3]);
+    let val_index = train::validation_index(&config).unwrap();
+    assert_eq!(fold_of(&val_index), ["val"; 2]);
+
+    train::train(&config).unwrap();
+    let m = metrics(out.path());
+    let logged: Vec<Option<f64>> = m.iter().map(|m| m.val_loss).collect();
+    assert!(logged[0].is_none() && logged[2].is_none(), "{logged:?}");
+    let (v2, v4) = (logged[1].unwrap(), logged[3].unwrap());
+    assert!(v2.is_finite() && v4.is_finite() && v2 != v4, "{logged:?}");
+
+    // The logged value is the loss of the final network on the val-fold samples.
+    let (_vs, net, _) =
+        train::load_net(&train::checkpoint_path(out.path()), tch::Device::Cpu).unwrap();
+    let pipeline = std::sync::Arc::new(Pipeline::open(&config.pipeline).unwrap());
+    let again = train::validation_loss(
+        &net,
+        std::sync::Arc::new(val_index),
+        pipeline,
+        &config,
+        tch::Device::Cpu,
+    )
+    .unwrap();
+    assert!(
+        (again - v4).abs() <= 1e-9 * v4.abs(),
+        "{again} vs logged {v4}"
+    );
+
+    // Without val_data, a dataset without folds has no validation samples: a clear error.
+    let no_folds = TrainConfig {
+        val_every: 2,
+        ..small_config(plain.path(), tempfile::tempdir().unwrap().path().into())
+    };
+    let err = format!("{:#}", train::train(&no_folds).unwrap_err());
+    assert!(
+        err.contains("val_data") && err.contains("no val samples"),
+        "{err}"
+    );
+}
+
+#[test]
+fn progressive_training_starts_a_two_stage_net_from_a_one_stage_checkpoint() {
+    use tch::nn;
+    let data = common::render_dataset(2, 25);
+    let one = tempfile::tempdir().unwrap();
+    let first = TrainConfig {
+        iterations: 2,
+        ..small_config(data.path(), one.path().into())
+    };
+    train::train(&first).unwrap();
+    let ck_path = train::checkpoint_path(one.path());
+    let ck = train::load_checkpoint(&ck_path).unwrap();
+
+    let two = TrainConfig {
+        stages: 2,
+        init_from: Some(ck_path.clone()),
+        ..small_config(data.path(), tempfile::tempdir().unwrap().path().into())
+    };
+    let build = || {
+        tch::manual_seed(two.seed as i64);
+        let vs = nn::VarStore::new(tch::Device::Cpu);
+        let _net = dihgen::net::Net::new(&vs.root(), two.arch, two.stages, two.width);
+        vs
+    };
+    let fresh = build();
+    let started = build();
+    let copied = train::init_from(&started, &two, &ck_path).unwrap();
+    assert_eq!(copied, ck.model.len());
+    let (fv, sv) = (fresh.variables(), started.variables());
+    let (mut shared, mut later) = (0, 0);
+    for (name, t) in &sv {
+        if let Some(src) = ck.model.get(name) {
+            assert!(t.equal(src), "{name} not copied");
+            assert!(
+                name.starts_with("features") || name.starts_with("stage1"),
+                "{name}"
+            );
+            shared += 1;
+        } else {
+            assert!(
+                name.starts_with("stage2"),
+                "{name} missing from the checkpoint"
+            );
+            assert!(t.equal(&fv[name]), "{name} is not freshly initialised");
+            later += 1;
+        }
+    }
+    assert!(shared > 0 && later > 0);
+    // The trained shared weights differ from a fresh initialisation.
+    assert!(ck.model.iter().any(|(n, t)| !t.equal(&fv[n])));
+    // A run started this way trains.
+    let s = train::train(&TrainConfig {
+        iterations: 1,
+        ..two.clone()
+    })
+    .unwrap();
+    assert!(s.final_loss.is_finite());
+
+    // Incompatible checkpoints are refused with the reason.
+    for bad in [
+        TrainConfig {
+            width: 16,
+            ..two.clone()
+        },
+        TrainConfig {
+            stages: 1,
+            ..two.clone()
+        },
+    ] {
+        let vs = nn::VarStore::new(tch::Device::Cpu);
+        let _net = dihgen::net::Net::new(&vs.root(), bad.arch, bad.stages, bad.width);
+        let err = format!("{:#}", train::init_from(&vs, &bad, &ck_path).unwrap_err());
+        assert!(
+            err.contains("init_from")
+                && err.contains("checkpoint.ot")
+                && err.contains("fewer stages"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
+    let Some(assets) = common::assets() else {
+        return;
+    };
+    let data = common::render_dataset(4, 26);
+    let out = tempfile::tempdir().unwrap();
+    let config = TrainConfig {
+        iterations: 40,
+        checkpoint_every: 1000,
+        pipeline: PipelineConfig {
+            backgrounds: Some(assets.join("depth-backgrounds/7scenes")),
+            // The office frames are close: let bodies move far toward the camera.
+            min_scale: 0.1,
+            noise: dihgen::pipeline::NoisePreset::KinectV1,
+            augment: dihgen::pipeline::Augment::none(),
+            ..PipelineConfig::default()
+        },
+        ..small_config(data.path(), out.path().to_path_buf())
+    };
+    let index = std::sync::Arc::new(train::Index::open(data.path()).unwrap());
+    let pipeline = std::sync::Arc::new(Pipeline::open(&config.pipeline).unwrap());
+    let bgs = pipeline.backgrounds().unwrap().clone();
+    let mut loader = train::Loader::new(index, pipeline, &config, Mode::Train, 0);
+    let mut composited = 0;
+    for _ in 0..3 {
+        let b = loader.next_batch().unwrap();
+        let n = b.input.len() / b.size;
+        for (slot, id) in b.backgrounds.iter().enumerate() {
+            let Some(id) = id else { continue };
+            assert_eq!(bgs.get(id).unwrap().fold, dihgen::background::Fold::Train);
+            composited += 1;
+            // The composite fills the frame, unlike a clean body on "no data".
+            let input = &b.input[slot * n..(slot + 1) * n];
+            let empty = input.iter().filter(|v| **v == -0.5).count();
+            assert!(empty < n / 2, "{empty} of {n} input pixels empty over {id}");
+        }
+    }
+    assert!(
+        composited >= 9,
+        "only {composited} of 12 samples composited"
+    );
+
+    let summary = train::train(&config).unwrap();
+    eprintln!("losses: {:?}", summary.losses);
+    let first: f64 = summary.losses[..5].iter().sum::<f64>() / 5.0;
+    let last: f64 = summary.losses[35..].iter().sum::<f64>() / 5.0;
+    assert!(last < 0.7 * first, "loss {first} → {last}");
 }
