@@ -461,6 +461,8 @@ pub struct Workspace {
     noiser: Noiser,
     augmenter: Augmenter,
     resampled: Option<DepthSample>,
+    resampled_bounds: Option<[usize; 4]>,
+    scratch: Option<DepthSample>,
     out: Option<DepthSample>,
 }
 
@@ -580,8 +582,27 @@ impl Pipeline {
         item: u64,
         mode: Mode,
     ) -> Result<Outcome> {
+        let mut s = ws.out.take().unwrap_or_else(|| empty(body.intrinsics));
+        copy_sample(body, &mut s);
+        let r = self.process_in_place(ws, &mut s, meta, fold, seed, item, mode);
+        ws.out = Some(s);
+        r
+    }
+
+    /// As [`Self::process`], turning `sample` (the clean body on entry) into the finished sample
+    /// without copying it when nothing is composited (the loader's fast path).
+    #[allow(clippy::too_many_arguments)]
+    pub fn process_in_place(
+        &self,
+        ws: &mut Workspace,
+        sample: &mut DepthSample,
+        meta: &SampleMeta,
+        fold: Fold,
+        seed: u64,
+        item: u64,
+        mode: Mode,
+    ) -> Result<Outcome> {
         let fold = sample_fold(meta, fold)?;
-        let mut out = ws.out.take().unwrap_or_else(|| empty(body.intrinsics));
         let mut outcome = Outcome {
             background: None,
             matched: false,
@@ -592,6 +613,8 @@ impl Pipeline {
         };
         let mut synthetic = false;
         if let Some(bgs) = &self.backgrounds {
+            let body: &DepthSample = sample;
+            let mut out = ws.scratch.take().unwrap_or_else(|| empty(body.intrinsics));
             let mut rng = Rng::for_item(seed ^ DRAW_STREAM, item);
             let matched = match &meta.background {
                 Some(r) => Some(bgs.get(&r.id).with_context(|| {
@@ -603,6 +626,10 @@ impl Pipeline {
                 None => None,
             };
             let pool = bgs.pool(fold);
+            // The body re-seen through the last background camera (frames of a folder share
+            // one), and the body's mask bounds in whichever image is composited.
+            let mut resampled_for: Option<Intrinsics> = None;
+            let body_bounds = mask_bounds(&body.mask, body.intrinsics.width as usize);
             for attempt in 0..self.config.draws {
                 let frame = match (attempt, matched) {
                     (0, Some(f)) => f,
@@ -611,13 +638,21 @@ impl Pipeline {
                 };
                 outcome.draws += 1;
                 let resample = frame.intrinsics != body.intrinsics;
-                let src = if resample {
+                let (src, bounds) = if resample {
                     let r = ws.resampled.get_or_insert_with(|| empty(frame.intrinsics));
-                    reproject_into(body, frame.intrinsics, r);
-                    &*r
+                    if resampled_for != Some(frame.intrinsics) {
+                        reproject_into(body, frame.intrinsics, r);
+                        resampled_for = Some(frame.intrinsics);
+                        ws.resampled_bounds = mask_bounds(&r.mask, r.intrinsics.width as usize);
+                    }
+                    (&*r, ws.resampled_bounds)
                 } else {
-                    body
+                    (body, body_bounds)
                 };
+                // Cheap rejection on the body's bounding box before the full composite.
+                if src.depth.len() == frame.depth.len() && !self.clears(src, bounds, &frame.depth) {
+                    continue;
+                }
                 if let Some(scale) = composite_into(src, &frame.depth, &self.composite, &mut out)
                     .with_context(|| format!("sample {} over {}", meta.key, frame.id))?
                 {
@@ -633,23 +668,70 @@ impl Pipeline {
                 self.check_fold(fold)
                     .with_context(|| format!("sample {}", meta.key))?;
             }
-        }
-        if outcome.background.is_none() {
-            copy_sample(body, &mut out);
+            if outcome.background.is_some() {
+                std::mem::swap(sample, &mut out);
+            }
+            ws.scratch = Some(out);
         }
         if let Some(model) = &self.noise {
             let mut rng = Rng::for_item(seed ^ NOISE_STREAM, item);
-            let k = out.intrinsics;
-            let mask = (!synthetic).then_some(out.mask.as_slice());
-            ws.noiser.apply(&mut out.depth, mask, &k, model, &mut rng);
+            let k = sample.intrinsics;
+            let mask = (!synthetic).then_some(sample.mask.as_slice());
+            ws.noiser
+                .apply(&mut sample.depth, mask, &k, model, &mut rng);
         }
         if mode == Mode::Train && !self.config.augment.is_none() {
             let mut rng = Rng::for_item(seed ^ AUGMENT_STREAM, item);
-            outcome.augment = Some(ws.augmenter.apply(&mut out, &self.augment, &mut rng));
+            outcome.augment = Some(ws.augmenter.apply(sample, &self.augment, &mut rng));
         }
-        ws.out = Some(out);
         Ok(outcome)
     }
+}
+
+impl Pipeline {
+    /// Whether compositing `body` over `background` is accepted by the conflict policy (the
+    /// rule of [`composite_into`], evaluated on the body's mask bounds only).
+    fn clears(&self, body: &DepthSample, bounds: Option<[usize; 4]>, background: &[f32]) -> bool {
+        let Some([x0, x1, y0, y1]) = bounds else {
+            return true;
+        };
+        let w = body.intrinsics.width as usize;
+        let margin = self.composite.margin;
+        let mut scale = 1.0f32;
+        for y in y0..y1 {
+            let r = y * w + x0..y * w + x1;
+            for ((&m, &z), &b) in body.mask[r.clone()]
+                .iter()
+                .zip(&body.depth[r.clone()])
+                .zip(&background[r])
+            {
+                if m != 0 && z > 0.0 && b > 0.0 && z > b - margin {
+                    scale = scale.min((b - margin) / z);
+                }
+            }
+        }
+        match self.composite.conflict {
+            _ if scale >= 1.0 => true,
+            Conflict::MoveCloser { min_scale } => scale >= min_scale,
+            Conflict::Reject => false,
+        }
+    }
+}
+
+/// Bounds `[x0, x1, y0, y1]` (half-open) of the nonzero pixels of a mask of width `w`.
+fn mask_bounds(mask: &[u8], w: usize) -> Option<[usize; 4]> {
+    let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+    for (y, row) in mask.chunks_exact(w).enumerate() {
+        let Some(first) = row.iter().position(|m| *m != 0) else {
+            continue;
+        };
+        let last = row.iter().rposition(|m| *m != 0).unwrap_or(first);
+        x0 = x0.min(first);
+        x1 = x1.max(last + 1);
+        y0 = y0.min(y);
+        y1 = y + 1;
+    }
+    (x0 < x1).then_some([x0, x1, y0, y1])
 }
 
 fn empty(k: Intrinsics) -> DepthSample {
@@ -694,6 +776,18 @@ fn reproject_into(body: &DepthSample, to: Intrinsics, out: &mut DepthSample) {
     out.mask.clear();
     out.mask.resize(w * h, 0);
     let kw = k.width as usize;
+    // Outside its mask a clean body has no data: copy only what maps into the mask's bounds.
+    let [bx0, bx1, by0, by1] = mask_bounds(&body.mask, kw).unwrap_or([0, kw, 0, k.height as usize]);
+    let ucols: Vec<(usize, usize)> = cols
+        .iter()
+        .enumerate()
+        .filter_map(|(u, c)| c.filter(|su| (bx0..bx1).contains(su)).map(|su| (u, su)))
+        .collect();
+    let outside_mask_is_empty = body
+        .depth
+        .iter()
+        .zip(&body.mask)
+        .all(|(d, m)| *m != 0 || *d == 0.0);
     for v in 0..h {
         let Some(sv) = src(v, to.cy, to.fy, k.cy, k.fy, k.height) else {
             continue;
@@ -702,10 +796,24 @@ fn reproject_into(body: &DepthSample, to: Intrinsics, out: &mut DepthSample) {
             &mut out.depth[v * w..(v + 1) * w],
             &mut out.mask[v * w..(v + 1) * w],
         );
-        for (u, c) in cols.iter().enumerate() {
-            if let Some(su) = c {
-                drow[u] = body.depth[sv * kw + su];
-                mrow[u] = body.mask[sv * kw + su];
+        let (srow_d, srow_m) = (
+            &body.depth[sv * kw..(sv + 1) * kw],
+            &body.mask[sv * kw..(sv + 1) * kw],
+        );
+        if outside_mask_is_empty {
+            if !(by0..by1).contains(&sv) {
+                continue;
+            }
+            for &(u, su) in &ucols {
+                drow[u] = srow_d[su];
+                mrow[u] = srow_m[su];
+            }
+        } else {
+            for (u, c) in cols.iter().enumerate() {
+                if let Some(su) = *c {
+                    drow[u] = srow_d[su];
+                    mrow[u] = srow_m[su];
+                }
             }
         }
     }
@@ -761,6 +869,80 @@ pub fn body_sample(
         mask: mask.data.clone(),
         people: meta.people.iter().map(|p| p.keypoints.clone()).collect(),
     })
+}
+
+/// Decodes a shard entry straight into `out`, reusing its buffers: the 16-bit millimeter depth
+/// PNG to meters, the 8-bit mask PNG, and the keypoints of `meta` (as [`body_sample`], without
+/// the intermediate images). `buf` is scratch space kept by the caller.
+pub fn decode_body_into(
+    meta: &SampleMeta,
+    depth_png: &[u8],
+    mask_png: &[u8],
+    out: &mut DepthSample,
+    buf: &mut Vec<u8>,
+) -> Result<()> {
+    let k = meta.intrinsics;
+    let n = k.width as usize * k.height as usize;
+    // The png crate directly: no colour transformations and no checksum verification (the
+    // shard's SHA-256 sidecar guards the bytes), decoding into the caller's buffers.
+    fn read(
+        bytes: &[u8],
+        meta: &SampleMeta,
+        what: &str,
+        depth: png::BitDepth,
+        out: &mut Vec<u8>,
+    ) -> Result<()> {
+        let k = meta.intrinsics;
+        let mut d = png::Decoder::new(std::io::Cursor::new(bytes));
+        d.set_transformations(png::Transformations::IDENTITY);
+        d.ignore_checksums(true);
+        let mut r = d
+            .read_info()
+            .with_context(|| format!("sample {}: {what}: not a valid PNG", meta.key))?;
+        let (color, bits) = r.output_color_type();
+        let (w, h) = (r.info().width, r.info().height);
+        ensure!(
+            color == png::ColorType::Grayscale && bits == depth && (w, h) == (k.width, k.height),
+            "sample {}: {what} is a {color:?} {bits:?}-bit {w}×{h} PNG, expected grayscale \
+             {depth:?}-bit {}×{} (the intrinsics)",
+            meta.key,
+            k.width,
+            k.height
+        );
+        out.resize(r.output_buffer_size().unwrap_or(0), 0);
+        r.next_frame(out)
+            .with_context(|| format!("sample {}: {what}: corrupt PNG data", meta.key))?;
+        Ok(())
+    }
+    read(depth_png, meta, "depth.png", png::BitDepth::Sixteen, buf)?;
+    out.depth.clear();
+    out.depth.extend(
+        buf[..2 * n]
+            .chunks_exact(2)
+            .map(|c| u16::from_be_bytes([c[0], c[1]]) as f32 * 1e-3),
+    );
+    read(
+        mask_png,
+        meta,
+        "mask.png",
+        png::BitDepth::Eight,
+        &mut out.mask,
+    )?;
+    out.mask.truncate(n);
+    for (i, p) in meta.people.iter().enumerate() {
+        ensure!(
+            p.mask_id as usize == i + 1,
+            "sample {}: person {i} has mask id {}, expected {}",
+            meta.key,
+            p.mask_id,
+            i + 1
+        );
+    }
+    out.intrinsics = k;
+    out.people.clear();
+    out.people
+        .extend(meta.people.iter().map(|p| p.keypoints.clone()));
+    Ok(())
 }
 
 /// The label record of a finished sample: `meta` with the intrinsics, keypoints, visibility,

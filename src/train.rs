@@ -459,7 +459,7 @@ fn epoch_order(n: usize, seed: u64, epoch: u64) -> Vec<u32> {
 fn prepare(
     index: &Index,
     prep: &Prep,
-    ws: &mut Workspace,
+    ws: &mut LoaderWork,
     item: usize,
     k: u64,
     batch: &mut Batch,
@@ -468,28 +468,33 @@ fn prepare(
 ) -> Result<()> {
     let e = &index.entries[item];
     let shown = || format!("{} sample {}", index.shards[e.shard].display(), e.meta.key);
-    let mut clock = Instant::now();
+    let mut clock = thread_cpu_seconds();
     let mut lap = |slot: &mut f64| {
-        let now = Instant::now();
-        *slot += (now - clock).as_secs_f64();
+        let now = thread_cpu_seconds();
+        *slot += now - clock;
         clock = now;
     };
     let depth_png = index.read(e.shard, e.depth)?;
     let mask_png = index.read(e.shard, e.mask)?;
     lap(&mut times.read);
-    let depth =
-        shard::decode_depth_png(&depth_png).with_context(|| format!("{}: depth.png", shown()))?;
-    let mask =
-        shard::decode_mask_png(&mask_png).with_context(|| format!("{}: mask.png", shown()))?;
-    lap(&mut times.decode);
-    let body = crate::pipeline::body_sample(&e.meta, &depth, &mask)
+    let body = &mut ws.body;
+    crate::pipeline::decode_body_into(&e.meta, &depth_png, &mask_png, body, &mut ws.png)
         .with_context(|| index.shards[e.shard].display().to_string())?;
+    lap(&mut times.decode);
     let outcome = prep
         .pipeline
-        .process(ws, &body, &e.meta, index.fold, prep.seed, k, prep.mode)
+        .process_in_place(
+            &mut ws.pipeline,
+            body,
+            &e.meta,
+            index.fold,
+            prep.seed,
+            k,
+            prep.mode,
+        )
         .with_context(shown)?;
     lap(&mut times.pipeline);
-    let s = ws.sample();
+    let s = &ws.body;
     let (w, h) = (prep.width as usize, prep.height as usize);
     let input = &mut batch.input[slot * w * h..(slot + 1) * w * h];
     let k0 = s.intrinsics;
@@ -541,15 +546,66 @@ fn prepare(
     Ok(())
 }
 
-/// Seconds spent per loader stage, summed over `samples` samples.
+/// A loader thread's reusable buffers.
+#[derive(Debug)]
+struct LoaderWork {
+    pipeline: Workspace,
+    /// The sample being prepared (clean body, then the finished sample).
+    body: crate::composite::DepthSample,
+    png: Vec<u8>,
+}
+
+impl LoaderWork {
+    fn new() -> Self {
+        Self {
+            pipeline: Workspace::new(),
+            body: crate::composite::DepthSample {
+                intrinsics: crate::camera::Intrinsics::kinect_v2(),
+                depth: Vec::new(),
+                mask: Vec::new(),
+                people: Vec::new(),
+            },
+            png: Vec::new(),
+        }
+    }
+}
+
+/// CPU time of the calling thread in seconds (Linux `CLOCK_THREAD_CPUTIME_ID`), so that stage
+/// costs do not depend on what else the machine runs; elsewhere a monotonic wall clock.
+pub fn thread_cpu_seconds() -> f64 {
+    #[cfg(target_os = "linux")]
+    {
+        #[repr(C)]
+        struct Timespec {
+            tv_sec: i64,
+            tv_nsec: i64,
+        }
+        extern "C" {
+            fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+        }
+        const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+        let mut ts = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec (64-bit Linux layout) for the call.
+        if unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
+        }
+    }
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
+/// CPU seconds spent per loader stage (thread CPU time), summed over `samples` samples.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimes {
     pub samples: u64,
     /// Reading the PNG members from the shard file.
     pub read: f64,
-    /// PNG decode of depth and mask.
+    /// PNG decode of depth (to meters) and mask.
     pub decode: f64,
-    /// Conversion to meters and the data path (composite, noise, augmentation).
+    /// The data path (composite, noise, augmentation).
     pub pipeline: f64,
     /// Resize and depth normalisation to the network input.
     pub input: f64,
@@ -638,7 +694,7 @@ pub fn depth_input(
 fn make_batch(
     index: &Index,
     prep: &Prep,
-    ws: &mut Workspace,
+    ws: &mut LoaderWork,
     iteration: u64,
     order: &mut (u64, Vec<u32>),
     times: &mut StageTimes,
@@ -701,7 +757,7 @@ impl Loader {
             let (tx, claim, index, prep) = (tx.clone(), claim.clone(), index.clone(), prep.clone());
             std::thread::spawn(move || {
                 let mut order = (u64::MAX, Vec::new());
-                let mut ws = Workspace::new();
+                let mut ws = LoaderWork::new();
                 let mut times = StageTimes::default();
                 loop {
                     let i = claim.fetch_add(1, Ordering::Relaxed);
@@ -1389,7 +1445,7 @@ pub fn bench_loader(config: &TrainConfig, batches: u64) -> Result<LoaderBench> {
     let batches = batches.max(1);
     let prep = Prep::new(config, pipeline.clone(), Mode::Train);
     let (mut ws, mut order, mut stages) = (
-        Workspace::new(),
+        LoaderWork::new(),
         (u64::MAX, Vec::new()),
         StageTimes::default(),
     );

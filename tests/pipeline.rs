@@ -8,6 +8,7 @@ mod common;
 use std::sync::Arc;
 
 use dihgen::background::Fold;
+use dihgen::camera::Intrinsics;
 use dihgen::composite::DepthSample;
 use dihgen::pipeline::{self, Backgrounds, Mode, NoisePreset, Pipeline, PipelineConfig, Workspace};
 use dihgen::sample::{BackgroundRef, SampleMeta};
@@ -31,6 +32,20 @@ fn bodies(count: u32, seed: u32) -> Vec<(SampleMeta, DepthSample)> {
                 data: r.mask.clone(),
             };
             let body = pipeline::body_sample(&r.meta, &depth, &mask).unwrap();
+            // The loader's direct decode gives the same sample.
+            let depth_png = dihgen::shard::encode_depth_mm_png(&r.depth_mm, k.width, k.height);
+            let mask_png = dihgen::shard::encode_mask_png(&r.mask, k.width, k.height);
+            let mut direct = pipeline::reproject(&body, Intrinsics::kinect_v2());
+            let mut buf = Vec::new();
+            pipeline::decode_body_into(
+                &r.meta,
+                &depth_png.unwrap(),
+                &mask_png.unwrap(),
+                &mut direct,
+                &mut buf,
+            )
+            .unwrap();
+            assert_eq!(direct, body);
             (r.meta, body)
         })
         .collect()
