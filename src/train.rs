@@ -1530,3 +1530,31 @@ pub fn plot_losses(path: &Path, losses: &[f64]) -> Result<()> {
 pub fn plot_path(out: &Path) -> PathBuf {
     out.join("loss.png")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn training_input_matches_the_inference_preprocessing() {
+        // A 512×424 millimeter image with a ramp and holes, resized to 444×368 both ways.
+        let (w0, h0) = (512u32, 424u32);
+        let mm: Vec<u16> = (0..w0 * h0)
+            .map(|i| if i % 7 == 0 { 0 } else { (i % 9000) as u16 })
+            .collect();
+        let plane = shard::Plane {
+            width: w0,
+            height: h0,
+            data: mm.clone(),
+        };
+        let meters: Vec<f32> = mm.iter().map(|&v| v as f32 * 1e-3).collect();
+        let (mut a, mut b) = (vec![0.0; 444 * 368], vec![0.0; 444 * 368]);
+        depth_input(&plane, 444, 368, 8.0, 0.0, &mut a, |_| false);
+        sample_input(&meters, w0, h0, 444, 368, 8.0, &mut b);
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!((x - y).abs() < 1e-6, "pixel {i}: {x} vs {y}");
+        }
+        assert!(b.iter().all(|v| (-0.5..=0.5).contains(v)));
+        assert!(b.contains(&0.5) && b.contains(&-0.5));
+    }
+}
