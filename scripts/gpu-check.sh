@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # CUDA figures on a machine with an NVIDIA GPU and torch 2.11.0 at /opt/torch/.venv: training
-# iterations/s of RPM-2S (w=64) and CPM-2S at batch 10, 444×368, and single-frame forward speed
-# (median over 500 frames, FPS, network only). Builds nothing there: on the build machine run
+# iterations/s of RPM-2S (w=64) and CPM-2S at batch 10, 444×368, then the FPS of Table I. Builds
+# nothing there: on the build machine run
 #   cargo build --release --features train
 # and carry the binary (target/release/dihgen, or set DIHGEN=path). The binary's baked-in rpath
 # points at the build machine's libtorch; here it links against the same torch 2.11.0 wheel's
@@ -17,5 +17,14 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader ||
 # Fail early (and clearly) when the binary does not resolve its libraries here.
 ldd "$dihgen" | grep -E "not found" && { echo "gpu-check: unresolved libraries" >&2; exit 1; }
 ldd "$dihgen" | grep -E "libtorch_cuda|libc10_cuda" || echo "gpu-check: warning: binary not linked to libtorch_cuda" >&2
-"$dihgen" bench train --arch rpm --stages 2 --width 64 --batch 10 --timed 20 --fps-frames 500 --device cuda
-"$dihgen" bench train --arch cpm --stages 2 --batch 10 --timed 20 --fps-frames 500 --device cuda
+"$dihgen" bench train --arch rpm --stages 2 --width 64 --batch 10 --timed 20 --device cuda
+"$dihgen" bench train --arch cpm --stages 2 --batch 10 --timed 20 --device cuda
+
+# FPS of Table I on CUDA (the paper's protocol: forward pass only, median over 2,000 frames at
+# 444×368, batch 1, after 20 warm-up passes) for RPM-1S/2S/3S (w=64) and CPM-1S/2S, randomly
+# initialised. FRAMES overrides the frame count.
+frames=${FRAMES:-2000}
+for model in "rpm 1 64" "rpm 2 64" "rpm 3 64" "cpm 1 64" "cpm 2 64"; do
+  set -- $model
+  "$dihgen" bench fps --arch "$1" --stages "$2" --width "$3" --device cuda --frames "$frames" --warmup 20
+done

@@ -7,9 +7,11 @@
 //! - posed body: `retarget`, `pose_select`, `skin`;
 //! - camera: `camera`; render: `render`; labels: `label`, `sample`;
 //! - shards: `shard`, `dataset` (the render run), `split` (identity-disjoint folds);
-//! - training-time processing: `background`, `composite`, `augment`, `noise`, `inpaint`;
+//! - training-time processing: `background` (with `room`, procedural backgrounds), `composite`,
+//!   `augment`, `noise`, `inpaint`;
 //! - training (feature `train`, tch): `maps` (ground truth), `net`, `rpm`, `cpm`, `train`;
-//! - evaluation: `predictions` (pose results file), `associate` (part association), `metrics`;
+//! - evaluation: `predictions` (pose results file), `associate` (part association), `metrics`,
+//!   `report` (the results table), `overlay` (skeleton images), `infer` and `fps` (feature `train`);
 //! - exporters and viewers: `coco`, `preview`; plus `config`, `rng` and `bench`.
 
 pub mod assets;
@@ -28,6 +30,8 @@ pub mod config;
 #[cfg(feature = "train")]
 pub mod cpm;
 pub mod dataset;
+#[cfg(feature = "train")]
+pub mod fps;
 pub mod glb;
 #[cfg(feature = "train")]
 pub mod infer;
@@ -40,13 +44,16 @@ pub mod motion;
 #[cfg(feature = "train")]
 pub mod net;
 pub mod noise;
+pub mod overlay;
 pub mod pipeline;
 pub mod pose_select;
 pub mod predictions;
 pub mod preview;
 pub mod render;
+pub mod report;
 pub mod retarget;
 pub mod rng;
+pub mod room;
 #[cfg(feature = "train")]
 pub mod rpm;
 pub mod sample;
@@ -55,3 +62,4 @@ pub mod skin;
 pub mod split;
 #[cfg(feature = "train")]
 pub mod train;
+pub mod view;

@@ -1377,52 +1377,6 @@ pub fn bench_train(
     })
 }
 
-/// Network forward speed on single frames (`dihgen bench train --fps-frames N`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ForwardBench {
-    pub device: String,
-    pub frames: u64,
-    /// Median time of one forward pass (batch 1, inference mode, all stages), milliseconds.
-    pub median_ms: f64,
-    /// 1000 / `median_ms`.
-    pub fps: f64,
-}
-
-/// Times `frames` forward passes of single `input_width × input_height` frames (after 5
-/// warm-up passes) with batch norm in inference mode and no gradients; each pass waits for its
-/// result, so the figure holds on CUDA too. Part association is not included.
-pub fn bench_forward(config: &TrainConfig, frames: u64) -> Result<ForwardBench> {
-    config.validate()?;
-    let device = config.device.device()?;
-    tch::manual_seed(config.seed as i64);
-    let vs = nn::VarStore::new(device);
-    let net = Net::new(&vs.root(), config.arch, config.stages, config.width);
-    let (w, h) = (config.input_width as i64, config.input_height as i64);
-    let x = Tensor::rand([1, 1, h, w], (Kind::Float, device)) - 0.5;
-    let frames = frames.max(1);
-    let mut times = Vec::with_capacity(frames as usize);
-    tch::no_grad(|| {
-        for i in 0..frames + 5 {
-            let t0 = Instant::now();
-            let out = net.forward(&x, false);
-            let (_, heat) = out.last().expect("at least one stage");
-            // Reading a value waits for the device.
-            let _ = heat.sum(Kind::Float).double_value(&[]);
-            if i >= 5 {
-                times.push(t0.elapsed().as_secs_f64() * 1e3);
-            }
-        }
-    });
-    times.sort_by(f64::total_cmp);
-    let median_ms = times[times.len() / 2];
-    Ok(ForwardBench {
-        device: format!("{device:?}"),
-        frames,
-        median_ms,
-        fps: 1e3 / median_ms,
-    })
-}
-
 /// Data-loader throughput and where its time goes (`dihgen bench loader`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoaderBench {
