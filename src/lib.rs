@@ -45,6 +45,7 @@ pub mod motion;
 pub mod net;
 pub mod noise;
 pub mod overlay;
+pub mod pipeline;
 pub mod pose_select;
 pub mod predictions;
 pub mod preview;

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use dihgen::net::Arch;
 use dihgen::report::ResultsTable;
-use dihgen::train::{self, Augment, DeviceChoice, TrainConfig};
+use dihgen::train::{self, DeviceChoice, TrainConfig};
 
 fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
     let config = TrainConfig {
@@ -26,7 +26,7 @@ fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
         plateau_patience: None,
         loader_threads: 1,
         checkpoint_every: 1000,
-        augment: Augment::none(),
+        pipeline: dihgen::pipeline::PipelineConfig::clean(),
         device: DeviceChoice::Cpu,
         ..Default::default()
     };
