@@ -2,6 +2,7 @@
 //!
 //! The whole configuration is recorded in the dataset manifest, so a dataset says how it was made.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
@@ -55,6 +56,65 @@ pub struct RenderConfig {
     pub batch: usize,
     /// Draws tried for one sample before the run stops with an error.
     pub max_attempts: u32,
+    /// Relative weight of each character (by id) when a character is drawn for an image;
+    /// characters not listed weigh 1, so an empty table draws them uniformly.
+    pub character_weights: BTreeMap<String, f64>,
+    /// Pose-diversity frame selection and mirroring.
+    pub poses: PoseConfig,
+    /// Identity-disjoint train/val/test folds.
+    pub folds: FoldConfig,
+    /// Number of people per image, uniform in `[min, max]` (1..=4).
+    pub people: [u32; 2],
+    /// Smallest horizontal distance between the joints of two people of a scene, meters: keeps
+    /// bodies from interpenetrating.
+    pub people_separation: f32,
+}
+
+/// Which frames of each clip are drawn, and mirroring.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PoseConfig {
+    /// A frame is kept only when its root-aligned pose differs from every kept frame of its clip
+    /// by at least this mean per-joint distance, meters (0 keeps every frame looked at).
+    pub threshold: f32,
+    /// Look at every `stride`-th frame of each clip.
+    pub stride: usize,
+    /// Probability that a person's pose is mirrored left/right (joints swapped and reflected).
+    pub mirror_probability: f64,
+}
+
+impl Default for PoseConfig {
+    fn default() -> Self {
+        Self {
+            threshold: crate::pose_select::DEFAULT_THRESHOLD_M,
+            stride: 1,
+            mirror_probability: 0.0,
+        }
+    }
+}
+
+/// Identity-disjoint folds: characters and clips are split over train/val/test (at least one of
+/// each per fold) and every image draws its fold with `fractions`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoldConfig {
+    /// Split into folds (needs at least 3 characters and 3 clips).
+    pub enabled: bool,
+    /// Target image fractions of train, val and test (the paper: 85/5/10).
+    pub fractions: [f64; 3],
+    /// Seed of the identity split, kept apart from the run's seed so that datasets rendered
+    /// with different seeds share their folds.
+    pub seed: u64,
+}
+
+impl Default for FoldConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            fractions: crate::split::DEFAULT_FRACTIONS,
+            seed: 0,
+        }
+    }
 }
 
 impl Default for RenderConfig {
@@ -74,6 +134,11 @@ impl Default for RenderConfig {
             renderer: RendererKind::Wgpu,
             batch: 32,
             max_attempts: 1000,
+            character_weights: BTreeMap::new(),
+            poses: PoseConfig::default(),
+            folds: FoldConfig::default(),
+            people: [1, 1],
+            people_separation: 0.5,
         }
     }
 }
@@ -120,6 +185,42 @@ impl RenderConfig {
         anyhow::ensure!(
             self.labels.min_keypoints_in_image <= 17,
             "labels.min_keypoints_in_image must be at most 17"
+        );
+        for (id, w) in &self.character_weights {
+            anyhow::ensure!(
+                w.is_finite() && *w >= 0.0,
+                "character_weights.{id} must be a non-negative number, got {w}"
+            );
+        }
+        let p = &self.poses;
+        anyhow::ensure!(
+            p.threshold.is_finite() && p.threshold >= 0.0,
+            "poses.threshold must be >= 0 meters, got {}",
+            p.threshold
+        );
+        anyhow::ensure!(p.stride >= 1, "poses.stride must be at least 1");
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&p.mirror_probability),
+            "poses.mirror_probability must be in [0, 1], got {}",
+            p.mirror_probability
+        );
+        anyhow::ensure!(
+            self.folds
+                .fractions
+                .iter()
+                .all(|f| f.is_finite() && *f > 0.0),
+            "folds.fractions must be three positive numbers, got {:?}",
+            self.folds.fractions
+        );
+        let [lo, hi] = self.people;
+        anyhow::ensure!(
+            (1..=4).contains(&lo) && lo <= hi && hi <= 4,
+            "people must be [min, max] with 1 <= min <= max <= 4, got [{lo}, {hi}]"
+        );
+        anyhow::ensure!(
+            self.people_separation.is_finite() && self.people_separation >= 0.0,
+            "people_separation must be >= 0 meters, got {}",
+            self.people_separation
         );
         Ok(())
     }

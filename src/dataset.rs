@@ -8,21 +8,25 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
-use glam::Vec3;
+use glam::{Mat4, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::assets::{self, Clip};
 use crate::camera::{Camera, Torso};
-use crate::character::Character;
+use crate::character::{Character, Pose};
 use crate::config::RenderConfig;
 use crate::config::RendererKind;
 use crate::label::{self, KeypointRig};
+use crate::pose_select;
 use crate::render::{self, Renderer, SoftRenderer};
 use crate::retarget::Retarget;
 use crate::rng::Rng;
 use crate::sample::{Keypoint, Person, SampleMeta, SCHEMA};
-use crate::shard::{self, EncodedSample, SampleRecord, ShardCounts, ShardWriter};
+use crate::shard::{
+    self, ClipPoses, EncodedSample, FoldSummary, SampleRecord, ShardCounts, ShardWriter,
+};
 use crate::skin;
+use crate::split::Splits;
 
 /// How this process takes part in a run.
 #[derive(Debug, Clone)]
@@ -108,16 +112,26 @@ impl Raster {
     }
 }
 
-/// A drawn, accepted sample before rendering.
-struct Drawn {
-    index: u64,
+/// One person of a drawn scene, posed, placed and skinned.
+struct DrawnPerson {
     character: usize,
     clip: usize,
     frame: u32,
-    camera: Camera,
+    mirrored: bool,
     /// Skinned vertices in the camera frame.
     vertices: Vec<Vec3>,
+    /// Projected keypoints (visibility provisional until the depth test).
     keypoints: Vec<Keypoint>,
+    /// Horizontal (x, z) world positions of the skeleton's joints, for the separation test.
+    footprint: Vec<Vec2>,
+}
+
+/// A drawn, accepted sample before rendering.
+struct Drawn {
+    index: u64,
+    fold: Option<usize>,
+    camera: Camera,
+    people: Vec<DrawnPerson>,
     rejections: Vec<&'static str>,
 }
 
@@ -125,6 +139,32 @@ struct Drawn {
 struct Encoded {
     sample: EncodedSample,
     rejections: Vec<&'static str>,
+}
+
+/// A person placed explicitly in a scene (see [`Generator::render_scene`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PersonSpec {
+    /// Index into [`Generator::character_ids`].
+    pub character: usize,
+    /// Index into [`Generator::clip_ids`].
+    pub clip: usize,
+    /// Frame of the clip.
+    pub frame: u32,
+    /// Mirror the pose left/right.
+    pub mirrored: bool,
+    /// Where the person stands: a turn about the vertical axis through the hips' midpoint
+    /// (radians), then that midpoint moved to world (x, z) on the floor. `None` keeps the clip's
+    /// own root position and heading.
+    pub placement: Option<(f32, [f32; 2])>,
+}
+
+/// Which character, clip, frame and mirroring a person uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Identity {
+    character: usize,
+    clip: usize,
+    frame: u32,
+    mirrored: bool,
 }
 
 /// The loaded inputs and everything precomputed from them.
@@ -137,6 +177,17 @@ pub struct Generator {
     /// `retargets[character][clip]`.
     retargets: Vec<Vec<Retarget>>,
     rigs: Vec<KeypointRig>,
+    /// Drawing weight of each character.
+    weights: Vec<f64>,
+    /// Distinct frames of each clip (pose-diversity selection); images draw among these.
+    frames: Vec<Vec<u32>>,
+    /// Frames looked at per clip by the selection.
+    candidates: Vec<u64>,
+    /// Identity-disjoint folds, when enabled.
+    splits: Option<Splits>,
+    /// Character and clip indices of each fold (all of them in runs without folds).
+    fold_characters: Vec<Vec<usize>>,
+    fold_clips: Vec<Vec<usize>>,
 }
 
 /// Sample key of a global sample index: stable under shard splitting, no dots.
@@ -144,8 +195,17 @@ pub fn sample_key(index: u64) -> String {
     format!("s{index:09}")
 }
 
+/// A turn by `yaw` about the vertical axis through `pivot`, then `pivot` moved to `to`
+/// (both on the floor).
+fn placement_transform(yaw: f32, pivot: Vec3, to: Vec2) -> Mat4 {
+    Mat4::from_translation(Vec3::new(to.x, 0.0, to.y))
+        * Mat4::from_rotation_y(yaw)
+        * Mat4::from_translation(-Vec3::new(pivot.x, 0.0, pivot.z))
+}
+
 impl Generator {
-    /// Loads characters and clips and retargets every clip onto every character.
+    /// Loads characters and clips, retargets every clip onto every character, selects each
+    /// clip's distinct poses and splits characters and clips into folds.
     pub fn new(config: RenderConfig) -> Result<Self> {
         config.validate()?;
         let (characters, params): (Vec<_>, Vec<_>) = assets::cast(&config.characters)?
@@ -176,6 +236,83 @@ impl Generator {
             .iter()
             .map(KeypointRig::new)
             .collect::<Result<Vec<_>>>()?;
+
+        for id in config.character_weights.keys() {
+            anyhow::ensure!(
+                characters.iter().any(|c| &c.id == id),
+                "character_weights names '{id}', which is not in the cast (characters: {})",
+                characters
+                    .iter()
+                    .map(|c| c.id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+        let weights: Vec<f64> = characters
+            .iter()
+            .map(|c| config.character_weights.get(&c.id).copied().unwrap_or(1.0))
+            .collect();
+
+        // Pose-diversity selection on the first character (frames are shared by all
+        // characters: every clip is retargeted frame by frame).
+        let mut frames = Vec::new();
+        let mut candidates = Vec::new();
+        for (m, clip) in clips.iter().enumerate() {
+            let rt = &retargets[0][m];
+            let stride = config.poses.stride;
+            let all: Vec<usize> = (0..rt.num_frames()).step_by(stride).collect();
+            let kept = if config.poses.threshold > 0.0 {
+                pose_select::select_clip(
+                    &clip.id,
+                    rt,
+                    &characters[0].skeleton,
+                    config.poses.threshold,
+                    stride,
+                )
+                .with_context(|| format!("selecting the distinct poses of clip '{}'", clip.id))?
+                .frames
+            } else {
+                all.clone()
+            };
+            anyhow::ensure!(!kept.is_empty(), "clip '{}' has no frames", clip.id);
+            candidates.push(all.len() as u64);
+            frames.push(kept.into_iter().map(|f| f as u32).collect());
+        }
+
+        let (splits, fold_characters, fold_clips) = if config.folds.enabled {
+            let cids: Vec<String> = characters.iter().map(|c| c.id.clone()).collect();
+            let mids: Vec<String> = clips.iter().map(|c| c.id.clone()).collect();
+            let splits = Splits::new(&cids, &mids, config.folds.fractions, config.folds.seed)
+                .context(
+                    "splitting the cast and clips into folds (pass --no-folds or set \
+                     folds.enabled = false to render without identity-disjoint folds)",
+                )?;
+            let of = |ids: &[String], names: &[String]| -> Vec<usize> {
+                (0..ids.len())
+                    .filter(|&i| names.contains(&ids[i]))
+                    .collect()
+            };
+            let fc: Vec<Vec<usize>> = splits
+                .folds
+                .iter()
+                .map(|f| of(&cids, &f.characters))
+                .collect();
+            let fm: Vec<Vec<usize>> = splits.folds.iter().map(|f| of(&mids, &f.clips)).collect();
+            (Some(splits), fc, fm)
+        } else {
+            (
+                None,
+                vec![(0..characters.len()).collect()],
+                vec![(0..clips.len()).collect()],
+            )
+        };
+        for (k, fold) in fold_characters.iter().enumerate() {
+            anyhow::ensure!(
+                fold.iter().any(|&c| weights[c] > 0.0),
+                "every character of fold '{}' has weight 0 in character_weights",
+                splits.as_ref().map_or("all", |_| crate::split::FOLDS[k])
+            );
+        }
         Ok(Self {
             config,
             characters,
@@ -183,6 +320,12 @@ impl Generator {
             clips,
             retargets,
             rigs,
+            weights,
+            frames,
+            candidates,
+            splits,
+            fold_characters,
+            fold_clips,
         })
     }
 
@@ -190,21 +333,263 @@ impl Generator {
         &self.config
     }
 
-    /// Draws sample `index`: character, clip, frame and camera, redrawn until it passes the
-    /// rejection tests (too few keypoints in the image, person too small).
+    /// Character ids, in cast order (the indices of [`PersonSpec::character`]).
+    pub fn character_ids(&self) -> Vec<&str> {
+        self.characters.iter().map(|c| c.id.as_str()).collect()
+    }
+
+    /// Clip ids, in order (the indices of [`PersonSpec::clip`]).
+    pub fn clip_ids(&self) -> Vec<&str> {
+        self.clips.iter().map(|c| c.id.as_str()).collect()
+    }
+
+    /// The distinct frames of clip `clip` that images draw from.
+    pub fn distinct_frames(&self, clip: usize) -> &[u32] {
+        &self.frames[clip]
+    }
+
+    /// The identity-disjoint folds, when enabled.
+    pub fn splits(&self) -> Option<&Splits> {
+        self.splits.as_ref()
+    }
+
+    /// Fold index of sample `index` (its first draw), `None` in runs without folds.
+    pub fn fold_of_sample(&self, index: u64) -> Option<usize> {
+        let mut rng = Rng::for_item(self.config.seed, index);
+        self.splits.as_ref().map(|s| s.draw_fold(&mut rng))
+    }
+
+    /// What the manifest records about the run as a whole: folds with the fraction of the
+    /// run's images in each, and the distinct poses of each clip.
+    pub fn manifest_details(&self) -> (Vec<FoldSummary>, Vec<ClipPoses>) {
+        let poses = self
+            .clips
+            .iter()
+            .zip(&self.frames)
+            .zip(&self.candidates)
+            .map(|((c, f), &n)| ClipPoses {
+                clip: c.id.clone(),
+                candidates: n,
+                distinct: f.len() as u64,
+            })
+            .collect();
+        let Some(splits) = &self.splits else {
+            return (Vec::new(), poses);
+        };
+        let mut images = [0u64; 3];
+        for i in 0..self.config.count {
+            if let Some(k) = self.fold_of_sample(i) {
+                images[k] += 1;
+            }
+        }
+        let folds = splits
+            .folds
+            .iter()
+            .zip(images)
+            .map(|(f, n)| FoldSummary {
+                name: f.name.clone(),
+                characters: f.characters.clone(),
+                clips: f.clips.clone(),
+                images: n,
+                image_fraction: n as f64 / self.config.count as f64,
+            })
+            .collect();
+        (folds, poses)
+    }
+
+    /// Draws the identity of a person of fold `fold`: a character (by weight) and a clip not
+    /// used by `placed` when the fold has one left, a frame not used with the same character and
+    /// clip when one is left, and mirroring.
+    fn draw_identity(&self, rng: &mut Rng, fold: usize, placed: &[Identity]) -> Identity {
+        let pick_unused = |all: &[usize], used: &dyn Fn(usize) -> bool| -> Vec<usize> {
+            let free: Vec<usize> = all.iter().copied().filter(|&i| !used(i)).collect();
+            if free.is_empty() {
+                all.to_vec()
+            } else {
+                free
+            }
+        };
+        let mut chars = pick_unused(&self.fold_characters[fold], &|c| {
+            placed.iter().any(|p| p.character == c)
+        });
+        if chars.iter().all(|&c| self.weights[c] <= 0.0) {
+            chars = self.fold_characters[fold].clone();
+        }
+        let total: f64 = chars.iter().map(|&c| self.weights[c]).sum();
+        let mut u = rng.f64() * total;
+        let mut character = *chars
+            .iter()
+            .rfind(|&&c| self.weights[c] > 0.0)
+            .expect("positive weight");
+        for &c in &chars {
+            if u < self.weights[c] {
+                character = c;
+                break;
+            }
+            u -= self.weights[c];
+        }
+        let clips = pick_unused(&self.fold_clips[fold], &|m| {
+            placed.iter().any(|p| p.clip == m)
+        });
+        let clip = clips[rng.below(clips.len() as u64) as usize];
+        // Same character and clip as someone placed: a frame none of them uses, if any is left.
+        let taken = |f: u32| {
+            placed
+                .iter()
+                .any(|p| (p.character, p.clip, p.frame) == (character, clip, f))
+        };
+        let mut frames: Vec<u32> = self.frames[clip]
+            .iter()
+            .copied()
+            .filter(|&f| !taken(f))
+            .collect();
+        if frames.is_empty() {
+            frames = self.frames[clip].clone();
+        }
+        let frame = frames[rng.below(frames.len() as u64) as usize];
+        let mirrored = rng.f64() < self.config.poses.mirror_probability;
+        Identity {
+            character,
+            clip,
+            frame,
+            mirrored,
+        }
+    }
+
+    /// The pose of a person (mirrored and placed as asked) and its 17 keypoints in the world.
+    fn pose_person(&self, id: &Identity, placement: Option<(f32, Vec2)>) -> (Pose, [Vec3; 17]) {
+        let skeleton = &self.characters[id.character].skeleton;
+        let mut pose = self.retargets[id.character][id.clip].pose(id.frame as usize);
+        if id.mirrored {
+            pose = pose_select::mirror_pose(skeleton, &pose);
+        }
+        if let Some((yaw, to)) = placement {
+            let rig = &self.rigs[id.character];
+            let w = rig.world_positions(&pose);
+            let pivot = (w[3] + w[9]) * 0.5;
+            let t = placement_transform(yaw, pivot, to);
+            for m in &mut pose.joint_world {
+                *m = t * *m;
+            }
+        }
+        let world = self.rigs[id.character].world_positions(&pose);
+        (pose, world)
+    }
+
+    /// Projects, skins and tests one posed person against the rejection rules; `Err` names the
+    /// rule it failed.
+    fn view_person(
+        &self,
+        id: Identity,
+        pose: &Pose,
+        world: &[Vec3; 17],
+        camera: &Camera,
+    ) -> std::result::Result<DrawnPerson, &'static str> {
+        let cfg = &self.config;
+        let keypoints = label::project(camera, world);
+        let inside = keypoints.iter().filter(|kp| kp.visibility > 0).count();
+        if inside < cfg.labels.min_keypoints_in_image {
+            return Err("too_few_keypoints_in_image");
+        }
+        let ch = &self.characters[id.character];
+        let matrices = skin::skinning_matrices(&ch.skeleton, pose);
+        let mut vertices = Vec::new();
+        skin::skin(ch, &matrices, camera.world_to_camera, &mut vertices);
+        if projected_height(&vertices, camera) < cfg.labels.min_person_height_px {
+            return Err("person_too_small");
+        }
+        let footprint = skin::joint_positions(pose)
+            .iter()
+            .map(|p| Vec2::new(p.x, p.z))
+            .collect();
+        Ok(DrawnPerson {
+            character: id.character,
+            clip: id.clip,
+            frame: id.frame,
+            mirrored: id.mirrored,
+            vertices,
+            keypoints,
+            footprint,
+        })
+    }
+
+    /// Whether a footprint keeps `people_separation` from every placed person.
+    fn separated(&self, footprint: &[Vec2], placed: &[DrawnPerson]) -> bool {
+        let min = self.config.people_separation;
+        placed.iter().all(|p| {
+            p.footprint.iter().all(|a| {
+                footprint
+                    .iter()
+                    .all(|b| a.distance_squared(*b) >= min * min)
+            })
+        })
+    }
+
+    /// Places one more person in the view of `camera`: a random heading, standing on the floor
+    /// along a random image column at a distance within the camera zone, apart from the people
+    /// already placed and passing the rejection tests. `None` after 20 tries.
+    fn place_another(
+        &self,
+        rng: &mut Rng,
+        fold: usize,
+        camera: &Camera,
+        placed: &[DrawnPerson],
+    ) -> Option<DrawnPerson> {
+        let cfg = &self.config;
+        let k = &camera.intrinsics;
+        let cam_to_world = camera.world_to_camera.inverse();
+        let eye = camera.position();
+        let ids: Vec<Identity> = placed
+            .iter()
+            .map(|p| Identity {
+                character: p.character,
+                clip: p.clip,
+                frame: p.frame,
+                mirrored: p.mirrored,
+            })
+            .collect();
+        for _ in 0..20 {
+            let id = self.draw_identity(rng, fold, &ids);
+            let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
+            let u = rng.uniform(-0.5, k.width as f64 - 0.5) as f32;
+            let r = rng.uniform(
+                cfg.camera.min_distance.max(0.5) as f64,
+                cfg.camera.zone_radius as f64,
+            ) as f32;
+            let dir = cam_to_world.transform_vector3(k.unproject(u, k.cy, 1.0));
+            let Some(h) = Vec2::new(dir.x, dir.z).try_normalize() else {
+                continue;
+            };
+            let (pose, world) = self.pose_person(&id, Some((yaw, Vec2::new(eye.x, eye.z) + h * r)));
+            let footprint: Vec<Vec2> = skin::joint_positions(&pose)
+                .iter()
+                .map(|p| Vec2::new(p.x, p.z))
+                .collect();
+            if !self.separated(&footprint, placed) {
+                continue;
+            }
+            if let Ok(p) = self.view_person(id, &pose, &world, camera) {
+                return Some(p);
+            }
+        }
+        None
+    }
+
+    /// Draws sample `index`: its fold, the number of people, then the first person (character,
+    /// clip, frame, mirroring) and a camera aimed at it, then the others placed in view, redrawn
+    /// until the scene passes the rejection tests (too few keypoints in the image, person too
+    /// small, no room for another person).
     fn draw(&self, index: u64) -> Result<Drawn> {
         let cfg = &self.config;
         let k = cfg.intrinsics;
         let mut rng = Rng::for_item(cfg.seed, index);
+        let fold = self.splits.as_ref().map(|s| s.draw_fold(&mut rng));
+        let [lo, hi] = cfg.people;
+        let count = lo + rng.below((hi - lo + 1) as u64) as u32;
         let mut rejections = Vec::new();
-        let mut vertices = Vec::new();
-        for _ in 0..cfg.max_attempts {
-            let character = rng.below(self.characters.len() as u64) as usize;
-            let clip = rng.below(self.clips.len() as u64) as usize;
-            let retarget = &self.retargets[character][clip];
-            let frame = rng.below(retarget.num_frames() as u64) as u32;
-            let pose = retarget.pose(frame as usize);
-            let world = self.rigs[character].world_positions(&pose);
+        'attempt: for _ in 0..cfg.max_attempts {
+            let id = self.draw_identity(&mut rng, fold.unwrap_or(0), &[]);
+            let (pose, world) = self.pose_person(&id, None);
             let torso = Torso {
                 left_hip: world[3],
                 right_hip: world[9],
@@ -212,65 +597,99 @@ impl Generator {
                 right_shoulder: world[12],
             };
             let camera = cfg.camera.sample(&mut rng, k, &torso);
-            let keypoints = label::project(&camera, &world);
-            let inside = keypoints.iter().filter(|kp| kp.visibility > 0).count();
-            if inside < cfg.labels.min_keypoints_in_image {
-                rejections.push("too_few_keypoints_in_image");
-                continue;
-            }
-            let ch = &self.characters[character];
-            let matrices = skin::skinning_matrices(&ch.skeleton, &pose);
-            skin::skin(ch, &matrices, camera.world_to_camera, &mut vertices);
-            if projected_height(&vertices, &camera) < cfg.labels.min_person_height_px {
-                rejections.push("person_too_small");
-                continue;
+            let first = match self.view_person(id, &pose, &world, &camera) {
+                Ok(p) => p,
+                Err(reason) => {
+                    rejections.push(reason);
+                    continue;
+                }
+            };
+            let mut people = vec![first];
+            while people.len() < count as usize {
+                match self.place_another(&mut rng, fold.unwrap_or(0), &camera, &people) {
+                    Some(p) => people.push(p),
+                    None => {
+                        rejections.push("no_room_for_another_person");
+                        continue 'attempt;
+                    }
+                }
             }
             return Ok(Drawn {
                 index,
-                character,
-                clip,
-                frame,
+                fold,
                 camera,
-                vertices,
-                keypoints,
+                people,
                 rejections,
             });
         }
+        let n = |r: &str| rejections.iter().filter(|x| **x == r).count();
         anyhow::bail!(
-            "sample {index}: no acceptable view in {} draws ({} with too few keypoints in the image, {} too small); \
-             relax labels.min_keypoints_in_image / labels.min_person_height_px or the camera ranges",
+            "sample {index}: no acceptable scene in {} draws ({} with too few keypoints in the image, {} too small, \
+             {} without room for another person); relax labels.min_keypoints_in_image / \
+             labels.min_person_height_px / people_separation or the camera ranges",
             cfg.max_attempts,
-            rejections.iter().filter(|r| **r == "too_few_keypoints_in_image").count(),
-            rejections.iter().filter(|r| **r == "person_too_small").count()
+            n("too_few_keypoints_in_image"),
+            n("person_too_small"),
+            n("no_room_for_another_person")
         )
     }
 
-    /// The scenes to render for drawn samples (one person each).
+    /// The scenes to render for drawn samples (person `i` has mask id `i + 1`).
     fn scenes<'a>(&'a self, drawn: &'a [Drawn]) -> Vec<render::Scene<'a>> {
         drawn
             .iter()
             .map(|d| render::Scene {
-                meshes: vec![render::MeshRef {
-                    positions: &d.vertices,
-                    indices: &self.characters[d.character].indices,
-                    mask_id: 1,
-                }],
+                meshes: d
+                    .people
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| render::MeshRef {
+                        positions: &p.vertices,
+                        indices: &self.characters[p.character].indices,
+                        mask_id: i as u8 + 1,
+                    })
+                    .collect(),
             })
             .collect()
     }
 
-    /// Labels a rendered sample and encodes its shard members.
-    fn encode(&self, drawn: Drawn, frame: render::Frame) -> Result<Encoded> {
+    /// Labels a rendered sample: every keypoint's visibility is tested against the depth of the
+    /// whole scene, so a keypoint hidden by another person is occluded.
+    fn label(
+        &self,
+        drawn: Drawn,
+        frame: render::Frame,
+    ) -> Result<(SampleRecord, Vec<&'static str>)> {
         let cfg = &self.config;
         let k = cfg.intrinsics;
-        let mut keypoints = drawn.keypoints;
-        label::apply_depth_test(
-            &mut keypoints,
-            &frame.depth,
-            k.width,
-            cfg.labels.visibility_tolerance,
-        );
-        let (bbox_mask, mask_area) = label::mask_bbox(&frame.mask, k.width, 1);
+        let people = drawn
+            .people
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mask_id = i as u8 + 1;
+                let mut keypoints = p.keypoints;
+                label::apply_depth_test(
+                    &mut keypoints,
+                    &frame.depth,
+                    k.width,
+                    cfg.labels.visibility_tolerance,
+                );
+                let (bbox_mask, mask_area) = label::mask_bbox(&frame.mask, k.width, mask_id);
+                Person {
+                    mask_id,
+                    character: self.characters[p.character].id.clone(),
+                    character_params: self.params[p.character].clone(),
+                    clip: self.clips[p.clip].id.clone(),
+                    frame: p.frame,
+                    mirrored: p.mirrored,
+                    bbox_keypoints: label::keypoint_bbox(&keypoints),
+                    keypoints,
+                    bbox_mask,
+                    mask_area,
+                }
+            })
+            .collect();
         let meta = SampleMeta {
             schema: SCHEMA,
             key: sample_key(drawn.index),
@@ -279,25 +698,95 @@ impl Generator {
             intrinsics: k,
             world_to_camera: drawn.camera.world_to_camera_rows(),
             camera_position: drawn.camera.position().to_array(),
-            people: vec![Person {
-                mask_id: 1,
-                character: self.characters[drawn.character].id.clone(),
-                character_params: self.params[drawn.character].clone(),
-                clip: self.clips[drawn.clip].id.clone(),
-                frame: drawn.frame,
-                bbox_keypoints: label::keypoint_bbox(&keypoints),
-                keypoints,
-                bbox_mask,
-                mask_area,
-            }],
-            fold: None,
+            people,
+            fold: drawn.fold.map(|f| crate::split::FOLDS[f].to_string()),
             background: None,
         };
         let record = SampleRecord::from_render(meta, &frame.depth, frame.mask, cfg.depth_exr)?;
+        Ok((record, drawn.rejections))
+    }
+
+    /// Labels a rendered sample and encodes its shard members.
+    fn encode(&self, drawn: Drawn, frame: render::Frame) -> Result<Encoded> {
+        let (record, rejections) = self.label(drawn, frame)?;
         Ok(Encoded {
             sample: record.encode()?,
-            rejections: drawn.rejections,
+            rejections,
         })
+    }
+
+    /// Renders one explicitly composed scene as sample `index` (with the config's renderer and
+    /// labelling, no rejection tests): for tests and tools that need a known arrangement, such
+    /// as one person standing in front of another.
+    pub fn render_scene(
+        &self,
+        index: u64,
+        camera: &Camera,
+        people: &[PersonSpec],
+    ) -> Result<SampleRecord> {
+        anyhow::ensure!(
+            (1..=255).contains(&people.len()),
+            "a scene needs 1 to 255 people, got {}",
+            people.len()
+        );
+        anyhow::ensure!(
+            camera.intrinsics == self.config.intrinsics,
+            "the scene's camera intrinsics differ from the config's"
+        );
+        let mut placed = Vec::new();
+        for (i, spec) in people.iter().enumerate() {
+            anyhow::ensure!(
+                spec.character < self.characters.len() && spec.clip < self.clips.len(),
+                "person {i}: character {} / clip {} out of range ({} characters, {} clips)",
+                spec.character,
+                spec.clip,
+                self.characters.len(),
+                self.clips.len()
+            );
+            let frames = self.retargets[spec.character][spec.clip].num_frames();
+            anyhow::ensure!(
+                (spec.frame as usize) < frames,
+                "person {i}: frame {} beyond clip '{}' ({frames} frames)",
+                spec.frame,
+                self.clips[spec.clip].id
+            );
+            let id = Identity {
+                character: spec.character,
+                clip: spec.clip,
+                frame: spec.frame,
+                mirrored: spec.mirrored,
+            };
+            let (pose, world) =
+                self.pose_person(&id, spec.placement.map(|(y, p)| (y, Vec2::from(p))));
+            let ch = &self.characters[id.character];
+            let matrices = skin::skinning_matrices(&ch.skeleton, &pose);
+            let mut vertices = Vec::new();
+            skin::skin(ch, &matrices, camera.world_to_camera, &mut vertices);
+            placed.push(DrawnPerson {
+                character: id.character,
+                clip: id.clip,
+                frame: id.frame,
+                mirrored: id.mirrored,
+                vertices,
+                keypoints: label::project(camera, &world),
+                footprint: Vec::new(),
+            });
+        }
+        let drawn = vec![Drawn {
+            index,
+            fold: None,
+            camera: *camera,
+            people: placed,
+            rejections: Vec::new(),
+        }];
+        let mut raster = Raster::new(self.config.renderer, self.config.intrinsics)?;
+        let pending = raster.submit(&self.scenes(&drawn))?;
+        let frame = raster
+            .wait(pending)?
+            .pop()
+            .context("the renderer returned no frame")?;
+        let drawn = drawn.into_iter().next().expect("one scene");
+        Ok(self.label(drawn, frame)?.0)
     }
 }
 
@@ -384,6 +873,8 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
         cfg.shard_size,
         cfg.shard_total(),
     )?;
+    let mut manifest = manifest;
+    (manifest.folds, manifest.poses) = generator.manifest_details();
     shard::write_manifest(&options.out, &manifest)?;
     Ok(RunSummary {
         rendered: samples,

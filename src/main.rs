@@ -278,6 +278,38 @@ struct Settings {
     /// Rasteriser: wgpu (GPU, or lavapipe on the CPU) or dihgen's own CPU rasteriser.
     #[arg(long, value_enum)]
     renderer: Option<dihgen::config::RendererKind>,
+    /// People per image: a number, or a range MIN..MAX drawn uniformly (1 to 4).
+    #[arg(long, value_parser = parse_people, value_name = "N|MIN..MAX")]
+    people: Option<[u32; 2]>,
+    /// Probability that a person's pose is mirrored left/right.
+    #[arg(long, value_name = "P")]
+    mirror: Option<f64>,
+    /// Pose-diversity threshold: mean per-joint distance (meters) a frame must keep from the
+    /// frames already selected of its clip; 0 uses every frame.
+    #[arg(long, value_name = "METERS")]
+    pose_threshold: Option<f32>,
+    /// Render without identity-disjoint train/val/test folds.
+    #[arg(long)]
+    no_folds: bool,
+}
+
+/// Parses `--people`: `N` or `MIN..MAX`.
+fn parse_people(text: &str) -> std::result::Result<[u32; 2], String> {
+    let num = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("expected a number or MIN..MAX, got {text:?}"))
+    };
+    let [lo, hi] = match text.split_once("..") {
+        Some((a, b)) => [num(a)?, num(b.strip_prefix('=').unwrap_or(b))?],
+        None => [num(text)?; 2],
+    };
+    if !(1..=4).contains(&lo) || lo > hi || hi > 4 {
+        return Err(format!(
+            "people must lie in 1..4 with MIN <= MAX, got {text:?}"
+        ));
+    }
+    Ok([lo, hi])
 }
 
 impl Settings {
@@ -330,6 +362,18 @@ impl Settings {
         }
         if let Some(r) = self.renderer {
             c.renderer = r;
+        }
+        if let Some(p) = self.people {
+            c.people = p;
+        }
+        if let Some(p) = self.mirror {
+            c.poses.mirror_probability = p;
+        }
+        if let Some(t) = self.pose_threshold {
+            c.poses.threshold = t;
+        }
+        if self.no_folds {
+            c.folds.enabled = false;
         }
         c.validate()?;
         Ok(c)

@@ -64,6 +64,10 @@ pub struct Person {
     pub clip: String,
     /// Frame of the clip.
     pub frame: u32,
+    /// The clip's pose was mirrored left/right (joints swapped and reflected); the labels follow
+    /// the mirrored body, so `Left…` keypoints are on the body's left.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mirrored: bool,
     /// The 17 DIH keypoints in `label::KEYPOINTS` order.
     pub keypoints: Vec<Keypoint>,
     /// Bounding box `[x, y, w, h]` in pixels of the in-image keypoints.

@@ -833,6 +833,38 @@ pub struct Manifest {
     /// Present, verified shards sorted by index.
     pub shards: Vec<ShardInfo>,
     pub totals: Totals,
+    /// Identity-disjoint folds of the run: each fold's characters and clips and the fraction of
+    /// the run's images in it; empty for runs without folds.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub folds: Vec<FoldSummary>,
+    /// Pose-diversity selection: how many distinct poses each clip contributed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub poses: Vec<ClipPoses>,
+}
+
+/// One fold of a run, as the manifest records it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FoldSummary {
+    /// `train`, `val` or `test`.
+    pub name: String,
+    /// Character ids of this fold (sorted).
+    pub characters: Vec<String>,
+    /// Clip ids of this fold (sorted).
+    pub clips: Vec<String>,
+    /// Images of the whole run (all shards) in this fold.
+    pub images: u64,
+    /// `images` over the run's sample count.
+    pub image_fraction: f64,
+}
+
+/// The frames a clip contributes after pose-diversity selection.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClipPoses {
+    pub clip: String,
+    /// Frames looked at (every `stride`-th frame of the clip).
+    pub candidates: u64,
+    /// Distinct poses kept; images draw their frame among these.
+    pub distinct: u64,
 }
 
 /// Shard indices of the sidecars `<name>-NNNNNN.json` in `dir`, sorted.
@@ -911,6 +943,8 @@ impl Manifest {
             config,
             shards,
             totals,
+            folds: Vec::new(),
+            poses: Vec::new(),
         })
     }
 

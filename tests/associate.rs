@@ -279,6 +279,7 @@ fn associated_people_score_perfectly() {
                 mask_id: 1,
                 character: "c".into(),
                 character_params: None,
+                mirrored: false,
                 clip: "k".into(),
                 frame: 0,
                 bbox_keypoints: dihgen::label::keypoint_bbox(&keypoints),

@@ -25,6 +25,7 @@ fn gt_person(pixels: &[[f32; 2]; 17], vis: &[u8; 17]) -> Person {
         mask_id: 1,
         character: "c".into(),
         character_params: None,
+        mirrored: false,
         clip: "k".into(),
         frame: 0,
         bbox_keypoints: dihgen::label::keypoint_bbox(&keypoints),

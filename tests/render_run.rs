@@ -426,7 +426,13 @@ fn characters_from_files_carry_their_build_parameters() {
     let male = common::repo().join("characters/mh_male.glb");
     render(
         &dir,
-        &["--count", "2", "--characters", male.to_str().unwrap()],
+        &[
+            "--count",
+            "2",
+            "--no-folds",
+            "--characters",
+            male.to_str().unwrap(),
+        ],
     );
     for s in Dataset::open(&dir).unwrap().samples() {
         let person = s.unwrap().meta.people.remove(0);

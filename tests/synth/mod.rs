@@ -231,6 +231,7 @@ pub fn sample(seed: u64, index: u64, people: usize) -> (SampleMeta, Vec<f32>, Ve
             mask_id,
             character: format!("synthetic_{:02}", rng.below(20)),
             character_params: None,
+            mirrored: false,
             clip: "02_01".to_string(),
             frame: rng.below(300) as u32,
             keypoints,
