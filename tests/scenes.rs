@@ -1,0 +1,387 @@
+//! The render run's scene composition on the embedded characters and clips: identity-disjoint
+//! folds, pose-diversity frames, mirroring, multi-person scenes and their occlusion labels.
+
+mod common;
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use dihgen::camera::Camera;
+use dihgen::config::RenderConfig;
+use dihgen::dataset::{Generator, PersonSpec};
+use dihgen::sample::{Person, SampleMeta};
+use dihgen::shard::{Dataset, SampleRecord};
+use glam::Vec3;
+
+fn render(out: &Path, args: &[&str]) {
+    let output = common::dihgen()
+        .args(["render", "--no-progress", "--renderer", "cpu", "--out"])
+        .arg(out)
+        .args(args)
+        .output()
+        .expect("run dihgen");
+    assert!(
+        output.status.success(),
+        "dihgen render failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+fn samples(dir: &Path) -> Vec<SampleRecord> {
+    Dataset::open(dir)
+        .unwrap()
+        .samples()
+        .map(|s| s.unwrap())
+        .collect()
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn world(p: &Person, name: &str) -> Vec3 {
+    Vec3::from(p.keypoints.iter().find(|k| k.name == name).unwrap().world)
+}
+
+/// The body's own left, from its face: up × forward, forward pointing from the head centre
+/// between the eyes.
+fn body_left(p: &Person) -> Vec3 {
+    let f = (world(p, "LeftEye") + world(p, "RightEye")) * 0.5 - world(p, "Head");
+    Vec3::Y.cross(Vec3::new(f.x, 0.0, f.z).normalize())
+}
+
+#[test]
+fn folds_are_identity_disjoint_and_recorded_in_samples_and_manifest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--count", "24", "--seed", "4", "--shard-size", "8"]);
+    let manifest = Dataset::open(&dir).unwrap().manifest().clone();
+    assert_eq!(manifest.folds.len(), 3);
+    let names: Vec<&str> = manifest.folds.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(names, ["train", "val", "test"]);
+    let mut all_chars = BTreeSet::new();
+    let mut all_clips = BTreeSet::new();
+    for f in &manifest.folds {
+        assert!(!f.characters.is_empty() && !f.clips.is_empty(), "{f:?}");
+        for c in &f.characters {
+            assert!(all_chars.insert(c.clone()), "character {c} in two folds");
+        }
+        for c in &f.clips {
+            assert!(all_clips.insert(c.clone()), "clip {c} in two folds");
+        }
+    }
+    let recs = samples(&dir);
+    let mut images = [0u64; 3];
+    for s in &recs {
+        let fold = s.meta.fold.as_deref().expect("fold recorded");
+        let k = names.iter().position(|n| *n == fold).unwrap();
+        images[k] += 1;
+        let p = &s.meta.people[0];
+        assert!(
+            manifest.folds[k].characters.contains(&p.character),
+            "{}",
+            s.key
+        );
+        assert!(manifest.folds[k].clips.contains(&p.clip), "{}", s.key);
+    }
+    for (f, n) in manifest.folds.iter().zip(images) {
+        assert_eq!(f.images, n, "{}", f.name);
+        assert!((f.image_fraction - n as f64 / 24.0).abs() < 1e-12);
+    }
+
+    // The same generator: every frame comes from its clip's distinct poses, and the folds
+    // approach the paper's 85/5/10 over many images.
+    let generator = Generator::new(RenderConfig {
+        count: 24,
+        seed: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    let clips = generator.clip_ids();
+    for s in &recs {
+        let p = &s.meta.people[0];
+        let m = clips.iter().position(|c| *c == p.clip).unwrap();
+        assert!(generator.distinct_frames(m).contains(&p.frame), "{}", s.key);
+    }
+    for (c, poses) in clips.iter().zip(&manifest.poses) {
+        assert_eq!(*c, poses.clip);
+        let m = clips.iter().position(|x| x == c).unwrap();
+        assert_eq!(poses.distinct, generator.distinct_frames(m).len() as u64);
+        assert!(
+            poses.distinct >= 1 && poses.distinct < poses.candidates,
+            "{poses:?}"
+        );
+    }
+    let mut counts = [0usize; 3];
+    for i in 0..20_000 {
+        counts[generator.fold_of_sample(i).unwrap()] += 1;
+    }
+    for (n, target) in counts.iter().zip([0.85, 0.05, 0.10]) {
+        assert!((*n as f64 / 20_000.0 - target).abs() < 0.01, "{counts:?}");
+    }
+
+    // Too few characters for folds: a clear error that names the way out.
+    let male = common::repo().join("characters/mh_male.glb");
+    let out = common::dihgen()
+        .args(["render", "--no-progress", "--count", "1", "--characters"])
+        .arg(&male)
+        .arg("--out")
+        .arg(tmp.path().join("one"))
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && msg.contains("at least 3 distinct characters")
+            && msg.contains("--no-folds"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn character_weights_steer_the_draw() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("w.toml");
+    std::fs::write(
+        &cfg,
+        "count = 12\n[folds]\nenabled = false\n[character_weights]\nmh_female = 0.0\nmh_neutral = 0.0\n",
+    )
+    .unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--config", cfg.to_str().unwrap()]);
+    for s in samples(&dir) {
+        assert_eq!(s.meta.people[0].character, "mh_male");
+        assert_eq!(s.meta.fold, None);
+    }
+    std::fs::write(&cfg, "[character_weights]\nnobody = 2.0\n").unwrap();
+    let out = common::dihgen()
+        .args(["render", "--no-progress", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(tmp.path().join("e"))
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && msg.contains("nobody") && msg.contains("mh_male"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn mirrored_poses_keep_left_keypoints_on_the_body_left() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(
+        &dir,
+        &[
+            "--count",
+            "16",
+            "--seed",
+            "2",
+            "--mirror",
+            "0.5",
+            "--no-folds",
+        ],
+    );
+    let recs = samples(&dir);
+    let mirrored = recs.iter().filter(|s| s.meta.people[0].mirrored).count();
+    assert!((3..=13).contains(&mirrored), "{mirrored} of 16 mirrored");
+    for s in &recs {
+        let p = &s.meta.people[0];
+        let left = body_left(p);
+        for (l, r) in [("LeftShoulder", "RightShoulder"), ("LeftHip", "RightHip")] {
+            let across = world(p, l) - world(p, r);
+            assert!(
+                across.dot(left) > 0.05,
+                "{} (mirrored {}): {l} is on the body's right",
+                s.key,
+                p.mirrored
+            );
+        }
+    }
+    // The flag is written only when set.
+    let json = |m: &SampleMeta| serde_json::to_string(m).unwrap();
+    for s in &recs {
+        assert_eq!(
+            json(&s.meta).contains("\"mirrored\""),
+            s.meta.people[0].mirrored
+        );
+    }
+
+    // A mirrored pose is the reflection of the original with sides swapped.
+    let generator = Generator::new(RenderConfig {
+        renderer: dihgen::config::RendererKind::Cpu,
+        ..Default::default()
+    })
+    .unwrap();
+    let walk = generator
+        .clip_ids()
+        .iter()
+        .position(|c| *c == "walk")
+        .unwrap();
+    let k = generator.config().intrinsics;
+    let camera = Camera::look_at(k, Vec3::new(0.0, 1.3, 3.5), Vec3::new(0.0, 1.0, 0.0));
+    let spec = |mirrored| PersonSpec {
+        character: 0,
+        clip: walk,
+        frame: 20,
+        mirrored,
+        placement: None,
+    };
+    let a = generator.render_scene(0, &camera, &[spec(false)]).unwrap();
+    let b = generator.render_scene(0, &camera, &[spec(true)]).unwrap();
+    let (pa, pb) = (&a.meta.people[0], &b.meta.people[0]);
+    for (i, kp) in pb.keypoints.iter().enumerate() {
+        let other = &pa.keypoints[dihgen::label::mirrored(i)];
+        let reflected = Vec3::from(other.world) * Vec3::new(-1.0, 1.0, 1.0);
+        assert!(
+            (Vec3::from(kp.world) - reflected).length() < 0.01,
+            "{}: {:?} vs reflected {reflected}",
+            kp.name,
+            kp.world
+        );
+    }
+    assert_ne!(a.mask, b.mask);
+}
+
+#[test]
+fn multi_person_runs_are_deterministic_with_one_mask_id_per_person() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, split) = (tmp.path().join("a"), tmp.path().join("split"));
+    let args = [
+        "--count",
+        "8",
+        "--seed",
+        "6",
+        "--shard-size",
+        "3",
+        "--people",
+        "2..4",
+    ];
+    render(&a, &args);
+    for i in ["1", "0"] {
+        let mut v = args.to_vec();
+        v.extend(["--shard-count", "2", "--shard-index", i]);
+        render(&split, &v);
+    }
+    assert!(files(&a) == files(&split), "split multi-person run differs");
+    let mut sizes = BTreeSet::new();
+    for s in samples(&a) {
+        let people = &s.meta.people;
+        sizes.insert(people.len());
+        assert!((2..=4).contains(&people.len()), "{}", s.key);
+        for (i, p) in people.iter().enumerate() {
+            assert_eq!(p.mask_id as usize, i + 1);
+            let area = s.mask.iter().filter(|m| **m == p.mask_id).count() as u32;
+            assert_eq!(p.mask_area, area, "{} person {i}", s.key);
+            assert!(area > 0, "{} person {i} invisible", s.key);
+            // Kept apart on the floor (joints ≥ 0.5 m; keypoints sit on or near joints).
+            for q in &people[i + 1..] {
+                for a in &p.keypoints {
+                    for b in &q.keypoints {
+                        let (a, b) = (Vec3::from(a.world), Vec3::from(b.world));
+                        let d = ((a.x - b.x).powi(2) + (a.z - b.z).powi(2)).sqrt();
+                        assert!(d > 0.35, "{}: people {d} m apart", s.key);
+                    }
+                }
+            }
+        }
+        assert!(s.mask.iter().all(|m| (*m as usize) <= people.len()));
+        for (mm, m) in s.depth_mm.iter().zip(&s.mask) {
+            assert_eq!(*mm > 0, *m > 0);
+        }
+    }
+    assert!(sizes.len() >= 2, "people counts drawn: {sizes:?}");
+
+    let bad = common::dihgen()
+        .args(["render", "--people", "0..5", "--out"])
+        .arg(tmp.path().join("bad"))
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && msg.contains("1..4"), "{msg}");
+}
+
+#[test]
+fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
+    let generator = Generator::new(RenderConfig {
+        renderer: dihgen::config::RendererKind::Cpu,
+        ..Default::default()
+    })
+    .unwrap();
+    let stand = generator
+        .clip_ids()
+        .iter()
+        .position(|c| *c == "stand_idle")
+        .unwrap();
+    let k = generator.config().intrinsics;
+    // Camera at 1.2 m looking along +z; the front person at 2.5 m, the other 2 m behind it and
+    // shifted 0.25 m sideways, so its body is partly hidden and partly visible.
+    let camera = Camera::look_at(k, Vec3::new(0.0, 1.2, 0.0), Vec3::new(0.0, 1.0, 5.0));
+    let front = PersonSpec {
+        character: 0,
+        clip: stand,
+        frame: 0,
+        mirrored: false,
+        placement: Some((0.3, [0.0, 2.5])),
+    };
+    let back = PersonSpec {
+        character: 1,
+        placement: Some((-0.4, [0.25, 4.5])),
+        ..front
+    };
+    let scene = generator.render_scene(7, &camera, &[front, back]).unwrap();
+    assert_eq!(
+        scene,
+        generator.render_scene(7, &camera, &[front, back]).unwrap()
+    );
+    let w = k.width as usize;
+    let ids: BTreeSet<u8> = scene.mask.iter().copied().collect();
+    assert_eq!(ids, BTreeSet::from([0, 1, 2]));
+    let (p1, p2) = (&scene.meta.people[0], &scene.meta.people[1]);
+    for p in [p1, p2] {
+        let area = scene.mask.iter().filter(|m| **m == p.mask_id).count() as u32;
+        assert_eq!(p.mask_area, area);
+    }
+    // The back person alone: nothing hides it.
+    let alone = generator.render_scene(7, &camera, &[back]).unwrap();
+    let alone_p = &alone.meta.people[0];
+    assert!(
+        alone_p.mask_area > p2.mask_area,
+        "the front person hides nothing"
+    );
+    let (mut hidden, mut seen) = (0, 0);
+    for (kp, solo) in p2.keypoints.iter().zip(&alone_p.keypoints) {
+        assert_eq!(kp.pixel, solo.pixel);
+        if kp.visibility == 0 {
+            continue;
+        }
+        let pixel = kp.pixel[1].round() as usize * w + kp.pixel[0].round() as usize;
+        if scene.mask[pixel] == 1 {
+            // Behind the front body: occluded, although it is visible without it.
+            assert_eq!(kp.visibility, 1, "{} behind the front person", kp.name);
+            if solo.visibility == 2 {
+                hidden += 1;
+            }
+        } else {
+            assert_eq!(kp.visibility, solo.visibility, "{}", kp.name);
+            seen += 1;
+        }
+    }
+    assert!(hidden >= 3 && seen >= 3, "hidden {hidden}, seen {seen}");
+    // The front person's labels are those it has alone.
+    let front_alone = generator.render_scene(7, &camera, &[front]).unwrap();
+    assert_eq!(front_alone.meta.people[0].keypoints, p1.keypoints);
+}
