@@ -68,6 +68,97 @@ pub struct RenderConfig {
     /// Smallest horizontal distance between the joints of two people of a scene, meters: keeps
     /// bodies from interpenetrating.
     pub people_separation: f32,
+    /// Render the bodies for depth backgrounds (cameras standing on each frame's floor).
+    pub backgrounds: Option<BackgroundsConfig>,
+}
+
+/// Bodies rendered for depth backgrounds: per sample a frame of the sample's fold is drawn, the
+/// body is rendered with the folder's intrinsics and a camera whose height, pitch and roll come
+/// from the frame's floor plane, standing on visible floor in front of the background.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackgroundsConfig {
+    /// A folder of depth frames (16-bit mm PNG or EXR, with `camera-intrinsics.txt`), or
+    /// `default` for the embedded set.
+    pub source: PathBuf,
+    /// Millimeter values that mean "no data" in PNG frames.
+    #[serde(default = "default_invalid_mm")]
+    pub invalid_mm: Vec<u16>,
+    /// How frames are assigned to folds: `sorted` (consecutive blocks) or `hash` (by name).
+    #[serde(default = "default_fold_policy")]
+    pub fold_policy: String,
+    /// Required gap between a body and the background behind it, meters.
+    #[serde(default = "default_margin")]
+    pub margin: f32,
+    /// When the background is in front of a placed body: `move_closer` (stand it nearer the
+    /// camera along the floor, by at most a factor `min_scale` of its distance) or `reject`
+    /// (place it elsewhere).
+    #[serde(default = "default_conflict")]
+    pub conflict: String,
+    /// Smallest distance factor `move_closer` may apply.
+    #[serde(default = "default_min_scale")]
+    pub min_scale: f32,
+    /// Floor positions tried per person before the background frame is redrawn.
+    #[serde(default = "default_placement_attempts")]
+    pub placement_attempts: u32,
+}
+
+fn default_invalid_mm() -> Vec<u16> {
+    vec![0, 65535]
+}
+fn default_fold_policy() -> String {
+    "sorted".into()
+}
+fn default_margin() -> f32 {
+    0.05
+}
+fn default_conflict() -> String {
+    "move_closer".into()
+}
+fn default_min_scale() -> f32 {
+    0.5
+}
+fn default_placement_attempts() -> u32 {
+    10
+}
+
+impl BackgroundsConfig {
+    /// Settings for a folder (or `default`) with every other key at its default.
+    pub fn new(source: PathBuf) -> Self {
+        Self {
+            source,
+            invalid_mm: default_invalid_mm(),
+            fold_policy: default_fold_policy(),
+            margin: default_margin(),
+            conflict: default_conflict(),
+            min_scale: default_min_scale(),
+            placement_attempts: default_placement_attempts(),
+        }
+    }
+
+    /// The fold policy as the background loader takes it.
+    pub fn policy(&self) -> Result<crate::background::FoldPolicy> {
+        match self.fold_policy.as_str() {
+            "sorted" => Ok(crate::background::FoldPolicy::Sorted),
+            "hash" => Ok(crate::background::FoldPolicy::Hash),
+            other => anyhow::bail!(
+                "backgrounds.fold_policy must be \"sorted\" or \"hash\", got {other:?}"
+            ),
+        }
+    }
+
+    /// The conflict policy as the compositor names it.
+    pub fn conflict_policy(&self) -> Result<crate::composite::Conflict> {
+        match self.conflict.as_str() {
+            "move_closer" => Ok(crate::composite::Conflict::MoveCloser {
+                min_scale: self.min_scale,
+            }),
+            "reject" => Ok(crate::composite::Conflict::Reject),
+            other => anyhow::bail!(
+                "backgrounds.conflict must be \"move_closer\" or \"reject\", got {other:?}"
+            ),
+        }
+    }
 }
 
 /// Which frames of each clip are drawn, and mirroring.
@@ -139,6 +230,7 @@ impl Default for RenderConfig {
             folds: FoldConfig::default(),
             people: [1, 1],
             people_separation: 0.5,
+            backgrounds: None,
         }
     }
 }
@@ -222,6 +314,24 @@ impl RenderConfig {
             "people_separation must be >= 0 meters, got {}",
             self.people_separation
         );
+        if let Some(b) = &self.backgrounds {
+            b.policy()?;
+            b.conflict_policy()?;
+            anyhow::ensure!(
+                b.margin.is_finite() && b.margin >= 0.0,
+                "backgrounds.margin must be >= 0 meters, got {}",
+                b.margin
+            );
+            anyhow::ensure!(
+                b.min_scale > 0.0 && b.min_scale <= 1.0,
+                "backgrounds.min_scale must be in (0, 1], got {}",
+                b.min_scale
+            );
+            anyhow::ensure!(
+                b.placement_attempts >= 1,
+                "backgrounds.placement_attempts must be at least 1"
+            );
+        }
         Ok(())
     }
 

@@ -12,16 +12,21 @@ use glam::{Mat4, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::assets::{self, Clip};
+use crate::background::{
+    fit_floor, BackgroundConfig, BackgroundSet, FloorFit, FloorPlane, Fold as BgFold,
+};
+use crate::camera::Intrinsics;
 use crate::camera::{Camera, Torso};
 use crate::character::{Character, Pose};
-use crate::config::RenderConfig;
+use crate::composite::Conflict;
 use crate::config::RendererKind;
+use crate::config::{BackgroundsConfig, RenderConfig};
 use crate::label::{self, KeypointRig};
 use crate::pose_select;
 use crate::render::{self, Renderer, SoftRenderer};
 use crate::retarget::Retarget;
 use crate::rng::Rng;
-use crate::sample::{Keypoint, Person, SampleMeta, SCHEMA};
+use crate::sample::{BackgroundRef, Keypoint, Person, SampleMeta, SCHEMA};
 use crate::shard::{
     self, ClipPoses, EncodedSample, FoldSummary, SampleRecord, ShardCounts, ShardWriter,
 };
@@ -130,6 +135,8 @@ struct DrawnPerson {
 struct Drawn {
     index: u64,
     fold: Option<usize>,
+    /// The background frame (index in the set) and its floor in the camera frame.
+    background: Option<(usize, FloorPlane)>,
     camera: Camera,
     people: Vec<DrawnPerson>,
     rejections: Vec<&'static str>,
@@ -188,6 +195,133 @@ pub struct Generator {
     /// Character and clip indices of each fold (all of them in runs without folds).
     fold_characters: Vec<Vec<usize>>,
     fold_clips: Vec<Vec<usize>>,
+    /// Background frames the bodies are rendered for, when configured.
+    backgrounds: Option<Backgrounds>,
+}
+
+/// A background set with the floors of its frames and the frames each fold draws from.
+struct Backgrounds {
+    set: BackgroundSet,
+    /// Floor plane of each frame (`None`: no floor found; such frames are never drawn).
+    floors: Vec<Option<FloorPlane>>,
+    /// Frame indices with a floor, per fold (one pool in runs without folds).
+    pools: Vec<Vec<usize>>,
+    margin: f32,
+    conflict: Conflict,
+    attempts: u32,
+}
+
+impl Backgrounds {
+    /// Opens the set, fits every frame's floor and builds the per-fold pools.
+    fn open(cfg: &BackgroundsConfig, folds: Option<[f64; 3]>) -> Result<Self> {
+        anyhow::ensure!(
+            cfg.source.as_os_str() != "default",
+            "the embedded default background set is not part of this build; pass a folder of \
+             depth frames to --backgrounds (or backgrounds.source)"
+        );
+        let fractions = folds.map(|f| {
+            let t: f64 = f.iter().sum();
+            f.map(|x| x / t)
+        });
+        let bc = BackgroundConfig {
+            invalid_mm: cfg.invalid_mm.clone(),
+            intrinsics: None,
+            folds: fractions.unwrap_or(crate::split::DEFAULT_FRACTIONS),
+            fold_policy: cfg.policy()?,
+        };
+        let set = BackgroundSet::open(&cfg.source, &bc)?;
+        let fit = FloorFit::default();
+        let floors = (0..set.frames.len())
+            .into_par_iter()
+            .map(|i| {
+                let b = set.load(i)?;
+                Ok(fit_floor(&b.depth, &set.intrinsics, &fit))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let with_floor = |fold: Option<BgFold>| -> Vec<usize> {
+            (0..set.frames.len())
+                .filter(|&i| floors[i].is_some() && fold.is_none_or(|f| set.frames[i].1 == f))
+                .collect()
+        };
+        let pools = match fractions {
+            Some(_) => vec![
+                with_floor(Some(BgFold::Train)),
+                with_floor(Some(BgFold::Val)),
+                with_floor(Some(BgFold::Test)),
+            ],
+            None => vec![with_floor(None)],
+        };
+        for (k, pool) in pools.iter().enumerate() {
+            anyhow::ensure!(
+                !pool.is_empty(),
+                "background folder {}: no frame of the {} fold has a floor the RANSAC fit finds",
+                cfg.source.display(),
+                if fractions.is_some() {
+                    crate::split::FOLDS[k]
+                } else {
+                    "(all)"
+                }
+            );
+        }
+        Ok(Self {
+            set,
+            floors,
+            pools,
+            margin: cfg.margin,
+            conflict: cfg.conflict_policy()?,
+            attempts: cfg.placement_attempts,
+        })
+    }
+
+    /// The frame's id: its path relative to the folder.
+    fn id(&self, frame: usize) -> String {
+        let path = &self.set.frames[frame].0;
+        path.strip_prefix(&self.set.dir)
+            .unwrap_or(path)
+            .to_string_lossy()
+            .into_owned()
+    }
+}
+
+/// Floor points (camera frame) of a background frame that a person could stand on: pixels of
+/// valid depth on the floor plane (within 3 cm), at a horizontal distance in `range`.
+fn floor_points(depth: &[f32], k: &Intrinsics, floor: &FloorPlane, range: [f32; 2]) -> Vec<Vec3> {
+    let (w, h) = (k.width as usize, k.height as usize);
+    let mut out = Vec::new();
+    for v in (0..h).step_by(4) {
+        for u in (0..w).step_by(4) {
+            let z = depth[v * w + u];
+            if z <= 0.0 {
+                continue;
+            }
+            let p = k.unproject(u as f32, v as f32, z);
+            let along = p - floor.normal * floor.normal.dot(p);
+            let d = along.length();
+            if floor.height(p).abs() < 0.03 && d >= range[0] && d <= range[1] {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
+/// The depth factor that brings every body vertex `margin` in front of the background at its
+/// pixel (1 when none is behind it).
+fn needed_scale(vertices: &[Vec3], k: &Intrinsics, background: &[f32], margin: f32) -> f32 {
+    let (w, h) = (k.width as i64, k.height as i64);
+    let mut scale = 1.0f32;
+    for v in vertices.iter().filter(|v| v.z > 0.05) {
+        let [x, y] = k.project(*v);
+        let (u, r) = (x.round() as i64, y.round() as i64);
+        if u < 0 || r < 0 || u >= w || r >= h {
+            continue;
+        }
+        let b = background[(r * w + u) as usize];
+        if b > 0.0 && b - margin < v.z {
+            scale = scale.min(((b - margin) / v.z).max(0.0));
+        }
+    }
+    scale
 }
 
 /// Sample key of a global sample index: stable under shard splitting, no dots.
@@ -206,8 +340,19 @@ fn placement_transform(yaw: f32, pivot: Vec3, to: Vec2) -> Mat4 {
 impl Generator {
     /// Loads characters and clips, retargets every clip onto every character, selects each
     /// clip's distinct poses and splits characters and clips into folds.
-    pub fn new(config: RenderConfig) -> Result<Self> {
+    pub fn new(mut config: RenderConfig) -> Result<Self> {
         config.validate()?;
+        let backgrounds = match &config.backgrounds {
+            Some(b) => Some(
+                Backgrounds::open(b, config.folds.enabled.then_some(config.folds.fractions))
+                    .context("loading the backgrounds")?,
+            ),
+            None => None,
+        };
+        if let Some(b) = &backgrounds {
+            // Bodies are rendered with the backgrounds' own camera, so nothing is resampled.
+            config.intrinsics = b.set.intrinsics;
+        }
         let (characters, params): (Vec<_>, Vec<_>) = assets::cast(&config.characters)?
             .into_iter()
             .map(|m| (m.character, m.params))
@@ -326,6 +471,7 @@ impl Generator {
             splits,
             fold_characters,
             fold_clips,
+            backgrounds,
         })
     }
 
@@ -586,6 +732,9 @@ impl Generator {
         let fold = self.splits.as_ref().map(|s| s.draw_fold(&mut rng));
         let [lo, hi] = cfg.people;
         let count = lo + rng.below((hi - lo + 1) as u64) as u32;
+        if let Some(bg) = &self.backgrounds {
+            return self.draw_on_background(index, rng, fold, count as usize, bg);
+        }
         let mut rejections = Vec::new();
         'attempt: for _ in 0..cfg.max_attempts {
             let id = self.draw_identity(&mut rng, fold.unwrap_or(0), &[]);
@@ -617,6 +766,7 @@ impl Generator {
             return Ok(Drawn {
                 index,
                 fold,
+                background: None,
                 camera,
                 people,
                 rejections,
@@ -632,6 +782,147 @@ impl Generator {
             n("person_too_small"),
             n("no_room_for_another_person")
         )
+    }
+
+    /// Draws sample `index` for a background: a frame of the sample's fold, a camera on that
+    /// frame's floor (height, pitch and roll from the plane, yaw free), then every person
+    /// standing on visible floor in front of the background; redrawn until all people fit.
+    fn draw_on_background(
+        &self,
+        index: u64,
+        mut rng: Rng,
+        fold: Option<usize>,
+        count: usize,
+        bg: &Backgrounds,
+    ) -> Result<Drawn> {
+        let cfg = &self.config;
+        let k = cfg.intrinsics;
+        let pool = &bg.pools[fold.unwrap_or(0)];
+        let mut rejections = Vec::new();
+        'attempt: for _ in 0..cfg.max_attempts {
+            let frame = pool[rng.below(pool.len() as u64) as usize];
+            let floor = bg.floors[frame].expect("pools hold frames with a floor");
+            let depth = bg.set.load(frame)?.depth;
+            let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
+            let camera = Camera {
+                intrinsics: k,
+                world_to_camera: floor.world_to_camera() * Mat4::from_rotation_y(yaw),
+            };
+            let spots = floor_points(
+                &depth,
+                &k,
+                &floor,
+                [cfg.camera.min_distance, cfg.camera.zone_radius],
+            );
+            if spots.is_empty() {
+                rejections.push("no_floor_in_view");
+                continue;
+            }
+            let mut people: Vec<DrawnPerson> = Vec::new();
+            while people.len() < count {
+                match self.place_on_floor(
+                    &mut rng,
+                    fold.unwrap_or(0),
+                    &camera,
+                    &people,
+                    &spots,
+                    &depth,
+                    bg,
+                ) {
+                    Ok(p) => people.push(p),
+                    Err(reason) => {
+                        rejections.push(reason);
+                        continue 'attempt;
+                    }
+                }
+            }
+            return Ok(Drawn {
+                index,
+                fold,
+                background: Some((frame, floor)),
+                camera,
+                people,
+                rejections,
+            });
+        }
+        let mut reasons: BTreeMap<&str, usize> = BTreeMap::new();
+        for r in &rejections {
+            *reasons.entry(r).or_default() += 1;
+        }
+        anyhow::bail!(
+            "sample {index}: no acceptable scene on the backgrounds in {} draws (rejected: {reasons:?}); \
+             relax the label limits, people_separation, backgrounds.min_scale or the camera ranges",
+            cfg.max_attempts
+        )
+    }
+
+    /// Stands one person on a floor point of the background (`spots`, camera frame) with a
+    /// random heading, apart from the people already placed, passing the rejection tests and in
+    /// front of the background at every body vertex; a body behind the background is moved
+    /// closer along the floor or placed elsewhere, by the conflict policy. `Err` names the
+    /// reason of the last failed try.
+    #[allow(clippy::too_many_arguments)]
+    fn place_on_floor(
+        &self,
+        rng: &mut Rng,
+        fold: usize,
+        camera: &Camera,
+        placed: &[DrawnPerson],
+        spots: &[Vec3],
+        background: &[f32],
+        bg: &Backgrounds,
+    ) -> std::result::Result<DrawnPerson, &'static str> {
+        let k = &camera.intrinsics;
+        let cam_to_world = camera.world_to_camera.inverse();
+        let eye = camera.position();
+        let eye = Vec2::new(eye.x, eye.z);
+        let ids: Vec<Identity> = placed
+            .iter()
+            .map(|p| Identity {
+                character: p.character,
+                clip: p.clip,
+                frame: p.frame,
+                mirrored: p.mirrored,
+            })
+            .collect();
+        let mut reason = "behind_background";
+        for _ in 0..bg.attempts {
+            let id = self.draw_identity(rng, fold, &ids);
+            let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
+            let spot = cam_to_world.transform_point3(spots[rng.below(spots.len() as u64) as usize]);
+            let mut at = Vec2::new(spot.x, spot.z);
+            // At most two placements: where drawn, then (move_closer) nearer the camera.
+            for _ in 0..2 {
+                let (pose, world) = self.pose_person(&id, Some((yaw, at)));
+                let footprint: Vec<Vec2> = skin::joint_positions(&pose)
+                    .iter()
+                    .map(|p| Vec2::new(p.x, p.z))
+                    .collect();
+                if !self.separated(&footprint, placed) {
+                    reason = "no_room_for_another_person";
+                    break;
+                }
+                let person = match self.view_person(id, &pose, &world, camera) {
+                    Ok(p) => p,
+                    Err(r) => {
+                        reason = r;
+                        break;
+                    }
+                };
+                let scale = needed_scale(&person.vertices, k, background, bg.margin);
+                if scale >= 1.0 {
+                    return Ok(person);
+                }
+                reason = "behind_background";
+                match bg.conflict {
+                    Conflict::MoveCloser { min_scale } if scale >= min_scale => {
+                        at = eye + (at - eye) * scale * 0.98;
+                    }
+                    _ => break,
+                }
+            }
+        }
+        Err(reason)
     }
 
     /// The scenes to render for drawn samples (person `i` has mask id `i + 1`).
@@ -700,7 +991,14 @@ impl Generator {
             camera_position: drawn.camera.position().to_array(),
             people,
             fold: drawn.fold.map(|f| crate::split::FOLDS[f].to_string()),
-            background: None,
+            background: drawn.background.map(|(frame, floor)| BackgroundRef {
+                id: self
+                    .backgrounds
+                    .as_ref()
+                    .expect("drawn on a background")
+                    .id(frame),
+                floor: [floor.normal.x, floor.normal.y, floor.normal.z, floor.offset],
+            }),
         };
         let record = SampleRecord::from_render(meta, &frame.depth, frame.mask, cfg.depth_exr)?;
         Ok((record, drawn.rejections))
@@ -775,6 +1073,7 @@ impl Generator {
         let drawn = vec![Drawn {
             index,
             fold: None,
+            background: None,
             camera: *camera,
             people: placed,
             rejections: Vec::new(),

@@ -291,6 +291,10 @@ struct Settings {
     /// Render without identity-disjoint train/val/test folds.
     #[arg(long)]
     no_folds: bool,
+    /// Render the bodies for depth backgrounds: `default` (the embedded set) or a folder of
+    /// depth frames; cameras stand on each frame's floor, with the folder's intrinsics.
+    #[arg(long, value_name = "default|DIR")]
+    backgrounds: Option<PathBuf>,
 }
 
 /// Parses `--people`: `N` or `MIN..MAX`.
@@ -374,6 +378,12 @@ impl Settings {
         }
         if self.no_folds {
             c.folds.enabled = false;
+        }
+        if let Some(source) = self.backgrounds {
+            match &mut c.backgrounds {
+                Some(b) => b.source = source,
+                None => c.backgrounds = Some(dihgen::config::BackgroundsConfig::new(source)),
+            }
         }
         c.validate()?;
         Ok(c)

@@ -385,3 +385,111 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
     let front_alone = generator.render_scene(7, &camera, &[front]).unwrap();
     assert_eq!(front_alone.meta.people[0].keypoints, p1.keypoints);
 }
+
+#[test]
+fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() {
+    use dihgen::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit, Fold};
+    let Some(assets) = common::assets() else {
+        return;
+    };
+    let frames = assets.join("depth-backgrounds/7scenes");
+    let tmp = tempfile::tempdir().unwrap();
+    // The 7-Scenes cameras look down at desks from close by: bodies are often cut at the hips.
+    let cfg = tmp.path().join("bg.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "count = 10\nseed = 3\nshard_size = 5\npeople = [1, 2]\n[labels]\nmin_keypoints_in_image = 4\n\
+             [backgrounds]\nsource = {:?}\n",
+            frames.to_str().unwrap()
+        ),
+    )
+    .unwrap();
+    let (dir, split) = (tmp.path().join("d"), tmp.path().join("split"));
+    render(&dir, &["--config", cfg.to_str().unwrap()]);
+    for i in ["1", "0"] {
+        let c = cfg.to_str().unwrap();
+        render(
+            &split,
+            &["--config", c, "--shard-count", "2", "--shard-index", i],
+        );
+    }
+    assert!(files(&dir) == files(&split), "split background run differs");
+
+    let set = BackgroundSet::open(&frames, &BackgroundConfig::default()).unwrap();
+    let (mut feet_checked, mut pixels) = (0, 0);
+    for s in samples(&dir) {
+        let m = &s.meta;
+        let k = m.intrinsics;
+        assert_eq!((k.width, k.height, k.fx, k.fy), (640, 480, 585.0, 585.0));
+        let r = m.background.as_ref().expect("background recorded");
+        let frame = set
+            .frames
+            .iter()
+            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(r.id.as_str()))
+            .unwrap_or_else(|| panic!("{}: unknown background {}", s.key, r.id));
+        // Tied folds: a train body only on a train background, and so on.
+        let fold = match set.frames[frame].1 {
+            Fold::Train => "train",
+            Fold::Val => "val",
+            Fold::Test => "test",
+        };
+        assert_eq!(m.fold.as_deref(), Some(fold), "{}", s.key);
+        // The recorded floor is the frame's fitted floor, and it is the world's y = 0.
+        let bg = set.load(frame).unwrap();
+        let plane = fit_floor(&bg.depth, &set.intrinsics, &FloorFit::default()).unwrap();
+        let n = Vec3::new(r.floor[0], r.floor[1], r.floor[2]);
+        assert!((n - plane.normal).length() < 1e-5 && (r.floor[3] - plane.offset).abs() < 1e-5);
+        let w2c = glam::Mat4::from_cols_array_2d(&m.world_to_camera).transpose();
+        for p in [
+            Vec3::ZERO,
+            Vec3::X * 3.0,
+            Vec3::Z * 3.0,
+            Vec3::new(-2.0, 0.0, 1.0),
+        ] {
+            let c = w2c.transform_point3(p);
+            assert!(
+                (n.dot(c) + r.floor[3]).abs() < 1e-3,
+                "{}: world floor off the plane",
+                s.key
+            );
+        }
+        for person in &m.people {
+            let mut lowest = f32::INFINITY;
+            for (i, (&mm, &id)) in s.depth_mm.iter().zip(&s.mask).enumerate() {
+                if id != person.mask_id {
+                    continue;
+                }
+                let (u, v) = ((i % k.width as usize) as f32, (i / k.width as usize) as f32);
+                let b = bg.depth[i];
+                // In front of the background at every body pixel.
+                assert!(
+                    b == 0.0 || (mm as f32) < b * 1000.0,
+                    "{}: body pixel ({u}, {v}) at {mm} mm behind the background at {b} m",
+                    s.key
+                );
+                pixels += 1;
+                let p = k.unproject(u, v, mm as f32 / 1000.0);
+                lowest = lowest.min(n.dot(p) + r.floor[3]);
+            }
+            assert!(lowest > -0.02, "{}: body {lowest} m below the floor", s.key);
+            let ankles_seen = person
+                .keypoints
+                .iter()
+                .filter(|kp| kp.name.ends_with("Ankle"))
+                .all(|kp| kp.visibility == 2);
+            if ankles_seen {
+                eprintln!(
+                    "{} person {}: lowest body point {lowest:.4} m above the floor",
+                    s.key, person.mask_id
+                );
+                assert!(lowest < 0.02, "{}: feet {lowest} m above the floor", s.key);
+                feet_checked += 1;
+            }
+        }
+    }
+    assert!(
+        feet_checked >= 3 && pixels > 10_000,
+        "feet {feet_checked}, pixels {pixels}"
+    );
+}
