@@ -12,9 +12,7 @@ use glam::{Mat4, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::assets::{self, Clip};
-use crate::background::{
-    fit_floor, BackgroundConfig, BackgroundSet, FloorFit, FloorPlane, Fold as BgFold,
-};
+use crate::background::{BackgroundConfig, BackgroundSet, FloorPlane, Fold as BgFold, StandArea};
 use crate::camera::Intrinsics;
 use crate::camera::{Camera, Torso};
 use crate::character::{Character, Pose};
@@ -209,16 +207,13 @@ struct Backgrounds {
     margin: f32,
     conflict: Conflict,
     attempts: u32,
+    /// Renders a placed body alone, for the exact in-front-of-the-background test.
+    check: SoftRenderer,
 }
 
 impl Backgrounds {
     /// Opens the set, fits every frame's floor and builds the per-fold pools.
     fn open(cfg: &BackgroundsConfig, folds: Option<[f64; 3]>) -> Result<Self> {
-        anyhow::ensure!(
-            cfg.source.as_os_str() != "default",
-            "the embedded default background set is not part of this build; pass a folder of \
-             depth frames to --backgrounds (or backgrounds.source)"
-        );
         let fractions = folds.map(|f| {
             let t: f64 = f.iter().sum();
             f.map(|x| x / t)
@@ -229,14 +224,15 @@ impl Backgrounds {
             folds: fractions.unwrap_or(crate::split::DEFAULT_FRACTIONS),
             fold_policy: cfg.policy()?,
         };
-        let set = BackgroundSet::open(&cfg.source, &bc)?;
-        let fit = FloorFit::default();
+        let set = if cfg.source.as_os_str() == "default" {
+            BackgroundSet::embedded(&bc)?
+        } else {
+            BackgroundSet::open(&cfg.source, &bc)?
+        };
+        // Known floors from the frames' sidecars, else the RANSAC fit.
         let floors = (0..set.frames.len())
             .into_par_iter()
-            .map(|i| {
-                let b = set.load(i)?;
-                Ok(fit_floor(&b.depth, &set.intrinsics, &fit))
-            })
+            .map(|i| Ok(set.load(i)?.floor))
             .collect::<Result<Vec<_>>>()?;
         let with_floor = |fold: Option<BgFold>| -> Vec<usize> {
             (0..set.frames.len())
@@ -254,7 +250,7 @@ impl Backgrounds {
         for (k, pool) in pools.iter().enumerate() {
             anyhow::ensure!(
                 !pool.is_empty(),
-                "background folder {}: no frame of the {} fold has a floor the RANSAC fit finds",
+                "backgrounds {}: no frame of the {} fold has a known or fitted floor",
                 cfg.source.display(),
                 if fractions.is_some() {
                     crate::split::FOLDS[k]
@@ -263,6 +259,7 @@ impl Backgrounds {
                 }
             );
         }
+        let intrinsics = set.intrinsics;
         Ok(Self {
             set,
             floors,
@@ -270,16 +267,23 @@ impl Backgrounds {
             margin: cfg.margin,
             conflict: cfg.conflict_policy()?,
             attempts: cfg.placement_attempts,
+            check: SoftRenderer::new(intrinsics, render::RenderOptions::default())?,
         })
     }
 
-    /// The frame's id: its path relative to the folder.
+    /// The frame's id: its path relative to the folder, or `default/<name>` for the embedded set.
     fn id(&self, frame: usize) -> String {
         let path = &self.set.frames[frame].0;
-        path.strip_prefix(&self.set.dir)
+        let rel = path
+            .strip_prefix(&self.set.dir)
             .unwrap_or(path)
             .to_string_lossy()
-            .into_owned()
+            .into_owned();
+        if self.set.is_embedded() {
+            format!("default/{rel}")
+        } else {
+            rel
+        }
     }
 }
 
@@ -305,20 +309,62 @@ fn floor_points(depth: &[f32], k: &Intrinsics, floor: &FloorPlane, range: [f32; 
     out
 }
 
-/// The depth factor that brings every body vertex `margin` in front of the background at its
-/// pixel (1 when none is behind it).
-fn needed_scale(vertices: &[Vec3], k: &Intrinsics, background: &[f32], margin: f32) -> f32 {
-    let (w, h) = (k.width as i64, k.height as i64);
+/// Points (camera frame) on a grid over the free floor disks of a procedural frame, kept 0.2 m
+/// inside each disk's rim.
+fn stand_points(areas: &[StandArea], floor: &FloorPlane) -> Vec<Vec3> {
+    let n = floor.normal;
+    let e1 = (Vec3::X - n * n.x).normalize_or(Vec3::Z);
+    let e2 = n.cross(e1);
+    let mut out = Vec::new();
+    for a in areas {
+        let c = Vec3::from_array(a.centre_camera);
+        let r = (a.radius_m - 0.2).max(0.0);
+        let steps = (r / 0.1).floor() as i32;
+        for i in -steps..=steps {
+            for j in -steps..=steps {
+                let (x, y) = (i as f32 * 0.1, j as f32 * 0.1);
+                if x * x + y * y <= r * r {
+                    out.push(c + e1 * x + e2 * y);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Background points within this distance of the floor plane count as floor, meters.
+const FLOOR_BAND: f32 = 0.05;
+/// How far a body pixel may lie behind a floor pixel: where the soles touch the floor both have
+/// the same depth, up to the floor's noise and pixel size, meters.
+const FLOOR_CONTACT: f32 = 0.02;
+
+/// The depth factor that brings a body rendered alone (`depth`, 0 off the body) in front of the
+/// background at every body pixel (1 when it already is). Off the floor the body must clear the
+/// background by `margin`; floor pixels conflict only when the floor lies [`FLOOR_CONTACT`] in
+/// front of the body, because a body standing on the floor touches it at the soles, where both
+/// have the same depth.
+fn needed_scale(
+    depth: &[f32],
+    k: &Intrinsics,
+    background: &[f32],
+    floor: &FloorPlane,
+    margin: f32,
+) -> f32 {
+    let w = k.width as usize;
     let mut scale = 1.0f32;
-    for v in vertices.iter().filter(|v| v.z > 0.05) {
-        let [x, y] = k.project(*v);
-        let (u, r) = (x.round() as i64, y.round() as i64);
-        if u < 0 || r < 0 || u >= w || r >= h {
+    for (i, (&z, &b)) in depth.iter().zip(background).enumerate() {
+        if z <= 0.0 || b <= 0.0 {
             continue;
         }
-        let b = background[(r * w + u) as usize];
-        if b > 0.0 && b - margin < v.z {
-            scale = scale.min(((b - margin) / v.z).max(0.0));
+        let (u, v) = ((i % w) as f32, (i / w) as f32);
+        let on_floor = floor.height(k.unproject(u, v, b)).abs() < FLOOR_BAND;
+        let clear = if on_floor {
+            b + FLOOR_CONTACT
+        } else {
+            b - margin
+        };
+        if clear < z {
+            scale = scale.min((clear / z).max(0.0));
         }
     }
     scale
@@ -802,18 +848,23 @@ impl Generator {
         'attempt: for _ in 0..cfg.max_attempts {
             let frame = pool[rng.below(pool.len() as u64) as usize];
             let floor = bg.floors[frame].expect("pools hold frames with a floor");
-            let depth = bg.set.load(frame)?.depth;
+            let loaded = bg.set.load(frame)?;
+            let depth = loaded.depth;
             let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
             let camera = Camera {
                 intrinsics: k,
                 world_to_camera: floor.world_to_camera() * Mat4::from_rotation_y(yaw),
             };
-            let spots = floor_points(
-                &depth,
-                &k,
-                &floor,
-                [cfg.camera.min_distance, cfg.camera.zone_radius],
-            );
+            // Procedural frames name the free floor in view; real frames offer any visible floor.
+            let spots = match &loaded.meta {
+                Some(meta) if !meta.stand.is_empty() => stand_points(&meta.stand, &floor),
+                _ => floor_points(
+                    &depth,
+                    &k,
+                    &floor,
+                    [cfg.camera.min_distance, cfg.camera.zone_radius],
+                ),
+            };
             if spots.is_empty() {
                 rejections.push("no_floor_in_view");
                 continue;
@@ -827,6 +878,7 @@ impl Generator {
                     &people,
                     &spots,
                     &depth,
+                    &floor,
                     bg,
                 ) {
                     Ok(p) => people.push(p),
@@ -858,7 +910,7 @@ impl Generator {
 
     /// Stands one person on a floor point of the background (`spots`, camera frame) with a
     /// random heading, apart from the people already placed, passing the rejection tests and in
-    /// front of the background at every body vertex; a body behind the background is moved
+    /// front of the background at every body pixel (rendered alone to check); a body behind the background is moved
     /// closer along the floor or placed elsewhere, by the conflict policy. `Err` names the
     /// reason of the last failed try.
     #[allow(clippy::too_many_arguments)]
@@ -870,6 +922,7 @@ impl Generator {
         placed: &[DrawnPerson],
         spots: &[Vec3],
         background: &[f32],
+        floor: &FloorPlane,
         bg: &Backgrounds,
     ) -> std::result::Result<DrawnPerson, &'static str> {
         let k = &camera.intrinsics;
@@ -909,7 +962,18 @@ impl Generator {
                         break;
                     }
                 };
-                let scale = needed_scale(&person.vertices, k, background, bg.margin);
+                let alone = bg
+                    .check
+                    .render(&[render::Scene {
+                        meshes: vec![render::MeshRef {
+                            positions: &person.vertices,
+                            indices: &self.characters[person.character].indices,
+                            mask_id: 1,
+                        }],
+                    }])
+                    .map_err(|_| "render_failed")?
+                    .remove(0);
+                let scale = needed_scale(&alone.depth, k, background, floor, bg.margin);
                 if scale >= 1.0 {
                     return Ok(person);
                 }

@@ -386,29 +386,24 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
     assert_eq!(front_alone.meta.people[0].keypoints, p1.keypoints);
 }
 
-#[test]
-fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() {
-    use dihgen::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit, Fold};
-    let Some(assets) = common::assets() else {
-        return;
-    };
-    let frames = assets.join("depth-backgrounds/7scenes");
+/// Renders 10 samples for backgrounds `source` (`extra` TOML lines added) and checks them
+/// against the frames of `set`: tied folds, the recorded floor, feet on it and bodies in front.
+fn check_background_run(source: &str, extra: &str, set: &dihgen::background::BackgroundSet) {
+    use dihgen::background::Fold;
     let tmp = tempfile::tempdir().unwrap();
-    // The 7-Scenes cameras look down at desks from close by: bodies are often cut at the hips.
     let cfg = tmp.path().join("bg.toml");
     std::fs::write(
         &cfg,
         format!(
-            "count = 10\nseed = 3\nshard_size = 5\npeople = [1, 2]\n[labels]\nmin_keypoints_in_image = 4\n\
-             [backgrounds]\nsource = {:?}\n",
-            frames.to_str().unwrap()
+            "count = 10\nseed = 3\nshard_size = 5\npeople = [1, 2]\n{extra}\n\
+             [backgrounds]\nsource = {source:?}\n"
         ),
     )
     .unwrap();
     let (dir, split) = (tmp.path().join("d"), tmp.path().join("split"));
-    render(&dir, &["--config", cfg.to_str().unwrap()]);
+    let c = cfg.to_str().unwrap();
+    render(&dir, &["--config", c]);
     for i in ["1", "0"] {
-        let c = cfg.to_str().unwrap();
         render(
             &split,
             &["--config", c, "--shard-count", "2", "--shard-index", i],
@@ -416,17 +411,18 @@ fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() 
     }
     assert!(files(&dir) == files(&split), "split background run differs");
 
-    let set = BackgroundSet::open(&frames, &BackgroundConfig::default()).unwrap();
     let (mut feet_checked, mut pixels) = (0, 0);
     for s in samples(&dir) {
         let m = &s.meta;
         let k = m.intrinsics;
-        assert_eq!((k.width, k.height, k.fx, k.fy), (640, 480, 585.0, 585.0));
+        assert_eq!(k, set.intrinsics);
         let r = m.background.as_ref().expect("background recorded");
+        let name = r.id.strip_prefix("default/").unwrap_or(&r.id);
+        assert_eq!(set.is_embedded(), r.id.starts_with("default/"), "{}", r.id);
         let frame = set
             .frames
             .iter()
-            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(r.id.as_str()))
+            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
             .unwrap_or_else(|| panic!("{}: unknown background {}", s.key, r.id));
         // Tied folds: a train body only on a train background, and so on.
         let fold = match set.frames[frame].1 {
@@ -435,9 +431,9 @@ fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() 
             Fold::Test => "test",
         };
         assert_eq!(m.fold.as_deref(), Some(fold), "{}", s.key);
-        // The recorded floor is the frame's fitted floor, and it is the world's y = 0.
+        // The recorded floor is the frame's (known or fitted) floor, and it is the world's y = 0.
         let bg = set.load(frame).unwrap();
-        let plane = fit_floor(&bg.depth, &set.intrinsics, &FloorFit::default()).unwrap();
+        let plane = bg.floor.expect("frame with a floor");
         let n = Vec3::new(r.floor[0], r.floor[1], r.floor[2]);
         assert!((n - plane.normal).length() < 1e-5 && (r.floor[3] - plane.offset).abs() < 1e-5);
         let w2c = glam::Mat4::from_cols_array_2d(&m.world_to_camera).transpose();
@@ -462,15 +458,21 @@ fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() 
                 }
                 let (u, v) = ((i % k.width as usize) as f32, (i / k.width as usize) as f32);
                 let b = bg.depth[i];
-                // In front of the background at every body pixel.
+                let z = mm as f32 / 1000.0;
+                // In front of the background at every body pixel; where the background is the
+                // floor the soles touch it, so there it may be level with the body.
+                let on_floor = b > 0.0 && (n.dot(k.unproject(u, v, b)) + r.floor[3]).abs() < 0.05;
                 assert!(
-                    b == 0.0 || (mm as f32) < b * 1000.0,
-                    "{}: body pixel ({u}, {v}) at {mm} mm behind the background at {b} m",
+                    b == 0.0 || z < b || (on_floor && z <= b + 0.02),
+                    "{}: body pixel ({u}, {v}) at {z} m behind the background at {b} m",
                     s.key
                 );
                 pixels += 1;
-                let p = k.unproject(u, v, mm as f32 / 1000.0);
+                let p = k.unproject(u, v, z);
                 lowest = lowest.min(n.dot(p) + r.floor[3]);
+            }
+            if person.mask_area == 0 {
+                continue;
             }
             assert!(lowest > -0.02, "{}: body {lowest} m below the floor", s.key);
             let ankles_seen = person
@@ -492,4 +494,27 @@ fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() 
         feet_checked >= 3 && pixels > 10_000,
         "feet {feet_checked}, pixels {pixels}"
     );
+}
+
+#[test]
+fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() {
+    use dihgen::background::{BackgroundConfig, BackgroundSet};
+    let Some(assets) = common::assets() else {
+        return;
+    };
+    let frames = assets.join("depth-backgrounds/7scenes");
+    let set = BackgroundSet::open(&frames, &BackgroundConfig::default()).unwrap();
+    // The 7-Scenes cameras look down at desks from close by: bodies are often cut at the hips.
+    check_background_run(
+        frames.to_str().unwrap(),
+        "[labels]\nmin_keypoints_in_image = 4",
+        &set,
+    );
+}
+
+#[test]
+fn bodies_rendered_for_the_default_rooms_stand_on_their_known_floor() {
+    use dihgen::background::{BackgroundConfig, BackgroundSet};
+    let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
+    check_background_run("default", "", &set);
 }
