@@ -242,6 +242,22 @@ enum BenchCommand {
         /// Timed iterations (after one warm-up iteration).
         #[arg(long, default_value_t = 5)]
         timed: u64,
+        /// Also time this many single-frame forward passes (median, frames/s); 0 skips.
+        #[arg(long, default_value_t = 0)]
+        fps_frames: u64,
+    },
+    /// Samples/s of the training data loader (decode, data path, resize, ground truth) on
+    /// clean bodies and, with --backgrounds (or pipeline.backgrounds), composited (a build with
+    /// `--features train`).
+    Loader {
+        #[command(flatten)]
+        settings: TrainArgs,
+        /// Background folder to composite over.
+        #[arg(long)]
+        backgrounds: Option<PathBuf>,
+        /// Timed batches (after one warm-up batch).
+        #[arg(long, default_value_t = 20)]
+        batches: u64,
     },
 }
 
@@ -466,7 +482,9 @@ fn quiet_wayland_probe() {
 
 #[cfg(feature = "train")]
 mod training {
-    //! The `train`, `model` and `bench train` commands (feature `train`).
+    //! The `train`, `model`, `bench train` and `bench loader` commands (feature `train`).
+
+    use std::path::PathBuf;
 
     use anyhow::Result;
     use dihgen::train::TrainConfig;
@@ -546,7 +564,7 @@ mod training {
         Ok(())
     }
 
-    pub fn bench(a: TrainArgs, timed: u64) -> Result<()> {
+    pub fn bench(a: TrainArgs, timed: u64, fps_frames: u64) -> Result<()> {
         let with_loader = a.data.is_some();
         let c = config(a)?;
         let r = dihgen::train::bench_train(&c, timed, with_loader)?;
@@ -564,6 +582,47 @@ mod training {
         );
         if let Some(s) = r.loader_samples_per_s {
             println!("loader: {s:.1} samples/s with {} threads", c.loader_threads);
+        }
+        if fps_frames > 0 {
+            let f = dihgen::train::bench_forward(&c, fps_frames)?;
+            println!(
+                "forward, batch 1 at {}×{} on {}: median {:.2} ms over {} frames = {:.1} FPS \
+                 (network only, no part association)",
+                c.input_width, c.input_height, f.device, f.median_ms, f.frames, f.fps
+            );
+        }
+        Ok(())
+    }
+
+    pub fn bench_loader(a: TrainArgs, backgrounds: Option<PathBuf>, batches: u64) -> Result<()> {
+        let mut c = config(a)?;
+        if backgrounds.is_some() {
+            c.pipeline.backgrounds = backgrounds;
+        }
+        let mut runs = vec![("clean bodies", None)];
+        if let Some(dir) = c.pipeline.backgrounds.clone() {
+            runs.push(("composited", Some(dir)));
+        }
+        for (what, dir) in runs {
+            c.pipeline.backgrounds = dir;
+            let r = dihgen::train::bench_loader(&c, batches)?;
+            let per = |t: f64| 1e3 * t / r.stages.samples as f64;
+            println!(
+                "{what}: {:.0} samples/s with {} threads ({:.0} % composited; batch {}, {}×{}); \
+                 one thread per sample: read {:.3} ms, decode {:.3} ms, data path {:.3} ms, \
+                 input {:.3} ms, maps {:.3} ms",
+                r.samples_per_s,
+                r.threads,
+                100.0 * r.composited,
+                c.batch,
+                c.input_width,
+                c.input_height,
+                per(r.stages.read),
+                per(r.stages.decode),
+                per(r.stages.pipeline),
+                per(r.stages.input),
+                per(r.stages.maps)
+            );
         }
         Ok(())
     }
@@ -592,7 +651,11 @@ mod training {
         bail!(HOW)
     }
 
-    pub fn bench(_: TrainArgs, _: u64) -> Result<()> {
+    pub fn bench(_: TrainArgs, _: u64, _: u64) -> Result<()> {
+        bail!(HOW)
+    }
+
+    pub fn bench_loader(_: TrainArgs, _: Option<std::path::PathBuf>, _: u64) -> Result<()> {
         bail!(HOW)
     }
 }
@@ -682,8 +745,21 @@ fn run(cli: Cli) -> Result<()> {
                 },
         } => training::summary(&arch, stages, width),
         Command::Bench {
-            command: BenchCommand::Train { settings, timed },
-        } => training::bench(settings, timed),
+            command:
+                BenchCommand::Train {
+                    settings,
+                    timed,
+                    fps_frames,
+                },
+        } => training::bench(settings, timed, fps_frames),
+        Command::Bench {
+            command:
+                BenchCommand::Loader {
+                    settings,
+                    backgrounds,
+                    batches,
+                },
+        } => training::bench_loader(settings, backgrounds, batches),
         Command::Eval {
             data,
             predictions,
