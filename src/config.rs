@@ -70,6 +70,11 @@ pub struct RenderConfig {
     pub people_separation: f32,
     /// Render the bodies for depth backgrounds (cameras standing on each frame's floor).
     pub backgrounds: Option<BackgroundsConfig>,
+    /// Write finished composites (background, body, sensor noise, augmentation through
+    /// [`crate::pipeline::Pipeline`], the trainer's own data path) instead of clean bodies.
+    pub composite: bool,
+    /// The data path of `composite` (the trainer's `[pipeline]` section).
+    pub pipeline: crate::pipeline::PipelineConfig,
 }
 
 /// Bodies rendered for depth backgrounds: per sample a frame of the sample's fold is drawn, the
@@ -231,6 +236,8 @@ impl Default for RenderConfig {
             people: [1, 1],
             people_separation: 0.5,
             backgrounds: None,
+            composite: false,
+            pipeline: crate::pipeline::PipelineConfig::default(),
         }
     }
 }
@@ -314,6 +321,11 @@ impl RenderConfig {
             "people_separation must be >= 0 meters, got {}",
             self.people_separation
         );
+        if self.composite {
+            self.pipeline
+                .validate()
+                .context("invalid [pipeline] section")?;
+        }
         if let Some(b) = &self.backgrounds {
             b.policy()?;
             b.conflict_policy()?;

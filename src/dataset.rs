@@ -16,10 +16,14 @@ use crate::background::{BackgroundConfig, BackgroundSet, FloorPlane, Fold as BgF
 use crate::camera::Intrinsics;
 use crate::camera::{Camera, Torso};
 use crate::character::{Character, Pose};
-use crate::composite::Conflict;
+use crate::composite::{Conflict, DepthSample};
 use crate::config::RendererKind;
 use crate::config::{BackgroundsConfig, RenderConfig};
 use crate::label::{self, KeypointRig};
+use crate::pipeline::{
+    finished_meta, Backgrounds as PipelineBackgrounds, Frame as PipelineFrame, Mode, Pipeline,
+    Workspace,
+};
 use crate::pose_select;
 use crate::render::{self, Renderer, SoftRenderer};
 use crate::retarget::Retarget;
@@ -195,6 +199,8 @@ pub struct Generator {
     fold_clips: Vec<Vec<usize>>,
     /// Background frames the bodies are rendered for, when configured.
     backgrounds: Option<Backgrounds>,
+    /// The trainer's data path, for runs that write finished composites.
+    pipeline: Option<Pipeline>,
 }
 
 /// A background set with the floors of its frames and the frames each fold draws from.
@@ -497,6 +503,31 @@ impl Generator {
                 vec![(0..clips.len()).collect()],
             )
         };
+        let pipeline = if config.composite {
+            Some(match &backgrounds {
+                // The frames the bodies were rendered for, under the ids the samples record.
+                Some(b) => {
+                    let frames = (0..b.set.frames.len())
+                        .into_par_iter()
+                        .map(|i| {
+                            Ok(PipelineFrame {
+                                id: b.id(i),
+                                intrinsics: b.set.intrinsics,
+                                depth: b.set.load(i)?.depth,
+                                fold: b.set.frames[i].1,
+                                synthetic: b.set.is_embedded(),
+                            })
+                        })
+                        .collect::<Result<Vec<_>>>()?;
+                    let source = b.set.dir.display().to_string();
+                    let pool = PipelineBackgrounds::from_frames(&source, frames)?;
+                    Pipeline::new(&config.pipeline, Some(std::sync::Arc::new(pool)))?
+                }
+                None => Pipeline::open(&config.pipeline)?,
+            })
+        } else {
+            None
+        };
         for (k, fold) in fold_characters.iter().enumerate() {
             anyhow::ensure!(
                 fold.iter().any(|&c| weights[c] > 0.0),
@@ -518,6 +549,7 @@ impl Generator {
             fold_characters,
             fold_clips,
             backgrounds,
+            pipeline,
         })
     }
 
@@ -1070,11 +1102,52 @@ impl Generator {
 
     /// Labels a rendered sample and encodes its shard members.
     fn encode(&self, drawn: Drawn, frame: render::Frame) -> Result<Encoded> {
-        let (record, rejections) = self.label(drawn, frame)?;
+        let (record, rejections) = match &self.pipeline {
+            Some(p) => self.finish(p, drawn, frame)?,
+            None => self.label(drawn, frame)?,
+        };
         Ok(Encoded {
             sample: record.encode()?,
             rejections,
         })
+    }
+
+    /// Labels a rendered sample and runs it through the trainer's data path: composite over its
+    /// background, sensor noise and augmentation, as `[pipeline]` configures them.
+    fn finish(
+        &self,
+        pipeline: &Pipeline,
+        drawn: Drawn,
+        frame: render::Frame,
+    ) -> Result<(SampleRecord, Vec<&'static str>)> {
+        let cfg = &self.config;
+        let index = drawn.index;
+        let depth = frame.depth.clone();
+        let (record, rejections) = self.label(drawn, frame)?;
+        let meta = record.meta;
+        let body = DepthSample {
+            intrinsics: meta.intrinsics,
+            depth,
+            mask: record.mask,
+            people: meta.people.iter().map(|p| p.keypoints.clone()).collect(),
+        };
+        let mut ws = Workspace::new();
+        let outcome = pipeline
+            .process(
+                &mut ws,
+                &body,
+                &meta,
+                BgFold::Train,
+                cfg.seed,
+                index,
+                Mode::Train,
+            )
+            .with_context(|| format!("compositing sample {}", meta.key))?;
+        let sample = ws.take_sample().context("the pipeline left no sample")?;
+        let finished = finished_meta(&meta, &sample, &outcome);
+        let record =
+            SampleRecord::from_render(finished, &sample.depth, sample.mask, cfg.depth_exr)?;
+        Ok((record, rejections))
     }
 
     /// Renders one explicitly composed scene as sample `index` (with the config's renderer and

@@ -337,6 +337,10 @@ struct Settings {
     /// depth frames; cameras stand on each frame's floor, with the folder's intrinsics.
     #[arg(long, value_name = "default|DIR")]
     backgrounds: Option<PathBuf>,
+    /// Write finished composites (background + body + the `[pipeline]` noise and augmentation,
+    /// the trainer's own data path) to the shards instead of clean bodies.
+    #[arg(long)]
+    composite: bool,
 }
 
 /// Parses `--people`: `N` or `MIN..MAX`.
@@ -420,6 +424,9 @@ impl Settings {
         }
         if self.no_folds {
             c.folds.enabled = false;
+        }
+        if self.composite {
+            c.composite = true;
         }
         if let Some(source) = self.backgrounds {
             match &mut c.backgrounds {

@@ -518,3 +518,96 @@ fn bodies_rendered_for_the_default_rooms_stand_on_their_known_floor() {
     let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
     check_background_run("default", "", &set);
 }
+
+#[test]
+fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
+    use dihgen::background::{BackgroundConfig, BackgroundSet};
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    // No rotation, so every pixel off the body is the background's own.
+    std::fs::write(
+        &cfg,
+        "count = 6\nseed = 8\npeople = [1, 2]\n[pipeline.augment]\nrotation_probability = 0.0\n",
+    )
+    .unwrap();
+    let c = cfg.to_str().unwrap();
+    let (clean, comp) = (tmp.path().join("clean"), tmp.path().join("comp"));
+    render(&clean, &["--config", c, "--backgrounds", "default"]);
+    render(
+        &comp,
+        &["--config", c, "--backgrounds", "default", "--composite"],
+    );
+    let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
+    let (mut body_px, mut dropped) = (0usize, 0usize);
+    for (a, b) in samples(&clean).iter().zip(&samples(&comp)) {
+        assert_eq!(a.mask, b.mask, "{}", a.key);
+        let r = b
+            .meta
+            .background
+            .as_ref()
+            .expect("composited over its matched frame");
+        assert_eq!(Some(r), a.meta.background.as_ref());
+        let name = r.id.strip_prefix("default/").unwrap();
+        let frame = set
+            .frames
+            .iter()
+            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
+            .unwrap();
+        let bg = set.load(frame).unwrap().depth;
+        // Compositing may move a body toward the camera (scaling its depth); the keypoints'
+        // camera coordinates scale with it.
+        let scale =
+            b.meta.people[0].keypoints[0].camera[2] / a.meta.people[0].keypoints[0].camera[2];
+        assert!(
+            (0.5..=1.0 + 1e-6).contains(&scale),
+            "{}: scale {scale}",
+            a.key
+        );
+        if scale < 1.0 {
+            eprintln!(
+                "{}: body moved closer by the compositor, depth × {scale:.4}",
+                a.key
+            );
+        }
+        for ((&m, (&za, &zb)), &g) in a
+            .mask
+            .iter()
+            .zip(a.depth_mm.iter().zip(&b.depth_mm))
+            .zip(&bg)
+        {
+            if m == 0 {
+                assert_eq!(
+                    zb,
+                    dihgen::shard::depth_m_to_mm(g),
+                    "{}: background pixel",
+                    a.key
+                );
+            } else {
+                body_px += 1;
+                if zb == 0 {
+                    dropped += 1;
+                } else {
+                    let expect = za as f32 * scale;
+                    assert!(
+                        (zb as f32 - expect).abs() <= 1.0,
+                        "{}: body pixel {zb} mm, clean {za} mm × {scale}",
+                        a.key
+                    );
+                }
+            }
+        }
+        for (pa, pb) in a.meta.people.iter().zip(&b.meta.people) {
+            // In the image or not stays; occlusion is retested on the composite's depth.
+            let vis = |p: &Person| {
+                p.keypoints
+                    .iter()
+                    .map(|k| k.visibility > 0)
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(vis(pa), vis(pb), "{}", a.key);
+        }
+    }
+    // The paper's pixel dropout: 20 % of the silhouette.
+    let frac = dropped as f64 / body_px as f64;
+    assert!((frac - 0.2).abs() < 0.02, "dropout {frac}");
+}
