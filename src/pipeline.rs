@@ -1054,6 +1054,7 @@ mod tests {
             mask_id: 1,
             character: "c".into(),
             character_params: None,
+            mirrored: false,
             clip: "x".into(),
             frame: 0,
             keypoints: b.people[0].clone(),
