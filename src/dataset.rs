@@ -1301,13 +1301,21 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
         stages.write += t.write;
     }
     bar.finish_and_clear();
-    let manifest = shard::Manifest::collect(
+    // Sidecars of a fresh run were just written next to their tars: sizes suffice. A resumed
+    // folder may hold shards from earlier, possibly damaged, runs: hash them.
+    let verify = if options.resume {
+        shard::Verify::Hash
+    } else {
+        shard::Verify::Size
+    };
+    let manifest = shard::Manifest::collect_with(
         &options.out,
         &cfg.name,
         config_json,
         cfg.seed,
         cfg.shard_size,
         cfg.shard_total(),
+        verify,
     )?;
     let mut manifest = manifest;
     (manifest.folds, manifest.poses) = generator.manifest_details();

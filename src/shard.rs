@@ -893,6 +893,29 @@ fn sidecar_indices(dir: &Path, name: &str) -> Result<Vec<u64>> {
     Ok(out)
 }
 
+/// How [`Manifest::collect_with`] checks each shard against its sidecar.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verify {
+    /// Size and SHA-256 (reads every shard).
+    Hash,
+    /// Name, index and size only: for sidecars this run has just written next to their tars.
+    Size,
+}
+
+/// Whether shard `index`'s tar has the file name and size its sidecar records.
+fn shard_size_matches(dir: &Path, name: &str, index: u64, sidecar: &ShardSidecar) -> Result<bool> {
+    let file = shard_file_name(name, index);
+    if sidecar.shard.file != file || sidecar.shard.index != index {
+        return Ok(false);
+    }
+    let path = dir.join(&file);
+    match fs::metadata(&path) {
+        Ok(m) => Ok(m.len() == sidecar.shard.bytes),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
+
 impl Manifest {
     /// Builds the manifest of dataset `name` in `dir` from its shard sidecars.
     ///
@@ -906,6 +929,29 @@ impl Manifest {
         samples_per_shard: u64,
         shards_expected: u64,
     ) -> Result<Manifest> {
+        Self::collect_with(
+            dir,
+            name,
+            config,
+            seed,
+            samples_per_shard,
+            shards_expected,
+            Verify::Hash,
+        )
+    }
+
+    /// As [`Manifest::collect`], checking each shard as `verify` says: a render run that did not
+    /// resume trusts the sidecars it and its sibling processes just wrote and checks sizes only,
+    /// instead of reading the whole dataset again in every process.
+    pub fn collect_with(
+        dir: &Path,
+        name: &str,
+        config: serde_json::Value,
+        seed: u64,
+        samples_per_shard: u64,
+        shards_expected: u64,
+        verify: Verify,
+    ) -> Result<Manifest> {
         validate_name(name)?;
         let mut shards = Vec::new();
         let mut totals = Totals::default();
@@ -915,8 +961,12 @@ impl Manifest {
             let sidecar = read_sidecar(dir, name, index)?.ok_or_else(|| {
                 anyhow!("{} disappeared while collecting", sidecar_path.display())
             })?;
+            let matches = match verify {
+                Verify::Hash => shard_is_complete(dir, name, index)?,
+                Verify::Size => shard_size_matches(dir, name, index, &sidecar)?,
+            };
             ensure!(
-                shard_is_complete(dir, name, index)?,
+                matches,
                 "{}: does not match {} (missing, truncated or modified shard; rerun with --resume)",
                 sidecar_path.display(),
                 shard_file_name(name, index)

@@ -596,3 +596,28 @@ fn bench_png_encoding() {
     let close: Vec<_> = samples.iter().map(zoomed).collect();
     bench("close", &close);
 }
+
+#[test]
+fn size_only_collection_trusts_sidecars_but_catches_truncation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write_shard(dir, "d", 0, 0..3);
+    write_shard(dir, "d", 1, 3..5);
+    let collect =
+        |v: Verify| Manifest::collect_with(dir, "d", serde_json::json!({}), SEED, 3, 2, v);
+    let hashed = collect(Verify::Hash).unwrap();
+    assert_eq!(collect(Verify::Size).unwrap(), hashed);
+    assert!(hashed.is_complete());
+    // Same size, one byte changed: only hashing notices.
+    let tar = dir.join(shard_file_name("d", 1));
+    let mut bytes = fs::read(&tar).unwrap();
+    bytes[600] ^= 0xff;
+    fs::write(&tar, &bytes).unwrap();
+    assert!(collect(Verify::Size).is_ok());
+    let e = format!("{:#}", collect(Verify::Hash).unwrap_err());
+    assert!(e.contains("d-000001.json") && e.contains("--resume"), "{e}");
+    // Truncated: both notice.
+    fs::write(&tar, &bytes[..bytes.len() - 512]).unwrap();
+    let e = format!("{:#}", collect(Verify::Size).unwrap_err());
+    assert!(e.contains("d-000001.json"), "{e}");
+}
