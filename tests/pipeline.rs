@@ -55,7 +55,7 @@ fn bodies_over_real_frames_stay_in_front_with_consistent_labels() {
     assert!(!bgs.pool(Fold::Val).is_empty() && !bgs.pool(Fold::Test).is_empty());
     let mut ws = Workspace::new();
     let mut composited = 0;
-    for (item, (meta, body)) in bodies(6, 31).iter().enumerate() {
+    for (item, (meta, body)) in bodies(12, 31).iter().enumerate() {
         let o = p
             .process(&mut ws, body, meta, Fold::Train, 9, item as u64, Mode::Eval)
             .unwrap();
@@ -65,7 +65,9 @@ fn bodies_over_real_frames_stay_in_front_with_consistent_labels() {
         };
         composited += 1;
         let frame = bgs.get(id).unwrap();
-        assert_eq!(frame.fold, Fold::Train, "{id}");
+        // Background folds are tied to the sample's fold.
+        let fold = pipeline::sample_fold(meta, Fold::Train).unwrap();
+        assert_eq!(frame.fold, fold, "{id}");
         // Resampled into the background's Kinect v1 camera.
         assert!(o.resampled);
         assert_eq!(s.intrinsics, frame.intrinsics);
@@ -110,7 +112,7 @@ fn bodies_over_real_frames_stay_in_front_with_consistent_labels() {
     }
     // The office frames are mostly within 1–3 m while bodies stand up to 8 m away, so many
     // draws are rejected (min_scale 0.5); at least one body must have found a frame.
-    eprintln!("{composited} of 6 bodies composited over 7-Scenes frames");
+    eprintln!("{composited} of 12 bodies composited over 7-Scenes frames");
     assert!(composited >= 1, "no body composited");
 }
 
