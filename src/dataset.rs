@@ -887,17 +887,20 @@ impl Generator {
                 intrinsics: k,
                 world_to_camera: floor.world_to_camera() * Mat4::from_rotation_y(yaw),
             };
-            // Procedural frames name the free floor in view; real frames offer any visible floor.
-            let spots = match &loaded.meta {
-                Some(meta) if !meta.stand.is_empty() => stand_points(&meta.stand, &floor),
-                _ => floor_points(
-                    &depth,
-                    &k,
-                    &floor,
-                    [cfg.camera.min_distance, cfg.camera.zone_radius],
-                ),
+            // Any visible floor; procedural frames also name free floor in view (their stand
+            // areas), where the first person stands.
+            let floor_spots = floor_points(
+                &depth,
+                &k,
+                &floor,
+                [cfg.camera.min_distance, cfg.camera.zone_radius],
+            );
+            let stand = match &loaded.meta {
+                Some(meta) => stand_points(&meta.stand, &floor),
+                None => Vec::new(),
             };
-            if spots.is_empty() {
+            let all_spots: Vec<Vec3> = stand.iter().chain(&floor_spots).copied().collect();
+            if all_spots.is_empty() {
                 rejections.push("no_floor_in_view");
                 continue;
             }
@@ -908,7 +911,11 @@ impl Generator {
                     fold.unwrap_or(0),
                     &camera,
                     &people,
-                    &spots,
+                    if people.is_empty() && !stand.is_empty() {
+                        &stand
+                    } else {
+                        &all_spots
+                    },
                     &depth,
                     &floor,
                     bg,
