@@ -2,6 +2,7 @@
 //!
 //! The whole configuration is recorded in the dataset manifest, so a dataset says how it was made.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
@@ -55,6 +56,161 @@ pub struct RenderConfig {
     pub batch: usize,
     /// Draws tried for one sample before the run stops with an error.
     pub max_attempts: u32,
+    /// Relative weight of each character (by id) when a character is drawn for an image;
+    /// characters not listed weigh 1, so an empty table draws them uniformly.
+    pub character_weights: BTreeMap<String, f64>,
+    /// Pose-diversity frame selection and mirroring.
+    pub poses: PoseConfig,
+    /// Identity-disjoint train/val/test folds.
+    pub folds: FoldConfig,
+    /// Number of people per image, uniform in `[min, max]` (1..=4).
+    pub people: [u32; 2],
+    /// Smallest horizontal distance between the joints of two people of a scene, meters: keeps
+    /// bodies from interpenetrating.
+    pub people_separation: f32,
+    /// Render the bodies for depth backgrounds (cameras standing on each frame's floor).
+    pub backgrounds: Option<BackgroundsConfig>,
+    /// Write finished composites (background, body, sensor noise, augmentation through
+    /// [`crate::pipeline::Pipeline`], the trainer's own data path) instead of clean bodies.
+    pub composite: bool,
+    /// The data path of `composite` (the trainer's `[pipeline]` section).
+    pub pipeline: crate::pipeline::PipelineConfig,
+}
+
+/// Bodies rendered for depth backgrounds: per sample a frame of the sample's fold is drawn, the
+/// body is rendered with the folder's intrinsics and a camera whose height, pitch and roll come
+/// from the frame's floor plane, standing on visible floor in front of the background.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackgroundsConfig {
+    /// A folder of depth frames (16-bit mm PNG or EXR, with `camera-intrinsics.txt`), or
+    /// `default` for the embedded set.
+    pub source: PathBuf,
+    /// Millimeter values that mean "no data" in PNG frames.
+    #[serde(default = "default_invalid_mm")]
+    pub invalid_mm: Vec<u16>,
+    /// How frames are assigned to folds: `sorted` (consecutive blocks) or `hash` (by name).
+    #[serde(default = "default_fold_policy")]
+    pub fold_policy: String,
+    /// Required gap between a body and the background behind it, meters.
+    #[serde(default = "default_margin")]
+    pub margin: f32,
+    /// When the background is in front of a placed body: `move_closer` (stand it nearer the
+    /// camera along the floor, by at most a factor `min_scale` of its distance) or `reject`
+    /// (place it elsewhere).
+    #[serde(default = "default_conflict")]
+    pub conflict: String,
+    /// Smallest distance factor `move_closer` may apply.
+    #[serde(default = "default_min_scale")]
+    pub min_scale: f32,
+    /// Floor positions tried per person before the background frame is redrawn.
+    #[serde(default = "default_placement_attempts")]
+    pub placement_attempts: u32,
+}
+
+fn default_invalid_mm() -> Vec<u16> {
+    vec![0, 65535]
+}
+fn default_fold_policy() -> String {
+    "sorted".into()
+}
+fn default_margin() -> f32 {
+    0.05
+}
+fn default_conflict() -> String {
+    "move_closer".into()
+}
+fn default_min_scale() -> f32 {
+    0.5
+}
+fn default_placement_attempts() -> u32 {
+    10
+}
+
+impl BackgroundsConfig {
+    /// Settings for a folder (or `default`) with every other key at its default.
+    pub fn new(source: PathBuf) -> Self {
+        Self {
+            source,
+            invalid_mm: default_invalid_mm(),
+            fold_policy: default_fold_policy(),
+            margin: default_margin(),
+            conflict: default_conflict(),
+            min_scale: default_min_scale(),
+            placement_attempts: default_placement_attempts(),
+        }
+    }
+
+    /// The fold policy as the background loader takes it.
+    pub fn policy(&self) -> Result<crate::background::FoldPolicy> {
+        match self.fold_policy.as_str() {
+            "sorted" => Ok(crate::background::FoldPolicy::Sorted),
+            "hash" => Ok(crate::background::FoldPolicy::Hash),
+            other => anyhow::bail!(
+                "backgrounds.fold_policy must be \"sorted\" or \"hash\", got {other:?}"
+            ),
+        }
+    }
+
+    /// The conflict policy as the compositor names it.
+    pub fn conflict_policy(&self) -> Result<crate::composite::Conflict> {
+        match self.conflict.as_str() {
+            "move_closer" => Ok(crate::composite::Conflict::MoveCloser {
+                min_scale: self.min_scale,
+            }),
+            "reject" => Ok(crate::composite::Conflict::Reject),
+            other => anyhow::bail!(
+                "backgrounds.conflict must be \"move_closer\" or \"reject\", got {other:?}"
+            ),
+        }
+    }
+}
+
+/// Which frames of each clip are drawn, and mirroring.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PoseConfig {
+    /// A frame is kept only when its root-aligned pose differs from every kept frame of its clip
+    /// by at least this mean per-joint distance, meters (0 keeps every frame looked at).
+    pub threshold: f32,
+    /// Look at every `stride`-th frame of each clip.
+    pub stride: usize,
+    /// Probability that a person's pose is mirrored left/right (joints swapped and reflected).
+    pub mirror_probability: f64,
+}
+
+impl Default for PoseConfig {
+    fn default() -> Self {
+        Self {
+            threshold: crate::pose_select::DEFAULT_THRESHOLD_M,
+            stride: 1,
+            mirror_probability: 0.0,
+        }
+    }
+}
+
+/// Identity-disjoint folds: characters and clips are split over train/val/test (at least one of
+/// each per fold) and every image draws its fold with `fractions`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoldConfig {
+    /// Split into folds (needs at least 3 characters and 3 clips).
+    pub enabled: bool,
+    /// Target image fractions of train, val and test (the paper: 85/5/10).
+    pub fractions: [f64; 3],
+    /// Seed of the identity split, kept apart from the run's seed so that datasets rendered
+    /// with different seeds share their folds.
+    pub seed: u64,
+}
+
+impl Default for FoldConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            fractions: crate::split::DEFAULT_FRACTIONS,
+            seed: 0,
+        }
+    }
 }
 
 impl Default for RenderConfig {
@@ -74,6 +230,14 @@ impl Default for RenderConfig {
             renderer: RendererKind::Wgpu,
             batch: 32,
             max_attempts: 1000,
+            character_weights: BTreeMap::new(),
+            poses: PoseConfig::default(),
+            folds: FoldConfig::default(),
+            people: [1, 1],
+            people_separation: 0.5,
+            backgrounds: None,
+            composite: false,
+            pipeline: crate::pipeline::PipelineConfig::default(),
         }
     }
 }
@@ -121,6 +285,65 @@ impl RenderConfig {
             self.labels.min_keypoints_in_image <= 17,
             "labels.min_keypoints_in_image must be at most 17"
         );
+        for (id, w) in &self.character_weights {
+            anyhow::ensure!(
+                w.is_finite() && *w >= 0.0,
+                "character_weights.{id} must be a non-negative number, got {w}"
+            );
+        }
+        let p = &self.poses;
+        anyhow::ensure!(
+            p.threshold.is_finite() && p.threshold >= 0.0,
+            "poses.threshold must be >= 0 meters, got {}",
+            p.threshold
+        );
+        anyhow::ensure!(p.stride >= 1, "poses.stride must be at least 1");
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&p.mirror_probability),
+            "poses.mirror_probability must be in [0, 1], got {}",
+            p.mirror_probability
+        );
+        anyhow::ensure!(
+            self.folds
+                .fractions
+                .iter()
+                .all(|f| f.is_finite() && *f > 0.0),
+            "folds.fractions must be three positive numbers, got {:?}",
+            self.folds.fractions
+        );
+        let [lo, hi] = self.people;
+        anyhow::ensure!(
+            (1..=4).contains(&lo) && lo <= hi && hi <= 4,
+            "people must be [min, max] with 1 <= min <= max <= 4, got [{lo}, {hi}]"
+        );
+        anyhow::ensure!(
+            self.people_separation.is_finite() && self.people_separation >= 0.0,
+            "people_separation must be >= 0 meters, got {}",
+            self.people_separation
+        );
+        if self.composite {
+            self.pipeline
+                .validate()
+                .context("invalid [pipeline] section")?;
+        }
+        if let Some(b) = &self.backgrounds {
+            b.policy()?;
+            b.conflict_policy()?;
+            anyhow::ensure!(
+                b.margin.is_finite() && b.margin >= 0.0,
+                "backgrounds.margin must be >= 0 meters, got {}",
+                b.margin
+            );
+            anyhow::ensure!(
+                b.min_scale > 0.0 && b.min_scale <= 1.0,
+                "backgrounds.min_scale must be in (0, 1], got {}",
+                b.min_scale
+            );
+            anyhow::ensure!(
+                b.placement_attempts >= 1,
+                "backgrounds.placement_attempts must be at least 1"
+            );
+        }
         Ok(())
     }
 

@@ -467,6 +467,46 @@ struct Settings {
     /// Rasteriser: wgpu (GPU, or lavapipe on the CPU) or dihgen's own CPU rasteriser.
     #[arg(long, value_enum)]
     renderer: Option<dihgen::config::RendererKind>,
+    /// People per image: a number, or a range MIN..MAX drawn uniformly (1 to 4).
+    #[arg(long, value_parser = parse_people, value_name = "N|MIN..MAX")]
+    people: Option<[u32; 2]>,
+    /// Probability that a person's pose is mirrored left/right.
+    #[arg(long, value_name = "P")]
+    mirror: Option<f64>,
+    /// Pose-diversity threshold: mean per-joint distance (meters) a frame must keep from the
+    /// frames already selected of its clip; 0 uses every frame.
+    #[arg(long, value_name = "METERS")]
+    pose_threshold: Option<f32>,
+    /// Render without identity-disjoint train/val/test folds.
+    #[arg(long)]
+    no_folds: bool,
+    /// Render the bodies for depth backgrounds: `default` (the embedded set) or a folder of
+    /// depth frames; cameras stand on each frame's floor, with the folder's intrinsics.
+    #[arg(long, value_name = "default|DIR")]
+    backgrounds: Option<PathBuf>,
+    /// Write finished composites (background + body + the `[pipeline]` noise and augmentation,
+    /// the trainer's own data path) to the shards instead of clean bodies.
+    #[arg(long)]
+    composite: bool,
+}
+
+/// Parses `--people`: `N` or `MIN..MAX`.
+fn parse_people(text: &str) -> std::result::Result<[u32; 2], String> {
+    let num = |t: &str| {
+        t.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("expected a number or MIN..MAX, got {text:?}"))
+    };
+    let [lo, hi] = match text.split_once("..") {
+        Some((a, b)) => [num(a)?, num(b.strip_prefix('=').unwrap_or(b))?],
+        None => [num(text)?; 2],
+    };
+    if !(1..=4).contains(&lo) || lo > hi || hi > 4 {
+        return Err(format!(
+            "people must lie in 1..4 with MIN <= MAX, got {text:?}"
+        ));
+    }
+    Ok([lo, hi])
 }
 
 impl Settings {
@@ -519,6 +559,27 @@ impl Settings {
         }
         if let Some(r) = self.renderer {
             c.renderer = r;
+        }
+        if let Some(p) = self.people {
+            c.people = p;
+        }
+        if let Some(p) = self.mirror {
+            c.poses.mirror_probability = p;
+        }
+        if let Some(t) = self.pose_threshold {
+            c.poses.threshold = t;
+        }
+        if self.no_folds {
+            c.folds.enabled = false;
+        }
+        if self.composite {
+            c.composite = true;
+        }
+        if let Some(source) = self.backgrounds {
+            match &mut c.backgrounds {
+                Some(b) => b.source = source,
+                None => c.backgrounds = Some(dihgen::config::BackgroundsConfig::new(source)),
+            }
         }
         c.validate()?;
         Ok(c)

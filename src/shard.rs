@@ -833,6 +833,38 @@ pub struct Manifest {
     /// Present, verified shards sorted by index.
     pub shards: Vec<ShardInfo>,
     pub totals: Totals,
+    /// Identity-disjoint folds of the run: each fold's characters and clips and the fraction of
+    /// the run's images in it; empty for runs without folds.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub folds: Vec<FoldSummary>,
+    /// Pose-diversity selection: how many distinct poses each clip contributed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub poses: Vec<ClipPoses>,
+}
+
+/// One fold of a run, as the manifest records it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FoldSummary {
+    /// `train`, `val` or `test`.
+    pub name: String,
+    /// Character ids of this fold (sorted).
+    pub characters: Vec<String>,
+    /// Clip ids of this fold (sorted).
+    pub clips: Vec<String>,
+    /// Images of the whole run (all shards) in this fold.
+    pub images: u64,
+    /// `images` over the run's sample count.
+    pub image_fraction: f64,
+}
+
+/// The frames a clip contributes after pose-diversity selection.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClipPoses {
+    pub clip: String,
+    /// Frames looked at (every `stride`-th frame of the clip).
+    pub candidates: u64,
+    /// Distinct poses kept; images draw their frame among these.
+    pub distinct: u64,
 }
 
 /// Shard indices of the sidecars `<name>-NNNNNN.json` in `dir`, sorted.
@@ -861,6 +893,29 @@ fn sidecar_indices(dir: &Path, name: &str) -> Result<Vec<u64>> {
     Ok(out)
 }
 
+/// How [`Manifest::collect_with`] checks each shard against its sidecar.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verify {
+    /// Size and SHA-256 (reads every shard).
+    Hash,
+    /// Name, index and size only: for sidecars this run has just written next to their tars.
+    Size,
+}
+
+/// Whether shard `index`'s tar has the file name and size its sidecar records.
+fn shard_size_matches(dir: &Path, name: &str, index: u64, sidecar: &ShardSidecar) -> Result<bool> {
+    let file = shard_file_name(name, index);
+    if sidecar.shard.file != file || sidecar.shard.index != index {
+        return Ok(false);
+    }
+    let path = dir.join(&file);
+    match fs::metadata(&path) {
+        Ok(m) => Ok(m.len() == sidecar.shard.bytes),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
+
 impl Manifest {
     /// Builds the manifest of dataset `name` in `dir` from its shard sidecars.
     ///
@@ -874,6 +929,29 @@ impl Manifest {
         samples_per_shard: u64,
         shards_expected: u64,
     ) -> Result<Manifest> {
+        Self::collect_with(
+            dir,
+            name,
+            config,
+            seed,
+            samples_per_shard,
+            shards_expected,
+            Verify::Hash,
+        )
+    }
+
+    /// As [`Manifest::collect`], checking each shard as `verify` says: a render run that did not
+    /// resume trusts the sidecars it and its sibling processes just wrote and checks sizes only,
+    /// instead of reading the whole dataset again in every process.
+    pub fn collect_with(
+        dir: &Path,
+        name: &str,
+        config: serde_json::Value,
+        seed: u64,
+        samples_per_shard: u64,
+        shards_expected: u64,
+        verify: Verify,
+    ) -> Result<Manifest> {
         validate_name(name)?;
         let mut shards = Vec::new();
         let mut totals = Totals::default();
@@ -883,8 +961,12 @@ impl Manifest {
             let sidecar = read_sidecar(dir, name, index)?.ok_or_else(|| {
                 anyhow!("{} disappeared while collecting", sidecar_path.display())
             })?;
+            let matches = match verify {
+                Verify::Hash => shard_is_complete(dir, name, index)?,
+                Verify::Size => shard_size_matches(dir, name, index, &sidecar)?,
+            };
             ensure!(
-                shard_is_complete(dir, name, index)?,
+                matches,
                 "{}: does not match {} (missing, truncated or modified shard; rerun with --resume)",
                 sidecar_path.display(),
                 shard_file_name(name, index)
@@ -911,6 +993,8 @@ impl Manifest {
             config,
             shards,
             totals,
+            folds: Vec::new(),
+            poses: Vec::new(),
         })
     }
 
