@@ -871,6 +871,7 @@ pub(crate) mod tests {
             bbox_keypoints: [10.0, 5.0, 16.0, 16.0],
             bbox_mask: [8.0, 4.0, 20.0, h],
             mask_area: 10,
+            mirrored: false,
         }
     }
 
