@@ -180,9 +180,13 @@ pub struct CastEntry {
     /// Standing height: top of the body mesh above the floor, meters.
     pub height_m: f64,
     pub params: MacroParams,
-    /// Garments the character wears (file stems), in fitting order.
+    /// Garments the character wears (file stems, or procedural garment names), in fitting
+    /// order.
     #[serde(default)]
     pub outfit: Vec<String>,
+    /// The procedural outfit with its parameters, when dressed by [`crate::garment`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub garments: Option<crate::garment::Outfit>,
 }
 
 /// The `cast.json` file: how the cast was drawn and what it holds.
@@ -201,6 +205,9 @@ pub struct CastOptions {
     /// A MakeHuman assets folder (holding `clothes/<name>/<name>.mhclo`, or `.mhclo` files
     /// anywhere below it) to dress each character from; `None` leaves them undressed.
     pub clothes: Option<PathBuf>,
+    /// Dress each character in a procedural outfit drawn by [`crate::garment::sample_outfit`]
+    /// (ignored when `clothes` is given).
+    pub outfits: bool,
 }
 
 /// Standing height of a built character (top of the mesh; the feet are on y = 0).
@@ -222,6 +229,7 @@ pub fn build_cast(mpfb2: &Path, count: usize, seed: u64, out_dir: &Path) -> Resu
             count,
             seed,
             clothes: None,
+            outfits: false,
         },
         out_dir,
     )
@@ -249,16 +257,29 @@ pub fn build_cast_with(mpfb2: &Path, opts: &CastOptions, out_dir: &Path) -> Resu
     {
         let built = builder.build(&spec)?;
         let height_m = height_of(&built);
+        let mut garments = None;
         let (character, outfit) = match &wardrobe {
             Some(w) => {
                 let garments = w.outfit_for(sex, opts.seed, i as u64);
                 let names = garments.iter().map(|g| g.name.clone()).collect();
                 (crate::clothes::dress(&built, &garments)?, names)
             }
+            None if opts.outfits => {
+                let mut rng = Rng::for_item(opts.seed ^ crate::garment::OUTFIT_SEED, i as u64);
+                let o = crate::garment::sample_outfit(sex, &mut rng);
+                let dressed = crate::garment::dress(&built, &o)
+                    .with_context(|| format!("dressing character {}", spec.id))?;
+                let names = o.names();
+                garments = Some(o);
+                (dressed.character, names)
+            }
             None => (built.character, Vec::new()),
         };
         let file = format!("{}.glb", spec.id);
-        let extras = serde_json::json!({ "params": spec.params, "outfit": outfit });
+        let mut extras = serde_json::json!({ "params": spec.params, "outfit": outfit });
+        if let Some(o) = &garments {
+            extras["garments"] = serde_json::to_value(o)?;
+        }
         crate::glb::write_glb_with_extras(&character, &extras, &out_dir.join(&file))?;
         characters.push(CastEntry {
             id: spec.id,
@@ -268,6 +289,7 @@ pub fn build_cast_with(mpfb2: &Path, opts: &CastOptions, out_dir: &Path) -> Resu
             height_m,
             params: spec.params,
             outfit,
+            garments,
         });
     }
     let cast = CastFile {

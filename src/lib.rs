@@ -28,6 +28,7 @@ pub mod config;
 #[cfg(feature = "train")]
 pub mod cpm;
 pub mod dataset;
+pub mod garment;
 pub mod glb;
 #[cfg(feature = "train")]
 pub mod infer;

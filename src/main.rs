@@ -107,6 +107,10 @@ enum CharacterCommand {
         /// Dress the sampled characters with the MakeHuman clothes (.mhclo) found in this folder.
         #[arg(long, requires = "count")]
         clothes: Option<PathBuf>,
+        /// Leave the sampled characters undressed (by default each one wears a procedural
+        /// outfit, see `garment::sample_outfit`; --clothes replaces it).
+        #[arg(long, requires = "count")]
+        no_outfits: bool,
     },
 }
 
@@ -543,11 +547,13 @@ fn run(cli: Cli) -> Result<()> {
                     count: Some(count),
                     seed,
                     clothes,
+                    no_outfits,
                 },
         } => {
             let options = dihgen::cast::CastOptions {
                 count,
                 seed,
+                outfits: !no_outfits && clothes.is_none(),
                 clothes,
             };
             let cast = dihgen::cast::build_cast_with(&mpfb2, &options, &out)?;

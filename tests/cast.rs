@@ -415,6 +415,7 @@ fn dressed_cast_round_trips_through_glb() {
             count: 2,
             seed: 5,
             clothes: Some(clothes_dir),
+            outfits: false,
         },
         out.path(),
     )

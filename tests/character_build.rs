@@ -427,6 +427,7 @@ fn glb_files_pass_khronos_validator() {
                 count: 1,
                 seed: 2,
                 clothes: Some(assets.join("makehuman/clothes")),
+                outfits: false,
             };
             let cast = dihgen::cast::build_cast_with(&dir, &opts, tmp.path()).unwrap();
             files.push(tmp.path().join(&cast.characters[0].file));

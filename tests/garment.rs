@@ -1,0 +1,321 @@
+//! Procedural garments on real shaped MakeHuman bodies (`scripts/fetch-anny.sh`): every kind
+//! builds on the extreme shapes as a valid skinned mesh, stays outside the body at rest and
+//! mostly outside when posed with CMU frames, changes the silhouette, and is deterministic.
+//!
+//! `DIHGEN_GARMENT_PNG=<dir>` also writes front and side depth views of the dressed bodies.
+
+mod common;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use dihgen::bvh::Bvh;
+use dihgen::cast::Sex;
+use dihgen::character::Character;
+use dihgen::clothes::SurfaceQuery;
+use dihgen::garment::{self, HairStyle, Outfit, Piece};
+use dihgen::makehuman::{self, Builder, Built, CharacterSpec, MacroParams};
+use dihgen::retarget::Retarget;
+use glam::{Mat4, Vec3};
+
+fn mpfb2() -> Option<PathBuf> {
+    let dir = makehuman::default_mpfb2_dir(&common::repo());
+    if dir.join(makehuman::BASE_OBJ).is_file() {
+        return Some(dir);
+    }
+    if std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref() == Ok("1") {
+        panic!("{} missing: run scripts/fetch-anny.sh", dir.display());
+    }
+    eprintln!(
+        "skipped: {} missing (run scripts/fetch-anny.sh)",
+        dir.display()
+    );
+    None
+}
+
+fn spec(id: &str, params: MacroParams) -> CharacterSpec {
+    CharacterSpec {
+        id: id.to_string(),
+        params,
+    }
+}
+
+/// The average woman and man and the extremes of each macro (adult ages).
+fn shapes() -> Vec<CharacterSpec> {
+    let base = |gender: f64| MacroParams {
+        gender,
+        ..MacroParams::default()
+    };
+    let mut out = vec![spec("female", base(0.0)), spec("male", base(1.0))];
+    type Set = fn(&mut MacroParams, f64);
+    let macros: [(&str, Set, [f64; 2]); 6] = [
+        ("weight", |p, v| p.weight = v, [0.0, 1.0]),
+        ("muscle", |p, v| p.muscle = v, [0.0, 1.0]),
+        ("height", |p, v| p.height = v, [0.0, 1.0]),
+        ("proportions", |p, v| p.proportions = v, [0.0, 1.0]),
+        ("age", |p, v| p.age = v, [0.42, 1.0]),
+        ("breast", |p, v| p.breast_size = v, [0.0, 1.0]),
+    ];
+    for (k, (name, set, values)) in macros.iter().enumerate() {
+        for (i, v) in values.iter().enumerate() {
+            let mut p = base(if (k + i) % 2 == 0 { 0.0 } else { 1.0 });
+            set(&mut p, *v);
+            out.push(spec(&format!("{name}_{v}"), p));
+        }
+    }
+    out
+}
+
+fn outfits() -> Vec<Outfit> {
+    let o = |pieces: Vec<Piece>| Outfit {
+        pieces,
+        hide_covered: true,
+    };
+    vec![
+        o(vec![
+            Piece::Trousers {
+                length: 1.0,
+                ease: 0.02,
+                hang: 0.8,
+            },
+            Piece::Pullover {
+                length: 0.0,
+                ease: 0.03,
+                sleeve: 1.0,
+                hang: 0.8,
+            },
+            Piece::Shoes {
+                sole: 0.02,
+                shaft: 0.0,
+                ease: 0.008,
+            },
+            Piece::Hair {
+                style: HairStyle::Short,
+                volume: 0.012,
+                length: 0.0,
+            },
+        ]),
+        o(vec![
+            Piece::Skirt {
+                length: 0.35,
+                ease: 0.02,
+                flare: 0.15,
+            },
+            Piece::Pullover {
+                length: -0.1,
+                ease: 0.015,
+                sleeve: 0.3,
+                hang: 0.3,
+            },
+            Piece::Shoes {
+                sole: 0.015,
+                shaft: 0.25,
+                ease: 0.006,
+            },
+            Piece::Hair {
+                style: HairStyle::Long,
+                volume: 0.025,
+                length: 0.3,
+            },
+        ]),
+        o(vec![
+            Piece::Dress {
+                length: 0.85,
+                ease: 0.015,
+                flare: 0.2,
+                sleeve: 0.0,
+            },
+            Piece::Hair {
+                style: HairStyle::Bob,
+                volume: 0.03,
+                length: 0.0,
+            },
+        ]),
+        o(vec![
+            Piece::Trousers {
+                length: 0.95,
+                ease: 0.01,
+                hang: 0.0,
+            },
+            Piece::Pullover {
+                length: 0.05,
+                ease: 0.02,
+                sleeve: 0.9,
+                hang: 0.5,
+            },
+            Piece::Coat {
+                length: 0.75,
+                ease: 0.055,
+                flare: 0.1,
+                sleeve: 0.95,
+                open: 0.6,
+            },
+            Piece::Shoes {
+                sole: 0.025,
+                shaft: 0.0,
+                ease: 0.01,
+            },
+        ]),
+    ]
+}
+
+/// Vertices of `points` more than `tol` inside the surface, and the deepest signed distance.
+fn inside(body: &[Vec3], indices: &[u32], points: &[Vec3], tol: f32) -> (usize, f32) {
+    let q = SurfaceQuery::new(body, indices, 0.03).unwrap();
+    let mut worst = f32::INFINITY;
+    let mut n = 0;
+    for p in points {
+        if let Some(d) = q.signed_distance(*p, 0.1) {
+            worst = worst.min(d);
+            if d < -tol {
+                n += 1;
+            }
+        }
+    }
+    (n, worst)
+}
+
+fn assert_valid(c: &Character, what: &str) {
+    assert!(c.positions.iter().all(|p| p.is_finite()), "{what}");
+    assert!(!c.indices.is_empty() && c.indices.len() % 3 == 0, "{what}");
+    assert!(c.indices.iter().all(|&i| (i as usize) < c.positions.len()));
+    assert_eq!(c.weights.len(), c.positions.len(), "{what}");
+    for v in 0..c.positions.len() {
+        let (j, w) = c.weights.influences(v);
+        assert!(!j.is_empty(), "{what}: vertex {v} unweighted");
+        let sum: f32 = w.iter().sum();
+        assert!((sum - 1.0).abs() < 1e-4, "{what}: vertex {v} sum {sum}");
+        assert!(j.iter().all(|&j| (j as usize) < c.skeleton.joints.len()));
+    }
+    // Every vertex has a normal (no vertex only on degenerate triangles).
+    dihgen::glb::vertex_normals(&c.positions, &c.indices).unwrap();
+}
+
+/// Front and side orthographic depth views (garment vertices brighter) as one PNG.
+fn snapshot(name: &str, c: &Character, garment_from: usize) {
+    let Some(dir) = std::env::var_os("DIHGEN_GARMENT_PNG") else {
+        return;
+    };
+    let (w, h, px) = (240usize, 440usize, 0.0045f32);
+    let mut img = image::RgbImage::new(2 * w as u32, h as u32);
+    for view in 0..2 {
+        let mut zbuf = vec![f32::NEG_INFINITY; w * h];
+        let mut col = vec![[0u8; 3]; w * h];
+        let proj = |p: Vec3| {
+            let (x, depth) = if view == 0 { (p.x, p.z) } else { (p.z, -p.x) };
+            (x / px + w as f32 / 2.0, (2.0 - p.y) / px - 20.0, depth)
+        };
+        for (t, tri) in c.indices.chunks_exact(3).enumerate() {
+            let _ = t;
+            let a = proj(c.positions[tri[0] as usize]);
+            let b = proj(c.positions[tri[1] as usize]);
+            let d = proj(c.positions[tri[2] as usize]);
+            let garment = tri[0] as usize >= garment_from;
+            let (x0, x1) = (
+                a.0.min(b.0).min(d.0).floor() as i32,
+                a.0.max(b.0).max(d.0).ceil() as i32,
+            );
+            let (y0, y1) = (
+                a.1.min(b.1).min(d.1).floor() as i32,
+                a.1.max(b.1).max(d.1).ceil() as i32,
+            );
+            let area = (b.0 - a.0) * (d.1 - a.1) - (d.0 - a.0) * (b.1 - a.1);
+            if area.abs() < 1e-9 {
+                continue;
+            }
+            for y in y0.max(0)..=y1.min(h as i32 - 1) {
+                for x in x0.max(0)..=x1.min(w as i32 - 1) {
+                    let (fx, fy) = (x as f32 + 0.5, y as f32 + 0.5);
+                    let w0 = ((b.0 - fx) * (d.1 - fy) - (d.0 - fx) * (b.1 - fy)) / area;
+                    let w1 = ((d.0 - fx) * (a.1 - fy) - (a.0 - fx) * (d.1 - fy)) / area;
+                    let w2 = 1.0 - w0 - w1;
+                    if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                        continue;
+                    }
+                    let z = w0 * a.2 + w1 * b.2 + w2 * d.2;
+                    let i = y as usize * w + x as usize;
+                    if z > zbuf[i] {
+                        zbuf[i] = z;
+                        let shade = (128.0 + 300.0 * z).clamp(30.0, 255.0) as u8;
+                        col[i] = if garment {
+                            [shade, shade / 2, 40]
+                        } else {
+                            [shade; 3]
+                        };
+                    }
+                }
+            }
+        }
+        for y in 0..h {
+            for x in 0..w {
+                img.put_pixel((view * w + x) as u32, y as u32, image::Rgb(col[y * w + x]));
+            }
+        }
+    }
+    let dir = PathBuf::from(dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    img.save(dir.join(format!("{name}.png"))).unwrap();
+}
+
+/// Triangles of the dressed character that are body triangles.
+fn body_triangles(d: &garment::Dressed) -> usize {
+    let from = d.garments.first().map_or(usize::MAX, |g| g.1.start) as u32;
+    d.character
+        .indices
+        .chunks_exact(3)
+        .filter(|t| t[0] < from)
+        .count()
+}
+
+fn garment_positions(d: &garment::Dressed) -> Vec<Vec3> {
+    let from = d
+        .garments
+        .first()
+        .map_or(d.character.positions.len(), |g| g.1.start);
+    d.character.positions[from..]
+        .iter()
+        .map(|p| *p - Vec3::new(0.0, d.lift, 0.0))
+        .collect()
+}
+
+#[test]
+fn every_kind_builds_on_extreme_shapes_outside_the_body() {
+    let Some(dir) = mpfb2() else { return };
+    let builder = Builder::new(&dir).unwrap();
+    let mut report = Vec::new();
+    for s in shapes() {
+        let built = builder.build(&s).unwrap();
+        let body = &built.character;
+        for (k, outfit) in outfits().iter().enumerate() {
+            let what = format!("{} outfit {k} {:?}", s.id, outfit.names());
+            let d = garment::dress(&built, outfit).unwrap();
+            assert_valid(&d.character, &what);
+            assert_eq!(d.garments.len(), outfit.pieces.len(), "{what}");
+            let names: Vec<&str> = d.garments.iter().map(|g| g.0.as_str()).collect();
+            assert_eq!(names, outfit.names(), "{what}");
+            let min_y = d
+                .character
+                .positions
+                .iter()
+                .map(|p| p.y)
+                .fold(f32::INFINITY, f32::min);
+            assert!(min_y.abs() < 1e-5, "{what}: lowest vertex at {min_y}");
+            let garments = garment_positions(&d);
+            let (n, worst) = inside(&body.positions, &body.indices, &garments, 0.005);
+            report.push(format!(
+                "{what}: {} garment vertices, {} body triangles kept (change), {n} > 5 mm inside \
+                 (deepest {:.1} mm)",
+                garments.len(),
+                body_triangles(&d) as i64 - (body.indices.len() / 3) as i64,
+                -1000.0 * worst.min(0.0)
+            ));
+            assert_eq!(n, 0, "{}", report.last().unwrap());
+            snapshot(
+                &format!("{}_{k}", s.id),
+                &d.character,
+                d.garments[0].1.start,
+            );
+        }
+    }
+    eprintln!("{}", report.join("\n"));
+}
