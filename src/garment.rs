@@ -26,7 +26,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::cast::Sex;
 use crate::character::{Character, SkinWeights};
-use crate::clothes::SurfaceQuery;
 use crate::makehuman::Built;
 use crate::rng::Rng;
 
@@ -597,7 +596,9 @@ pub struct Tailor<'a> {
     body: &'a Character,
     normals: Vec<Vec3>,
     part: Vec<Part>,
-    surface: SurfaceQuery,
+    /// Part of each skeleton joint.
+    joint_parts: Vec<Part>,
+    grid: DenseGrid,
     /// Body vertices sorted by height.
     by_y: Vec<u32>,
     /// Triangles incident to each body vertex.
@@ -686,7 +687,7 @@ impl<'a> Tailor<'a> {
             );
         }
         let normals = crate::glb::vertex_normals(&body.positions, &body.indices)?;
-        let surface = SurfaceQuery::new(&body.positions, &body.indices, 0.03)?;
+        let grid = DenseGrid::new(&body.positions, 0.03);
         let mut by_y: Vec<u32> = (0..n as u32).collect();
         by_y.sort_by(|&a, &b| {
             body.positions[a as usize]
@@ -726,7 +727,8 @@ impl<'a> Tailor<'a> {
             body,
             normals,
             part,
-            surface,
+            joint_parts,
+            grid,
             by_y,
             vertex_tris,
             j,
@@ -740,9 +742,20 @@ impl<'a> Tailor<'a> {
     pub fn make(&self, piece: &Piece, under: &[GarmentMesh]) -> Result<GarmentMesh> {
         piece.validate()?;
         let name = piece.name();
+        // Garments worn under this one, without their sleeves (a skirt or coat encloses the
+        // torso and legs, not the arms).
         let under_points: Vec<Vec3> = under
             .iter()
-            .flat_map(|g| g.positions.iter().copied())
+            .flat_map(|g| g.positions.iter().zip(&g.influences))
+            .filter(|(_, infl)| {
+                infl.first().is_some_and(|&(j, _)| {
+                    !matches!(
+                        self.joint_parts.get(j as usize),
+                        Some(Part::Arm | Part::Hand) | None
+                    )
+                })
+            })
+            .map(|(p, _)| *p)
             .collect();
         let mut g = match *piece {
             Piece::Skirt {
@@ -779,6 +792,17 @@ impl<'a> Tailor<'a> {
                 let waist = self.waist_y();
                 let hem_top = self.j.up_leg[0].pos.y - 0.02;
                 let mut g = self.top(name, hem_top, ease, sleeve, 0.85, &under_points)?;
+                let bodice: Vec<Vec3> = g
+                    .positions
+                    .iter()
+                    .zip(&g.influences)
+                    .filter(|(_, infl)| {
+                        infl.first().is_some_and(|&(j, _)| {
+                            !matches!(self.joint_parts[j as usize], Part::Arm | Part::Hand)
+                        })
+                    })
+                    .map(|(p, _)| *p)
+                    .collect();
                 let skirt = self.skirt(
                     name,
                     waist,
@@ -786,7 +810,7 @@ impl<'a> Tailor<'a> {
                     ease * 0.6,
                     flare,
                     open,
-                    &[under_points.as_slice(), g.positions.as_slice()].concat(),
+                    &[under_points.as_slice(), bodice.as_slice()].concat(),
                 )?;
                 g.append(skirt);
                 g
@@ -842,9 +866,11 @@ impl<'a> Tailor<'a> {
 
     /// Signed distance of `p` outside the body (nearest vertex plane), with the vertex.
     fn depth(&self, p: Vec3) -> Option<(u32, f32)> {
-        self.surface
-            .nearest(p, 0.03)
-            .or_else(|| self.surface.nearest(p, 0.1))
+        let pos = &self.body.positions;
+        self.grid
+            .nearest(pos, p, 0.03)
+            .or_else(|| self.grid.nearest(pos, p, 0.1))
+            .map(|i| (i, (p - pos[i as usize]).dot(self.normals[i as usize])))
     }
 
     /// Moves `p` out of the body along the body normals; if that fails (a crevice), towards
@@ -1652,6 +1678,88 @@ struct SweepSpec<'s> {
     weights: &'s dyn Fn(Vec3) -> Vec<(u16, f32)>,
 }
 
+/// Nearest-vertex queries over the body (a dense uniform grid over its bounding box).
+struct DenseGrid {
+    origin: Vec3,
+    cell: f32,
+    dims: [i32; 3],
+    /// Per cell (x fastest), the range of `items` holding its vertices.
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl DenseGrid {
+    fn new(points: &[Vec3], cell: f32) -> DenseGrid {
+        let lo = points.iter().fold(Vec3::INFINITY, |a, p| a.min(*p));
+        let hi = points.iter().fold(Vec3::NEG_INFINITY, |a, p| a.max(*p));
+        let (lo, hi) = if points.is_empty() {
+            (Vec3::ZERO, Vec3::ZERO)
+        } else {
+            (lo, hi)
+        };
+        let size = ((hi - lo) / cell).floor();
+        let dims = [size.x as i32 + 1, size.y as i32 + 1, size.z as i32 + 1];
+        let mut g = DenseGrid {
+            origin: lo,
+            cell,
+            dims,
+            starts: Vec::new(),
+            items: Vec::new(),
+        };
+        let cells = (dims[0] * dims[1] * dims[2]) as usize;
+        let mut count = vec![0u32; cells + 1];
+        let keys: Vec<usize> = points.iter().map(|p| g.index(g.key(*p))).collect();
+        for &k in &keys {
+            count[k + 1] += 1;
+        }
+        for i in 0..cells {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut items = vec![0u32; points.len()];
+        for (v, &k) in keys.iter().enumerate() {
+            items[fill[k] as usize] = v as u32;
+            fill[k] += 1;
+        }
+        g.starts = count;
+        g.items = items;
+        g
+    }
+
+    fn key(&self, p: Vec3) -> [i32; 3] {
+        let k = ((p - self.origin) / self.cell).floor();
+        [k.x as i32, k.y as i32, k.z as i32]
+    }
+
+    fn index(&self, k: [i32; 3]) -> usize {
+        let c = |i: usize| k[i].clamp(0, self.dims[i] - 1) as usize;
+        c(0) + self.dims[0] as usize * (c(1) + self.dims[1] as usize * c(2))
+    }
+
+    /// The nearest point within `radius` of `p` (ties: the lower index).
+    fn nearest(&self, points: &[Vec3], p: Vec3, radius: f32) -> Option<u32> {
+        let r = (radius / self.cell).ceil() as i32;
+        let k = self.key(p);
+        let mut best: Option<(f32, u32)> = None;
+        for z in (k[2] - r).max(0)..=(k[2] + r).min(self.dims[2] - 1) {
+            for y in (k[1] - r).max(0)..=(k[1] + r).min(self.dims[1] - 1) {
+                for x in (k[0] - r).max(0)..=(k[0] + r).min(self.dims[0] - 1) {
+                    let c = self.index([x, y, z]);
+                    for &i in &self.items[self.starts[c] as usize..self.starts[c + 1] as usize] {
+                        let d = points[i as usize].distance_squared(p);
+                        if d <= radius * radius
+                            && best.is_none_or(|b| d < b.0 || (d == b.0 && i < b.1))
+                        {
+                            best = Some((d, i));
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|b| b.1)
+    }
+}
+
 /// Nearest-point queries over a point set (uniform grid).
 struct PointGrid {
     cell: f32,
@@ -1773,6 +1881,32 @@ mod tests {
         for q in &p {
             let r = (q.x * q.x + q.z * q.z).sqrt();
             assert!((r - 1.0).abs() < 1e-4, "{q}");
+        }
+    }
+
+    #[test]
+    fn dense_grid_finds_the_nearest_point() {
+        let mut rng = Rng::new(5);
+        let pts: Vec<Vec3> = (0..500)
+            .map(|_| {
+                Vec3::new(
+                    rng.uniform(-0.3, 0.3) as f32,
+                    rng.uniform(0.0, 1.0) as f32,
+                    rng.uniform(-0.2, 0.2) as f32,
+                )
+            })
+            .collect();
+        let g = DenseGrid::new(&pts, 0.03);
+        for _ in 0..200 {
+            let p = Vec3::new(
+                rng.uniform(-0.4, 0.4) as f32,
+                rng.uniform(-0.1, 1.1) as f32,
+                rng.uniform(-0.3, 0.3) as f32,
+            );
+            let brute = (0..pts.len())
+                .filter(|&i| pts[i].distance(p) <= 0.05)
+                .min_by(|&a, &b| pts[a].distance(p).total_cmp(&pts[b].distance(p)));
+            assert_eq!(g.nearest(&pts, p, 0.05).map(|i| i as usize), brute, "{p}");
         }
     }
 

@@ -10,7 +10,6 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use dihgen::bvh::Bvh;
-use dihgen::cast::Sex;
 use dihgen::character::Character;
 use dihgen::clothes::SurfaceQuery;
 use dihgen::garment::{self, HairStyle, Outfit, Piece};
@@ -165,7 +164,11 @@ fn inside(body: &[Vec3], indices: &[u32], points: &[Vec3], tol: f32) -> (usize, 
     let mut worst = f32::INFINITY;
     let mut n = 0;
     for p in points {
-        if let Some(d) = q.signed_distance(*p, 0.1) {
+        // Two stages, for speed: the nearest vertex within 3 cm, else within 10 cm.
+        if let Some(d) = q
+            .signed_distance(*p, 0.03)
+            .or_else(|| q.signed_distance(*p, 0.1))
+        {
             worst = worst.min(d);
             if d < -tol {
                 n += 1;
@@ -318,4 +321,253 @@ fn every_kind_builds_on_extreme_shapes_outside_the_body() {
         }
     }
     eprintln!("{}", report.join("\n"));
+}
+
+/// The built body lifted like a dressed character (same skeleton, all body triangles).
+fn lifted_body(built: &Built, lift: f32) -> Character {
+    let up = Vec3::new(0.0, lift, 0.0);
+    let mut c = built.character.clone();
+    c.positions.iter_mut().for_each(|p| *p += up);
+    for j in &mut c.skeleton.joints {
+        j.bind_world.w_axis += up.extend(0.0);
+    }
+    c
+}
+
+fn female_and_male(builder: &Builder) -> [Built; 2] {
+    let s = shapes();
+    [builder.build(&s[0]).unwrap(), builder.build(&s[1]).unwrap()]
+}
+
+#[test]
+fn posed_garments_stay_mostly_outside_the_body() {
+    let Some(dir) = mpfb2() else { return };
+    let Some(assets) = common::assets() else {
+        return;
+    };
+    let builder = Builder::new(&dir).unwrap();
+    let bodies = female_and_male(&builder);
+    let clips: Vec<(&str, Bvh)> = ["01_01.bvh", "131_01.bvh"]
+        .iter()
+        .map(|f| (*f, Bvh::load(assets.join("mocap/cmu").join(f)).unwrap()))
+        .collect();
+    let mut report = Vec::new();
+    let mut worst_frac = 0.0f64;
+    for (b, built) in bodies.iter().enumerate() {
+        for (k, outfit) in outfits().iter().enumerate() {
+            let d = garment::dress(built, outfit).unwrap();
+            let body = lifted_body(built, d.lift);
+            assert_eq!(body.skeleton, d.character.skeleton);
+            for (file, clip) in &clips {
+                let rt = Retarget::new(clip, &d.character.skeleton).unwrap();
+                for f in [0.2, 0.5, 0.8] {
+                    let frame = ((rt.num_frames() - 1) as f64 * f) as usize;
+                    let pose = rt.pose(frame);
+                    let m = dihgen::skin::skinning_matrices(&body.skeleton, &pose);
+                    let mut posed_body = Vec::new();
+                    dihgen::skin::skin(&body, &m, Mat4::IDENTITY, &mut posed_body);
+                    let mut posed = Vec::new();
+                    dihgen::skin::skin(&d.character, &m, Mat4::IDENTITY, &mut posed);
+                    for (name, range) in &d.garments {
+                        let (n, worst) =
+                            inside(&posed_body, &body.indices, &posed[range.clone()], 0.005);
+                        let frac = n as f64 / range.len() as f64;
+                        worst_frac = worst_frac.max(frac);
+                        report.push(format!(
+                            "{} outfit {k} {file} frame {frame} {name}: {:.2} % of {} vertices \
+                             > 5 mm inside (deepest {:.0} mm)",
+                            ["female", "male"][b],
+                            100.0 * frac,
+                            range.len(),
+                            -1000.0 * worst.min(0.0)
+                        ));
+                        assert!(frac < 0.08, "{}", report.last().unwrap());
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{}\nworst: {:.2} %", report.join("\n"), 100.0 * worst_frac);
+}
+
+/// Largest |x| and z extent of points within `dy` of height `y`.
+fn extent(points: &[Vec3], y: f32, dy: f32) -> (f32, f32, f32) {
+    let sel = points.iter().filter(|p| (p.y - y).abs() <= dy);
+    sel.fold(
+        (0.0f32, f32::INFINITY, f32::NEG_INFINITY),
+        |(x, z0, z1), p| (x.max(p.x.abs()), z0.min(p.z), z1.max(p.z)),
+    )
+}
+
+#[test]
+fn garments_change_the_silhouette() {
+    let Some(dir) = mpfb2() else { return };
+    let builder = Builder::new(&dir).unwrap();
+    let [female, male] = female_and_male(&builder);
+    let body_f = &female.character.positions;
+    let o = outfits();
+
+    // Skirt: the hem ring is much wider than the legs at its height.
+    let d = garment::dress(&female, &o[1]).unwrap();
+    let lifted = |r: &std::ops::Range<usize>| -> Vec<Vec3> {
+        d.character.positions[r.clone()]
+            .iter()
+            .map(|p| *p - Vec3::new(0.0, d.lift, 0.0))
+            .collect()
+    };
+    let part = |name: &str| d.garments.iter().find(|g| g.0 == name).unwrap().1.clone();
+    let skirt = lifted(&part("skirt"));
+    let hem_y = skirt.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
+    let (skirt_x, skirt_z0, skirt_z1) = extent(&skirt, hem_y, 0.005);
+    let (legs_x, legs_z0, legs_z1) = extent(body_f, hem_y, 0.01);
+    eprintln!("skirt hem at {hem_y:.3} m: half width {skirt_x:.3} vs legs {legs_x:.3}; depth {:.3} vs {:.3}", skirt_z1 - skirt_z0, legs_z1 - legs_z0);
+    assert!(skirt_x > legs_x + 0.08, "{skirt_x} vs {legs_x}");
+    assert!(skirt_z1 - skirt_z0 > legs_z1 - legs_z0 + 0.15);
+    // Long hair hangs below the neck, behind the back.
+    let hair = lifted(&part("hair_long"));
+    let neck = female.character.skeleton.joints[female.character.joint_index("Neck").unwrap()]
+        .bind_world
+        .w_axis;
+    let hair_low = hair.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
+    assert!(
+        hair_low < neck.y - 0.2,
+        "hair ends at {hair_low}, neck at {}",
+        neck.y
+    );
+    // Boots: soles lift the character by the sole thickness.
+    assert!((d.lift - 0.015).abs() < 0.006, "lift {}", d.lift);
+
+    // Coat: the hem is wider than the legs, and longer than the pullover.
+    let d = garment::dress(&male, &o[3]).unwrap();
+    let coat: Vec<Vec3> = d.character.positions
+        [d.garments.iter().find(|g| g.0 == "coat").unwrap().1.clone()]
+    .iter()
+    .map(|p| *p - Vec3::new(0.0, d.lift, 0.0))
+    .collect();
+    let hem_y = coat.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
+    let (coat_x, _, _) = extent(&coat, hem_y, 0.005);
+    let (legs_x, _, _) = extent(&male.character.positions, hem_y, 0.01);
+    eprintln!("coat hem at {hem_y:.3} m: half width {coat_x:.3} vs legs {legs_x:.3}");
+    assert!(coat_x > legs_x + 0.05);
+    assert!(hem_y < 0.5, "coat hem at {hem_y}");
+    // Loose pullover: wider than the waist, which it hangs over.
+    let d = garment::dress(&female, &o[0]).unwrap();
+    let top: Vec<Vec3> = d.character.positions[d
+        .garments
+        .iter()
+        .find(|g| g.0 == "pullover")
+        .unwrap()
+        .1
+        .clone()]
+    .iter()
+    .map(|p| *p - Vec3::new(0.0, d.lift, 0.0))
+    .collect();
+    let spine = female.character.skeleton.joints[female.character.joint_index("Spine").unwrap()]
+        .bind_world
+        .w_axis;
+    let (_, tz0, tz1) = extent(&top, spine.y, 0.01);
+    let (_, bz0, bz1) = extent(body_f, spine.y, 0.01);
+    eprintln!(
+        "pullover depth at the waist {:.3} vs body {:.3}",
+        tz1 - tz0,
+        bz1 - bz0
+    );
+    assert!(tz1 - tz0 > bz1 - bz0 + 0.05);
+}
+
+#[test]
+fn dressing_is_deterministic_and_fast() {
+    let Some(dir) = mpfb2() else { return };
+    let spec = &shapes()[0];
+    let outfit = &outfits()[1];
+    let t = Instant::now();
+    let builder = Builder::new(&dir).unwrap();
+    let load = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let built = builder.build(spec).unwrap();
+    let shape = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let a = garment::dress(&built, outfit).unwrap();
+    let dressing = t.elapsed().as_secs_f64();
+    eprintln!(
+        "load {load:.2} s, shape {shape:.3} s, dress {dressing:.3} s ({} vertices, {} triangles)",
+        a.character.positions.len(),
+        a.character.indices.len() / 3
+    );
+    let other = Builder::new(&dir).unwrap().build(spec).unwrap();
+    let b = garment::dress(&other, outfit).unwrap();
+    let extras = serde_json::to_value(outfit).unwrap();
+    let bytes = |c: &Character| dihgen::glb::to_glb(c, &extras).unwrap();
+    assert!(bytes(&a.character) == bytes(&b.character));
+    assert_eq!(a.garments, b.garments);
+    // A different outfit gives a different character.
+    let c = garment::dress(&built, &outfits()[0]).unwrap();
+    assert!(bytes(&a.character) != bytes(&c.character));
+    assert!(dressing < 10.0, "dressing took {dressing} s");
+}
+
+#[test]
+fn cast_build_samples_and_records_outfits() {
+    let Some(dir) = mpfb2() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let t = Instant::now();
+    let opts = dihgen::cast::CastOptions {
+        count: 4,
+        seed: 9,
+        clothes: None,
+        outfits: true,
+    };
+    let cast = dihgen::cast::build_cast_with(&dir, &opts, out.path()).unwrap();
+    eprintln!("4 dressed characters in {:.2} s", t.elapsed().as_secs_f64());
+    let json: dihgen::cast::CastFile = serde_json::from_str(
+        &std::fs::read_to_string(out.path().join(dihgen::cast::CAST_JSON)).unwrap(),
+    )
+    .unwrap();
+    for (a, b) in json.characters.iter().zip(&cast.characters) {
+        assert_eq!((&a.outfit, &a.garments), (&b.outfit, &b.garments));
+    }
+    for e in &cast.characters {
+        let o = e
+            .garments
+            .as_ref()
+            .unwrap_or_else(|| panic!("{}: no outfit", e.id));
+        assert_eq!(e.outfit, o.names());
+        assert!(!o.pieces.is_empty());
+        let c = Character::load(&out.path().join(&e.file)).unwrap();
+        assert_valid(&c, &e.id);
+    }
+    // The CLI dresses by default and records the outfits.
+    let cli = tempfile::tempdir().unwrap();
+    let run = common::dihgen()
+        .args([
+            "character",
+            "build",
+            "--count",
+            "2",
+            "--seed",
+            "9",
+            "--mpfb2",
+        ])
+        .arg(&dir)
+        .arg("--out")
+        .arg(cli.path())
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(cli.path().join("cast.json")).unwrap();
+    let cli_cast: dihgen::cast::CastFile = serde_json::from_str(&text).unwrap();
+    for (a, e) in cli_cast.characters.iter().zip(&cast.characters[..2]) {
+        assert_eq!(
+            (&a.id, &a.outfit, &a.garments),
+            (&e.id, &e.outfit, &e.garments)
+        );
+        assert_eq!(
+            std::fs::read(cli.path().join(&e.file)).unwrap(),
+            std::fs::read(out.path().join(&e.file)).unwrap()
+        );
+    }
 }
