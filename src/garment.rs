@@ -1143,6 +1143,7 @@ impl<'a> Tailor<'a> {
         }
     }
 
+    #[allow(clippy::needless_range_loop)]
     fn hair(&self, name: &str, style: HairStyle, volume: f32, length: f32) -> Result<GarmentMesh> {
         let c = self.skull;
         let pos = &self.body.positions;
@@ -1294,6 +1295,7 @@ impl<'a> Tailor<'a> {
     }
 
     /// An offset shell over a body region.
+    #[allow(clippy::needless_range_loop)]
     fn shell(&self, spec: ShellSpec) -> Result<GarmentMesh> {
         let body = self.body;
         let pos = &body.positions;
@@ -1436,6 +1438,7 @@ impl<'a> Tailor<'a> {
     }
 
     /// A swept surface of rings around vertical axes.
+    #[allow(clippy::needless_range_loop)]
     fn sweep(&self, spec: SweepSpec) -> Result<GarmentMesh> {
         let pos = &self.body.positions;
         let nl = spec.levels.len();
