@@ -1868,7 +1868,8 @@ mod tests {
         let mut p = Vec::new();
         for k in 0..10 {
             for a in 0..16 {
-                let t = std::f32::consts::TAU * a as f32 / 16.0;
+                // Off the angular bin boundaries.
+                let t = std::f32::consts::TAU * (a as f32 + 0.37) / 16.0;
                 let r = 1.0 - 0.05 * k as f32;
                 p.push(Vec3::new(r * t.sin(), -(k as f32), r * t.cos()));
             }
