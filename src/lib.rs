@@ -32,6 +32,7 @@ pub mod cpm;
 pub mod dataset;
 #[cfg(feature = "train")]
 pub mod fps;
+pub mod garment;
 pub mod glb;
 #[cfg(feature = "train")]
 pub mod infer;
