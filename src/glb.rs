@@ -20,6 +20,7 @@ const CHUNK_BIN: u32 = 0x004E_4942;
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const FLOAT: u32 = 5126;
+const UNSIGNED_BYTE: u32 = 5121;
 const UNSIGNED_SHORT: u32 = 5123;
 const UNSIGNED_INT: u32 = 5125;
 
@@ -32,18 +33,92 @@ pub fn write_glb(character: &Character, path: &Path) -> Result<()> {
 pub fn write_glb_with_extras(character: &Character, extras: &Value, path: &Path) -> Result<()> {
     let bytes = to_glb(character, extras)
         .with_context(|| format!("cannot encode character '{}' as glTF", character.id))?;
+    write_atomically(&bytes, path)
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+fn write_atomically(bytes: &[u8], path: &Path) -> Result<()> {
     let name = path
         .file_name()
         .ok_or_else(|| anyhow!("{}: not a file path", path.display()))?;
     let tmp = path.with_file_name(format!(".{}.tmp", name.to_string_lossy()));
     let result = std::fs::File::create(&tmp)
-        .and_then(|mut f| f.write_all(&bytes).and_then(|_| f.sync_all()))
+        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
         .and_then(|_| std::fs::rename(&tmp, path));
     if let Err(e) = result {
         let _ = std::fs::remove_file(&tmp);
         return Err(e).with_context(|| format!("cannot write {}", path.display()));
     }
     Ok(())
+}
+
+/// How a GLB's vertex attributes are encoded; every choice is core glTF 2.0 and read by
+/// [`Character::load`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GlbOptions {
+    /// Write `NORMAL` (dihgen renders depth only and never reads them; other viewers shade
+    /// with them).
+    pub normals: bool,
+    /// `JOINTS_n` as unsigned bytes (when the skeleton has at most 256 joints) and `WEIGHTS_n`
+    /// as normalized unsigned shorts summing to exactly 65535 per vertex, instead of unsigned
+    /// shorts and floats.
+    pub compact_skin: bool,
+}
+
+impl Default for GlbOptions {
+    /// The full layout: normals, float weights.
+    fn default() -> Self {
+        Self {
+            normals: true,
+            compact_skin: false,
+        }
+    }
+}
+
+impl GlbOptions {
+    /// The smallest layout: no normals, compact skin (36 bytes per vertex with up to 8
+    /// influences instead of 72).
+    pub fn compact() -> Self {
+        Self {
+            normals: false,
+            compact_skin: true,
+        }
+    }
+}
+
+/// Like [`write_glb_with_extras`], with the given attribute encoding.
+pub fn write_glb_with(
+    character: &Character,
+    extras: &Value,
+    options: &GlbOptions,
+    path: &Path,
+) -> Result<()> {
+    let bytes = to_glb_with(character, extras, options)
+        .with_context(|| format!("cannot encode character '{}' as glTF", character.id))?;
+    write_atomically(&bytes, path)
+}
+
+/// Weights quantized to `u16` units that sum to exactly 65535 (largest remainders round up).
+fn quantize_weights(w: &[f32]) -> Vec<u16> {
+    const FULL: u32 = 65535;
+    let sum: f64 = w.iter().map(|&x| x as f64).sum();
+    let scaled: Vec<f64> = w.iter().map(|&x| x as f64 / sum * FULL as f64).collect();
+    let mut q: Vec<u32> = scaled.iter().map(|x| x.floor() as u32).collect();
+    let mut left = FULL - q.iter().sum::<u32>().min(FULL);
+    let mut order: Vec<usize> = (0..w.len()).collect();
+    order.sort_by(|&a, &b| {
+        (scaled[b] - scaled[b].floor())
+            .total_cmp(&(scaled[a] - scaled[a].floor()))
+            .then(a.cmp(&b))
+    });
+    for &k in order.iter().cycle().take(w.len() * 2) {
+        if left == 0 {
+            break;
+        }
+        q[k] += 1;
+        left -= 1;
+    }
+    q.into_iter().map(|x| x.min(FULL) as u16).collect()
 }
 
 /// Area-weighted vertex normals of a triangle mesh, normalized.
@@ -225,6 +300,11 @@ fn check(c: &Character) -> Result<()> {
 
 /// Encodes `character` as a GLB file; `extras` (unless null) goes to `scenes[0].extras.params`.
 pub fn to_glb(c: &Character, extras: &Value) -> Result<Vec<u8>> {
+    to_glb_with(c, extras, &GlbOptions::default())
+}
+
+/// Like [`to_glb`], with the given attribute encoding.
+pub fn to_glb_with(c: &Character, extras: &Value, options: &GlbOptions) -> Result<Vec<u8>> {
     check(c)?;
     let n = c.positions.len();
     let joints = &c.skeleton.joints;
@@ -267,21 +347,33 @@ pub fn to_glb(c: &Character, extras: &Value) -> Result<Vec<u8>> {
         Some((json!(min.to_array()), json!(max.to_array()))),
     );
     attributes.insert("POSITION".into(), json!(pos));
-    let normals = vertex_normals(&c.positions, &c.indices)?;
-    let view = bin.push(
-        &f32_bytes(normals.iter().flat_map(|p| p.to_array())),
-        Some(ARRAY_BUFFER),
-    );
-    attributes.insert(
-        "NORMAL".into(),
-        json!(accessor(view, FLOAT, n, "VEC3", None)),
-    );
+    if options.normals {
+        let normals = vertex_normals(&c.positions, &c.indices)?;
+        let view = bin.push(
+            &f32_bytes(normals.iter().flat_map(|p| p.to_array())),
+            Some(ARRAY_BUFFER),
+        );
+        attributes.insert(
+            "NORMAL".into(),
+            json!(accessor(view, FLOAT, n, "VEC3", None)),
+        );
+    }
+    let byte_joints = options.compact_skin && joints.len() <= 256;
+    let short_weights = options.compact_skin;
 
     let w = &c.weights;
     let max_infl = (0..n)
         .map(|v| (w.offsets[v + 1] - w.offsets[v]) as usize)
         .max()
         .unwrap_or(1);
+    let mut normalized = Vec::new();
+    let quantized: Vec<Vec<u16>> = if short_weights {
+        (0..n)
+            .map(|v| quantize_weights(c.weights.influences(v).1))
+            .collect()
+    } else {
+        Vec::new()
+    };
     for set in 0..max_infl.div_ceil(4) {
         let mut jb = Vec::with_capacity(n * 8);
         let mut wb = Vec::with_capacity(n * 16);
@@ -294,20 +386,50 @@ pub fn to_glb(c: &Character, extras: &Value) -> Result<Vec<u8>> {
                 } else {
                     (0, 0.0)
                 };
-                jb.extend_from_slice(&jj.to_le_bytes());
-                wb.extend_from_slice(&ww.to_le_bytes());
+                // A weight quantized to 0 must not name a joint (validator: "used with zero
+                // weight").
+                let q = quantized
+                    .get(v)
+                    .map_or(1, |q| if i < b { q[i - a] } else { 0 });
+                let jj = if short_weights && i < b && q == 0 {
+                    0
+                } else {
+                    jj
+                };
+                if byte_joints {
+                    jb.push(jj as u8);
+                } else {
+                    jb.extend_from_slice(&jj.to_le_bytes());
+                }
+                if short_weights {
+                    wb.extend_from_slice(&q.to_le_bytes());
+                } else {
+                    wb.extend_from_slice(&ww.to_le_bytes());
+                }
             }
         }
+        let joint_type = if byte_joints {
+            UNSIGNED_BYTE
+        } else {
+            UNSIGNED_SHORT
+        };
         let view = bin.push(&jb, Some(ARRAY_BUFFER));
         attributes.insert(
             format!("JOINTS_{set}"),
-            json!(accessor(view, UNSIGNED_SHORT, n, "VEC4", None)),
+            json!(accessor(view, joint_type, n, "VEC4", None)),
         );
         let view = bin.push(&wb, Some(ARRAY_BUFFER));
-        attributes.insert(
-            format!("WEIGHTS_{set}"),
-            json!(accessor(view, FLOAT, n, "VEC4", None)),
+        let weights = accessor(
+            view,
+            if short_weights { UNSIGNED_SHORT } else { FLOAT },
+            n,
+            "VEC4",
+            None,
         );
+        if short_weights {
+            normalized.push(weights);
+        }
+        attributes.insert(format!("WEIGHTS_{set}"), json!(weights));
     }
 
     let (index_bytes, index_type) = if n <= u16::MAX as usize {
@@ -332,6 +454,9 @@ pub fn to_glb(c: &Character, extras: &Value) -> Result<Vec<u8>> {
         .collect();
     let view = bin.push(&f32_bytes(ibm), None);
     let ibm = accessor(view, FLOAT, joints.len(), "MAT4", None);
+    for a in normalized {
+        accessors[a]["normalized"] = json!(true);
+    }
 
     // Nodes: joints 0..J, then the mesh node, then the anchors.
     let mesh_node = joints.len();
@@ -503,6 +628,44 @@ mod tests {
             .unwrap()
             .collect();
         assert_eq!(ibm[1][3], [0.0, -2.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn quantized_weights_sum_exactly_to_one() {
+        assert_eq!(quantize_weights(&[1.0]), vec![65535]);
+        let q = quantize_weights(&[1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0]);
+        assert_eq!(q.iter().map(|&x| x as u32).sum::<u32>(), 65535);
+        assert!(q.iter().all(|&x| (21844..=21846).contains(&x)), "{q:?}");
+        let w = [0.61, 0.2, 0.1, 0.05, 0.03, 0.01];
+        let q = quantize_weights(&w);
+        assert_eq!(q.iter().map(|&x| x as u32).sum::<u32>(), 65535);
+        for (a, b) in w.iter().zip(&q) {
+            assert!((*a as f64 - *b as f64 / 65535.0).abs() <= 1.0 / 65535.0);
+        }
+    }
+
+    #[test]
+    fn compact_layout_round_trips_through_the_loader() {
+        let c = tiny();
+        let full = to_glb(&c, &Value::Null).unwrap();
+        let small = to_glb_with(&c, &Value::Null, &GlbOptions::compact()).unwrap();
+        assert!(small.len() < full.len());
+        let (doc, _, _) = gltf::import_slice(&small).unwrap();
+        let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+        assert!(prim.get(&gltf::Semantic::Normals).is_none());
+        let w = prim.get(&gltf::Semantic::Weights(0)).unwrap();
+        assert!(w.normalized());
+        assert_eq!(w.data_type(), gltf::accessor::DataType::U16);
+        let j = prim.get(&gltf::Semantic::Joints(0)).unwrap();
+        assert_eq!(j.data_type(), gltf::accessor::DataType::U8);
+        let back = Character::from_glb(&small, "tiny").unwrap();
+        assert_eq!(back.positions, c.positions);
+        assert_eq!(back.indices, c.indices);
+        assert_eq!(back.weights.offsets, c.weights.offsets);
+        assert_eq!(back.weights.joints, c.weights.joints);
+        for (a, b) in back.weights.weights.iter().zip(&c.weights.weights) {
+            assert!((a - b).abs() < 2e-5, "{a} vs {b}");
+        }
     }
 
     #[test]

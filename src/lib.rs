@@ -30,6 +30,8 @@ pub mod config;
 #[cfg(feature = "train")]
 pub mod cpm;
 pub mod dataset;
+pub mod decimate;
+pub mod default_cast;
 #[cfg(feature = "train")]
 pub mod fps;
 pub mod garment;

@@ -125,6 +125,10 @@ enum CharacterCommand {
         /// outfit, see `garment::sample_outfit`; --clothes replaces it).
         #[arg(long, requires = "count")]
         no_outfits: bool,
+        /// Build the committed default cast (24 dressed, decimated characters, cast.json and
+        /// README.md), byte-identically.
+        #[arg(long, conflicts_with_all = ["count", "clothes"])]
+        default_cast: bool,
     },
 }
 
@@ -923,6 +927,23 @@ fn run(cli: Cli) -> Result<()> {
                 CharacterCommand::Build {
                     mpfb2,
                     out,
+                    default_cast: true,
+                    ..
+                },
+        } => {
+            let cast = dihgen::default_cast::build_default_cast(&mpfb2, &out)?;
+            println!(
+                "wrote {} characters, cast.json and README.md to {}",
+                cast.characters.len(),
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Character {
+            command:
+                CharacterCommand::Build {
+                    mpfb2,
+                    out,
                     count: None,
                     ..
                 },
@@ -942,6 +963,7 @@ fn run(cli: Cli) -> Result<()> {
                     seed,
                     clothes,
                     no_outfits,
+                    ..
                 },
         } => {
             let options = dihgen::cast::CastOptions {

@@ -1,9 +1,7 @@
-//! Builds the default MakeHuman characters from `.deps/mpfb2` (see `scripts/fetch-anny.sh`)
-//! and checks their geometry, rig, skin, anchors and glTF encoding, and that the committed
-//! `characters/*.glb` are exactly what the builder writes.
-//!
-//! Regenerate the committed files with
-//! `DIHGEN_WRITE_CHARACTERS=1 cargo test --test character_build committed_characters`.
+//! Builds the reference MakeHuman characters of `makehuman::default_specs` from `.deps/mpfb2`
+//! (see `scripts/fetch-anny.sh`) and checks their geometry, rig, skin, anchors and glTF
+//! encoding, and that builds are reproducible. The committed default cast is checked by
+//! `tests/default_cast.rs`.
 
 mod common;
 
@@ -268,15 +266,10 @@ fn default_characters_are_sound() {
     }
 }
 
-fn committed(id: &str) -> PathBuf {
-    common::repo().join("characters").join(format!("{id}.glb"))
-}
-
 #[test]
-fn committed_characters_are_reproducible() {
+fn builds_are_reproducible() {
     let Some(dir) = mpfb2() else { return };
     let tmp = tempfile::tempdir().unwrap();
-    let write = std::env::var("DIHGEN_WRITE_CHARACTERS").as_deref() == Ok("1");
     for (spec, b) in build_all(&dir) {
         let extras = serde_json::to_value(spec.params).unwrap();
         let (p1, p2) = (tmp.path().join("a.glb"), tmp.path().join("b.glb"));
@@ -286,19 +279,6 @@ fn committed_characters_are_reproducible() {
         assert_eq!(a, bb, "{}: two writes differ", spec.id);
         // A second build from scratch gives the same bytes too.
         assert_eq!(a, glb_bytes(&spec, &makehuman::build(&dir, &spec).unwrap()));
-        let path = committed(&spec.id);
-        if write {
-            dihgen::glb::write_glb_with_extras(&b.character, &extras, &path).unwrap();
-            eprintln!("wrote {} ({} bytes)", path.display(), a.len());
-        }
-        let old = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        assert!(
-            old == a,
-            "{} differs from a fresh build ({} vs {} bytes)",
-            path.display(),
-            old.len(),
-            a.len()
-        );
     }
 }
 
@@ -411,10 +391,7 @@ fn glb_files_pass_khronos_validator() {
         eprintln!("skipped: node_modules/gltf-validator missing (run npm ci)");
         return;
     }
-    let mut files: Vec<PathBuf> = makehuman::default_specs()
-        .iter()
-        .map(|s| committed(&s.id))
-        .collect();
+    let mut files: Vec<PathBuf> = Vec::new();
     let tmp = tempfile::tempdir().unwrap();
     if let Some(dir) = mpfb2() {
         let spec = &makehuman::default_specs()[0];
@@ -432,6 +409,9 @@ fn glb_files_pass_khronos_validator() {
             let cast = dihgen::cast::build_cast_with(&dir, &opts, tmp.path()).unwrap();
             files.push(tmp.path().join(&cast.characters[0].file));
         }
+    }
+    if files.is_empty() {
+        return;
     }
     let out = Command::new("node")
         .arg(repo.join("scripts/validate-gltf.mjs"))

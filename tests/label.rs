@@ -9,12 +9,25 @@ use dihgen::sample::Keypoint;
 use dihgen::skin;
 use glam::Vec3;
 
-fn neutral() -> Character {
-    let (id, bytes) = dihgen::assets::embedded::CHARACTERS
-        .iter()
-        .find(|(id, _)| *id == "mh_neutral")
-        .expect("embedded mh_neutral");
-    Character::from_glb(bytes, id).unwrap()
+/// MakeHuman's default body, undressed (garments would hide the hips from the front), built
+/// from `.deps/mpfb2`; None (with a skip message) when that folder is absent.
+fn neutral() -> Option<Character> {
+    let dir =
+        dihgen::makehuman::default_mpfb2_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")));
+    if !dir.join(dihgen::makehuman::BASE_OBJ).is_file() {
+        assert!(
+            std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref() != Ok("1"),
+            "{} missing (run scripts/fetch-anny.sh)",
+            dir.display()
+        );
+        eprintln!(
+            "skipped: {} missing (run scripts/fetch-anny.sh)",
+            dir.display()
+        );
+        return None;
+    }
+    let spec = &dihgen::makehuman::default_specs()[0];
+    Some(dihgen::makehuman::build(&dir, spec).unwrap())
 }
 
 /// Labels the rest pose of `character` seen from `eye`, aimed at the chest.
@@ -55,7 +68,7 @@ fn vis(kps: &[Keypoint], name: &str) -> u8 {
 
 #[test]
 fn keypoints_behind_the_body_are_occluded_and_facing_ones_visible() {
-    let c = neutral();
+    let Some(c) = neutral() else { return };
     // The character faces +Z; its left is +X.
     let (front, depth, k) = labels_from(&c, Vec3::new(0.0, 1.3, 2.5));
     for name in [
@@ -112,7 +125,7 @@ fn keypoints_behind_the_body_are_occluded_and_facing_ones_visible() {
 
 #[test]
 fn keypoints_outside_the_image_are_flagged_zero() {
-    let c = neutral();
+    let Some(c) = neutral() else { return };
     // Close to the chest, the feet and head fall outside the 70° field of view.
     let (kps, _, _) = labels_from(&c, Vec3::new(0.0, 1.2, 0.6));
     assert_eq!(vis(&kps, "LeftAnkle"), 0);

@@ -423,7 +423,7 @@ fn eval_scores_ground_truth_predictions_perfectly_through_the_cli() {
 fn characters_from_files_carry_their_build_parameters() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("d");
-    let male = common::repo().join("characters/mh_male.glb");
+    let male = common::repo().join("characters/m01.glb");
     render(
         &dir,
         &[
@@ -436,7 +436,9 @@ fn characters_from_files_carry_their_build_parameters() {
     );
     for s in Dataset::open(&dir).unwrap().samples() {
         let person = s.unwrap().meta.people.remove(0);
-        assert_eq!(person.character, "mh_male");
-        assert_eq!(person.character_params.unwrap()["params"]["gender"], 1.0);
+        assert_eq!(person.character, "m01");
+        let params = person.character_params.unwrap();
+        assert_eq!(params["params"]["sex"], "male");
+        assert!(params["params"]["params"]["gender"].as_f64().unwrap() >= 0.9);
     }
 }
