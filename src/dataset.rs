@@ -1052,11 +1052,11 @@ impl Generator {
     fn label(
         &self,
         drawn: Drawn,
-        frame: render::Frame,
+        mut frame: render::Frame,
     ) -> Result<(SampleRecord, Vec<&'static str>)> {
         let cfg = &self.config;
         let k = cfg.intrinsics;
-        let people = drawn
+        let mut people: Vec<Person> = drawn
             .people
             .into_iter()
             .enumerate()
@@ -1084,6 +1084,7 @@ impl Generator {
                 }
             })
             .collect();
+        drop_hidden_people(&mut people, &mut frame.mask);
         let meta = SampleMeta {
             schema: SCHEMA,
             key: sample_key(drawn.index),
@@ -1450,4 +1451,58 @@ fn write_shard(
     writer.finish(&counts)?;
     times.write += t.elapsed();
     Ok((rejected, times))
+}
+
+/// Drops the labels of people hidden entirely behind others (no pixel in the image) and
+/// renumbers the mask so the remaining people keep the ids `1..=n` in order.
+fn drop_hidden_people(people: &mut Vec<Person>, mask: &mut [u8]) {
+    if people.len() < 2 || people.iter().all(|p| p.mask_area > 0) {
+        return;
+    }
+    let mut remap = [0u8; 256];
+    people.retain(|p| p.mask_area > 0);
+    for (i, p) in people.iter_mut().enumerate() {
+        remap[p.mask_id as usize] = i as u8 + 1;
+        p.mask_id = i as u8 + 1;
+    }
+    for m in mask.iter_mut() {
+        *m = remap[*m as usize];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn person(mask_id: u8, mask_area: u32) -> Person {
+        Person {
+            mask_id,
+            character: format!("c{mask_id}"),
+            character_params: None,
+            clip: "walk".into(),
+            frame: 0,
+            mirrored: false,
+            keypoints: Vec::new(),
+            bbox_keypoints: [0.0; 4],
+            bbox_mask: [0.0; 4],
+            mask_area,
+        }
+    }
+
+    #[test]
+    fn hidden_people_are_dropped_and_the_mask_renumbered() {
+        let mut people = vec![person(1, 2), person(2, 0), person(3, 1)];
+        let mut mask = vec![0, 1, 1, 3];
+        drop_hidden_people(&mut people, &mut mask);
+        let ids: Vec<_> = people
+            .iter()
+            .map(|p| (p.mask_id, p.character.as_str()))
+            .collect();
+        assert_eq!(ids, [(1, "c1"), (2, "c3")]);
+        assert_eq!(mask, [0, 1, 1, 2]);
+        // Nobody hidden: unchanged.
+        let mut mask2 = mask.clone();
+        drop_hidden_people(&mut people, &mut mask2);
+        assert_eq!((people.len(), mask2), (2, mask));
+    }
 }

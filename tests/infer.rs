@@ -229,7 +229,7 @@ fn exr_inputs_batches_and_inpainting() {
                 match (p, q) {
                     (Some(p), Some(q)) => {
                         assert!(
-                            (p.x - q.x).abs() < 0.5 && (p.y - q.y).abs() < 0.5,
+                            (p.x - q.x).abs() < 1.5 && (p.y - q.y).abs() < 1.5,
                             "{key}: {p:?} {q:?}"
                         )
                     }

@@ -148,12 +148,19 @@ fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
             assert!((e * 1000.0 - mm as f32).abs() <= 0.5 + 1e-3);
         }
         let person = &s.meta.people[0];
-        assert!(person.character.starts_with("mh_"), "{}", person.character);
+        // One of the embedded default cast (f01..f12, m01..m12).
+        let id = person.character.as_str();
+        assert!(
+            id.len() == 3
+                && (id.starts_with('f') || id.starts_with('m'))
+                && id[1..].parse::<u32>().is_ok(),
+            "{id}"
+        );
         let params = person
             .character_params
             .as_ref()
             .expect("character parameters recorded");
-        assert!(params["params"]["height"].is_number(), "{params}");
+        assert!(params["params"]["height_m"].is_number(), "{params}");
         let area = s.mask.iter().filter(|m| **m == 1).count() as u32;
         assert_eq!(person.mask_area, area);
         assert!(

@@ -132,7 +132,7 @@ fn folds_are_identity_disjoint_and_recorded_in_samples_and_manifest() {
     }
 
     // Too few characters for folds: a clear error that names the way out.
-    let male = common::repo().join("characters/mh_male.glb");
+    let male = common::repo().join("characters/m01.glb");
     let out = common::dihgen()
         .args(["render", "--no-progress", "--count", "1", "--characters"])
         .arg(&male)
@@ -153,15 +153,20 @@ fn folds_are_identity_disjoint_and_recorded_in_samples_and_manifest() {
 fn character_weights_steer_the_draw() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("w.toml");
-    std::fs::write(
-        &cfg,
-        "count = 12\n[folds]\nenabled = false\n[character_weights]\nmh_female = 0.0\nmh_neutral = 0.0\n",
-    )
-    .unwrap();
+    // Every default character but m05 weighted 0.
+    let mut text = String::from("count = 12\n[folds]\nenabled = false\n[character_weights]\n");
+    for sex in ["f", "m"] {
+        for n in 1..=12 {
+            if format!("{sex}{n:02}") != "m05" {
+                text += &format!("{sex}{n:02} = 0.0\n");
+            }
+        }
+    }
+    std::fs::write(&cfg, text).unwrap();
     let dir = tmp.path().join("d");
     render(&dir, &["--config", cfg.to_str().unwrap()]);
     for s in samples(&dir) {
-        assert_eq!(s.meta.people[0].character, "mh_male");
+        assert_eq!(s.meta.people[0].character, "m05");
         assert_eq!(s.meta.fold, None);
     }
     std::fs::write(&cfg, "[character_weights]\nnobody = 2.0\n").unwrap();
@@ -174,7 +179,7 @@ fn character_weights_steer_the_draw() {
         .unwrap();
     let msg = String::from_utf8_lossy(&out.stderr);
     assert!(
-        !out.status.success() && msg.contains("nobody") && msg.contains("mh_male"),
+        !out.status.success() && msg.contains("nobody") && msg.contains("m05"),
         "{msg}"
     );
 }
@@ -328,7 +333,7 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
         .unwrap();
     let k = generator.config().intrinsics;
     // Camera at 1.2 m looking along +z; the front person at 2.5 m, the other 2 m behind it and
-    // shifted 0.25 m sideways, so its body is partly hidden and partly visible.
+    // shifted 0.4 m sideways, so its body is partly hidden and partly visible.
     let camera = Camera::look_at(k, Vec3::new(0.0, 1.2, 0.0), Vec3::new(0.0, 1.0, 5.0));
     let front = PersonSpec {
         character: 0,
@@ -339,7 +344,7 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
     };
     let back = PersonSpec {
         character: 1,
-        placement: Some((-0.4, [0.25, 4.5])),
+        placement: Some((-0.4, [0.4, 4.5])),
         ..front
     };
     let scene = generator.render_scene(7, &camera, &[front, back]).unwrap();

@@ -44,18 +44,20 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
     let data = common::render_dataset(4, 21);
     let out = tempfile::tempdir().unwrap();
     let config = TrainConfig {
-        iterations: 50,
+        iterations: 100,
+        // The top of the paper's range: the dressed default cast takes longer to fit.
+        lr: 4e-5,
         checkpoint_every: 1000,
         pipeline: PipelineConfig::clean(),
         ..small_config(data.path(), out.path().to_path_buf())
     };
     let summary = train::train(&config).unwrap();
-    assert_eq!(summary.iterations, 50);
+    assert_eq!(summary.iterations, 100);
     eprintln!("losses: {:?}", summary.losses);
     let first: f64 = summary.losses[..5].iter().sum::<f64>() / 5.0;
-    let last: f64 = summary.losses[45..].iter().sum::<f64>() / 5.0;
+    let last: f64 = summary.losses[95..].iter().sum::<f64>() / 5.0;
     assert!(last < 0.5 * first, "loss {first} → {last}");
-    assert_eq!(metrics(out.path()).len(), 50);
+    assert_eq!(metrics(out.path()).len(), 100);
     let plot = image::open(train::plot_path(out.path())).unwrap();
     assert_eq!((plot.width(), plot.height()), (640, 320));
 

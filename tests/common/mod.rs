@@ -53,7 +53,7 @@ pub fn render_dataset(count: u32, seed: u32) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let out = dihgen()
         .args(["render", "--no-progress", "--count", &count.to_string()])
-        .args(["--seed", &seed.to_string(), "--out"])
+        .args(["--seed", &seed.to_string(), "--no-folds", "--out"])
         .arg(dir.path())
         .output()
         .expect("run dihgen");
