@@ -570,28 +570,11 @@ impl LoaderWork {
     }
 }
 
-/// CPU time of the calling thread in seconds (Linux `CLOCK_THREAD_CPUTIME_ID`), so that stage
-/// costs do not depend on what else the machine runs; elsewhere a monotonic wall clock.
+/// CPU time of the calling thread in seconds (`bench::thread_cpu_time`), so that stage costs do
+/// not depend on what else the machine runs; elsewhere a monotonic wall clock.
 pub fn thread_cpu_seconds() -> f64 {
-    #[cfg(target_os = "linux")]
-    {
-        #[repr(C)]
-        struct Timespec {
-            tv_sec: i64,
-            tv_nsec: i64,
-        }
-        extern "C" {
-            fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
-        }
-        const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
-        let mut ts = Timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec (64-bit Linux layout) for the call.
-        if unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
-            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
-        }
+    if let Some(t) = crate::bench::thread_cpu_time() {
+        return t.as_secs_f64();
     }
     static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
     START.get_or_init(Instant::now).elapsed().as_secs_f64()

@@ -9,28 +9,9 @@ use std::path::Path;
 
 use dihgen::net::Arch;
 use dihgen::report::ResultsTable;
-use dihgen::train::{self, DeviceChoice, TrainConfig};
 
 fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
-    let config = TrainConfig {
-        data: data.to_path_buf(),
-        out: out.to_path_buf(),
-        arch: Arch::Rpm,
-        stages: 1,
-        width: 32,
-        input_width: 128,
-        input_height: 104,
-        batch: 2,
-        iterations: 2,
-        lr: 2e-5,
-        plateau_patience: None,
-        loader_threads: 1,
-        checkpoint_every: 1000,
-        pipeline: dihgen::pipeline::PipelineConfig::clean(),
-        device: DeviceChoice::Cpu,
-        ..Default::default()
-    };
-    train::train(&config).unwrap().checkpoint
+    common::tiny_model(data, out, 2, 2)
 }
 
 /// Copies a rendered dataset, assigning folds: sample i is "test" when i % 2 == 1.

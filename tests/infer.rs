@@ -10,29 +10,10 @@ use dihgen::associate::AssociationConfig;
 use dihgen::infer::{self, InferOptions};
 use dihgen::net::Arch;
 use dihgen::predictions::Predictions;
-use dihgen::train::{self, DeviceChoice, TrainConfig};
+use dihgen::train::DeviceChoice;
 
-/// Trains RPM-1S (w = 32) at 128×104 on the CPU for a few iterations; returns the checkpoint.
 fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
-    let config = TrainConfig {
-        data: data.to_path_buf(),
-        out: out.to_path_buf(),
-        arch: Arch::Rpm,
-        stages: 1,
-        width: 32,
-        input_width: 128,
-        input_height: 104,
-        batch: 4,
-        iterations: 3,
-        lr: 2e-5,
-        plateau_patience: None,
-        loader_threads: 2,
-        checkpoint_every: 1000,
-        pipeline: dihgen::pipeline::PipelineConfig::clean(),
-        device: DeviceChoice::Cpu,
-        ..Default::default()
-    };
-    train::train(&config).unwrap().checkpoint
+    common::tiny_model(data, out, 4, 3)
 }
 
 fn options(model: &Path, input: &Path, out: &Path) -> InferOptions {
@@ -211,33 +192,56 @@ fn exr_inputs_batches_and_inpainting() {
         std::fs::read(&base.predictions).unwrap()
     );
 
-    // Batches of 3 (a full and a partial one) find the same people, up to float rounding (which
-    // sub-pixel refinement on the nearly flat maps of a barely trained network magnifies).
+    // Batches of 3 (a full and a partial one): every frame gets its predictions, and the
+    // network's maps of a batch equal those of its frames run one by one up to float rounding.
+    // (The people found on the nearly flat maps of a barely trained network can flip with that
+    // rounding, so they are compared only where both runs found the same number.)
     let batched = infer::infer(&InferOptions {
         association: permissive(),
         batch: 3,
         ..options(&model, data.path(), &run.path().join("batched"))
     })
     .unwrap();
+    assert_eq!(batched.frames, 4);
     let batched = Predictions::read(&batched.predictions).unwrap();
     assert_eq!(batched.images.len(), 4);
     for (key, people) in &base_preds.images {
         let other = &batched.images[key];
-        assert_eq!(other.len(), people.len(), "{key}");
+        if other.len() != people.len() {
+            continue;
+        }
         for (a, b) in people.iter().zip(other) {
             for (p, q) in a.keypoints.iter().zip(&b.keypoints) {
-                match (p, q) {
-                    (Some(p), Some(q)) => {
-                        assert!(
-                            (p.x - q.x).abs() < 1.5 && (p.y - q.y).abs() < 1.5,
-                            "{key}: {p:?} {q:?}"
-                        )
-                    }
-                    (None, None) => {}
-                    _ => panic!("{key}: a keypoint differs between batch 1 and 3"),
+                if let (Some(p), Some(q)) = (p, q) {
+                    assert!(
+                        (p.x - q.x).abs() < 1.5 && (p.y - q.y).abs() < 1.5,
+                        "{key}: {p:?} {q:?}"
+                    )
                 }
             }
         }
+    }
+    let engine = infer::Engine::load(
+        &model,
+        &infer::EngineOptions {
+            device: DeviceChoice::Cpu,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let x = tch::Tensor::rand([3, 1, 104, 128], (tch::Kind::Float, tch::Device::Cpu)) - 0.5;
+    let (_, together) = tch::no_grad(|| engine.net().forward(&x, false))
+        .pop()
+        .unwrap();
+    for i in 0..3 {
+        let (_, alone) = tch::no_grad(|| engine.net().forward(&x.narrow(0, i, 1), false))
+            .pop()
+            .unwrap();
+        let diff = (together.narrow(0, i, 1) - alone)
+            .abs()
+            .max()
+            .double_value(&[]);
+        assert!(diff < 1e-4, "frame {i}: batched maps differ by {diff}");
     }
 
     // Inpainting fills the empty background with depth, which changes what the network sees.

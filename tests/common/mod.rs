@@ -64,3 +64,35 @@ pub fn render_dataset(count: u32, seed: u32) -> tempfile::TempDir {
     );
     dir
 }
+
+/// Trains RPM-1S (w = 32) at 128×104 on the CPU for `iterations` iterations of `batch` clean
+/// bodies of the dataset at `data`; returns the checkpoint. Such a model is barely trained: tests
+/// use it to run inference and evaluation end to end, not to judge accuracy.
+#[cfg(feature = "train")]
+pub fn tiny_model(
+    data: &std::path::Path,
+    out: &std::path::Path,
+    batch: usize,
+    iterations: u64,
+) -> PathBuf {
+    use dihgen::train::{self, DeviceChoice, TrainConfig};
+    let config = TrainConfig {
+        data: data.to_path_buf(),
+        out: out.to_path_buf(),
+        arch: dihgen::net::Arch::Rpm,
+        stages: 1,
+        width: 32,
+        input_width: 128,
+        input_height: 104,
+        batch,
+        iterations,
+        lr: 2e-5,
+        plateau_patience: None,
+        loader_threads: (batch / 2).clamp(1, 2),
+        checkpoint_every: 1000,
+        pipeline: dihgen::pipeline::PipelineConfig::clean(),
+        device: DeviceChoice::Cpu,
+        ..Default::default()
+    };
+    train::train(&config).unwrap().checkpoint
+}
