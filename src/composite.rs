@@ -192,9 +192,73 @@ pub fn composite_into(
     Ok(Some(scale))
 }
 
+/// Composites a body rendered for this very background (its camera stands on the background's
+/// floor, as `render --backgrounds` draws them) by the nearest surface at every pixel: nothing
+/// is moved, so the feet stay on the floor, and where the floor is a few millimetres in front
+/// of the soles the floor wins and the pixel leaves the mask.
+pub fn composite_nearest_into(
+    body: &DepthSample,
+    background: &[f32],
+    visibility_tolerance: f32,
+    out: &mut DepthSample,
+) -> Result<()> {
+    let k = body.intrinsics;
+    let n = (k.width * k.height) as usize;
+    ensure!(
+        body.depth.len() == n && body.mask.len() == n && background.len() == n,
+        "composite: body ({}×{}: depth {}, mask {}) and background ({} pixels) differ in size",
+        k.width,
+        k.height,
+        body.depth.len(),
+        body.mask.len(),
+        background.len()
+    );
+    out.intrinsics = k;
+    out.depth.clear();
+    out.depth.extend_from_slice(background);
+    out.mask.clear();
+    out.mask.extend_from_slice(&body.mask);
+    for (i, &m) in body.mask.iter().enumerate() {
+        if m != 0 {
+            let (z, b) = (body.depth[i], background[i]);
+            if b <= 0.0 || (z > 0.0 && z <= b) {
+                out.depth[i] = z;
+            } else {
+                out.mask[i] = 0;
+            }
+        }
+    }
+    out.people.clear();
+    out.people.extend(body.people.iter().cloned());
+    for person in &mut out.people {
+        crate::label::apply_depth_test(person, &out.depth, k.width, visibility_tolerance);
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nearest_surface_keeps_the_body_in_place_and_lets_the_floor_win_where_it_is_in_front() {
+        let k = Intrinsics {
+            width: 4,
+            height: 1,
+            ..Intrinsics::kinect_v2()
+        };
+        let b = DepthSample {
+            intrinsics: k,
+            depth: vec![0.0, 2.0, 2.0, 2.0],
+            mask: vec![0, 1, 1, 1],
+            people: Vec::new(),
+        };
+        let mut out = b.clone();
+        composite_nearest_into(&b, &[3.0, 3.0, 1.99, 0.0], 0.12, &mut out).unwrap();
+        assert_eq!(out.depth, [3.0, 2.0, 1.99, 2.0]);
+        assert_eq!(out.mask, [0, 1, 0, 1]);
+        assert!(composite_nearest_into(&b, &[3.0; 3], 0.12, &mut out).is_err());
+    }
 
     fn body(k: Intrinsics, z: f32) -> DepthSample {
         let n = (k.width * k.height) as usize;

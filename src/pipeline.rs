@@ -56,7 +56,9 @@ use serde::{Deserialize, Serialize};
 use crate::augment::{Applied, AugmentConfig, Augmenter};
 use crate::background::{BackgroundConfig, BackgroundSet, Fold, FoldPolicy};
 use crate::camera::Intrinsics;
-use crate::composite::{composite_into, CompositeConfig, Conflict, DepthSample};
+use crate::composite::{
+    composite_into, composite_nearest_into, CompositeConfig, Conflict, DepthSample,
+};
 use crate::noise::{NoiseModel, Noiser};
 use crate::rng::Rng;
 use crate::sample::SampleMeta;
@@ -650,12 +652,31 @@ impl Pipeline {
                     (body, body_bounds)
                 };
                 // Cheap rejection on the body's bounding box before the full composite.
-                if src.depth.len() == frame.depth.len() && !self.clears(src, bounds, &frame.depth) {
+                let exact = attempt == 0 && matched.is_some() && !resample;
+                if !exact
+                    && src.depth.len() == frame.depth.len()
+                    && !self.clears(src, bounds, &frame.depth)
+                {
                     continue;
                 }
-                if let Some(scale) = composite_into(src, &frame.depth, &self.composite, &mut out)
-                    .with_context(|| format!("sample {} over {}", meta.key, frame.id))?
-                {
+                // A body rendered for this frame is composited by the nearest surface: moving it
+                // would lift its feet off the frame's floor.
+                if exact {
+                    composite_nearest_into(
+                        src,
+                        &frame.depth,
+                        self.composite.visibility_tolerance,
+                        &mut out,
+                    )
+                    .with_context(|| format!("sample {} over {}", meta.key, frame.id))?;
+                }
+                let composited = if exact {
+                    Some(1.0)
+                } else {
+                    composite_into(src, &frame.depth, &self.composite, &mut out)
+                        .with_context(|| format!("sample {} over {}", meta.key, frame.id))?
+                };
+                if let Some(scale) = composited {
                     outcome.background = Some(frame.id.clone());
                     outcome.matched = attempt == 0 && matched.is_some();
                     outcome.scale = scale;

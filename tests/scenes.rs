@@ -545,7 +545,17 @@ fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
     let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
     let (mut body_px, mut dropped) = (0usize, 0usize);
     for (a, b) in samples(&clean).iter().zip(&samples(&comp)) {
-        assert_eq!(a.mask, b.mask, "{}", a.key);
+        // The composite's mask is the clean one, less the sole pixels where the floor is a
+        // few millimetres in front of the body (nearest surface wins).
+        let floor_won = a
+            .mask
+            .iter()
+            .zip(&b.mask)
+            .filter(|(ma, mb)| ma != mb)
+            .inspect(|(ma, mb)| assert!(**ma != 0 && **mb == 0, "{}: mask grew", a.key))
+            .count();
+        let area = a.mask.iter().filter(|m| **m != 0).count();
+        assert!(floor_won * 50 <= area, "{}: {floor_won} of {area}", a.key);
         let r = b
             .meta
             .background
@@ -559,28 +569,21 @@ fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
             .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
             .unwrap();
         let bg = set.load(frame).unwrap().depth;
-        // Compositing may move a body toward the camera (scaling its depth); the keypoints'
-        // camera coordinates scale with it.
-        let scale =
-            b.meta.people[0].keypoints[0].camera[2] / a.meta.people[0].keypoints[0].camera[2];
-        assert!(
-            (0.5..=1.0 + 1e-6).contains(&scale),
-            "{}: scale {scale}",
+        // A body rendered for its frame is not moved (its feet stay on the floor).
+        assert_eq!(
+            b.meta.people[0].keypoints[0].camera, a.meta.people[0].keypoints[0].camera,
+            "{}",
             a.key
         );
-        if scale < 1.0 {
-            eprintln!(
-                "{}: body moved closer by the compositor, depth × {scale:.4}",
-                a.key
-            );
-        }
-        for ((&m, (&za, &zb)), &g) in a
+        let scale = 1.0f32;
+        for (((&m, &mb), (&za, &zb)), &g) in a
             .mask
             .iter()
+            .zip(&b.mask)
             .zip(a.depth_mm.iter().zip(&b.depth_mm))
             .zip(&bg)
         {
-            if m == 0 {
+            if m == 0 || mb == 0 {
                 assert_eq!(
                     zb,
                     dihgen::shard::depth_m_to_mm(g),
