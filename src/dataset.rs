@@ -133,6 +133,18 @@ struct DrawnPerson {
     footprint: Vec<Vec2>,
 }
 
+impl DrawnPerson {
+    /// Who this person is, to keep the others in a scene distinct from them.
+    fn identity(&self) -> Identity {
+        Identity {
+            character: self.character,
+            clip: self.clip,
+            frame: self.frame,
+            mirrored: self.mirrored,
+        }
+    }
+}
+
 /// A drawn, accepted sample before rendering.
 struct Drawn {
     index: u64,
@@ -763,15 +775,7 @@ impl Generator {
         let k = &camera.intrinsics;
         let cam_to_world = camera.world_to_camera.inverse();
         let eye = camera.position();
-        let ids: Vec<Identity> = placed
-            .iter()
-            .map(|p| Identity {
-                character: p.character,
-                clip: p.clip,
-                frame: p.frame,
-                mirrored: p.mirrored,
-            })
-            .collect();
+        let ids: Vec<Identity> = placed.iter().map(DrawnPerson::identity).collect();
         for _ in 0..20 {
             let id = self.draw_identity(rng, fold, &ids);
             let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
@@ -968,15 +972,7 @@ impl Generator {
         let cam_to_world = camera.world_to_camera.inverse();
         let eye = camera.position();
         let eye = Vec2::new(eye.x, eye.z);
-        let ids: Vec<Identity> = placed
-            .iter()
-            .map(|p| Identity {
-                character: p.character,
-                clip: p.clip,
-                frame: p.frame,
-                mirrored: p.mirrored,
-            })
-            .collect();
+        let ids: Vec<Identity> = placed.iter().map(DrawnPerson::identity).collect();
         let mut reason = "behind_background";
         for _ in 0..bg.attempts {
             let id = self.draw_identity(rng, fold, &ids);
