@@ -353,15 +353,7 @@ pub fn dress(built: &Built, garments: &[&Garment]) -> Result<Character> {
             indices.extend(t.iter().map(|&i| base + i));
         }
     }
-    let lift = -positions.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
-    let up = Vec3::new(0.0, lift, 0.0);
-    positions.iter_mut().for_each(|p| *p += up);
-    let mut skeleton = body.skeleton.clone();
-    for j in &mut skeleton.joints {
-        j.bind_world.w_axis += up.extend(0.0);
-    }
-    let mut anchors = body.anchors.clone();
-    anchors.iter_mut().for_each(|a| a.bind_position += up);
+    let (_, skeleton, anchors) = stand_on_floor(&mut positions, body);
     Ok(Character {
         id: body.id.clone(),
         skeleton,
@@ -534,6 +526,28 @@ impl SurfaceQuery {
             )
         })
     }
+}
+
+/// Lifts a dressed mesh so its lowest vertex (a sole, a hem) touches the floor `y = 0`, moving
+/// the body's skeleton and anchors with it; returns the lift and the moved skeleton and anchors.
+pub(crate) fn stand_on_floor(
+    positions: &mut [Vec3],
+    body: &Character,
+) -> (
+    f32,
+    crate::character::Skeleton,
+    Vec<crate::character::Anchor>,
+) {
+    let lift = -positions.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
+    let up = Vec3::new(0.0, lift, 0.0);
+    positions.iter_mut().for_each(|p| *p += up);
+    let mut skeleton = body.skeleton.clone();
+    for j in &mut skeleton.joints {
+        j.bind_world.w_axis += up.extend(0.0);
+    }
+    let mut anchors = body.anchors.clone();
+    anchors.iter_mut().for_each(|a| a.bind_position += up);
+    (lift, skeleton, anchors)
 }
 
 #[cfg(test)]

@@ -514,15 +514,7 @@ pub fn dress(built: &Built, outfit: &Outfit) -> Result<Dressed> {
         influences.extend(g.influences);
         indices.extend(g.indices.iter().map(|i| i + base));
     }
-    let lift = -positions.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
-    let up = Vec3::new(0.0, lift, 0.0);
-    positions.iter_mut().for_each(|p| *p += up);
-    let mut skeleton = body.skeleton.clone();
-    for j in &mut skeleton.joints {
-        j.bind_world.w_axis += up.extend(0.0);
-    }
-    let mut anchors = body.anchors.clone();
-    anchors.iter_mut().for_each(|a| a.bind_position += up);
+    let (lift, skeleton, anchors) = crate::clothes::stand_on_floor(&mut positions, body);
     Ok(Dressed {
         character: Character {
             id: body.id.clone(),
