@@ -28,6 +28,42 @@ fn round_i32(x: f32) -> i32 {
     i - ((i as f32) > t) as i32
 }
 
+/// The inverse map of one output row of a general warp (see [`Augmenter::warp`]).
+struct RowMap {
+    /// c·py and sn·py of the row.
+    cpy: f32,
+    spy: f32,
+    inv_s: f32,
+    /// −1 when flipped, else 1.
+    f: f32,
+    /// Intrinsics of the source.
+    k: Intrinsics,
+}
+
+crate::simd::avx2_dispatch!(
+    /// The source pixel of each output pixel of one row of a general warp (its inverse map,
+    /// nearest pixel), `u32::MAX` where it falls outside the source.
+    fn warp_row => warp_row_body(map: &RowMap, col: &[(f32, f32)], src: &mut [u32])
+);
+
+#[inline(always)]
+fn warp_row_body(map: &RowMap, col: &[(f32, f32)], src: &mut [u32]) {
+    let k = map.k;
+    let (iw, ih) = (k.width as i32, k.height as i32);
+    for (j, &(cpx, spx)) in src.iter_mut().zip(col) {
+        // Output pixel → offset in the full warped frame → source offset (inverse map).
+        let (rx, ry) = (map.inv_s * (cpx + map.spy), map.inv_s * (-spx + map.cpy));
+        let sx = round_i32(map.f * rx + k.cx);
+        let sy = round_i32(ry + k.cy);
+        let inside = sx >= 0 && sy >= 0 && sx < iw && sy < ih;
+        *j = if inside {
+            (sy * iw + sx) as u32
+        } else {
+            u32::MAX
+        };
+    }
+}
+
 /// Augmentation settings (defaults: the paper's pixel noise and rotation only).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AugmentConfig {
@@ -200,21 +236,23 @@ impl Augmenter {
         } else {
             for v in 0..oh {
                 let py = (v as u32 + origin[1]) as f32 - k.cy;
-                let (cpy, spy) = (c * py, sn * py);
                 let (drow, mrow) = (
                     &mut self.depth[v * ow..(v + 1) * ow],
                     &mut self.mask[v * ow..(v + 1) * ow],
                 );
-                for (u, &(cpx, spx)) in self.col.iter().enumerate() {
-                    // Output pixel → offset in the full warped frame → source offset (inverse
-                    // map).
-                    let (rx, ry) = (inv_s * (cpx + spy), inv_s * (-spx + cpy));
-                    let sx = round_i32(f * rx + k.cx);
-                    let sy = round_i32(ry + k.cy);
-                    if sx >= 0 && sy >= 0 && sx < iw && sy < ih {
-                        let j = sy as usize * iwu + sx as usize;
-                        drow[u] = s.depth[j];
-                        mrow[u] = s.mask[j];
+                let map = RowMap {
+                    cpy: c * py,
+                    spy: sn * py,
+                    inv_s,
+                    f,
+                    k,
+                };
+                self.src_col.resize(ow, 0);
+                warp_row(&map, &self.col, &mut self.src_col);
+                for ((d, m), &j) in drow.iter_mut().zip(mrow.iter_mut()).zip(&self.src_col) {
+                    if j != u32::MAX {
+                        *d = s.depth[j as usize];
+                        *m = s.mask[j as usize];
                     }
                 }
             }

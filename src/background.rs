@@ -511,6 +511,32 @@ impl BackgroundSet {
     pub fn is_embedded(&self) -> bool {
         self.embedded
     }
+
+    /// Frame `i`'s id, as samples record it: its path relative to the folder, or
+    /// `default/<name>` for the embedded set.
+    pub fn frame_id(&self, i: usize) -> String {
+        let path = &self.frames[i].0;
+        let rel = path
+            .strip_prefix(&self.dir)
+            .unwrap_or(path)
+            .to_string_lossy()
+            .into_owned();
+        if self.embedded {
+            format!("default/{rel}")
+        } else {
+            rel
+        }
+    }
+
+    /// The set named by a `--backgrounds` / `pipeline.backgrounds` value: `default` is the
+    /// embedded procedural set, anything else a folder.
+    pub fn open_source(source: &Path, config: &BackgroundConfig) -> Result<Self> {
+        if source.as_os_str() == "default" {
+            Self::embedded(config)
+        } else {
+            Self::open(source, config)
+        }
+    }
 }
 
 /// Reads `path` (a file name when `embedded`); `Ok(None)` when it does not exist.

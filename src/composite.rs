@@ -76,13 +76,51 @@ pub fn composite(
     match composite_into(body, background, config, &mut out)? {
         Some(scale) => Ok(Composited::Done { sample: out, scale }),
         None => Ok(Composited::Rejected {
-            scale: needed_scale(body, background, config.margin),
+            scale: needed_scale(
+                body,
+                background,
+                config.margin,
+                mask_bounds(&body.mask, body.intrinsics.width as usize),
+            ),
         }),
     }
 }
 
-fn needed_scale(body: &DepthSample, background: &[f32], margin: f32) -> f32 {
-    // Branch-free per pixel, eight independent running minima (vectorisable), then reduced.
+/// The smallest depth scale of the body's masked pixels within `bounds` (its mask bounds).
+fn needed_scale(
+    body: &DepthSample,
+    background: &[f32],
+    margin: f32,
+    bounds: Option<[usize; 4]>,
+) -> f32 {
+    let w = body.intrinsics.width as usize;
+    let Some([x0, x1, y0, y1]) = bounds else {
+        return 1.0;
+    };
+    let mut scale = 1.0f32;
+    for y in y0..y1 {
+        let r = y * w + x0..y * w + x1;
+        scale = scale.min(row_scale(
+            &body.mask[r.clone()],
+            &body.depth[r.clone()],
+            &background[r],
+            margin,
+        ));
+    }
+    scale
+}
+
+crate::simd::avx2_dispatch!(
+    /// The smallest depth scale that puts the masked pixels of one row `margin` in front of the
+    /// background (1 when they already are).
+    fn row_scale => row_scale_body(mask: &[u8], depth: &[f32], background: &[f32], margin: f32) -> f32
+);
+
+#[inline(always)]
+fn row_scale_body(mask: &[u8], depth: &[f32], background: &[f32], margin: f32) -> f32 {
+    // Eight independent running minima (branch-free, so it vectorises), then reduced.
+    let mut lanes = [1.0f32; 8];
+    let n = mask.len().min(depth.len()).min(background.len());
     let one = |m: u8, z: f32, b: f32| {
         let c = b - margin;
         if m != 0 && z > 0.0 && b > 0.0 && z > c {
@@ -91,27 +129,84 @@ fn needed_scale(body: &DepthSample, background: &[f32], margin: f32) -> f32 {
             1.0
         }
     };
-    let n = body.mask.len().min(body.depth.len()).min(background.len());
-    let (mask, depth, bg) = (&body.mask[..n], &body.depth[..n], &background[..n]);
-    let mut lanes = [1.0f32; 8];
-    let mut chunks = mask
-        .chunks_exact(8)
-        .zip(depth.chunks_exact(8).zip(bg.chunks_exact(8)));
-    for (m, (z, b)) in chunks.by_ref() {
-        if u64::from_ne_bytes(m.try_into().unwrap_or([0; 8])) == 0 {
-            continue;
-        }
+    let (m8, z8, b8) = (
+        mask[..n].chunks_exact(8),
+        depth[..n].chunks_exact(8),
+        background[..n].chunks_exact(8),
+    );
+    let tail = n - n % 8;
+    for ((m, z), b) in m8.zip(z8).zip(b8) {
         for (lane, ((&mj, &zj), &bj)) in lanes.iter_mut().zip(m.iter().zip(z).zip(b)) {
             let s = one(mj, zj, bj);
             *lane = if s < *lane { s } else { *lane };
         }
     }
     let mut scale = lanes.iter().copied().fold(1.0f32, f32::min);
-    let tail = n - n % 8;
     for i in tail..n {
-        scale = scale.min(one(mask[i], depth[i], bg[i]));
+        scale = scale.min(one(mask[i], depth[i], background[i]));
     }
     scale
+}
+
+crate::simd::avx2_dispatch!(
+    /// `out[i] = depth[i] · scale` where `mask[i]` is set (one row of the paste).
+    fn paste_row => paste_row_body(mask: &[u8], depth: &[f32], scale: f32, out: &mut [f32])
+);
+
+#[inline(always)]
+fn paste_row_body(mask: &[u8], depth: &[f32], scale: f32, out: &mut [f32]) {
+    for ((d, &z), &m) in out.iter_mut().zip(depth).zip(mask) {
+        *d = if m != 0 { z * scale } else { *d };
+    }
+}
+
+/// Bounds `[x0, x1, y0, y1]` (half-open) of the nonzero pixels of a mask of width `w`, `None`
+/// when it is empty.
+pub fn mask_bounds(mask: &[u8], w: usize) -> Option<[usize; 4]> {
+    let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+    for (y, row) in mask.chunks_exact(w.max(1)).enumerate() {
+        let Some(first) = first_nonzero(row) else {
+            continue;
+        };
+        let last = last_nonzero(row).unwrap_or(first);
+        x0 = x0.min(first);
+        x1 = x1.max(last + 1);
+        y0 = y0.min(y);
+        y1 = y + 1;
+    }
+    (x0 < x1).then_some([x0, x1, y0, y1])
+}
+
+/// Index of the first nonzero byte, skipping zero words eight bytes at a time.
+pub(crate) fn first_nonzero(row: &[u8]) -> Option<usize> {
+    let mut chunks = row.chunks_exact(8);
+    let mut base = 0;
+    for c in chunks.by_ref() {
+        if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
+            return c.iter().position(|m| *m != 0).map(|p| base + p);
+        }
+        base += 8;
+    }
+    chunks
+        .remainder()
+        .iter()
+        .position(|m| *m != 0)
+        .map(|p| base + p)
+}
+
+/// Index of the last nonzero byte.
+pub(crate) fn last_nonzero(row: &[u8]) -> Option<usize> {
+    let tail = row.len() % 8;
+    if let Some(p) = row[row.len() - tail..].iter().rposition(|m| *m != 0) {
+        return Some(row.len() - tail + p);
+    }
+    let body = &row[..row.len() - tail];
+    for (k, c) in body.chunks_exact(8).enumerate().rev() {
+        if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
+            return c.iter().rposition(|m| *m != 0).map(|p| k * 8 + p);
+        }
+    }
+    None
 }
 
 /// As [`composite`], writing into `out` (buffers reused); returns the body's depth scale, or
@@ -139,7 +234,8 @@ pub fn composite_into(
         k.width,
         k.height
     );
-    let mut scale = needed_scale(body, background, config.margin);
+    let bounds = mask_bounds(&body.mask, k.width as usize);
+    let mut scale = needed_scale(body, background, config.margin, bounds);
     if scale < 1.0 {
         match config.conflict {
             Conflict::Reject => return Ok(None),
@@ -152,29 +248,19 @@ pub fn composite_into(
         scale = 1.0;
     }
     out.intrinsics = k;
-    // The background, then the body's pixels over it (8-pixel mask words without a body pixel
-    // are skipped).
+    // The background, then the body's pixels over it, within the body's bounds.
     out.depth.clear();
     out.depth.extend_from_slice(background);
-    let words = n / 8;
-    for wi in 0..words {
-        let m = &body.mask[wi * 8..wi * 8 + 8];
-        if u64::from_ne_bytes(m.try_into().unwrap_or([0; 8])) == 0 {
-            continue;
-        }
-        let (src, dst) = (
-            &body.depth[wi * 8..wi * 8 + 8],
-            &mut out.depth[wi * 8..wi * 8 + 8],
-        );
-        for ((d, &z), &mj) in dst.iter_mut().zip(src).zip(m) {
-            if mj != 0 {
-                *d = z * scale;
-            }
-        }
-    }
-    for i in words * 8..n {
-        if body.mask[i] != 0 {
-            out.depth[i] = body.depth[i] * scale;
+    let w = k.width as usize;
+    if let Some([x0, x1, y0, y1]) = bounds {
+        for y in y0..y1 {
+            let r = y * w + x0..y * w + x1;
+            paste_row(
+                &body.mask[r.clone()],
+                &body.depth[r.clone()],
+                scale,
+                &mut out.depth[r],
+            );
         }
     }
     out.mask.clear();

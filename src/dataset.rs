@@ -242,11 +242,7 @@ impl Backgrounds {
             folds: fractions.unwrap_or(crate::split::DEFAULT_FRACTIONS),
             fold_policy: cfg.policy()?,
         };
-        let set = if cfg.source.as_os_str() == "default" {
-            BackgroundSet::embedded(&bc)?
-        } else {
-            BackgroundSet::open(&cfg.source, &bc)?
-        };
+        let set = BackgroundSet::open_source(&cfg.source, &bc)?;
         // Known floors from the frames' sidecars, else the RANSAC fit.
         let floors = (0..set.frames.len())
             .into_par_iter()
@@ -287,21 +283,6 @@ impl Backgrounds {
             attempts: cfg.placement_attempts,
             check: SoftRenderer::new(intrinsics, render::RenderOptions::default())?,
         })
-    }
-
-    /// The frame's id: its path relative to the folder, or `default/<name>` for the embedded set.
-    fn id(&self, frame: usize) -> String {
-        let path = &self.set.frames[frame].0;
-        let rel = path
-            .strip_prefix(&self.set.dir)
-            .unwrap_or(path)
-            .to_string_lossy()
-            .into_owned();
-        if self.set.is_embedded() {
-            format!("default/{rel}")
-        } else {
-            rel
-        }
     }
 }
 
@@ -523,7 +504,7 @@ impl Generator {
                         .into_par_iter()
                         .map(|i| {
                             Ok(PipelineFrame {
-                                id: b.id(i),
+                                id: b.set.frame_id(i),
                                 intrinsics: b.set.intrinsics,
                                 depth: b.set.load(i)?.depth,
                                 fold: b.set.frames[i].1,
@@ -1096,7 +1077,8 @@ impl Generator {
                     .backgrounds
                     .as_ref()
                     .expect("drawn on a background")
-                    .id(frame),
+                    .set
+                    .frame_id(frame),
                 floor: [floor.normal.x, floor.normal.y, floor.normal.z, floor.offset],
             }),
         };

@@ -33,10 +33,8 @@ impl Default for InpaintOptions {
 
 /// Pixel state bits. A pixel without `HOLE` has a value (known, or filled); `FROZEN` marks
 /// pixels whose arrival time is final (popped from the queue, or known and not on the front);
-/// `GRAD` marks pixels whose value gradient is cached in `vgrad`.
 const HOLE: u8 = 1;
 const FROZEN: u8 = 2;
-const GRAD: u8 = 4;
 /// Original (not filled) pixel: its arrival time is 0 and `t` is not read for it.
 const ORIGINAL: u8 = 8;
 
@@ -45,6 +43,8 @@ const ORIGINAL: u8 = 8;
 /// arrival order by less than this (an "untidy" priority queue, as in Yatziv et al. 2006,
 /// "O(N) implementation of the fast marching algorithm").
 const BUCKET: f32 = 0.125;
+/// Arrival time of a hole not reached yet.
+const FAR: f32 = 1e6;
 /// Buckets in the ring: a new arrival time is at most 1 above the one being processed.
 const RING: usize = 16;
 
@@ -67,16 +67,38 @@ struct Offset {
 #[derive(Debug, Default)]
 pub struct Inpainter {
     flags: Vec<u8>,
-    /// Arrival time of filled pixels (not read for original pixels, whose time is 0).
+    /// Arrival time per pixel: 0 for original pixels, the marching time for filled ones,
+    /// [`FAR`] for holes not filled yet.
     t: Vec<f32>,
-    /// Slope-limited value gradient per pixel, valid where `GRAD` is set.
-    vgrad: Vec<[f32; 2]>,
+    /// 1.0 where the pixel has a value (original or filled), 0.0 for holes (as `HOLE`, in the
+    /// form the vectorised window sum reads).
+    known: Vec<f32>,
+    /// Slope-limited value gradient per pixel (x and y): of the original values for original
+    /// pixels, and for a filled pixel as of when it was filled.
+    gx: Vec<f32>,
+    gy: Vec<f32>,
     holes: Vec<u32>,
     /// Ring of FIFO buckets of the arrival-time queue.
     buckets: Vec<Vec<u32>>,
     window: Vec<Offset>,
+    /// The window as rows of 8 lanes (dx = −3 ..= 4) for the vectorised interior sum, when
+    /// the radius is at most 3.
+    lanes: Vec<LaneRow>,
     window_radius: u32,
     window_width: usize,
+}
+
+/// One row (fixed dy) of the fill window, 8 lanes for dx = −3 ..= 4; lanes outside the disk
+/// (and the centre) have `inside` false and zero weights.
+#[derive(Debug, Clone, Copy, Default)]
+struct LaneRow {
+    dy: i32,
+    rx: [f32; 8],
+    ry: [f32; 8],
+    inv_d: [f32; 8],
+    inv_d2: [f32; 8],
+    /// 1 for lanes in the disk, else 0.
+    inside: [f32; 8],
 }
 
 /// Arrival time at a pixel from the arrival times of one horizontal and one vertical neighbour
@@ -133,9 +155,32 @@ impl Inpainter {
             "inpaint: the {width}×{height} image has no valid pixel to fill from"
         );
         self.prepare_window(options.radius, w);
-        if self.t.len() < w * h {
-            self.t.resize(w * h, 0.0);
-            self.vgrad.resize(w * h, [0.0; 2]);
+        // Original pixels have time 0; holes are "far" (1e6) until filled, when they get their
+        // arrival time. Hole values read as 0 until filled, so that the window sum never sees
+        // a non-finite value.
+        self.t.clear();
+        self.t.extend(
+            self.flags
+                .iter()
+                .map(|f| if *f == HOLE { FAR } else { 0.0 }),
+        );
+        self.known.clear();
+        self.known.extend(
+            self.flags
+                .iter()
+                .map(|f| if *f == HOLE { 0.0 } else { 1.0 }),
+        );
+        for &i in &self.holes {
+            values[i as usize] = 0.0;
+        }
+        self.gx.resize(w * h, 0.0);
+        self.gy.resize(w * h, 0.0);
+        for y in 0..h {
+            gradient_row(values, &self.known, [w, h], y, &mut self.gx, &mut self.gy);
+            for x in [0, w - 1] {
+                let q = y * w + x;
+                [self.gx[q], self.gy[q]] = self.value_gradient(values, q, w, h);
+            }
         }
         self.buckets.resize_with(RING, Vec::new);
         for b in &mut self.buckets {
@@ -185,6 +230,8 @@ impl Inpainter {
                     self.t[n] = t;
                     values[n] = self.fill_value(values, n, w, h);
                     self.flags[n] = 0;
+                    self.known[n] = 1.0;
+                    [self.gx[n], self.gy[n]] = self.value_gradient(values, n, w, h);
                     filled += 1;
                     // Times below the current bucket's end go to the current bucket.
                     let b = ((t / BUCKET) as u64).max(level);
@@ -227,6 +274,26 @@ impl Inpainter {
                 }
             }
         }
+        self.lanes.clear();
+        if r <= 3 {
+            for dy in -r..=r {
+                let mut row = LaneRow {
+                    dy,
+                    ..Default::default()
+                };
+                for (l, dx) in (-3..=4).enumerate() {
+                    let d2 = (dx * dx + dy * dy) as f32;
+                    if (dx, dy) != (0, 0) && d2 <= (r * r) as f32 {
+                        row.rx[l] = -dx as f32;
+                        row.ry[l] = -dy as f32;
+                        row.inv_d[l] = 1.0 / d2.sqrt();
+                        row.inv_d2[l] = 1.0 / d2;
+                        row.inside[l] = 1.0;
+                    }
+                }
+                self.lanes.push(row);
+            }
+        }
         self.window_radius = radius;
         self.window_width = width;
     }
@@ -234,40 +301,29 @@ impl Inpainter {
     /// Arrival time of a pixel with a value (0 for original pixels).
     #[inline]
     fn time(&self, j: usize) -> f32 {
-        if self.flags[j] & ORIGINAL != 0 {
-            0.0
-        } else {
-            self.t[j]
-        }
+        self.t[j]
     }
 
-    /// Arrival time of neighbour `j`, 1e6 when it is a hole.
+    /// Arrival time of neighbour `j`, [`FAR`] when it is a hole.
     #[inline]
     fn time_or_far(&self, j: usize) -> f32 {
-        let f = self.flags[j];
-        if f & HOLE != 0 {
-            1e6
-        } else if f & ORIGINAL != 0 {
-            0.0
-        } else {
-            self.t[j]
-        }
+        self.t[j]
     }
 
     /// Smallest eikonal solution over the four quadrants of non-hole neighbours.
     fn arrival(&self, i: usize, w: usize, h: usize) -> f32 {
         let (x, y) = (i % w, i / w);
-        let left = if x > 0 { self.time_or_far(i - 1) } else { 1e6 };
+        let left = if x > 0 { self.time_or_far(i - 1) } else { FAR };
         let right = if x + 1 < w {
             self.time_or_far(i + 1)
         } else {
-            1e6
+            FAR
         };
-        let up = if y > 0 { self.time_or_far(i - w) } else { 1e6 };
+        let up = if y > 0 { self.time_or_far(i - w) } else { FAR };
         let down = if y + 1 < h {
             self.time_or_far(i + w)
         } else {
-            1e6
+            FAR
         };
         solve_eikonal(left.min(right), up.min(down))
     }
@@ -294,46 +350,39 @@ impl Inpainter {
         let gx = self.time_gradient(ti, (xu > 0).then(|| i - 1), (xu + 1 < w).then(|| i + 1));
         let gy = self.time_gradient(ti, (yu > 0).then(|| i - w), (yu + 1 < h).then(|| i + w));
         let r = self.window_radius.max(1) as i32;
-        let interior = x >= r && y >= r && x + r < w as i32 && y + r < h as i32;
+        // The lane rows reach dx = 4 on the right.
+        let reach = if self.lanes.is_empty() { r } else { r.max(4) };
+        let interior = x >= r && y >= r && x + reach < w as i32 && y + r < h as i32;
         if !interior {
             return self.fill_value_border(values, i, w, h, [gx, gy], ti);
         }
-        // Away from the image border: first the gradients of the window's pixels with a value,
-        // then a branch-free weighted sum (holes get weight 0), which avoids mispredicted
-        // branches on the irregular hole pattern.
-        for k in 0..self.window.len() {
-            let q = (i as isize + self.window[k].di) as usize;
-            let f = self.flags[q];
-            if f & (HOLE | GRAD) == 0 {
-                self.vgrad[q] = self.value_gradient(values, q, w, h);
-                self.flags[q] = f | GRAD;
-            }
+        // Away from the image border: a branch-free weighted sum (holes get weight 0), which
+        // avoids mispredicted branches on the irregular hole pattern.
+        let px = Pixels {
+            known: &self.known,
+            t: &self.t,
+            values,
+            gx: &self.gx,
+            gy: &self.gy,
+        };
+        if !self.lanes.is_empty() {
+            return window_sum(&px, &self.lanes, i, w, [gx, gy], ti);
         }
         let (mut sum, mut wsum) = (0.0f32, 0.0f32);
         let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        let (flags, times, vgrad) = (&self.flags[..], &self.t[..], &self.vgrad[..]);
         for o in &self.window {
             let q = (i as isize + o.di) as usize;
-            let f = flags[q];
-            let known = f & HOLE == 0;
-            // r = p − q; direction weight |r·∇T| / |r| (floored so that flat fronts still fill).
+            if px.known[q] == 0.0 {
+                continue;
+            }
             let dir = ((o.rx * gx + o.ry * gy).abs() * o.inv_d).max(1e-3);
-            let tq = if f & ORIGINAL != 0 { 0.0 } else { times[q] };
-            let lev = 1.0 / (1.0 + (tq - ti).abs());
-            let wq = if known { dir * o.inv_d2 * lev } else { 0.0 };
-            let g = vgrad[q];
-            let vq = if known { values[q] } else { 0.0 };
-            let est = vq + g[0] * o.rx + g[1] * o.ry;
-            sum += wq * if known { est } else { 0.0 };
+            let lev = 1.0 / (1.0 + (px.t[q] - ti).abs());
+            let wq = dir * o.inv_d2 * lev;
+            let vq = values[q];
+            sum += wq * (vq + px.gx[q] * o.rx + px.gy[q] * o.ry);
             wsum += wq;
-            // Plain comparisons (no NaN handling needed: known values are finite).
-            let (vlo, vhi) = if known {
-                (vq, vq)
-            } else {
-                (f32::INFINITY, f32::NEG_INFINITY)
-            };
-            lo = if vlo < lo { vlo } else { lo };
-            hi = if vhi > hi { vhi } else { hi };
+            lo = lo.min(vq);
+            hi = hi.max(vq);
         }
         if wsum > 0.0 {
             (sum / wsum).clamp(lo, hi)
@@ -367,18 +416,10 @@ impl Inpainter {
                 continue;
             }
             let dir = ((o.rx * gx + o.ry * gy).abs() * o.inv_d).max(1e-3);
-            let tq = if f & ORIGINAL != 0 { 0.0 } else { self.t[q] };
-            let lev = 1.0 / (1.0 + (tq - ti).abs());
+            let lev = 1.0 / (1.0 + (self.t[q] - ti).abs());
             let wq = dir * o.inv_d2 * lev;
             let vq = values[q];
-            let g = if f & GRAD != 0 {
-                self.vgrad[q]
-            } else {
-                let g = self.value_gradient(values, q, w, h);
-                self.vgrad[q] = g;
-                self.flags[q] = f | GRAD;
-                g
-            };
+            let g = [self.gx[q], self.gy[q]];
             sum += wq * (vq + g[0] * o.rx + g[1] * o.ry);
             wsum += wq;
             lo = lo.min(vq);
@@ -418,6 +459,143 @@ impl Inpainter {
             axis((x > 0).then(|| q - 1), (x + 1 < w).then(|| q + 1)),
             axis((y > 0).then(|| q - w), (y + 1 < h).then(|| q + w)),
         ]
+    }
+}
+
+/// Slope-limited difference along one axis (see [`Inpainter::value_gradient`]) from the
+/// one-sided differences `back`, `fwd` and whether each side has a value (1 or 0).
+#[inline(always)]
+fn minmod(back: f32, fwd: f32, kb: f32, kf: f32) -> f32 {
+    let smaller = if back.abs() < fwd.abs() { back } else { fwd };
+    let both = if back * fwd > 0.0 { smaller } else { 0.0 };
+    kb * kf * both + kb * (1.0 - kf) * back + kf * (1.0 - kb) * fwd
+}
+
+crate::simd::avx2_dispatch!(
+    /// The value gradients of row `y`'s columns 1 ..= w − 2 of a `w × h` image (the two
+    /// border columns are left to the caller). Values of holes must be finite.
+    fn gradient_row => gradient_row_body(
+        values: &[f32],
+        known: &[f32],
+        size: [usize; 2],
+        y: usize,
+        gx: &mut [f32],
+        gy: &mut [f32],
+    )
+);
+
+#[inline(always)]
+fn gradient_row_body(
+    values: &[f32],
+    known: &[f32],
+    [w, h]: [usize; 2],
+    y: usize,
+    gx: &mut [f32],
+    gy: &mut [f32],
+) {
+    if w < 3 {
+        return;
+    }
+    let n = w - 2;
+    fn at(img: &[f32], w: usize, n: usize, r: usize, dx: usize) -> &[f32] {
+        &img[r * w + dx..r * w + dx + n]
+    }
+    let at = |img, r, dx| at(img, w, n, r, dx);
+    let (vl, vc, vr) = (at(values, y, 0), at(values, y, 1), at(values, y, 2));
+    let (kl, kr) = (at(known, y, 0), at(known, y, 2));
+    let gxr = &mut gx[y * w + 1..y * w + 1 + n];
+    for j in 0..n {
+        gxr[j] = minmod(vc[j] - vl[j], vr[j] - vc[j], kl[j], kr[j]);
+    }
+    let row = |r: usize| (at(values, r, 1), at(known, r, 1));
+    let up = y.checked_sub(1).map(row);
+    let down = (y + 1 < h).then(|| row(y + 1));
+    let gyr = &mut gy[y * w + 1..y * w + 1 + n];
+    match (up, down) {
+        (Some((vu, ku)), Some((vd, kd))) => {
+            for j in 0..n {
+                gyr[j] = minmod(vc[j] - vu[j], vd[j] - vc[j], ku[j], kd[j]);
+            }
+        }
+        (Some((vu, ku)), None) => {
+            for j in 0..n {
+                gyr[j] = ku[j] * (vc[j] - vu[j]);
+            }
+        }
+        (None, Some((vd, kd))) => {
+            for j in 0..n {
+                gyr[j] = kd[j] * (vd[j] - vc[j]);
+            }
+        }
+        (None, None) => gyr.fill(0.0),
+    }
+}
+
+/// The per-pixel state the window sum reads.
+struct Pixels<'a> {
+    /// 1 where the pixel has a value (known or filled), 0 for holes.
+    known: &'a [f32],
+    t: &'a [f32],
+    values: &'a [f32],
+    gx: &'a [f32],
+    gy: &'a [f32],
+}
+
+crate::simd::avx2_dispatch!(
+    /// Telea's weighted mean over the window of interior hole pixel `i` (time `ti`, marching
+    /// normal `g`), 8 lanes per window row.
+    fn window_sum => window_sum_body(
+        px: &Pixels,
+        lanes: &[LaneRow],
+        i: usize,
+        w: usize,
+        g: [f32; 2],
+        ti: f32,
+    ) -> f32
+);
+
+#[inline(always)]
+fn window_sum_body(
+    px: &Pixels,
+    lanes: &[LaneRow],
+    i: usize,
+    w: usize,
+    [gx, gy]: [f32; 2],
+    ti: f32,
+) -> f32 {
+    // Arithmetic only (no branches or selects), so that each window row is one vector
+    // operation per step: holes and lanes outside the disk have weight 0 through `known` and
+    // `inv_d2`, and are pushed out of the min/max by ±1e30.
+    let (mut sum, mut wsum) = ([0.0f32; 8], [0.0f32; 8]);
+    let (mut lo, mut hi) = ([f32::INFINITY; 8], [f32::NEG_INFINITY; 8]);
+    for row in lanes {
+        let start = (i as isize + row.dy as isize * w as isize - 3) as usize;
+        let lanes8 = |x: &[f32]| -> [f32; 8] { x[start..start + 8].try_into().unwrap_or([0.0; 8]) };
+        let (k, t, v) = (lanes8(px.known), lanes8(px.t), lanes8(px.values));
+        let (qx, qy) = (lanes8(px.gx), lanes8(px.gy));
+        for l in 0..8 {
+            let known = k[l] * row.inside[l];
+            // r = p − q; direction weight |r·∇T| / |r| (floored so that flat fronts still fill).
+            let d = (row.rx[l] * gx + row.ry[l] * gy).abs() * row.inv_d[l];
+            let dir = if d > 1e-3 { d } else { 1e-3 };
+            let lev = 1.0 / (1.0 + (t[l] - ti).abs());
+            let wq = known * dir * row.inv_d2[l] * lev;
+            let est = v[l] + qx[l] * row.rx[l] + qy[l] * row.ry[l];
+            sum[l] += wq * est;
+            wsum[l] += wq;
+            let far = (1.0 - known) * 1e30;
+            let (vlo, vhi) = (v[l] + far, v[l] - far);
+            lo[l] = if vlo < lo[l] { vlo } else { lo[l] };
+            hi[l] = if vhi > hi[l] { vhi } else { hi[l] };
+        }
+    }
+    let total: f32 = wsum.iter().sum();
+    if total > 0.0 {
+        let lo = lo.iter().copied().fold(f32::INFINITY, f32::min);
+        let hi = hi.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        (sum.iter().sum::<f32>() / total).clamp(lo, hi)
+    } else {
+        0.0
     }
 }
 

@@ -61,6 +61,7 @@ pub mod room;
 pub mod rpm;
 pub mod sample;
 pub mod shard;
+pub mod simd;
 pub mod skin;
 pub mod split;
 #[cfg(feature = "train")]

@@ -26,8 +26,9 @@
 //!   represent): each pixel is dropped with probability `random_dropout`.
 //! - Range: depth outside `range` is no data.
 //!
-//! Gaussian draws use an 8-term Irwin–Hall sum (unit variance, tails cut at ±4.9σ), cheap
-//! enough to noise every pixel of a frame in well under a millisecond.
+//! Gaussian draws use an 8-term Irwin–Hall sum (unit variance, tails cut at ±4.9σ) of 16-bit
+//! values hashed from the pixel index and a per-call key (counter-based, so they vectorise);
+//! the rare events (edge, grazing and random dropout) draw from the sequential generator.
 
 use crate::camera::Intrinsics;
 use crate::rng::Rng;
@@ -46,10 +47,17 @@ pub struct AxialNoise {
 impl AxialNoise {
     /// σ in meters at depth `z` (meters) and incidence angle `theta` (radians).
     pub fn sigma(&self, z: f32, theta: f32) -> f32 {
+        self.sigma_with(z, pow(z, self.angle_pow), theta)
+    }
+
+    /// [`Self::sigma`] with `z^angle_pow` given.
+    #[inline]
+    fn sigma_with(&self, z: f32, zpow: f32, theta: f32) -> f32 {
         let t = theta.clamp(0.0, 1.5);
-        let angle = self.angle_coeff * pow(z, self.angle_pow) * t * t
-            / ((std::f32::consts::FRAC_PI_2 - t) * (std::f32::consts::FRAC_PI_2 - t));
-        (self.c0 + self.c1 * z + self.c2 * (z - self.z0) * (z - self.z0) + angle).max(0.0)
+        let q = std::f32::consts::FRAC_PI_2 - t;
+        let angle = self.angle_coeff * zpow * t * t / (q * q);
+        let dz = z - self.z0;
+        (self.c0 + self.c1 * z + self.c2 * dz * dz + angle).max(0.0)
     }
 }
 
@@ -151,15 +159,42 @@ impl NoiseModel {
     }
 }
 
-/// Standard normal from an 8-term Irwin–Hall sum of 16-bit uniforms.
-fn fast_normal(rng: &mut Rng) -> f32 {
-    let (a, b) = (rng.next_u64(), rng.next_u64());
+/// A 32-bit integer hash with good avalanche (Wellons' "lowbias32" constants): the source of
+/// the per-pixel Gaussian draws, which, unlike a sequential generator, vectorises.
+#[inline(always)]
+fn hash32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^ (x >> 16)
+}
+
+/// Standard normal for counter `c` of stream `key`: an 8-term Irwin–Hall sum of the 16-bit
+/// halves of four hashes. The two key halves enter before and after a hash, so that different
+/// keys give unrelated draws (not the same draws at permuted counters).
+#[inline(always)]
+fn hashed_normal(key: u64, c: u32) -> f32 {
+    let base = hash32(hash32(c ^ key as u32) ^ (key >> 32) as u32);
     let mut s = 0u32;
-    for k in 0..4 {
-        s += ((a >> (16 * k)) & 0xFFFF) as u32 + ((b >> (16 * k)) & 0xFFFF) as u32;
+    for r in 0..4u32 {
+        let h = hash32(base ^ r.wrapping_mul(0x9e37_79b9));
+        s += (h & 0xffff) + (h >> 16);
     }
     // Mean 8·32767.5, variance 8·(65536² − 1)/12.
     (s as f32 - 262_140.0) * (1.0 / 53_509.9)
+}
+
+crate::simd::avx2_dispatch!(
+    /// `out[j]` = the standard normal of pixel `first + j` in stream `key`.
+    fn gaussians => gaussians_body(key: u64, first: u32, out: &mut [f32])
+);
+
+#[inline(always)]
+fn gaussians_body(key: u64, first: u32, out: &mut [f32]) {
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = hashed_normal(key, first.wrapping_add(j as u32));
+    }
 }
 
 /// Uniform in [0, 1) as f32 (24 bits).
@@ -182,6 +217,280 @@ pub struct Noiser {
     /// Per row of the frame: the columns `[first, last + 1)` of its masked pixels (empty rows
     /// have first ≥ last).
     spans: Vec<(u32, u32)>,
+    rows: RowWork,
+}
+
+/// Per-row buffers of [`Noiser::apply`]: the visited columns `lo..hi` of one row, their
+/// neighbours, and the per-pixel terms computed before the random draws.
+#[derive(Debug, Default)]
+struct RowWork {
+    /// Depth of columns `lo − 1 ..= hi` (0 outside the image).
+    z: Vec<f32>,
+    /// Depth of the rows above and below, columns `lo..hi` (0 outside the image).
+    up: Vec<f32>,
+    down: Vec<f32>,
+    /// `z^p` of the axial model's angle term.
+    zpow: Vec<f32>,
+    /// The farthest neighbour across a depth jump, 0 when the pixel is not on an edge.
+    other: Vec<f32>,
+    /// Grazing-angle dropout probability (0 below `grazing_deg`).
+    graze: Vec<f32>,
+    /// Axial σ at the pixel's depth and incidence angle.
+    sigma: Vec<f32>,
+    /// A standard normal draw per pixel.
+    gauss: Vec<f32>,
+    /// The pixel got Gaussian noise and still needs quantization and the range test.
+    quantize: Vec<bool>,
+    /// The pixel is to be noised: it has depth, is not in the projector's shadow and (with a
+    /// mask) is a masked pixel or a 4-neighbour of one.
+    candidate: Vec<bool>,
+}
+
+impl RowWork {
+    /// Loads columns `lo..hi` of row `y` and its neighbours from `depth` (`w × h`).
+    fn load(&mut self, depth: &[f32], w: usize, h: usize, y: usize, lo: usize, hi: usize) {
+        let n = hi - lo;
+        let row = &depth[y * w..(y + 1) * w];
+        self.z.clear();
+        self.z.push(if lo > 0 { row[lo - 1] } else { 0.0 });
+        self.z.extend_from_slice(&row[lo..hi]);
+        self.z.push(if hi < w { row[hi] } else { 0.0 });
+        let neighbour = |v: &mut Vec<f32>, r: Option<usize>| {
+            v.clear();
+            match r {
+                Some(r) => v.extend_from_slice(&depth[r * w + lo..r * w + hi]),
+                None => v.resize(n, 0.0),
+            }
+        };
+        neighbour(&mut self.up, y.checked_sub(1));
+        neighbour(&mut self.down, (y + 1 < h).then_some(y + 1));
+        for v in [
+            &mut self.zpow,
+            &mut self.other,
+            &mut self.graze,
+            &mut self.sigma,
+            &mut self.gauss,
+        ] {
+            v.resize(n.max(v.len()), 0.0);
+        }
+        self.quantize.resize(n.max(self.quantize.len()), false);
+        self.candidate.resize(n.max(self.candidate.len()), false);
+    }
+}
+
+crate::simd::avx2_dispatch!(
+    /// `rows.candidate` of row `y`'s columns `lo..hi` (after [`RowWork::load`]; the frame is
+    /// `w × h`): depth, no shadow, and near the mask when there is one.
+    fn candidates => candidates_body(
+        rows: &mut RowWork,
+        mask: Option<&[u8]>,
+        shadow: &[bool],
+        size: [usize; 2],
+        y: usize,
+        span: [usize; 2],
+    )
+);
+
+#[inline(always)]
+fn candidates_body(
+    rows: &mut RowWork,
+    mask: Option<&[u8]>,
+    shadow: &[bool],
+    [w, h]: [usize; 2],
+    y: usize,
+    [lo, hi]: [usize; 2],
+) {
+    let n = hi - lo;
+    let out = &mut rows.candidate[..n];
+    if let Some(m) = mask {
+        let row = |r: usize| &m[r * w + lo..r * w + hi];
+        let cur = row(y);
+        for (c, &v) in out.iter_mut().zip(cur) {
+            *c = v != 0;
+        }
+        for (c, &v) in out[1..].iter_mut().zip(&cur[..n - 1]) {
+            *c |= v != 0;
+        }
+        for (c, &v) in out[..n - 1].iter_mut().zip(&cur[1..]) {
+            *c |= v != 0;
+        }
+        if lo > 0 {
+            out[0] |= m[y * w + lo - 1] != 0;
+        }
+        if hi < w {
+            out[n - 1] |= m[y * w + hi] != 0;
+        }
+        for r in [y.checked_sub(1), (y + 1 < h).then_some(y + 1)]
+            .into_iter()
+            .flatten()
+        {
+            for (c, &v) in out.iter_mut().zip(row(r)) {
+                *c |= v != 0;
+            }
+        }
+    } else {
+        out.fill(true);
+    }
+    let z = &rows.z[1..n + 1];
+    let shadow = &shadow[y * w + lo..y * w + hi];
+    for ((c, &z), &s) in out.iter_mut().zip(z).zip(shadow) {
+        *c = *c && z > 0.0 && !s;
+    }
+}
+
+/// The exponent of the axial model's angle term, resolved once per call so that the per-pixel
+/// loop has no branch on it.
+#[derive(Debug, Clone, Copy)]
+enum PowKind {
+    InvSqrt,
+    Sqrt,
+    ThreeHalves,
+    One,
+    Other(f32),
+}
+
+impl PowKind {
+    fn of(p: f32) -> Self {
+        match p {
+            -0.5 => Self::InvSqrt,
+            0.5 => Self::Sqrt,
+            1.5 => Self::ThreeHalves,
+            1.0 => Self::One,
+            _ => Self::Other(p),
+        }
+    }
+
+    /// `out[j] = z[j]^p`.
+    fn apply(self, z: &[f32], out: &mut [f32]) {
+        let pairs = out.iter_mut().zip(z);
+        match self {
+            Self::InvSqrt => pairs.for_each(|(o, z)| *o = 1.0 / z.sqrt()),
+            Self::Sqrt => pairs.for_each(|(o, z)| *o = z.sqrt()),
+            Self::ThreeHalves => pairs.for_each(|(o, z)| *o = z * z.sqrt()),
+            Self::One => pairs.for_each(|(o, z)| *o = *z),
+            Self::Other(p) => pairs.for_each(|(o, z)| *o = pow(*z, p)),
+        }
+    }
+}
+
+/// Scan steps of the projector-shadow scan whose disparities are computed at once.
+const SHADOW_BLOCK: usize = 64;
+
+crate::simd::avx2_dispatch!(
+    /// `out[j] = fb / z[j]` (the projector disparity; values for z ≤ 0 are not used).
+    fn disparities => disparities_body(z: &[f32], fb: f32, out: &mut [f32])
+);
+
+#[inline(always)]
+fn disparities_body(z: &[f32], fb: f32, out: &mut [f32]) {
+    for (o, &z) in out.iter_mut().zip(z) {
+        *o = fb / z;
+    }
+}
+
+crate::simd::avx2_dispatch!(
+    /// Disparity quantization and the valid range, on the pixels of `row` flagged in `noised`.
+    fn quantize => quantize_body(row: &mut [f32], noised: &[bool], model: &NoiseModel, fb: f32)
+);
+
+#[inline(always)]
+fn quantize_body(row: &mut [f32], noised: &[bool], model: &NoiseModel, fb: f32) {
+    let [r0, r1] = model.range;
+    let in_range = |z: f32| if z >= r0 && z <= r1 { z } else { 0.0 };
+    match model.disparity_step {
+        Some(step) => {
+            let (inv_step, fb_step) = (1.0 / step, fb / step);
+            for (v, &q) in row.iter_mut().zip(noised) {
+                let disp = fb / v.max(1e-3);
+                // Nearest lattice step (disparity is positive, so truncating after adding a
+                // half rounds to nearest, without a libm call).
+                let steps = ((disp * inv_step + 0.5) as i32).max(1) as f32;
+                let zq = in_range(fb_step / steps);
+                *v = if q { zq } else { *v };
+            }
+        }
+        None => {
+            for (v, &q) in row.iter_mut().zip(noised) {
+                let zq = in_range(*v);
+                *v = if q { zq } else { *v };
+            }
+        }
+    }
+}
+
+crate::simd::avx2_dispatch!(
+    /// The per-pixel terms of one row (`rows.other`, `rows.graze`, `rows.sigma` for its `n`
+    /// visited columns) from the depth around each pixel: `rx` holds the ray x of columns
+    /// `lo − 1 ..= hi`, `ry` the ray y of rows `y − 1 ..= y + 1`.
+    fn geometry => geometry_body(
+    rows: &mut RowWork,
+    rx: &[f32],
+    ry: &[f32],
+    model: &NoiseModel,
+    cos_graze: f32,
+    lim: f32,
+    n: usize,
+));
+
+#[inline(always)]
+fn geometry_body(
+    rows: &mut RowWork,
+    rx: &[f32],
+    ry: &[f32],
+    model: &NoiseModel,
+    cos_graze: f32,
+    lim: f32,
+    n: usize,
+) {
+    let a = model.axial;
+    let (ry0, ry1, ry2) = (ry[0], ry[1], ry[2]);
+    let graze_span = 1.0 / (std::f32::consts::FRAC_PI_2 - lim);
+    // Every slice has exactly n elements, so the loop has no bounds checks and vectorises.
+    let (zl_, zc_, zr_) = (&rows.z[..n], &rows.z[1..n + 1], &rows.z[2..n + 2]);
+    let (rxl, rxc, rxr) = (&rx[..n], &rx[1..n + 1], &rx[2..n + 2]);
+    let (up, down, zpow) = (&rows.up[..n], &rows.down[..n], &rows.zpow[..n]);
+    let (other, graze, sigma) = (
+        &mut rows.other[..n],
+        &mut rows.graze[..n],
+        &mut rows.sigma[..n],
+    );
+    for j in 0..n {
+        let (l, z, r, u, d) = (zl_[j], zc_[j], zr_[j], up[j], down[j]);
+        // The farthest neighbour across a jump (for flying pixels and edge dropout), if any.
+        let jump = model.edge_jump * z;
+        let (mut far, mut gap) = (0.0f32, jump);
+        for nb in [l, r, u, d] {
+            let g = (nb - z).abs();
+            let take = nb > 0.0 && g > gap;
+            far = if take { nb } else { far };
+            gap = if take { g } else { gap };
+        }
+        other[j] = far;
+        // Incidence angle from the local surface (neighbours on the same surface).
+        let same = |nb: f32| nb > 0.0 && (nb - z).abs() <= jump;
+        let (sl, sr, su, sd) = (same(l), same(r), same(u), same(d));
+        let zl = if sl { l } else { z };
+        let zr = if sr { r } else { z };
+        let zu = if su { u } else { z };
+        let zd = if sd { d } else { z };
+        let (rx0, rx1, rx2) = (rxl[j], rxc[j], rxr[j]);
+        // Tangents along the row and the column, their normal, and the viewing ray.
+        let (ax, ay, az) = (rx2 * zr - rx0 * zl, ry1 * (zr - zl), zr - zl);
+        let (bx, by, bz) = (rx1 * (zd - zu), ry2 * zd - ry0 * zu, zd - zu);
+        let (nx, ny, nz) = (ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx);
+        let dot = (nx * rx1 + ny * ry1 + nz).abs();
+        let norms = (nx * nx + ny * ny + nz * nz) * (rx1 * rx1 + ry1 * ry1 + 1.0);
+        let c = (dot / norms.sqrt().max(1e-12)).min(1.0);
+        let surface = (sl || sr) && (su || sd);
+        let c = if surface { c } else { 1.0 };
+        let t = if surface { acos_unit(c) } else { 0.0 };
+        graze[j] = if c < cos_graze {
+            (t - lim) * graze_span
+        } else {
+            0.0
+        };
+        sigma[j] = a.sigma_with(z, zpow[j], t);
+    }
 }
 
 /// Column span `[first, last + 1)` of the nonzero pixels of each row of `mask` (empty rows get
@@ -190,11 +499,11 @@ fn mask_spans(mask: &[u8], w: usize, spans: &mut Vec<(u32, u32)>) -> Option<[usi
     spans.clear();
     let (mut x0, mut x1, mut y0, mut y1) = (w, 0, usize::MAX, 0);
     for (y, row) in mask.chunks_exact(w).enumerate() {
-        let Some(first) = first_nonzero(row) else {
+        let Some(first) = crate::composite::first_nonzero(row) else {
             spans.push((w as u32, 0));
             continue;
         };
-        let last = last_nonzero(row).unwrap_or(first);
+        let last = crate::composite::last_nonzero(row).unwrap_or(first);
         spans.push((first as u32, last as u32 + 1));
         x0 = x0.min(first);
         x1 = x1.max(last + 1);
@@ -202,38 +511,6 @@ fn mask_spans(mask: &[u8], w: usize, spans: &mut Vec<(u32, u32)>) -> Option<[usi
         y1 = y + 1;
     }
     (x0 < x1).then_some([x0, x1, y0, y1])
-}
-
-/// Index of the first nonzero byte, skipping zero words eight bytes at a time.
-fn first_nonzero(row: &[u8]) -> Option<usize> {
-    let mut chunks = row.chunks_exact(8);
-    let mut base = 0;
-    for c in chunks.by_ref() {
-        if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
-            return c.iter().position(|m| *m != 0).map(|p| base + p);
-        }
-        base += 8;
-    }
-    chunks
-        .remainder()
-        .iter()
-        .position(|m| *m != 0)
-        .map(|p| base + p)
-}
-
-/// Index of the last nonzero byte.
-fn last_nonzero(row: &[u8]) -> Option<usize> {
-    let tail = row.len() % 8;
-    if let Some(p) = row[row.len() - tail..].iter().rposition(|m| *m != 0) {
-        return Some(row.len() - tail + p);
-    }
-    let body = &row[..row.len() - tail];
-    for (k, c) in body.chunks_exact(8).enumerate().rev() {
-        if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
-            return c.iter().rposition(|m| *m != 0).map(|p| k * 8 + p);
-        }
-    }
-    None
 }
 
 impl Noiser {
@@ -283,7 +560,6 @@ impl Noiser {
         let fb = model.disparity_focal.unwrap_or(k.fx) * model.projector_baseline.unwrap_or(0.075);
         let cos_graze = model.grazing_deg.to_radians().cos();
         let lim = model.grazing_deg.to_radians();
-        let any_shadow = !self.shadowed.is_empty();
         // The same arithmetic as `Intrinsics::unproject`, once per column and row.
         self.ray_x.clear();
         self.ray_x
@@ -291,7 +567,11 @@ impl Noiser {
         self.ray_y.clear();
         self.ray_y
             .extend((-1..=h as i64).map(|v| (v as f32 - k.cy) / k.fy));
-        let at = |rx: f32, ry: f32, z: f32| glam::Vec3::new(rx * z, ry * z, z);
+        let pow_kind = PowKind::of(model.axial.angle_pow);
+        // The Gaussian draws' stream: one draw of `rng`, then a hash per pixel.
+        let key = rng.next_u64();
+        let flying_end = model.edge_dropout + model.flying_pixels;
+        let rows = &mut self.rows;
         for y in y0..y1 {
             // Columns to visit in this row: the union of the spans of rows y − 1 ..= y + 1.
             let (lo, hi) = match mask {
@@ -308,97 +588,62 @@ impl Noiser {
                     (lo.saturating_sub(1), (hi + 1).min(w))
                 }
             };
-            for x in lo..hi {
-                let i = y * w + x;
-                let o = (y - y0) * rw + (x - x0);
-                let z = depth[i];
-                if z <= 0.0 {
+            if lo >= hi {
+                continue;
+            }
+            rows.load(depth, w, h, y, lo, hi);
+            let n = hi - lo;
+            // Geometry of every visited pixel (no branches, so it vectorises); pixels that are
+            // skipped below are computed too and ignored.
+            pow_kind.apply(&rows.z[1..n + 1], &mut rows.zpow[..n]);
+            geometry(
+                rows,
+                &self.ray_x[lo..hi + 2],
+                &self.ray_y[y..y + 3],
+                model,
+                cos_graze,
+                lim,
+                n,
+            );
+            gaussians(key, (y * w + lo) as u32, &mut rows.gauss[..n]);
+            // Random draws, in row-major order.
+            let orow = &mut self.out[(y - y0) * rw + (lo - x0)..(y - y0) * rw + (hi - x0)];
+            candidates(&mut *rows, mask, &self.shadow, [w, h], y, [lo, hi]);
+            // The row's per-pixel terms live in parallel buffers, indexed together.
+            #[allow(clippy::needless_range_loop)]
+            for j in 0..n {
+                rows.quantize[j] = false;
+                if !rows.candidate[j] {
                     continue;
                 }
-                if any_shadow && self.shadow[i] {
-                    self.out[o] = 0.0;
-                    continue;
-                }
-                if let Some(m) = mask {
-                    let near = m[i] != 0
-                        || (x > 0 && m[i - 1] != 0)
-                        || (x + 1 < w && m[i + 1] != 0)
-                        || (y > 0 && m[i - w] != 0)
-                        || (y + 1 < h && m[i + w] != 0);
-                    if !near {
-                        continue;
-                    }
-                }
-                let l = if x > 0 { depth[i - 1] } else { 0.0 };
-                let r = if x + 1 < w { depth[i + 1] } else { 0.0 };
-                let u = if y > 0 { depth[i - w] } else { 0.0 };
-                let d = if y + 1 < h { depth[i + w] } else { 0.0 };
-                // The farthest neighbour across a jump (for flying pixels), if any.
-                let jump = model.edge_jump * z;
-                let (mut other, mut gap) = (0.0f32, jump);
-                for n in [l, r, u, d] {
-                    if n > 0.0 && (n - z).abs() > gap {
-                        other = n;
-                        gap = (n - z).abs();
-                    }
-                }
+                // Shadowed pixels are no candidates: they are cleared below.
+                let z = rows.z[j + 1];
+                let other = rows.other[j];
                 if other > 0.0 {
                     let p = unit(rng);
                     if p < model.edge_dropout {
-                        self.out[o] = 0.0;
+                        orow[j] = 0.0;
                         continue;
                     }
-                    if p < model.edge_dropout + model.flying_pixels {
-                        self.out[o] = z + unit(rng) * (other - z);
+                    if p < flying_end {
+                        orow[j] = z + unit(rng) * (other - z);
                         continue;
                     }
                 }
-                // Incidence angle from the local surface (neighbours on the same surface).
-                let same = |n: f32| n > 0.0 && (n - z).abs() <= jump;
-                let theta = if (same(l) || same(r)) && (same(u) || same(d)) {
-                    let (zl, zr) = (if same(l) { l } else { z }, if same(r) { r } else { z });
-                    let (zu, zd) = (if same(u) { u } else { z }, if same(d) { d } else { z });
-                    // ray_x[x + 1] is column x (the tables start at −1).
-                    let (rx, ry) = (&self.ray_x[x..x + 3], &self.ray_y[y..y + 3]);
-                    let dx = at(rx[2], ry[1], zr) - at(rx[0], ry[1], zl);
-                    let dy = at(rx[1], ry[2], zd) - at(rx[1], ry[0], zu);
-                    let n = dx.cross(dy);
-                    let ray = at(rx[1], ry[1], 1.0);
-                    let c = (n.dot(ray).abs()
-                        / (n.length_squared() * ray.length_squared())
-                            .sqrt()
-                            .max(1e-12))
-                    .min(1.0);
-                    let t = acos_unit(c);
-                    if c < cos_graze {
-                        let p = (t - lim) / (std::f32::consts::FRAC_PI_2 - lim);
-                        if unit(rng) < p {
-                            self.out[o] = 0.0;
-                            continue;
-                        }
-                    }
-                    t
-                } else {
-                    0.0
-                };
-                if model.random_dropout > 0.0 && unit(rng) < model.random_dropout {
-                    self.out[o] = 0.0;
+                let graze = rows.graze[j];
+                if graze > 0.0 && unit(rng) < graze {
+                    orow[j] = 0.0;
                     continue;
                 }
-                let mut zn = z + model.axial.sigma(z, theta) * fast_normal(rng);
-                if let Some(step) = model.disparity_step {
-                    let disp = fb / zn.max(1e-3);
-                    // Nearest lattice step (disparity is positive, so truncating after adding
-                    // a half rounds to nearest, without a libm call).
-                    let steps = ((disp / step + 0.5) as i32).max(1) as f32;
-                    zn = fb / (steps * step);
+                if model.random_dropout > 0.0 && unit(rng) < model.random_dropout {
+                    orow[j] = 0.0;
+                    continue;
                 }
-                self.out[o] = if (model.range[0]..=model.range[1]).contains(&zn) {
-                    zn
-                } else {
-                    0.0
-                };
+                orow[j] = z + rows.sigma[j] * rows.gauss[j];
+                rows.quantize[j] = true;
             }
+            // Disparity quantization and range of the Gaussian-noised pixels (vectorises).
+            quantize(orow, &rows.quantize[..n], model, fb);
         }
         for (y, row) in (y0..y1).zip(self.out.chunks_exact(rw)) {
             depth[y * w + x0..y * w + x1].copy_from_slice(row);
@@ -451,26 +696,40 @@ impl Noiser {
             };
             let mut best = f32::INFINITY;
             let mut best_masked = false;
-            for s in start..w {
-                let x = if right_to_left { w - 1 - s } else { s };
-                let z = row[x];
-                if z <= 0.0 {
-                    continue;
-                }
-                let xs = if right_to_left { x as f32 } else { -(x as f32) };
-                let up = xs - fb / z;
-                if up > best + 0.5 {
-                    if mask.is_none() || best_masked {
-                        self.shadow[y * w + x] = true;
-                        self.shadowed.push((y * w + x) as u32);
-                    }
+            // Disparities f·b/z of the next SHADOW_BLOCK scan steps, computed together (the
+            // divisions vectorise) as the scan reaches them.
+            let mut disparity = [0.0f32; SHADOW_BLOCK];
+            let mut block = start;
+            'scan: while block < w {
+                let end = (block + SHADOW_BLOCK).min(w);
+                let (c0, c1) = if right_to_left {
+                    (w - end, w - block)
                 } else {
-                    best = up;
-                    best_masked = mask.is_some_and(|m| m[y * w + x] != 0);
-                    if mask.is_some() && !best_masked && s > last_masked {
-                        break;
+                    (block, end)
+                };
+                disparities(&row[c0..c1], fb, &mut disparity[..c1 - c0]);
+                for s in block..end {
+                    let x = if right_to_left { w - 1 - s } else { s };
+                    let z = row[x];
+                    if z <= 0.0 {
+                        continue;
+                    }
+                    let xs = if right_to_left { x as f32 } else { -(x as f32) };
+                    let up = xs - disparity[x - c0];
+                    if up > best + 0.5 {
+                        if mask.is_none() || best_masked {
+                            self.shadow[y * w + x] = true;
+                            self.shadowed.push((y * w + x) as u32);
+                        }
+                    } else {
+                        best = up;
+                        best_masked = mask.is_some_and(|m| m[y * w + x] != 0);
+                        if mask.is_some() && !best_masked && s > last_masked {
+                            break 'scan;
+                        }
                     }
                 }
+                block = end;
             }
         }
     }
@@ -510,12 +769,21 @@ mod tests {
     }
 
     #[test]
-    fn fast_normal_has_unit_variance() {
-        let mut rng = Rng::new(2);
-        let v: Vec<f32> = (0..200_000).map(|_| fast_normal(&mut rng)).collect();
+    fn hashed_normals_have_unit_variance_and_no_neighbour_correlation() {
+        let mut v = vec![0.0f32; 200_000];
+        gaussians(0x1234_5678_9abc_def0, 17, &mut v);
         let d: Vec<f32> = v.iter().map(|x| x + 10.0).collect();
         let (m, s, _) = stats(&d);
         assert!((m - 10.0).abs() < 0.01 && (s - 1.0).abs() < 0.01, "{m} {s}");
+        let lag1: f64 = v.windows(2).map(|p| (p[0] * p[1]) as f64).sum::<f64>() / v.len() as f64;
+        assert!(lag1.abs() < 0.01, "lag-1 correlation {lag1}");
+        // Another stream gives other draws.
+        let mut other = vec![0.0f32; 1000];
+        gaussians(0x1234_5678_9abc_def1, 17, &mut other);
+        assert!(other.iter().zip(&v).filter(|(a, b)| a == b).count() < 10);
+        let mut high = vec![0.0f32; 1000];
+        gaussians(0x1234_5679_9abc_def0, 17, &mut high);
+        assert!(high.iter().zip(&v).filter(|(a, b)| a == b).count() < 10);
     }
 
     #[test]

@@ -57,7 +57,7 @@ use crate::augment::{Applied, AugmentConfig, Augmenter};
 use crate::background::{BackgroundConfig, BackgroundSet, Fold, FoldPolicy};
 use crate::camera::Intrinsics;
 use crate::composite::{
-    composite_into, composite_nearest_into, CompositeConfig, Conflict, DepthSample,
+    composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict, DepthSample,
 };
 use crate::noise::{NoiseModel, Noiser};
 use crate::rng::Rng;
@@ -179,8 +179,8 @@ pub enum FoldChoice {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PipelineConfig {
-    /// Folder of depth backgrounds (16-bit mm PNG or EXR, with `camera-intrinsics.txt`); absent:
-    /// no compositing (clean bodies).
+    /// Folder of depth backgrounds (16-bit mm PNG or EXR, with `camera-intrinsics.txt`), or
+    /// `default` for the embedded procedural set; absent: no compositing (clean bodies).
     pub backgrounds: Option<PathBuf>,
     /// Millimeter values that mean "no data" in background PNGs.
     pub invalid_mm: Vec<u16>,
@@ -400,26 +400,19 @@ impl Backgrounds {
         })
     }
 
-    /// Loads every frame of a background folder (decoded in parallel, kept in memory: about
-    /// 1.2 MB per 640×480 frame).
+    /// Loads every frame of a background folder, or of the embedded set for `default` (decoded
+    /// in parallel, kept in memory: about 1.2 MB per 640×480 frame).
     pub fn open_folder(dir: &Path, config: &BackgroundConfig) -> Result<Self> {
-        let set = BackgroundSet::open(dir, config)?;
+        let set = BackgroundSet::open_source(dir, config)?;
         let frames = (0..set.frames.len())
             .into_par_iter()
             .map(|i| {
-                let b = set.load(i)?;
-                let (path, fold) = &set.frames[i];
-                let id = path
-                    .strip_prefix(&set.dir)
-                    .unwrap_or(path)
-                    .to_string_lossy()
-                    .into_owned();
                 Ok(Frame {
-                    id,
+                    id: set.frame_id(i),
                     intrinsics: set.intrinsics,
-                    depth: b.depth,
-                    fold: *fold,
-                    synthetic: false,
+                    depth: set.load(i)?.depth,
+                    fold: set.frames[i].1,
+                    synthetic: set.is_embedded(),
                 })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -718,8 +711,16 @@ impl Pipeline {
         };
         let w = body.intrinsics.width as usize;
         let margin = self.composite.margin;
+        // Scales below this are rejected: stop at the first row that needs one.
+        let floor = match self.composite.conflict {
+            Conflict::MoveCloser { min_scale } => min_scale,
+            Conflict::Reject => 1.0,
+        };
         let mut scale = 1.0f32;
         for y in y0..y1 {
+            if scale < floor {
+                return false;
+            }
             let r = y * w + x0..y * w + x1;
             for ((&m, &z), &b) in body.mask[r.clone()]
                 .iter()
@@ -737,22 +738,6 @@ impl Pipeline {
             Conflict::Reject => false,
         }
     }
-}
-
-/// Bounds `[x0, x1, y0, y1]` (half-open) of the nonzero pixels of a mask of width `w`.
-fn mask_bounds(mask: &[u8], w: usize) -> Option<[usize; 4]> {
-    let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
-    for (y, row) in mask.chunks_exact(w).enumerate() {
-        let Some(first) = row.iter().position(|m| *m != 0) else {
-            continue;
-        };
-        let last = row.iter().rposition(|m| *m != 0).unwrap_or(first);
-        x0 = x0.min(first);
-        x1 = x1.max(last + 1);
-        y0 = y0.min(y);
-        y1 = y + 1;
-    }
-    (x0 < x1).then_some([x0, x1, y0, y1])
 }
 
 fn empty(k: Intrinsics) -> DepthSample {
