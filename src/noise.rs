@@ -26,9 +26,10 @@
 //!   represent): each pixel is dropped with probability `random_dropout`.
 //! - Range: depth outside `range` is no data.
 //!
-//! Gaussian draws use an 8-term Irwin–Hall sum (unit variance, tails cut at ±4.9σ) of 16-bit
-//! values hashed from the pixel index and a per-call key (counter-based, so they vectorise);
-//! the rare events (edge, grazing and random dropout) draw from the sequential generator.
+//! Every pixel's random numbers are hashed from its index and a per-call key drawn from the
+//! sample's generator (counter-based, so the per-pixel loop vectorises): Gaussian draws are an
+//! 8-term Irwin–Hall sum of 16-bit values (unit variance, tails cut at ±4.9σ), and edge,
+//! grazing and random dropout each have their own uniform.
 
 use crate::camera::Intrinsics;
 use crate::rng::Rng;
@@ -170,36 +171,82 @@ fn hash32(mut x: u32) -> u32 {
     x ^ (x >> 16)
 }
 
-/// Standard normal for counter `c` of stream `key`: an 8-term Irwin–Hall sum of the 16-bit
-/// halves of four hashes. The two key halves enter before and after a hash, so that different
-/// keys give unrelated draws (not the same draws at permuted counters).
+/// The random numbers of one pixel: a standard normal (an 8-term Irwin–Hall sum of 16-bit
+/// values) and three uniforms in [0, 1), hashed from counter `c` (the pixel index) and `key`.
+/// The two key halves enter before and after a hash, so that different keys give unrelated
+/// draws (not the same draws at permuted counters).
 #[inline(always)]
-fn hashed_normal(key: u64, c: u32) -> f32 {
+fn pixel_draws(key: u64, c: u32) -> (f32, [f32; 3]) {
     let base = hash32(hash32(c ^ key as u32) ^ (key >> 32) as u32);
+    let draw = |r: u32| hash32(base ^ r.wrapping_mul(0x9e37_79b9));
     let mut s = 0u32;
     for r in 0..4u32 {
-        let h = hash32(base ^ r.wrapping_mul(0x9e37_79b9));
+        let h = draw(r);
         s += (h & 0xffff) + (h >> 16);
     }
     // Mean 8·32767.5, variance 8·(65536² − 1)/12.
-    (s as f32 - 262_140.0) * (1.0 / 53_509.9)
+    // (Conversions go through i32, which vector units convert directly; both fit.)
+    let normal = (s as i32 as f32 - 262_140.0) * (1.0 / 53_509.9);
+    let unit = |r: u32| (draw(r) >> 8) as i32 as f32 * (1.0 / (1u32 << 24) as f32);
+    (normal, [unit(4), unit(5), unit(6)])
 }
 
 crate::simd::avx2_dispatch!(
-    /// `out[j]` = the standard normal of pixel `first + j` in stream `key`.
-    fn gaussians => gaussians_body(key: u64, first: u32, out: &mut [f32])
+    /// The noised depth of row `y`'s candidate pixels (after [`geometry`] and [`candidates`])
+    /// into `out` (columns `lo..`, `n` of them), flagging in `rows.quantize` those that got
+    /// Gaussian noise. `first` is the frame index of column `lo`.
+    fn draws => draws_body(
+        rows: &mut RowWork,
+        out: &mut [f32],
+        model: &NoiseModel,
+        key: u64,
+        first: u32,
+        n: usize,
+    )
 );
 
 #[inline(always)]
-fn gaussians_body(key: u64, first: u32, out: &mut [f32]) {
-    for (j, o) in out.iter_mut().enumerate() {
-        *o = hashed_normal(key, first.wrapping_add(j as u32));
+fn draws_body(
+    rows: &mut RowWork,
+    out: &mut [f32],
+    model: &NoiseModel,
+    key: u64,
+    first: u32,
+    n: usize,
+) {
+    let (ed, fp, rd) = (
+        model.edge_dropout,
+        model.flying_pixels,
+        model.random_dropout,
+    );
+    let inv_fp = if fp > 0.0 { 1.0 / fp } else { 0.0 };
+    let z = &rows.z[1..n + 1];
+    let (other, graze, sigma) = (&rows.other[..n], &rows.graze[..n], &rows.sigma[..n]);
+    let (cand, quant) = (&rows.candidate[..n], &mut rows.quantize[..n]);
+    let out = &mut out[..n];
+    for j in 0..n {
+        let (g, [u_edge, u_graze, u_drop]) = pixel_draws(key, first.wrapping_add(j as u32));
+        let (zj, oj) = (z[j], other[j]);
+        // An edge pixel is dropped, or (time of flight) becomes a flying pixel between the two
+        // sides; `u_edge` given a flying pixel is uniform on [ed, ed + fp), so it also gives
+        // the mix.
+        let edge = oj > 0.0;
+        let edge_drop = edge && u_edge < ed;
+        let flying = edge && !edge_drop && u_edge < ed + fp;
+        let plain = !edge_drop && !flying;
+        let dropped = edge_drop || (plain && (u_graze < graze[j] || u_drop < rd));
+        let fly = zj + (u_edge - ed) * inv_fp * (oj - zj);
+        let v = if dropped {
+            0.0
+        } else if flying {
+            fly
+        } else {
+            zj + sigma[j] * g
+        };
+        let c = cand[j] > 0.0;
+        out[j] = if c { v } else { out[j] };
+        quant[j] = if c && !dropped && !flying { 1.0 } else { 0.0 };
     }
-}
-
-/// Uniform in [0, 1) as f32 (24 bits).
-fn unit(rng: &mut Rng) -> f32 {
-    (rng.next_u64() >> 40) as f32 * (1.0 / (1u32 << 24) as f32)
 }
 
 /// Reusable noise buffers.
@@ -207,8 +254,8 @@ fn unit(rng: &mut Rng) -> f32 {
 pub struct Noiser {
     /// Noised copy of the processed region (row-major, region width).
     out: Vec<f32>,
-    /// Projector-shadow flags for the whole frame; all false between calls.
-    shadow: Vec<bool>,
+    /// Projector-shadow flags for the whole frame (1 = shadowed); all 0 between calls.
+    shadow: Vec<u8>,
     /// Indices set in `shadow` by the current call.
     shadowed: Vec<u32>,
     /// (u − cx)/fx for u = −1 ..= width and (v − cy)/fy for v = −1 ..= height.
@@ -237,13 +284,14 @@ struct RowWork {
     graze: Vec<f32>,
     /// Axial σ at the pixel's depth and incidence angle.
     sigma: Vec<f32>,
-    /// A standard normal draw per pixel.
-    gauss: Vec<f32>,
     /// The pixel got Gaussian noise and still needs quantization and the range test.
-    quantize: Vec<bool>,
-    /// The pixel is to be noised: it has depth, is not in the projector's shadow and (with a
+    quantize: Vec<f32>,
+    /// Scratch: the pixel is masked or a 4-neighbour of a masked pixel (nonzero).
+    near: Vec<u8>,
+    /// 1 where the pixel is to be noised, else 0 (f32, as the vectorised loops read flags):
+    /// it has depth, is not in the projector's shadow and (with a
     /// mask) is a masked pixel or a 4-neighbour of one.
-    candidate: Vec<bool>,
+    candidate: Vec<f32>,
 }
 
 impl RowWork {
@@ -269,12 +317,12 @@ impl RowWork {
             &mut self.other,
             &mut self.graze,
             &mut self.sigma,
-            &mut self.gauss,
         ] {
             v.resize(n.max(v.len()), 0.0);
         }
-        self.quantize.resize(n.max(self.quantize.len()), false);
-        self.candidate.resize(n.max(self.candidate.len()), false);
+        self.quantize.resize(n.max(self.quantize.len()), 0.0);
+        self.candidate.resize(n.max(self.candidate.len()), 0.0);
+        self.near.resize(n.max(self.near.len()), 0);
     }
 }
 
@@ -284,7 +332,7 @@ crate::simd::avx2_dispatch!(
     fn candidates => candidates_body(
         rows: &mut RowWork,
         mask: Option<&[u8]>,
-        shadow: &[bool],
+        shadow: &[u8],
         size: [usize; 2],
         y: usize,
         span: [usize; 2],
@@ -295,46 +343,49 @@ crate::simd::avx2_dispatch!(
 fn candidates_body(
     rows: &mut RowWork,
     mask: Option<&[u8]>,
-    shadow: &[bool],
+    shadow: &[u8],
     [w, h]: [usize; 2],
     y: usize,
     [lo, hi]: [usize; 2],
 ) {
     let n = hi - lo;
-    let out = &mut rows.candidate[..n];
+    let near = &mut rows.near[..n];
     if let Some(m) = mask {
         let row = |r: usize| &m[r * w + lo..r * w + hi];
         let cur = row(y);
-        for (c, &v) in out.iter_mut().zip(cur) {
-            *c = v != 0;
+        near.copy_from_slice(cur);
+        for (c, &v) in near[1..].iter_mut().zip(&cur[..n - 1]) {
+            *c |= v;
         }
-        for (c, &v) in out[1..].iter_mut().zip(&cur[..n - 1]) {
-            *c |= v != 0;
-        }
-        for (c, &v) in out[..n - 1].iter_mut().zip(&cur[1..]) {
-            *c |= v != 0;
+        for (c, &v) in near[..n - 1].iter_mut().zip(&cur[1..]) {
+            *c |= v;
         }
         if lo > 0 {
-            out[0] |= m[y * w + lo - 1] != 0;
+            near[0] |= m[y * w + lo - 1];
         }
         if hi < w {
-            out[n - 1] |= m[y * w + hi] != 0;
+            near[n - 1] |= m[y * w + hi];
         }
         for r in [y.checked_sub(1), (y + 1 < h).then_some(y + 1)]
             .into_iter()
             .flatten()
         {
-            for (c, &v) in out.iter_mut().zip(row(r)) {
-                *c |= v != 0;
+            for (c, &v) in near.iter_mut().zip(row(r)) {
+                *c |= v;
             }
         }
     } else {
-        out.fill(true);
+        near.fill(1);
     }
     let z = &rows.z[1..n + 1];
     let shadow = &shadow[y * w + lo..y * w + hi];
-    for ((c, &z), &s) in out.iter_mut().zip(z).zip(shadow) {
-        *c = *c && z > 0.0 && !s;
+    let out = &mut rows.candidate[..n];
+    for (((c, &z), &s), &m) in out.iter_mut().zip(z).zip(shadow).zip(&*near) {
+        *c = if m != 0 && z > 0.0 && s == 0 {
+            1.0
+        } else {
+            0.0
+        };
     }
 }
 
@@ -390,11 +441,11 @@ fn disparities_body(z: &[f32], fb: f32, out: &mut [f32]) {
 
 crate::simd::avx2_dispatch!(
     /// Disparity quantization and the valid range, on the pixels of `row` flagged in `noised`.
-    fn quantize => quantize_body(row: &mut [f32], noised: &[bool], model: &NoiseModel, fb: f32)
+    fn quantize => quantize_body(row: &mut [f32], noised: &[f32], model: &NoiseModel, fb: f32)
 );
 
 #[inline(always)]
-fn quantize_body(row: &mut [f32], noised: &[bool], model: &NoiseModel, fb: f32) {
+fn quantize_body(row: &mut [f32], noised: &[f32], model: &NoiseModel, fb: f32) {
     let [r0, r1] = model.range;
     let in_range = |z: f32| if z >= r0 && z <= r1 { z } else { 0.0 };
     match model.disparity_step {
@@ -406,13 +457,13 @@ fn quantize_body(row: &mut [f32], noised: &[bool], model: &NoiseModel, fb: f32) 
                 // half rounds to nearest, without a libm call).
                 let steps = ((disp * inv_step + 0.5) as i32).max(1) as f32;
                 let zq = in_range(fb_step / steps);
-                *v = if q { zq } else { *v };
+                *v = if q > 0.0 { zq } else { *v };
             }
         }
         None => {
             for (v, &q) in row.iter_mut().zip(noised) {
                 let zq = in_range(*v);
-                *v = if q { zq } else { *v };
+                *v = if q > 0.0 { zq } else { *v };
             }
         }
     }
@@ -542,7 +593,7 @@ impl Noiser {
         };
         if self.shadow.len() != w * h {
             self.shadow.clear();
-            self.shadow.resize(w * h, false);
+            self.shadow.resize(w * h, 0);
         }
         self.shadowed.clear();
         if let Some(b) = model.projector_baseline {
@@ -570,7 +621,6 @@ impl Noiser {
         let pow_kind = PowKind::of(model.axial.angle_pow);
         // The Gaussian draws' stream: one draw of `rng`, then a hash per pixel.
         let key = rng.next_u64();
-        let flying_end = model.edge_dropout + model.flying_pixels;
         let rows = &mut self.rows;
         for y in y0..y1 {
             // Columns to visit in this row: the union of the spans of rows y − 1 ..= y + 1.
@@ -605,53 +655,19 @@ impl Noiser {
                 lim,
                 n,
             );
-            gaussians(key, (y * w + lo) as u32, &mut rows.gauss[..n]);
-            // Random draws, in row-major order.
-            let orow = &mut self.out[(y - y0) * rw + (lo - x0)..(y - y0) * rw + (hi - x0)];
             candidates(&mut *rows, mask, &self.shadow, [w, h], y, [lo, hi]);
-            // The row's per-pixel terms live in parallel buffers, indexed together.
-            #[allow(clippy::needless_range_loop)]
-            for j in 0..n {
-                rows.quantize[j] = false;
-                if !rows.candidate[j] {
-                    continue;
-                }
-                // Shadowed pixels are no candidates: they are cleared below.
-                let z = rows.z[j + 1];
-                let other = rows.other[j];
-                if other > 0.0 {
-                    let p = unit(rng);
-                    if p < model.edge_dropout {
-                        orow[j] = 0.0;
-                        continue;
-                    }
-                    if p < flying_end {
-                        orow[j] = z + unit(rng) * (other - z);
-                        continue;
-                    }
-                }
-                let graze = rows.graze[j];
-                if graze > 0.0 && unit(rng) < graze {
-                    orow[j] = 0.0;
-                    continue;
-                }
-                if model.random_dropout > 0.0 && unit(rng) < model.random_dropout {
-                    orow[j] = 0.0;
-                    continue;
-                }
-                orow[j] = z + rows.sigma[j] * rows.gauss[j];
-                rows.quantize[j] = true;
-            }
+            let orow = &mut self.out[(y - y0) * rw + (lo - x0)..(y - y0) * rw + (hi - x0)];
+            draws(&mut *rows, orow, model, key, (y * w + lo) as u32, n);
             // Disparity quantization and range of the Gaussian-noised pixels (vectorises).
             quantize(orow, &rows.quantize[..n], model, fb);
         }
         for (y, row) in (y0..y1).zip(self.out.chunks_exact(rw)) {
             depth[y * w + x0..y * w + x1].copy_from_slice(row);
         }
-        // Shadowed pixels outside the noised region, and the flags back to all false.
+        // Shadowed pixels outside the noised region, and the flags back to all 0.
         for &i in &self.shadowed {
             depth[i as usize] = 0.0;
-            self.shadow[i as usize] = false;
+            self.shadow[i as usize] = 0;
         }
     }
 
@@ -718,7 +734,7 @@ impl Noiser {
                     let up = xs - disparity[x - c0];
                     if up > best + 0.5 {
                         if mask.is_none() || best_masked {
-                            self.shadow[y * w + x] = true;
+                            self.shadow[y * w + x] = 1;
                             self.shadowed.push((y * w + x) as u32);
                         }
                     } else {
@@ -769,21 +785,45 @@ mod tests {
     }
 
     #[test]
-    fn hashed_normals_have_unit_variance_and_no_neighbour_correlation() {
-        let mut v = vec![0.0f32; 200_000];
-        gaussians(0x1234_5678_9abc_def0, 17, &mut v);
+    fn hashed_draws_are_normal_and_uniform_without_neighbour_correlation() {
+        let normals = |key: u64| -> Vec<f32> {
+            (0..200_000u32)
+                .map(|c| pixel_draws(key, 17 + c).0)
+                .collect()
+        };
+        let v = normals(0x1234_5678_9abc_def0);
         let d: Vec<f32> = v.iter().map(|x| x + 10.0).collect();
         let (m, s, _) = stats(&d);
         assert!((m - 10.0).abs() < 0.01 && (s - 1.0).abs() < 0.01, "{m} {s}");
         let lag1: f64 = v.windows(2).map(|p| (p[0] * p[1]) as f64).sum::<f64>() / v.len() as f64;
         assert!(lag1.abs() < 0.01, "lag-1 correlation {lag1}");
-        // Another stream gives other draws.
-        let mut other = vec![0.0f32; 1000];
-        gaussians(0x1234_5678_9abc_def1, 17, &mut other);
-        assert!(other.iter().zip(&v).filter(|(a, b)| a == b).count() < 10);
-        let mut high = vec![0.0f32; 1000];
-        gaussians(0x1234_5679_9abc_def0, 17, &mut high);
-        assert!(high.iter().zip(&v).filter(|(a, b)| a == b).count() < 10);
+        // Keys differing in one low or one high bit give other draws.
+        for key in [0x1234_5678_9abc_def1, 0x1234_5679_9abc_def0] {
+            let o = normals(key);
+            assert!(o.iter().zip(&v).filter(|(a, b)| a == b).count() < 100);
+        }
+        // The uniforms: mean 1/2, variance 1/12, uncorrelated with the normal and each other.
+        for r in 0..3 {
+            let u: Vec<f64> = (0..200_000u32)
+                .map(|c| pixel_draws(7, c).1[r] as f64)
+                .collect();
+            let m = u.iter().sum::<f64>() / u.len() as f64;
+            let var = u.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / u.len() as f64;
+            assert!(
+                (m - 0.5).abs() < 0.005 && (var - 1.0 / 12.0).abs() < 0.002,
+                "{m} {var}"
+            );
+            assert!(u.iter().all(|x| (0.0..1.0).contains(x)));
+            let cov: f64 = (0..200_000u32)
+                .map(|c| {
+                    let (g, us) = pixel_draws(7, c);
+                    g as f64 * (us[r] as f64 - 0.5)
+                        + (us[r] as f64 - 0.5) * (us[(r + 1) % 3] as f64 - 0.5)
+                })
+                .sum::<f64>()
+                / 200_000.0;
+            assert!(cov.abs() < 0.005, "{cov}");
+        }
     }
 
     #[test]
