@@ -4,7 +4,9 @@
 //! 1. **Composite** over a depth background ([`crate::composite`]): the body lies in front of the
 //!    background at every body pixel (moved toward the camera or rejected, as configured).
 //! 2. **Sensor noise** ([`crate::noise`], optional preset): on the body only over real depth (it
-//!    has its own noise), on the whole frame over synthetic backgrounds.
+//!    has its own noise). A synthetic (procedural) frame is noised whole once per variant when
+//!    the pipeline opens (`synthetic_noise_variants`), and then treated as a recorded frame; with
+//!    0 variants the whole frame is noised for every sample.
 //! 3. **Augmentation** ([`crate::augment`]): the paper's pixel dropout of 20 % of the silhouette
 //!    and rotation with p = 0.1 by an angle uniform in ±30° (keypoints rotated with it), plus
 //!    optional scale jitter, crop and flip. Off in [`Mode::Eval`] (validation is deterministic).
@@ -67,6 +69,39 @@ use crate::shard::Plane;
 const DRAW_STREAM: u64 = 0xB6D0_0000_0000_0011;
 const NOISE_STREAM: u64 = 0x2015_0000_0000_0012;
 const AUGMENT_STREAM: u64 = 0xA5A5_0000_0000_0013;
+const VARIANT_STREAM: u64 = 0x7A21_0000_0000_0014;
+const BACKGROUND_NOISE_STREAM: u64 = 0xB9A0_0000_0000_0015;
+
+/// The noised variants of every synthetic frame of `backgrounds` (empty for other frames),
+/// each seeded by the frame's id and the variant's number, so they do not depend on the run.
+fn noised_variants(
+    backgrounds: &Backgrounds,
+    model: &NoiseModel,
+    variants: u32,
+) -> Vec<Vec<Vec<f32>>> {
+    use rayon::prelude::*;
+    backgrounds
+        .frames
+        .par_iter()
+        .map(|f| {
+            if !f.synthetic || variants == 0 {
+                return Vec::new();
+            }
+            let id_hash = f.id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+            });
+            let mut noiser = Noiser::new();
+            (0..variants as u64)
+                .map(|v| {
+                    let mut depth = f.depth.clone();
+                    let mut rng = Rng::for_item(id_hash ^ BACKGROUND_NOISE_STREAM, v);
+                    noiser.apply(&mut depth, None, &f.intrinsics, model, &mut rng);
+                    depth
+                })
+                .collect()
+        })
+        .collect()
+}
 
 /// Augmentation settings (the `augment` table of `[pipeline]`); defaults are the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -199,6 +234,10 @@ pub struct PipelineConfig {
     /// Background frames tried per sample before falling back to the clean body.
     pub draws: u32,
     pub noise: NoisePreset,
+    /// Noised copies made of each synthetic (procedural) background when the pipeline opens;
+    /// a sample draws one and gets noise on its body only, as over a recorded frame. 0 noises
+    /// the whole frame for every sample instead (fresh background noise, about 20× slower).
+    pub synthetic_noise_variants: u32,
     pub augment: Augment,
 }
 
@@ -222,6 +261,7 @@ impl Default for PipelineConfig {
             visibility_tolerance: c.visibility_tolerance,
             draws: 8,
             noise: NoisePreset::None,
+            synthetic_noise_variants: 4,
             augment: Augment::default(),
         }
     }
@@ -238,6 +278,11 @@ impl PipelineConfig {
 
     /// Checks value ranges, naming the setting.
     pub fn validate(&self) -> Result<()> {
+        ensure!(
+            self.synthetic_noise_variants <= 64,
+            "pipeline.synthetic_noise_variants must be at most 64 (each is a frame in memory), got {}",
+            self.synthetic_noise_variants
+        );
         let a = &self.augment;
         ensure!(
             (0.0..=1.0).contains(&a.pixel_dropout),
@@ -339,7 +384,8 @@ pub struct Frame {
     /// Depth in meters, row-major, 0 = no data.
     pub depth: Vec<f32>,
     pub fold: Fold,
-    /// Clean synthetic depth (procedural rooms): sensor noise then covers the whole frame.
+    /// Clean synthetic depth (procedural rooms): sensor noise then covers the whole frame (once
+    /// per noised variant, see `PipelineConfig::synthetic_noise_variants`).
     pub synthetic: bool,
 }
 
@@ -431,7 +477,12 @@ impl Backgrounds {
 
     /// The frame with this id.
     pub fn get(&self, id: &str) -> Option<&Frame> {
-        self.by_id.get(id).map(|&i| &self.frames[i])
+        self.position(id).map(|i| &self.frames[i])
+    }
+
+    /// Index (into [`Self::frames`]) of the frame with this id.
+    pub fn position(&self, id: &str) -> Option<usize> {
+        self.by_id.get(id).copied()
     }
 
     /// Indices (into [`Self::frames`]) of the frames of a fold.
@@ -502,6 +553,9 @@ pub struct Outcome {
 pub struct Pipeline {
     config: PipelineConfig,
     backgrounds: Option<std::sync::Arc<Backgrounds>>,
+    /// Per frame of `backgrounds`: its noised variants (synthetic frames with a noise model and
+    /// `synthetic_noise_variants` > 0), else none.
+    noised: std::sync::Arc<Vec<Vec<Vec<f32>>>>,
     composite: CompositeConfig,
     noise: Option<NoiseModel>,
     augment: AugmentConfig,
@@ -515,11 +569,17 @@ impl Pipeline {
         backgrounds: Option<std::sync::Arc<Backgrounds>>,
     ) -> Result<Self> {
         config.validate()?;
+        let noise = config.noise.model();
+        let noised = match (&backgrounds, noise) {
+            (Some(b), Some(model)) => noised_variants(b, &model, config.synthetic_noise_variants),
+            _ => Vec::new(),
+        };
         Ok(Self {
             config: config.clone(),
             backgrounds,
+            noised: std::sync::Arc::new(noised),
             composite: config.composite_config(),
-            noise: config.noise.model(),
+            noise,
             augment: config.augment.config(),
         })
     }
@@ -612,7 +672,7 @@ impl Pipeline {
             let mut out = ws.scratch.take().unwrap_or_else(|| empty(body.intrinsics));
             let mut rng = Rng::for_item(seed ^ DRAW_STREAM, item);
             let matched = match &meta.background {
-                Some(r) => Some(bgs.get(&r.id).with_context(|| {
+                Some(r) => Some(bgs.position(&r.id).with_context(|| {
                     format!(
                         "sample {} was rendered for background {}, which backgrounds {} lack",
                         meta.key, r.id, bgs.source
@@ -625,11 +685,20 @@ impl Pipeline {
             // one), and the body's mask bounds in whichever image is composited.
             let mut resampled_for: Option<Intrinsics> = None;
             let body_bounds = mask_bounds(&body.mask, body.intrinsics.width as usize);
+            let mut variant_rng = Rng::for_item(seed ^ VARIANT_STREAM, item);
             for attempt in 0..self.config.draws {
-                let frame = match (attempt, matched) {
-                    (0, Some(f)) => f,
+                let index = match (attempt, matched) {
+                    (0, Some(i)) => i,
                     _ if pool.is_empty() => break,
-                    _ => &bgs.frames[pool[rng.below(pool.len() as u64) as usize]],
+                    _ => pool[rng.below(pool.len() as u64) as usize],
+                };
+                let frame = &bgs.frames[index];
+                // A noised variant of a synthetic frame stands in for it, as a recorded frame.
+                let (depth, noised) = match self.noised.get(index) {
+                    Some(v) if !v.is_empty() => {
+                        (&v[variant_rng.below(v.len() as u64) as usize][..], true)
+                    }
+                    _ => (&frame.depth[..], false),
                 };
                 outcome.draws += 1;
                 let resample = frame.intrinsics != body.intrinsics;
@@ -646,10 +715,7 @@ impl Pipeline {
                 };
                 // Cheap rejection on the body's bounding box before the full composite.
                 let exact = attempt == 0 && matched.is_some() && !resample;
-                if !exact
-                    && src.depth.len() == frame.depth.len()
-                    && !self.clears(src, bounds, &frame.depth)
-                {
+                if !exact && src.depth.len() == depth.len() && !self.clears(src, bounds, depth) {
                     continue;
                 }
                 // A body rendered for this frame is composited by the nearest surface: moving it
@@ -657,7 +723,7 @@ impl Pipeline {
                 if exact {
                     composite_nearest_into(
                         src,
-                        &frame.depth,
+                        depth,
                         self.composite.visibility_tolerance,
                         &mut out,
                     )
@@ -666,7 +732,7 @@ impl Pipeline {
                 let composited = if exact {
                     Some(1.0)
                 } else {
-                    composite_into(src, &frame.depth, &self.composite, &mut out)
+                    composite_into(src, depth, &self.composite, &mut out)
                         .with_context(|| format!("sample {} over {}", meta.key, frame.id))?
                 };
                 if let Some(scale) = composited {
@@ -674,7 +740,7 @@ impl Pipeline {
                     outcome.matched = attempt == 0 && matched.is_some();
                     outcome.scale = scale;
                     outcome.resampled = resample;
-                    synthetic = frame.synthetic;
+                    synthetic = frame.synthetic && !noised;
                     break;
                 }
             }
@@ -1174,6 +1240,65 @@ mod tests {
             )
             .unwrap_err();
         assert!(format!("{err:#}").contains("\"dev\""), "{err:#}");
+    }
+
+    #[test]
+    fn synthetic_frames_are_noised_once_per_variant_and_the_body_per_sample() {
+        let kk = k(64, 48, 40.0);
+        let mut fs = frames(kk, 3);
+        for f in &mut fs {
+            f.synthetic = true;
+            f.fold = Fold::Train;
+        }
+        let config = PipelineConfig {
+            noise: NoisePreset::KinectV2,
+            augment: Augment::none(),
+            synthetic_noise_variants: 2,
+            ..Default::default()
+        };
+        let bgs = std::sync::Arc::new(Backgrounds::from_frames("rooms", fs.clone()).unwrap());
+        let p = Pipeline::new(&config, Some(bgs)).unwrap();
+        assert!(p.noised.iter().all(|v| v.len() == 2));
+        let b = body(kk, 2.0);
+        let mut ws = Workspace::new();
+        let mut seen = std::collections::BTreeSet::new();
+        for item in 0..40 {
+            let m = meta(kk, Some("train"), None);
+            let o = p
+                .process(&mut ws, &b, &m, Fold::Train, 1, item, Mode::Eval)
+                .unwrap();
+            let s = ws.sample();
+            let f = bgs_index(&fs, o.background.as_deref().unwrap());
+            // Far from the body the pixels are exactly one of the frame's noised variants.
+            let far = |i: usize| (i % 64) < 4;
+            let which: Vec<usize> = (0..2)
+                .filter(|&v| {
+                    (0..s.depth.len())
+                        .filter(|&i| far(i))
+                        .all(|i| s.depth[i] == p.noised[f][v][i])
+                })
+                .collect();
+            assert_eq!(which.len(), 1, "item {item}");
+            seen.insert((f, which[0]));
+            assert!((0..s.depth.len()).any(|i| far(i) && s.depth[i] != fs[f].depth[i]));
+        }
+        assert!(seen.len() >= 5, "{seen:?}");
+        // With 0 variants the whole frame is noised per sample, differently each time.
+        let fresh = Pipeline::new(
+            &PipelineConfig {
+                synthetic_noise_variants: 0,
+                ..config
+            },
+            Some(std::sync::Arc::new(
+                Backgrounds::from_frames("rooms", fs).unwrap(),
+            )),
+        )
+        .unwrap();
+        assert!(fresh.noised.iter().all(|v| v.is_empty()));
+    }
+
+    fn bgs_index(fs: &[Frame], id: &str) -> usize {
+        fs.iter().position(|f| f.id == id).unwrap()
     }
 
     #[test]
