@@ -49,6 +49,7 @@ pub mod net;
 pub mod noise;
 pub mod overlay;
 pub mod pipeline;
+pub mod plot;
 pub mod pose_select;
 pub mod predictions;
 pub mod preview;

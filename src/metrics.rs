@@ -566,10 +566,10 @@ impl Report {
                 num(r.recall)
             );
         }
-        s +=
-            "\nPlots: `pr_curve.png` (x recall, y precision, both 0–1; blue complete body, orange \
-              upper body; one point per τ), `per_landmark.png` (one pair of bars per landmark in \
-              `label::KEYPOINTS` order; blue precision, orange recall; grid every 0.1).\n";
+        s += "\nPlots: `pr_curve.svg` and `.png` (x recall, y precision, both 0–1; blue complete \
+              body, orange upper body; one point per τ), `per_landmark.svg` and `.png` (one pair \
+              of bars per landmark in `label::KEYPOINTS` order; blue precision, orange recall; \
+              grid every 0.1; the SVGs carry axes, labels and a legend).\n";
         s
     }
 
@@ -624,7 +624,8 @@ impl Report {
     }
 
     /// Writes `report.json`, `report.md`, `per_landmark.csv`, `per_kappa.csv`, `pr_curve.csv`,
-    /// `pr_curve.png` and `per_landmark.png` into `dir` (created if needed).
+    /// and the plots `pr_curve.png`/`.svg` and `per_landmark.png`/`.svg` into `dir` (created if
+    /// needed).
     pub fn write(&self, dir: &std::path::Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let w = |name: &str, bytes: &[u8]| crate::shard::write_atomic(&dir.join(name), bytes);
@@ -635,7 +636,64 @@ impl Report {
         w("pr_curve.csv", self.pr_curve_csv().as_bytes())?;
         w("pr_curve.png", &png(&plot_pr_curve(self))?)?;
         w("per_landmark.png", &png(&plot_per_landmark(self))?)?;
+        w("pr_curve.svg", self.pr_curve_svg().as_bytes())?;
+        w("per_landmark.svg", self.per_landmark_svg().as_bytes())?;
         Ok(())
+    }
+
+    /// The precision–recall curve (one point per τ) as SVG, with axes and legend.
+    pub fn pr_curve_svg(&self) -> String {
+        use crate::plot::{lines, Series, BLUE, ORANGE};
+        let series = |name: &str, colour, upper: bool| Series {
+            name: name.into(),
+            colour,
+            points: self
+                .pr_curve
+                .iter()
+                .map(|p| {
+                    let pr = if upper { p.upper } else { p.complete };
+                    Some((pr.recall?, pr.precision?))
+                })
+                .collect(),
+        };
+        lines(
+            "Precision-recall over the detection threshold",
+            "recall",
+            "precision",
+            &[
+                series("complete body", BLUE, false),
+                series("upper body", ORANGE, true),
+            ],
+        )
+    }
+
+    /// Precision and recall per landmark (averaged over κ) as SVG bars.
+    pub fn per_landmark_svg(&self) -> String {
+        use crate::plot::{bars, Series, BLUE, ORANGE};
+        let names: Vec<String> = self
+            .per_landmark
+            .iter()
+            .map(|r| r.landmark.clone())
+            .collect();
+        let series = |name: &str, colour, value: fn(&LandmarkRow) -> Option<f64>| Series {
+            name: name.into(),
+            colour,
+            points: self
+                .per_landmark
+                .iter()
+                .enumerate()
+                .map(|(i, r)| value(r).map(|v| (i as f64, v)))
+                .collect(),
+        };
+        bars(
+            "Precision and recall per landmark",
+            "value",
+            &names,
+            &[
+                series("precision", BLUE, |r| r.precision),
+                series("recall", ORANGE, |r| r.recall),
+            ],
+        )
     }
 }
 

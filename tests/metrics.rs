@@ -318,6 +318,8 @@ fn rendered_dataset_end_to_end_and_file_errors() {
         "pr_curve.csv",
         "pr_curve.png",
         "per_landmark.png",
+        "pr_curve.svg",
+        "per_landmark.svg",
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
@@ -326,6 +328,26 @@ fn rendered_dataset_end_to_end_and_file_errors() {
     assert_eq!(back, r);
     let png = image::open(out.join("pr_curve.png")).unwrap();
     assert_eq!((png.width(), png.height()), (480, 480));
+    // The SVG curve: one dot per τ and series where a value exists, a legend, a label per
+    // landmark in the bar chart.
+    let svg = std::fs::read_to_string(out.join("pr_curve.svg")).unwrap();
+    let dots = r
+        .pr_curve
+        .iter()
+        .map(|p| {
+            [p.complete, p.upper]
+                .iter()
+                .filter(|q| q.precision.is_some() && q.recall.is_some())
+                .count()
+        })
+        .sum::<usize>();
+    assert!(dots > 0);
+    assert_eq!(svg.matches("<circle").count(), dots);
+    assert!(svg.contains(">complete body</text>") && svg.ends_with("</svg>\n"));
+    let bars = std::fs::read_to_string(out.join("per_landmark.svg")).unwrap();
+    for name in dihgen::label::KEYPOINTS {
+        assert!(bars.contains(&format!(">{name}</text>")), "{name}");
+    }
     assert_eq!(
         std::fs::read_to_string(out.join("per_landmark.csv"))
             .unwrap()
