@@ -709,6 +709,59 @@ mod tests {
     use super::*;
 
     #[test]
+    fn avx2_and_baseline_window_sums_and_gradients_agree_bit_for_bit() {
+        let (w, h) = (40usize, 30usize);
+        let mut rng = crate::rng::Rng::new(5);
+        let mut r = || rng.f64() as f32;
+        let known: Vec<f32> = (0..w * h)
+            .map(|_| if r() < 0.7 { 1.0 } else { 0.0 })
+            .collect();
+        let values: Vec<f32> = (0..w * h).map(|_| 1.0 + 3.0 * r()).collect();
+        let t: Vec<f32> = (0..w * h).map(|_| 4.0 * r()).collect();
+        let (gx, gy): (Vec<f32>, Vec<f32>) = (0..w * h).map(|_| (r() - 0.5, r() - 0.5)).unzip();
+        let mut inp = Inpainter::new();
+        inp.prepare_window(3, w);
+        let px = Pixels {
+            known: &known,
+            t: &t,
+            values: &values,
+            gx: &gx,
+            gy: &gy,
+        };
+        for i in [5 * w + 5, 12 * w + 20, 25 * w + 33] {
+            let g = [0.3, -0.8];
+            let a = window_sum(&px, &inp.lanes, i, w, g, 1.5);
+            let b = window_sum_body(&px, &inp.lanes, i, w, g, 1.5);
+            assert_eq!(a.to_bits(), b.to_bits());
+            assert!(a.is_finite() && a > 0.0);
+        }
+        let (mut ga, mut gb) = (vec![0.0; w * h], vec![0.0; w * h]);
+        let (mut ha, mut hb) = (vec![0.0; w * h], vec![0.0; w * h]);
+        for y in 0..h {
+            gradient_row(&values, &known, [w, h], y, &mut ga, &mut ha);
+            gradient_row_body(&values, &known, [w, h], y, &mut gb, &mut hb);
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&ga), bits(&gb));
+        assert_eq!(bits(&ha), bits(&hb));
+        // The vectorised pass is the scalar slope-limited gradient.
+        inp.flags = known
+            .iter()
+            .map(|k| if *k == 0.0 { HOLE } else { 0 })
+            .collect();
+        for y in 0..h {
+            for x in 1..w - 1 {
+                let q = y * w + x;
+                assert_eq!(
+                    inp.value_gradient(&values, q, w, h),
+                    [ga[q], ha[q]],
+                    "({x}, {y})"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn eikonal_solution_matches_the_grid_distances() {
         assert_eq!(solve_eikonal(0.0, 1e6), 1.0);
         let t = solve_eikonal(0.0, 0.0);

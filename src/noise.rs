@@ -269,7 +269,7 @@ pub struct Noiser {
 
 /// Per-row buffers of [`Noiser::apply`]: the visited columns `lo..hi` of one row, their
 /// neighbours, and the per-pixel terms computed before the random draws.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 struct RowWork {
     /// Depth of columns `lo − 1 ..= hi` (0 outside the image).
     z: Vec<f32>,
@@ -780,6 +780,61 @@ mod tests {
         for z in [0.4f32, 1.0, 2.7, 8.0] {
             for p in [-0.5f32, 0.5, 1.5, 0.0, 1.0, 2.0, 0.7] {
                 assert!((pow(z, p) / z.powf(p) - 1.0).abs() < 1e-6, "{z}^{p}");
+            }
+        }
+    }
+
+    #[test]
+    fn avx2_and_baseline_row_passes_agree_bit_for_bit() {
+        // Slopes, depth steps and holes, so that every branch of the model is taken.
+        let k = Intrinsics::kinect_v2();
+        let (w, h) = (k.width as usize, k.height as usize);
+        let depth: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                if (x * 7 + y * 3) % 23 == 0 {
+                    0.0
+                } else {
+                    let step = if (x / 40 + y / 30) % 2 == 0 { 0.0 } else { 0.7 };
+                    0.8 + 0.004 * x as f32 + 0.01 * (y as f32 * 0.3).sin() + step
+                }
+            })
+            .collect();
+        let rx: Vec<f32> = (-1..=w as i64).map(|u| (u as f32 - k.cx) / k.fx).collect();
+        let ry: Vec<f32> = (-1..=h as i64).map(|v| (v as f32 - k.cy) / k.fy).collect();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for model in [NoiseModel::kinect_v1(), NoiseModel::kinect_v2()] {
+            let (cos_graze, lim) = (
+                model.grazing_deg.to_radians().cos(),
+                model.grazing_deg.to_radians(),
+            );
+            for y in [0, 1, 200, h - 1] {
+                let (lo, hi) = (3, w - 2);
+                let n = hi - lo;
+                let mut a = RowWork::default();
+                a.load(&depth, w, h, y, lo, hi);
+                PowKind::of(model.axial.angle_pow).apply(&a.z[1..n + 1], &mut a.zpow[..n]);
+                a.candidate[..n].fill(1.0);
+                let mut b = a.clone();
+                let (rxs, rys) = (&rx[lo..hi + 2], &ry[y..y + 3]);
+                geometry(&mut a, rxs, rys, &model, cos_graze, lim, n);
+                geometry_body(&mut b, rxs, rys, &model, cos_graze, lim, n);
+                for (va, vb) in [
+                    (&a.other, &b.other),
+                    (&a.graze, &b.graze),
+                    (&a.sigma, &b.sigma),
+                ] {
+                    assert_eq!(bits(&va[..n]), bits(&vb[..n]), "row {y}");
+                }
+                let (mut oa, mut ob) = (depth[y * w + lo..y * w + hi].to_vec(), Vec::new());
+                ob.extend_from_slice(&oa);
+                draws(&mut a, &mut oa, &model, 42, (y * w + lo) as u32, n);
+                draws_body(&mut b, &mut ob, &model, 42, (y * w + lo) as u32, n);
+                assert_eq!(bits(&a.quantize[..n]), bits(&b.quantize[..n]));
+                quantize(&mut oa, &a.quantize[..n], &model, 43.5);
+                quantize_body(&mut ob, &b.quantize[..n], &model, 43.5);
+                assert_eq!(bits(&oa), bits(&ob), "row {y}");
+                assert!(oa.iter().zip(&depth[y * w + lo..]).any(|(o, d)| o != d));
             }
         }
     }
