@@ -343,21 +343,21 @@ impl Inpainter {
     }
 
     /// Telea-weighted mean of the pixels with a value around hole pixel `i` (whose T is set).
-    fn fill_value(&mut self, values: &[f32], i: usize, w: usize, h: usize) -> f32 {
+    fn fill_value(&self, values: &[f32], i: usize, w: usize, h: usize) -> f32 {
         let (x, y) = ((i % w) as i32, (i / w) as i32);
         let ti = self.t[i];
         let (xu, yu) = (x as usize, y as usize);
         let gx = self.time_gradient(ti, (xu > 0).then(|| i - 1), (xu + 1 < w).then(|| i + 1));
         let gy = self.time_gradient(ti, (yu > 0).then(|| i - w), (yu + 1 < h).then(|| i + w));
+        // The 8-lane sum (radius ≤ 3) reads dx = −3 ..= 4 and dy = −r ..= r; elsewhere, and for
+        // larger radii, the window is clipped to the image.
         let r = self.window_radius.max(1) as i32;
-        // The lane rows reach dx = 4 on the right.
-        let reach = if self.lanes.is_empty() { r } else { r.max(4) };
-        let interior = x >= r && y >= r && x + reach < w as i32 && y + r < h as i32;
-        if !interior {
-            return self.fill_value_border(values, i, w, h, [gx, gy], ti);
+        let interior = x >= 3 && y >= r && x + 4 < w as i32 && y + r < h as i32;
+        if self.lanes.is_empty() || !interior {
+            return self.fill_value_clipped(values, i, w, h, [gx, gy], ti);
         }
-        // Away from the image border: a branch-free weighted sum (holes get weight 0), which
-        // avoids mispredicted branches on the irregular hole pattern.
+        // A branch-free weighted sum (holes get weight 0), which avoids mispredicted branches on
+        // the irregular hole pattern.
         let px = Pixels {
             known: &self.known,
             t: &self.t,
@@ -365,35 +365,13 @@ impl Inpainter {
             gx: &self.gx,
             gy: &self.gy,
         };
-        if !self.lanes.is_empty() {
-            return window_sum(&px, &self.lanes, i, w, [gx, gy], ti);
-        }
-        let (mut sum, mut wsum) = (0.0f32, 0.0f32);
-        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        for o in &self.window {
-            let q = (i as isize + o.di) as usize;
-            if px.known[q] == 0.0 {
-                continue;
-            }
-            let dir = ((o.rx * gx + o.ry * gy).abs() * o.inv_d).max(1e-3);
-            let lev = 1.0 / (1.0 + (px.t[q] - ti).abs());
-            let wq = dir * o.inv_d2 * lev;
-            let vq = values[q];
-            sum += wq * (vq + px.gx[q] * o.rx + px.gy[q] * o.ry);
-            wsum += wq;
-            lo = lo.min(vq);
-            hi = hi.max(vq);
-        }
-        if wsum > 0.0 {
-            (sum / wsum).clamp(lo, hi)
-        } else {
-            0.0
-        }
+        window_sum(&px, &self.lanes, i, w, [gx, gy], ti)
     }
 
-    /// [`Self::fill_value`] near the image border, where the window is clipped.
-    fn fill_value_border(
-        &mut self,
+    /// [`Self::fill_value`] with the window clipped to the image: near the border, and for
+    /// radii the 8-lane window sum does not cover.
+    fn fill_value_clipped(
+        &self,
         values: &[f32],
         i: usize,
         w: usize,
@@ -796,6 +774,27 @@ mod tests {
             }
         }
         assert!(max_err < 0.06, "{max_err}");
+    }
+
+    #[test]
+    fn radii_beyond_the_lane_window_fill_through_the_clipped_sum() {
+        let (w, h) = (48u32, 36u32);
+        let clean: Vec<f32> = (0..w * h)
+            .map(|i| 1.0 + 0.01 * (i % w) as f32 + 0.02 * (i / w) as f32)
+            .collect();
+        let mut d = clean.clone();
+        for y in 10..20 {
+            for x in 15..30 {
+                d[(y * w + x) as usize] = 0.0;
+            }
+        }
+        let filled = inpaint_depth(&mut d, w, h, InpaintOptions { radius: 5 }).unwrap();
+        assert_eq!(filled, 150);
+        let (lo, hi) = (1.0, clean.iter().copied().fold(0.0, f32::max));
+        for (v, c) in d.iter().zip(&clean) {
+            assert!(*v >= lo && *v <= hi, "{v}");
+            assert!((v - c).abs() < 0.05, "{v} vs {c}");
+        }
     }
 
     #[test]
