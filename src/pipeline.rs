@@ -1243,6 +1243,48 @@ mod tests {
     }
 
     #[test]
+    fn bad_pipeline_settings_are_errors_naming_the_key() {
+        let err = |toml_text: &str| -> String {
+            match toml::from_str::<PipelineConfig>(toml_text) {
+                Err(e) => e.to_string(),
+                Ok(c) => format!("{:#}", Pipeline::open(&c).unwrap_err()),
+            }
+        };
+        let e = err("noise = \"kinect_v3\"");
+        assert!(e.contains("kinect_v3") && e.contains("kinect_v1"), "{e}");
+        let e = err("synthetic_noise_variants = 65");
+        assert!(
+            e.contains("pipeline.synthetic_noise_variants") && e.contains("65"),
+            "{e}"
+        );
+        let e = err("synthetic_noise_variants = \"four\"");
+        assert!(e.contains("synthetic_noise_variants"), "{e}");
+        let e = err("[augment]\npixel_dropout = 1.5");
+        assert!(
+            e.contains("pipeline.augment.pixel_dropout") && e.contains("1.5"),
+            "{e}"
+        );
+        let e = err("backgrounds = \"/nonexistent/frames\"");
+        assert!(
+            e.contains("pipeline.backgrounds = /nonexistent/frames") && e.contains("listing"),
+            "{e}"
+        );
+        let e = err("draw = 3");
+        assert!(e.contains("unknown field") && e.contains("draw"), "{e}");
+        // The embedded rooms open by name.
+        let p = Pipeline::open(&PipelineConfig {
+            backgrounds: Some("default".into()),
+            ..PipelineConfig::clean()
+        })
+        .unwrap();
+        let b = p.backgrounds().unwrap();
+        assert!(b
+            .frames()
+            .iter()
+            .all(|f| f.synthetic && f.id.starts_with("default/")));
+    }
+
+    #[test]
     fn synthetic_frames_are_noised_once_per_variant_and_the_body_per_sample() {
         let kk = k(64, 48, 40.0);
         let mut fs = frames(kk, 3);
