@@ -16,7 +16,7 @@
 //! it remains the label).
 
 use crate::camera::Intrinsics;
-use crate::composite::DepthSample;
+use crate::composite::{DepthSample, MaskSpans};
 use crate::rng::Rng;
 
 /// Nearest integer, halves up (`floor(x + 0.5)`), without a libm call (`f32::round` is one on
@@ -125,6 +125,27 @@ impl Augmenter {
 
     /// Augments `s` in place with draws from `rng`.
     pub fn apply(&mut self, s: &mut DepthSample, config: &AugmentConfig, rng: &mut Rng) -> Applied {
+        self.augment(s, None, config, rng)
+    }
+
+    /// [`Self::apply`] for a sample whose mask has the spans `spans`.
+    pub fn apply_within(
+        &mut self,
+        s: &mut DepthSample,
+        spans: &MaskSpans,
+        config: &AugmentConfig,
+        rng: &mut Rng,
+    ) -> Applied {
+        self.augment(s, Some(spans), config, rng)
+    }
+
+    fn augment(
+        &mut self,
+        s: &mut DepthSample,
+        spans: Option<&MaskSpans>,
+        config: &AugmentConfig,
+        rng: &mut Rng,
+    ) -> Applied {
         let k = s.intrinsics;
         let rotation_deg = if rng.f64() < config.rotation_probability as f64 {
             rng.uniform(
@@ -152,7 +173,9 @@ impl Augmenter {
         if geometric {
             self.warp(s, rotation_deg, scale, flipped, crop_origin, [ow, oh]);
         }
-        let zeroed = self.pixel_noise(s, config.pixel_noise, rng);
+        // A warp moves the mask, and with it its spans.
+        let spans = if geometric { None } else { spans };
+        let zeroed = self.pixel_noise(s, spans, config.pixel_noise, rng);
         Applied {
             rotation_deg,
             scale,
@@ -295,28 +318,41 @@ impl Augmenter {
         }
     }
 
-    /// Zeroes exactly round(fraction · n) of the n silhouette pixels (partial Fisher–Yates).
-    fn pixel_noise(&mut self, s: &mut DepthSample, fraction: f32, rng: &mut Rng) -> usize {
+    /// Zeroes exactly round(fraction · n) of the n silhouette pixels (partial Fisher–Yates),
+    /// looking for them only within `spans` when given.
+    fn pixel_noise(
+        &mut self,
+        s: &mut DepthSample,
+        spans: Option<&MaskSpans>,
+        fraction: f32,
+        rng: &mut Rng,
+    ) -> usize {
         if fraction <= 0.0 {
             return 0;
         }
         self.idx.clear();
-        // Silhouette pixels in index order, skipping empty 8-pixel words.
-        let mut chunks = s.mask.chunks_exact(8);
-        let mut base = 0u32;
-        for c in chunks.by_ref() {
-            if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
-                for (j, m) in c.iter().enumerate() {
-                    if *m != 0 {
-                        self.idx.push(base + j as u32);
+        // Silhouette pixels in index order.
+        let w = s.intrinsics.width as usize;
+        match spans {
+            Some(spans) => {
+                for (y, &(a, b)) in spans.rows.iter().enumerate() {
+                    let (a, b) = (y * w + a as usize, y * w + b as usize);
+                    if a < b {
+                        push_set(&mut self.idx, &s.mask[a..b], a as u32);
                     }
                 }
             }
-            base += 8;
-        }
-        for (j, m) in chunks.remainder().iter().enumerate() {
-            if *m != 0 {
-                self.idx.push(base + j as u32);
+            None => {
+                // Skipping empty 8-pixel words.
+                let mut chunks = s.mask.chunks_exact(8);
+                let mut base = 0u32;
+                for c in chunks.by_ref() {
+                    if u64::from_ne_bytes(c.try_into().unwrap_or([0; 8])) != 0 {
+                        push_set(&mut self.idx, c, base);
+                    }
+                    base += 8;
+                }
+                push_set(&mut self.idx, chunks.remainder(), base);
             }
         }
         let n = self.idx.len();
@@ -328,6 +364,17 @@ impl Augmenter {
         }
         k
     }
+}
+
+/// Appends `base + j` for every nonzero `mask[j]` (branch-free).
+fn push_set(idx: &mut Vec<u32>, mask: &[u8], base: u32) {
+    let mut len = idx.len();
+    idx.resize(len + mask.len(), 0);
+    for (j, &m) in mask.iter().enumerate() {
+        idx[len] = base + j as u32;
+        len += (m != 0) as usize;
+    }
+    idx.truncate(len);
 }
 
 #[cfg(test)]
@@ -386,6 +433,11 @@ mod tests {
             ..Default::default()
         };
         let applied = a.apply(&mut s, &cfg, &mut Rng::new(3));
+        // Looking only within the mask's spans finds the same pixels.
+        let mut within = before.clone();
+        let spans = MaskSpans::of(&before.mask, before.intrinsics.width as usize);
+        a.apply_within(&mut within, &spans, &cfg, &mut Rng::new(3));
+        assert_eq!(within, s);
         let sil = before.mask.iter().filter(|m| **m != 0).count();
         let zeroed = s.depth.iter().filter(|d| **d == 0.0).count();
         assert_eq!(zeroed, (0.2 * sil as f64).round() as usize);

@@ -413,6 +413,7 @@ pub fn composite(options: &CompositeBenchOptions) -> Result<CompositeBenchReport
         / bodies.len() as f64;
     let cc = options.composite;
     let (mut aug, mut noiser) = (Augmenter::new(), Noiser::new());
+    let mut spans = crate::composite::MaskSpans::default();
     let mut out = DepthSample {
         intrinsics: k,
         depth: Vec::new(),
@@ -438,22 +439,25 @@ pub fn composite(options: &CompositeBenchOptions) -> Result<CompositeBenchReport
             let body = &bodies[i % bodies.len()];
             let bg = &backgrounds[rng.below(backgrounds.len() as u64) as usize];
             let t0 = Stamp::now();
-            let done = composite_into(body, bg, &cc, &mut out)?;
+            // The body's mask spans are computed once per sample, as the pipeline does.
+            spans.fill(&body.mask, body.intrinsics.width as usize);
+            let done = composite_into(body, spans.bounds, bg, &cc, &mut out)?;
             let t1 = Stamp::now();
             add(&mut t[0], t0.to(&t1));
             if done.is_none() {
                 rejected += 1;
                 continue;
             }
-            noiser.apply(
+            noiser.apply_within(
                 &mut out.depth,
-                Some(&body.mask),
+                &body.mask,
+                &spans,
                 &body.intrinsics,
                 &options.noise,
                 &mut rng,
             );
             let t2 = Stamp::now();
-            aug.apply(&mut out, &options.augment, &mut rng);
+            aug.apply_within(&mut out, &spans, &options.augment, &mut rng);
             let t3 = Stamp::now();
             add(&mut t[1], t1.to(&t2));
             add(&mut t[2], t2.to(&t3));

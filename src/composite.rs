@@ -73,15 +73,11 @@ pub fn composite(
         mask: Vec::new(),
         people: Vec::new(),
     };
-    match composite_into(body, background, config, &mut out)? {
+    let bounds = mask_bounds(&body.mask, body.intrinsics.width as usize);
+    match composite_into(body, bounds, background, config, &mut out)? {
         Some(scale) => Ok(Composited::Done { sample: out, scale }),
         None => Ok(Composited::Rejected {
-            scale: needed_scale(
-                body,
-                background,
-                config.margin,
-                mask_bounds(&body.mask, body.intrinsics.width as usize),
-            ),
+            scale: needed_scale(body, background, config.margin, bounds),
         }),
     }
 }
@@ -160,21 +156,49 @@ fn paste_row_body(mask: &[u8], depth: &[f32], scale: f32, out: &mut [f32]) {
     }
 }
 
+/// Where a mask is set: the column span of each row and the bounding box. Computed once per
+/// body and shared by compositing, sensor noise and pixel dropout, which all work only there.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MaskSpans {
+    /// Per row, the columns `[first, last + 1)` of its nonzero pixels (`(w, 0)` when empty).
+    pub rows: Vec<(u32, u32)>,
+    /// `[x0, x1, y0, y1]` (half-open) around all of them, `None` when the mask is empty.
+    pub bounds: Option<[usize; 4]>,
+}
+
+impl MaskSpans {
+    /// The spans of `mask` (width `w`).
+    pub fn of(mask: &[u8], w: usize) -> Self {
+        let mut s = Self::default();
+        s.fill(mask, w);
+        s
+    }
+
+    /// Recomputes the spans for `mask` (width `w`), reusing the buffer.
+    pub fn fill(&mut self, mask: &[u8], w: usize) {
+        let w = w.max(1);
+        self.rows.clear();
+        let (mut x0, mut x1, mut y0, mut y1) = (w, 0, usize::MAX, 0);
+        for (y, row) in mask.chunks_exact(w).enumerate() {
+            let Some(first) = first_nonzero(row) else {
+                self.rows.push((w as u32, 0));
+                continue;
+            };
+            let last = last_nonzero(row).unwrap_or(first);
+            self.rows.push((first as u32, last as u32 + 1));
+            x0 = x0.min(first);
+            x1 = x1.max(last + 1);
+            y0 = y0.min(y);
+            y1 = y + 1;
+        }
+        self.bounds = (x0 < x1).then_some([x0, x1, y0, y1]);
+    }
+}
+
 /// Bounds `[x0, x1, y0, y1]` (half-open) of the nonzero pixels of a mask of width `w`, `None`
 /// when it is empty.
 pub fn mask_bounds(mask: &[u8], w: usize) -> Option<[usize; 4]> {
-    let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
-    for (y, row) in mask.chunks_exact(w.max(1)).enumerate() {
-        let Some(first) = first_nonzero(row) else {
-            continue;
-        };
-        let last = last_nonzero(row).unwrap_or(first);
-        x0 = x0.min(first);
-        x1 = x1.max(last + 1);
-        y0 = y0.min(y);
-        y1 = y + 1;
-    }
-    (x0 < x1).then_some([x0, x1, y0, y1])
+    MaskSpans::of(mask, w).bounds
 }
 
 /// Index of the first nonzero byte, skipping zero words eight bytes at a time.
@@ -210,9 +234,11 @@ pub(crate) fn last_nonzero(row: &[u8]) -> Option<usize> {
 }
 
 /// As [`composite`], writing into `out` (buffers reused); returns the body's depth scale, or
-/// `None` when rejected (then `out` is unspecified).
+/// `None` when rejected (then `out` is unspecified). `bounds` are the body's mask bounds
+/// ([`MaskSpans::bounds`]).
 pub fn composite_into(
     body: &DepthSample,
+    bounds: Option<[usize; 4]>,
     background: &[f32],
     config: &CompositeConfig,
     out: &mut DepthSample,
@@ -234,7 +260,6 @@ pub fn composite_into(
         k.width,
         k.height
     );
-    let bounds = mask_bounds(&body.mask, k.width as usize);
     let mut scale = needed_scale(body, background, config.margin, bounds);
     if scale < 1.0 {
         match config.conflict {
@@ -325,6 +350,27 @@ pub fn composite_nearest_into(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mask_spans_give_each_row_and_the_bounds() {
+        #[rustfmt::skip]
+        let mask = [
+            0, 0, 0, 0, 0,
+            0, 1, 0, 2, 0,
+            0, 0, 0, 0, 0,
+            1, 0, 0, 0, 0,
+        ];
+        let s = MaskSpans::of(&mask, 5);
+        assert_eq!(s.rows, [(5, 0), (1, 4), (5, 0), (0, 1)]);
+        assert_eq!(s.bounds, Some([0, 4, 1, 4]));
+        assert_eq!(mask_bounds(&mask, 5), s.bounds);
+        assert_eq!(MaskSpans::of(&[0; 10], 5).bounds, None);
+        // Rows longer than a word: the first and last set byte are found past it.
+        let mut long = vec![0u8; 40];
+        long[9] = 1;
+        long[30] = 1;
+        assert_eq!(MaskSpans::of(&long, 20).rows, [(9, 10), (10, 11)]);
+    }
 
     #[test]
     fn nearest_surface_keeps_the_body_in_place_and_lets_the_floor_win_where_it_is_in_front() {

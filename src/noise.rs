@@ -32,6 +32,7 @@
 //! grazing and random dropout each have their own uniform.
 
 use crate::camera::Intrinsics;
+use crate::composite::MaskSpans;
 use crate::rng::Rng;
 
 /// Axial noise model σ(z, θ) (see the module docs).
@@ -261,9 +262,8 @@ pub struct Noiser {
     /// (u − cx)/fx for u = −1 ..= width and (v − cy)/fy for v = −1 ..= height.
     ray_x: Vec<f32>,
     ray_y: Vec<f32>,
-    /// Per row of the frame: the columns `[first, last + 1)` of its masked pixels (empty rows
-    /// have first ≥ last).
-    spans: Vec<(u32, u32)>,
+    /// The mask's spans, for [`Noiser::apply`].
+    spans: MaskSpans,
     rows: RowWork,
 }
 
@@ -544,26 +544,6 @@ fn geometry_body(
     }
 }
 
-/// Column span `[first, last + 1)` of the nonzero pixels of each row of `mask` (empty rows get
-/// `(w, 0)`), and the bounding box `[x0, x1) × [y0, y1)` of all of them, `None` when empty.
-fn mask_spans(mask: &[u8], w: usize, spans: &mut Vec<(u32, u32)>) -> Option<[usize; 4]> {
-    spans.clear();
-    let (mut x0, mut x1, mut y0, mut y1) = (w, 0, usize::MAX, 0);
-    for (y, row) in mask.chunks_exact(w).enumerate() {
-        let Some(first) = crate::composite::first_nonzero(row) else {
-            spans.push((w as u32, 0));
-            continue;
-        };
-        let last = crate::composite::last_nonzero(row).unwrap_or(first);
-        spans.push((first as u32, last as u32 + 1));
-        x0 = x0.min(first);
-        x1 = x1.max(last + 1);
-        y0 = y0.min(y);
-        y1 = y + 1;
-    }
-    (x0 < x1).then_some([x0, x1, y0, y1])
-}
-
 impl Noiser {
     pub fn new() -> Self {
         Self::default()
@@ -580,13 +560,47 @@ impl Noiser {
         model: &NoiseModel,
         rng: &mut Rng,
     ) {
+        match mask {
+            None => self.noise(depth, None, k, model, rng),
+            Some(m) => {
+                let mut spans = std::mem::take(&mut self.spans);
+                spans.fill(m, k.width as usize);
+                self.noise(depth, Some((m, &spans)), k, model, rng);
+                self.spans = spans;
+            }
+        }
+    }
+
+    /// [`Self::apply`] with a mask whose spans are known (those of the body it was copied from).
+    pub fn apply_within(
+        &mut self,
+        depth: &mut [f32],
+        mask: &[u8],
+        spans: &MaskSpans,
+        k: &Intrinsics,
+        model: &NoiseModel,
+        rng: &mut Rng,
+    ) {
+        self.noise(depth, Some((mask, spans)), k, model, rng)
+    }
+
+    fn noise(
+        &mut self,
+        depth: &mut [f32],
+        masked: Option<(&[u8], &MaskSpans)>,
+        k: &Intrinsics,
+        model: &NoiseModel,
+        rng: &mut Rng,
+    ) {
+        let mask = masked.map(|(m, _)| m);
+        let spans = masked.map_or(&[][..], |(_, s)| &s.rows[..]);
         let (w, h) = (k.width as usize, k.height as usize);
         // Work only where anything can change: the whole frame, or per row the span of the
         // mask in that row and its neighbour rows, grown by one pixel. Pixels are visited in
         // row-major order either way, so the draws from `rng` do not depend on it.
-        let bounds = match mask {
+        let bounds = match masked {
             None => [0, w, 0, h],
-            Some(m) => match mask_spans(m, w, &mut self.spans) {
+            Some((_, s)) => match s.bounds {
                 Some(b) => b,
                 None => return,
             },
@@ -597,7 +611,7 @@ impl Noiser {
         }
         self.shadowed.clear();
         if let Some(b) = model.projector_baseline {
-            self.shadows(depth, mask, k, b, model, bounds[2]..bounds[3]);
+            self.shadows(depth, masked, k, b, model, bounds[2]..bounds[3]);
         }
         let x0 = bounds[0].saturating_sub(1);
         let x1 = (bounds[1] + 1).min(w);
@@ -629,7 +643,7 @@ impl Noiser {
                 Some(_) => {
                     let (mut lo, mut hi) = (w, 0);
                     for r in y.saturating_sub(1)..(y + 2).min(h) {
-                        let (a, b) = self.spans[r];
+                        let (a, b) = spans[r];
                         if a < b {
                             lo = lo.min(a as usize);
                             hi = hi.max(b as usize);
@@ -681,13 +695,17 @@ impl Noiser {
     fn shadows(
         &mut self,
         depth: &[f32],
-        mask: Option<&[u8]>,
+        masked: Option<(&[u8], &MaskSpans)>,
         k: &Intrinsics,
         baseline: f32,
         model: &NoiseModel,
         rows: std::ops::Range<usize>,
     ) {
         let w = k.width as usize;
+        let (mask, spans) = (
+            masked.map(|(m, _)| m),
+            masked.map_or(&[][..], |(_, s)| &s.rows),
+        );
         let fb = model.disparity_focal.unwrap_or(k.fx) * baseline.abs();
         // Projector on +x: occluders lie to the right; scan right to left. For −x mirror.
         let right_to_left = baseline > 0.0;
@@ -698,7 +716,7 @@ impl Noiser {
             let (start, last_masked) = match mask {
                 None => (0, w),
                 Some(_) => {
-                    let (a, b) = self.spans[y];
+                    let (a, b) = spans[y];
                     if a >= b {
                         continue;
                     }
@@ -955,6 +973,11 @@ mod tests {
         let mut d = clean.clone();
         Noiser::new().apply(&mut d, Some(&mask), &k, &m, &mut Rng::new(5));
         let w = k.width as usize;
+        // Given the mask's spans, the same result.
+        let mut within = clean.clone();
+        let spans = MaskSpans::of(&mask, w);
+        Noiser::new().apply_within(&mut within, &mask, &spans, &k, &m, &mut Rng::new(5));
+        assert_eq!(within, d);
         // Shadow: left of the box (projector at +x), f·b·(1/2 − 1/4) = 365·0.075/4 ≈ 6.8 px.
         let fb = 580.0 * 0.075;
         let width = (fb * (0.5 - 0.25)) as usize;

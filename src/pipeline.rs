@@ -60,6 +60,7 @@ use crate::background::{BackgroundConfig, BackgroundSet, Fold, FoldPolicy};
 use crate::camera::Intrinsics;
 use crate::composite::{
     composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict, DepthSample,
+    MaskSpans,
 };
 use crate::noise::{NoiseModel, Noiser};
 use crate::rng::Rng;
@@ -507,7 +508,10 @@ pub struct Workspace {
     noiser: Noiser,
     augmenter: Augmenter,
     resampled: Option<DepthSample>,
-    resampled_bounds: Option<[usize; 4]>,
+    /// Mask spans of the body, of its reprojection, and of the sample as composited.
+    body_spans: MaskSpans,
+    resampled_spans: MaskSpans,
+    spans: MaskSpans,
     scratch: Option<DepthSample>,
     out: Option<DepthSample>,
 }
@@ -684,7 +688,8 @@ impl Pipeline {
             // The body re-seen through the last background camera (frames of a folder share
             // one), and the body's mask bounds in whichever image is composited.
             let mut resampled_for: Option<Intrinsics> = None;
-            let body_bounds = mask_bounds(&body.mask, body.intrinsics.width as usize);
+            ws.body_spans
+                .fill(&body.mask, body.intrinsics.width as usize);
             let mut variant_rng = Rng::for_item(seed ^ VARIANT_STREAM, item);
             for attempt in 0..self.config.draws {
                 let index = match (attempt, matched) {
@@ -702,17 +707,19 @@ impl Pipeline {
                 };
                 outcome.draws += 1;
                 let resample = frame.intrinsics != body.intrinsics;
-                let (src, bounds) = if resample {
+                let (src, spans) = if resample {
                     let r = ws.resampled.get_or_insert_with(|| empty(frame.intrinsics));
                     if resampled_for != Some(frame.intrinsics) {
                         reproject_into(body, frame.intrinsics, r);
                         resampled_for = Some(frame.intrinsics);
-                        ws.resampled_bounds = mask_bounds(&r.mask, r.intrinsics.width as usize);
+                        ws.resampled_spans
+                            .fill(&r.mask, r.intrinsics.width as usize);
                     }
-                    (&*r, ws.resampled_bounds)
+                    (&*r, &ws.resampled_spans)
                 } else {
-                    (body, body_bounds)
+                    (body, &ws.body_spans)
                 };
+                let bounds = spans.bounds;
                 // Cheap rejection on the body's bounding box before the full composite.
                 let exact = attempt == 0 && matched.is_some() && !resample;
                 if !exact && src.depth.len() == depth.len() && !self.clears(src, bounds, depth) {
@@ -732,10 +739,17 @@ impl Pipeline {
                 let composited = if exact {
                     Some(1.0)
                 } else {
-                    composite_into(src, depth, &self.composite, &mut out)
+                    composite_into(src, bounds, depth, &self.composite, &mut out)
                         .with_context(|| format!("sample {} over {}", meta.key, frame.id))?
                 };
                 if let Some(scale) = composited {
+                    // The composite keeps the mask it was given, except where the nearest
+                    // surface is the background's.
+                    if exact {
+                        ws.spans.fill(&out.mask, out.intrinsics.width as usize);
+                    } else {
+                        ws.spans.clone_from(spans);
+                    }
                     outcome.background = Some(frame.id.clone());
                     outcome.matched = attempt == 0 && matched.is_some();
                     outcome.scale = scale;
@@ -750,19 +764,38 @@ impl Pipeline {
             }
             if outcome.background.is_some() {
                 std::mem::swap(sample, &mut out);
+            } else {
+                ws.spans.clone_from(&ws.body_spans);
             }
             ws.scratch = Some(out);
+        } else {
+            ws.spans
+                .fill(&sample.mask, sample.intrinsics.width as usize);
         }
         if let Some(model) = &self.noise {
             let mut rng = Rng::for_item(seed ^ NOISE_STREAM, item);
             let k = sample.intrinsics;
-            let mask = (!synthetic).then_some(sample.mask.as_slice());
-            ws.noiser
-                .apply(&mut sample.depth, mask, &k, model, &mut rng);
+            if synthetic {
+                ws.noiser
+                    .apply(&mut sample.depth, None, &k, model, &mut rng);
+            } else {
+                ws.noiser.apply_within(
+                    &mut sample.depth,
+                    &sample.mask,
+                    &ws.spans,
+                    &k,
+                    model,
+                    &mut rng,
+                );
+            }
         }
         if mode == Mode::Train && !self.config.augment.is_none() {
             let mut rng = Rng::for_item(seed ^ AUGMENT_STREAM, item);
-            outcome.augment = Some(ws.augmenter.apply(sample, &self.augment, &mut rng));
+            outcome.augment =
+                Some(
+                    ws.augmenter
+                        .apply_within(sample, &ws.spans, &self.augment, &mut rng),
+                );
         }
         Ok(outcome)
     }
