@@ -29,7 +29,7 @@
 //! Every pixel's random numbers are hashed from its index and a per-call key drawn from the
 //! sample's generator (counter-based, so the per-pixel loop vectorises): Gaussian draws are an
 //! 8-term Irwin–Hall sum of 16-bit values (unit variance, tails cut at ±4.9σ), and edge,
-//! grazing and random dropout each have their own uniform.
+//! grazing and random dropout each have their own uniform (16, 16 and 24 bits).
 
 use crate::camera::Intrinsics;
 use crate::composite::MaskSpans;
@@ -173,23 +173,23 @@ fn hash32(mut x: u32) -> u32 {
 }
 
 /// The random numbers of one pixel: a standard normal (an 8-term Irwin–Hall sum of 16-bit
-/// values) and three uniforms in [0, 1), hashed from counter `c` (the pixel index) and `key`.
-/// The two key halves enter before and after a hash, so that different keys give unrelated
-/// draws (not the same draws at permuted counters).
+/// values) and three uniforms in [0, 1), hashed from counter `c` (the pixel index) and `key`:
+/// seven hashes in all. The two key halves enter before and after a hash, so that different
+/// keys give unrelated draws (not the same draws at permuted counters).
 #[inline(always)]
 fn pixel_draws(key: u64, c: u32) -> (f32, [f32; 3]) {
     let base = hash32(hash32(c ^ key as u32) ^ (key >> 32) as u32);
     let draw = |r: u32| hash32(base ^ r.wrapping_mul(0x9e37_79b9));
-    let mut s = 0u32;
-    for r in 0..4u32 {
-        let h = draw(r);
-        s += (h & 0xffff) + (h >> 16);
-    }
+    let halves = |h: u32| (h & 0xffff) + (h >> 16);
+    let s = halves(base) + halves(draw(1)) + halves(draw(2)) + halves(draw(3));
     // Mean 8·32767.5, variance 8·(65536² − 1)/12.
     // (Conversions go through i32, which vector units convert directly; both fit.)
     let normal = (s as i32 as f32 - 262_140.0) * (1.0 / 53_509.9);
-    let unit = |r: u32| (draw(r) >> 8) as i32 as f32 * (1.0 / (1u32 << 24) as f32);
-    (normal, [unit(4), unit(5), unit(6)])
+    // Edge and grazing dropout take 16 bits each; random dropout, whose rates are small, 24.
+    let (h4, h5) = (draw(4), draw(5));
+    let unit16 = |v: u32| v as i32 as f32 * (1.0 / 65_536.0);
+    let u_drop = (h5 >> 8) as i32 as f32 * (1.0 / (1u32 << 24) as f32);
+    (normal, [unit16(h4 & 0xffff), unit16(h4 >> 16), u_drop])
 }
 
 crate::simd::avx2_dispatch!(
