@@ -253,8 +253,9 @@ fn draws_body(
 /// Reusable noise buffers.
 #[derive(Debug, Default)]
 pub struct Noiser {
-    /// Noised copy of the processed region (row-major, region width).
-    out: Vec<f32>,
+    /// The noised previous row, written back once the next row has read its original, and
+    /// the current one: (frame index of the first column, values).
+    noised: [(usize, Vec<f32>); 2],
     /// Projector-shadow flags for the whole frame (1 = shadowed); all 0 between calls.
     shadow: Vec<u8>,
     /// Indices set in `shadow` by the current call.
@@ -617,11 +618,6 @@ impl Noiser {
         let x1 = (bounds[1] + 1).min(w);
         let y0 = bounds[2].saturating_sub(1);
         let y1 = (bounds[3] + 1).min(h);
-        let rw = x1 - x0;
-        self.out.clear();
-        for y in y0..y1 {
-            self.out.extend_from_slice(&depth[y * w + x0..y * w + x1]);
-        }
         let fb = model.disparity_focal.unwrap_or(k.fx) * model.projector_baseline.unwrap_or(0.075);
         let cos_graze = model.grazing_deg.to_radians().cos();
         let lim = model.grazing_deg.to_radians();
@@ -642,8 +638,7 @@ impl Noiser {
                 None => (x0, x1),
                 Some(_) => {
                     let (mut lo, mut hi) = (w, 0);
-                    for r in y.saturating_sub(1)..(y + 2).min(h) {
-                        let (a, b) = spans[r];
+                    for &(a, b) in &spans[y.saturating_sub(1)..(y + 2).min(h)] {
                         if a < b {
                             lo = lo.min(a as usize);
                             hi = hi.max(b as usize);
@@ -652,10 +647,17 @@ impl Noiser {
                     (lo.saturating_sub(1), (hi + 1).min(w))
                 }
             };
+            // Row y − 1's noised values go back once row y has read its original (rows below
+            // it do not read it).
+            let [prev, cur] = &mut self.noised;
+            if lo < hi {
+                rows.load(depth, w, h, y, lo, hi);
+            }
+            depth[prev.0..prev.0 + prev.1.len()].copy_from_slice(&prev.1);
+            prev.1.clear();
             if lo >= hi {
                 continue;
             }
-            rows.load(depth, w, h, y, lo, hi);
             let n = hi - lo;
             // Geometry of every visited pixel (no branches, so it vectorises); pixels that are
             // skipped below are computed too and ignored.
@@ -670,14 +672,17 @@ impl Noiser {
                 n,
             );
             candidates(&mut *rows, mask, &self.shadow, [w, h], y, [lo, hi]);
-            let orow = &mut self.out[(y - y0) * rw + (lo - x0)..(y - y0) * rw + (hi - x0)];
-            draws(&mut *rows, orow, model, key, (y * w + lo) as u32, n);
+            cur.0 = y * w + lo;
+            cur.1.clear();
+            cur.1.extend_from_slice(&rows.z[1..n + 1]);
+            draws(&mut *rows, &mut cur.1, model, key, (y * w + lo) as u32, n);
             // Disparity quantization and range of the Gaussian-noised pixels (vectorises).
-            quantize(orow, &rows.quantize[..n], model, fb);
+            quantize(&mut cur.1, &rows.quantize[..n], model, fb);
+            self.noised.swap(0, 1);
         }
-        for (y, row) in (y0..y1).zip(self.out.chunks_exact(rw)) {
-            depth[y * w + x0..y * w + x1].copy_from_slice(row);
-        }
+        let last = &mut self.noised[0];
+        depth[last.0..last.0 + last.1.len()].copy_from_slice(&last.1);
+        last.1.clear();
         // Shadowed pixels outside the noised region, and the flags back to all 0.
         for &i in &self.shadowed {
             depth[i as usize] = 0.0;
