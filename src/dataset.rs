@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use crate::assets::{self, Clip};
 use crate::background::{BackgroundConfig, BackgroundSet, FloorPlane, Fold as BgFold, StandArea};
 use crate::camera::Intrinsics;
-use crate::camera::{Camera, Torso};
+use crate::camera::{Camera, Torso, ViewSampling};
 use crate::character::{Character, Pose};
 use crate::composite::{Conflict, DepthSample};
 use crate::config::RendererKind;
@@ -220,7 +220,8 @@ struct Backgrounds {
     set: BackgroundSet,
     /// Floor plane of each frame (`None`: no floor found; such frames are never drawn).
     floors: Vec<Option<FloorPlane>>,
-    /// Frame indices with a floor, per fold (one pool in runs without folds).
+    /// Frame indices with a floor on which a person can stand in view, per fold (one pool in
+    /// runs without folds).
     pools: Vec<Vec<usize>>,
     margin: f32,
     conflict: Conflict,
@@ -230,8 +231,11 @@ struct Backgrounds {
 }
 
 impl Backgrounds {
-    /// Opens the set, fits every frame's floor and builds the per-fold pools.
-    fn open(cfg: &BackgroundsConfig, folds: Option<[f64; 3]>) -> Result<Self> {
+    /// Opens the set, fits every frame's floor and builds the per-fold pools of the frames whose
+    /// camera stands within `view.height` above the floor and that show floor within the view's
+    /// distances where a standing person fits in the image ([`standing_spots`]). The others
+    /// could never be drawn: close-ups of a desk, floor seen only at the camera's feet.
+    fn open(cfg: &BackgroundsConfig, folds: Option<[f64; 3]>, view: &ViewSampling) -> Result<Self> {
         let fractions = folds.map(|f| {
             let t: f64 = f.iter().sum();
             f.map(|x| x / t)
@@ -243,14 +247,59 @@ impl Backgrounds {
             fold_policy: cfg.policy()?,
         };
         let set = BackgroundSet::open_source(&cfg.source, &bc)?;
-        // Known floors from the frames' sidecars, else the RANSAC fit.
-        let floors = (0..set.frames.len())
+        // Known floors from the frames' sidecars, else the RANSAC fit; and whether the frame's
+        // camera stands at a configured height above it, with a spot in view where someone can
+        // stand.
+        let k = set.intrinsics;
+        let viewed = (0..set.frames.len())
             .into_par_iter()
-            .map(|i| Ok(set.load(i)?.floor))
+            .map(|i| {
+                let b = set.load(i)?;
+                let use_of = match b.floor {
+                    None => FrameUse::NoFloor,
+                    Some(f) if f.offset < view.height[0] || f.offset > view.height[1] => {
+                        FrameUse::CameraHeight
+                    }
+                    Some(f) => {
+                        let range = [view.min_distance, view.zone_radius];
+                        let spots = floor_points(&b.depth, &k, &f, range);
+                        if standing_spots(&spots, &k, &f).is_empty() {
+                            FrameUse::NoStandingSpot
+                        } else {
+                            FrameUse::Usable
+                        }
+                    }
+                };
+                Ok((b.floor, use_of))
+            })
             .collect::<Result<Vec<_>>>()?;
+        let floors: Vec<Option<FloorPlane>> = viewed.iter().map(|v| v.0).collect();
+        let count = |u: FrameUse| viewed.iter().filter(|v| v.1 == u).count();
+        let left_out = format!(
+            "{} without a floor, {} whose camera is outside camera.height = [{}, {}] m above \
+             its floor, {} without a floor spot {}–{} m away where a standing person fits in the image",
+            count(FrameUse::NoFloor),
+            count(FrameUse::CameraHeight),
+            view.height[0],
+            view.height[1],
+            count(FrameUse::NoStandingSpot),
+            view.min_distance,
+            view.zone_radius
+        );
+        let usable = count(FrameUse::Usable);
+        if usable < set.frames.len() {
+            eprintln!(
+                "backgrounds {}: {} of {} frames left out ({left_out})",
+                cfg.source.display(),
+                set.frames.len() - usable,
+                set.frames.len()
+            );
+        }
         let with_floor = |fold: Option<BgFold>| -> Vec<usize> {
             (0..set.frames.len())
-                .filter(|&i| floors[i].is_some() && fold.is_none_or(|f| set.frames[i].1 == f))
+                .filter(|&i| {
+                    viewed[i].1 == FrameUse::Usable && fold.is_none_or(|f| set.frames[i].1 == f)
+                })
                 .collect()
         };
         let pools = match fractions {
@@ -264,13 +313,16 @@ impl Backgrounds {
         for (k, pool) in pools.iter().enumerate() {
             anyhow::ensure!(
                 !pool.is_empty(),
-                "backgrounds {}: no frame of the {} fold has a known or fitted floor",
+                "backgrounds {}: no frame of the {} fold can take a standing person (of {} frames: \
+                 {left_out}); relax camera.height, camera.min_distance or camera.zone_radius, or \
+                 use these frames for `train` compositing, which needs no floor",
                 cfg.source.display(),
                 if fractions.is_some() {
                     crate::split::FOLDS[k]
                 } else {
                     "(all)"
-                }
+                },
+                set.frames.len()
             );
         }
         let intrinsics = set.intrinsics;
@@ -306,6 +358,37 @@ fn floor_points(depth: &[f32], k: &Intrinsics, floor: &FloorPlane, range: [f32; 
         }
     }
     out
+}
+
+/// What a background frame can be used for by `render --backgrounds`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FrameUse {
+    Usable,
+    NoFloor,
+    /// The frame's camera height above its floor is outside `camera.height`.
+    CameraHeight,
+    /// No floor spot in range where a standing person fits in the image.
+    NoStandingSpot,
+}
+
+/// Height above the floor that must be in the image for a person standing on a spot to fit:
+/// about the shoulders of a short adult, meters.
+const STANDING_PROBE: f32 = 1.4;
+
+/// The floor points (camera frame) where a person standing upright has feet and
+/// [`STANDING_PROBE`] in the image.
+fn standing_spots(spots: &[Vec3], k: &Intrinsics, floor: &FloorPlane) -> Vec<Vec3> {
+    let seen = |p: Vec3| {
+        let [u, v] = k.project(p);
+        p.z > 0.0 && u >= 0.0 && v >= 0.0 && u < k.width as f32 && v < k.height as f32
+    };
+    // The floor normal points up when the camera is above the floor (positive height).
+    let up = floor.normal;
+    spots
+        .iter()
+        .copied()
+        .filter(|&p| seen(p) && seen(p + up * STANDING_PROBE))
+        .collect()
 }
 
 /// Points (camera frame) on a grid over the free floor disks of a procedural frame, kept 0.2 m
@@ -389,8 +472,12 @@ impl Generator {
         config.validate()?;
         let backgrounds = match &config.backgrounds {
             Some(b) => Some(
-                Backgrounds::open(b, config.folds.enabled.then_some(config.folds.fractions))
-                    .context("loading the backgrounds")?,
+                Backgrounds::open(
+                    b,
+                    config.folds.enabled.then_some(config.folds.fractions),
+                    &config.camera,
+                )
+                .context("loading the backgrounds")?,
             ),
             None => None,
         };
@@ -872,8 +959,9 @@ impl Generator {
                 intrinsics: k,
                 world_to_camera: floor.world_to_camera() * Mat4::from_rotation_y(yaw),
             };
-            // Any visible floor; procedural frames also name free floor in view (their stand
-            // areas), where the first person stands.
+            // Any visible floor; the first person stands where a person fits in view: on the
+            // free floor that procedural frames name (their stand areas), else on a floor point
+            // seen with room above it.
             let floor_spots = floor_points(
                 &depth,
                 &k,
@@ -883,6 +971,11 @@ impl Generator {
             let stand = match &loaded.meta {
                 Some(meta) => stand_points(&meta.stand, &floor),
                 None => Vec::new(),
+            };
+            let first = if stand.is_empty() {
+                standing_spots(&floor_spots, &k, &floor)
+            } else {
+                stand.clone()
             };
             let all_spots: Vec<Vec3> = stand.iter().chain(&floor_spots).copied().collect();
             if all_spots.is_empty() {
@@ -896,8 +989,8 @@ impl Generator {
                     fold.unwrap_or(0),
                     &camera,
                     &people,
-                    if people.is_empty() && !stand.is_empty() {
-                        &stand
+                    if people.is_empty() && !first.is_empty() {
+                        &first
                     } else {
                         &all_spots
                     },
@@ -1465,6 +1558,28 @@ mod tests {
             bbox_mask: [0.0; 4],
             mask_area,
         }
+    }
+
+    #[test]
+    fn standing_spots_need_the_feet_and_the_shoulders_in_view() {
+        // A level camera 0.2 m above the floor (y down): the vertical half-angle of view is
+        // atan(212 / 365) ≈ 30°, so a point 1.2 m above the camera is in view from 2.08 m on.
+        let k = Intrinsics::kinect_v2();
+        let floor = FloorPlane {
+            normal: Vec3::new(0.0, -1.0, 0.0),
+            offset: 0.2,
+            inliers: 0,
+            inlier_fraction: 1.0,
+        };
+        let spot = |z: f32| Vec3::new(0.0, 0.2, z);
+        let spots = [
+            spot(1.5),
+            spot(2.0),
+            spot(2.2),
+            spot(5.0),
+            Vec3::new(9.0, 0.2, 2.5),
+        ];
+        assert_eq!(standing_spots(&spots, &k, &floor), [spot(2.2), spot(5.0)]);
     }
 
     #[test]

@@ -508,13 +508,48 @@ fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() 
         return;
     };
     let frames = assets.join("depth-backgrounds/7scenes");
-    let set = BackgroundSet::open(&frames, &BackgroundConfig::default()).unwrap();
+    let folds = BackgroundConfig {
+        folds: [0.5, 0.25, 0.25],
+        ..BackgroundConfig::default()
+    };
+    let set = BackgroundSet::open(&frames, &folds).unwrap();
     // The 7-Scenes cameras look down at desks from close by: bodies are often cut at the hips.
+    // Only 12 of the 50 frames show floor where someone can stand in view, some from a camera
+    // 0.2–0.5 m above it; folds of a half and two quarters give each fold one of them.
     check_background_run(
         frames.to_str().unwrap(),
-        "[labels]\nmin_keypoints_in_image = 4",
+        "[labels]\nmin_keypoints_in_image = 4\n[camera]\nheight = [0.2, 2.0]\n\
+         [folds]\nfractions = [0.5, 0.25, 0.25]",
         &set,
     );
+}
+
+#[test]
+fn background_frames_where_nobody_can_stand_are_left_out_with_a_clear_error() {
+    let Some(assets) = common::assets() else {
+        return;
+    };
+    let frames = assets.join("depth-backgrounds/7scenes");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = common::dihgen()
+        .args(["render", "--count", "2", "--seed", "1", "--out"])
+        .arg(tmp.path().join("d"))
+        .arg("--backgrounds")
+        .arg(&frames)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    // Before any draw: which frames were left out and why, and what to relax.
+    for want in [
+        "7scenes: 49 of 50 frames left out (0 without a floor, 12 whose camera is outside \
+         camera.height = [0.5, 2] m above its floor, 37 without a floor spot 1–8 m away",
+        "no frame of the val fold can take a standing person",
+        "relax camera.height",
+    ] {
+        assert!(err.contains(want), "{want:?} not in {err}");
+    }
+    assert!(!tmp.path().join("d/manifest.json").exists());
 }
 
 #[test]
