@@ -18,15 +18,7 @@
 use crate::camera::Intrinsics;
 use crate::composite::{DepthSample, MaskSpans};
 use crate::rng::Rng;
-
-/// Nearest integer, halves up (`floor(x + 0.5)`), without a libm call (`f32::round` is one on
-/// baseline x86-64); saturates outside the i32 range.
-#[inline]
-fn round_i32(x: f32) -> i32 {
-    let t = x + 0.5;
-    let i = t as i32;
-    i - ((i as f32) > t) as i32
-}
+use crate::simd::round_i32;
 
 /// The inverse map of one output row of a general warp (see [`Augmenter::warp`]).
 struct RowMap {

@@ -453,10 +453,10 @@ fn quantize_body(row: &mut [f32], noised: &[f32], model: &NoiseModel, fb: f32) {
         Some(step) => {
             let (inv_step, fb_step) = (1.0 / step, fb / step);
             for (v, &q) in row.iter_mut().zip(noised) {
+                // Nearest lattice step (below 8 · 43,500 for z ≥ 1 mm, so within the range of
+                // `simd::round`).
                 let disp = fb / v.max(1e-3);
-                // Nearest lattice step (disparity is positive, so truncating after adding a
-                // half rounds to nearest, without a libm call).
-                let steps = ((disp * inv_step + 0.5) as i32).max(1) as f32;
+                let steps = crate::simd::round(disp * inv_step).max(1.0);
                 let zq = in_range(fb_step / steps);
                 *v = if q > 0.0 { zq } else { *v };
             }
