@@ -30,11 +30,14 @@ struct RowMap {
     f: f32,
     /// Intrinsics of the source.
     k: Intrinsics,
+    /// Index given to output pixels whose source is outside the image: a zero pixel appended
+    /// after the source's last one, so the copy needs no branch.
+    outside: u32,
 }
 
 crate::simd::avx2_dispatch!(
     /// The source pixel of each output pixel of one row of a general warp (its inverse map,
-    /// nearest pixel), `u32::MAX` where it falls outside the source.
+    /// nearest pixel), `map.outside` where it falls outside the source.
     fn warp_row => warp_row_body(map: &RowMap, col: &[(f32, f32)], src: &mut [u32])
 );
 
@@ -51,7 +54,7 @@ fn warp_row_body(map: &RowMap, col: &[(f32, f32)], src: &mut [u32]) {
         *j = if inside {
             (sy * iw + sx) as u32
         } else {
-            u32::MAX
+            map.outside
         };
     }
 }
@@ -249,6 +252,9 @@ impl Augmenter {
                 }
             }
         } else {
+            let outside = s.depth.len() as u32;
+            s.depth.push(0.0);
+            s.mask.push(0);
             for v in 0..oh {
                 let py = (v as u32 + origin[1]) as f32 - k.cy;
                 let (drow, mrow) = (
@@ -261,16 +267,17 @@ impl Augmenter {
                     inv_s,
                     f,
                     k,
+                    outside,
                 };
                 self.src_col.resize(ow, 0);
                 warp_row(&map, &self.col, &mut self.src_col);
                 for ((d, m), &j) in drow.iter_mut().zip(mrow.iter_mut()).zip(&self.src_col) {
-                    if j != u32::MAX {
-                        *d = s.depth[j as usize];
-                        *m = s.mask[j as usize];
-                    }
+                    *d = s.depth[j as usize];
+                    *m = s.mask[j as usize];
                 }
             }
+            s.depth.pop();
+            s.mask.pop();
         }
         std::mem::swap(&mut s.depth, &mut self.depth);
         std::mem::swap(&mut s.mask, &mut self.mask);
