@@ -195,6 +195,28 @@ impl MaskSpans {
     }
 }
 
+crate::simd::avx2_dispatch!(
+    /// One row of [`composite_nearest_into`]: where the mask is set, the body's depth where it
+    /// is nearer than the background (or the background has none), else the pixel leaves the
+    /// mask.
+    fn nearest_row => nearest_row_body(depth: &[f32], background: &[f32], out: &mut [f32], mask: &mut [u8])
+);
+
+#[inline(always)]
+fn nearest_row_body(depth: &[f32], background: &[f32], out: &mut [f32], mask: &mut [u8]) {
+    for (((o, m), &z), &b) in out
+        .iter_mut()
+        .zip(mask.iter_mut())
+        .zip(depth)
+        .zip(background)
+    {
+        let body = *m != 0;
+        let nearer = b <= 0.0 || (z > 0.0 && z <= b);
+        *o = if body && nearer { z } else { *o };
+        *m = if body && !nearer { 0 } else { *m };
+    }
+}
+
 /// Bounds `[x0, x1, y0, y1]` (half-open) of the nonzero pixels of a mask of width `w`, `None`
 /// when it is empty.
 pub fn mask_bounds(mask: &[u8], w: usize) -> Option<[usize; 4]> {
@@ -306,9 +328,11 @@ pub fn composite_into(
 /// Composites a body rendered for this very background (its camera stands on the background's
 /// floor, as `render --backgrounds` draws them) by the nearest surface at every pixel: nothing
 /// is moved, so the feet stay on the floor, and where the floor is a few millimetres in front
-/// of the soles the floor wins and the pixel leaves the mask.
+/// of the soles the floor wins and the pixel leaves the mask. `bounds` are the body's mask
+/// bounds ([`MaskSpans::bounds`]).
 pub fn composite_nearest_into(
     body: &DepthSample,
+    bounds: Option<[usize; 4]>,
     background: &[f32],
     visibility_tolerance: f32,
     out: &mut DepthSample,
@@ -329,14 +353,16 @@ pub fn composite_nearest_into(
     out.depth.extend_from_slice(background);
     out.mask.clear();
     out.mask.extend_from_slice(&body.mask);
-    for (i, &m) in body.mask.iter().enumerate() {
-        if m != 0 {
-            let (z, b) = (body.depth[i], background[i]);
-            if b <= 0.0 || (z > 0.0 && z <= b) {
-                out.depth[i] = z;
-            } else {
-                out.mask[i] = 0;
-            }
+    let w = k.width as usize;
+    if let Some([x0, x1, y0, y1]) = bounds {
+        for y in y0..y1 {
+            let r = y * w + x0..y * w + x1;
+            nearest_row(
+                &body.depth[r.clone()],
+                &background[r.clone()],
+                &mut out.depth[r.clone()],
+                &mut out.mask[r],
+            );
         }
     }
     out.people.clear();
@@ -386,10 +412,11 @@ mod tests {
             people: Vec::new(),
         };
         let mut out = b.clone();
-        composite_nearest_into(&b, &[3.0, 3.0, 1.99, 0.0], 0.12, &mut out).unwrap();
+        let bounds = mask_bounds(&b.mask, 4);
+        composite_nearest_into(&b, bounds, &[3.0, 3.0, 1.99, 0.0], 0.12, &mut out).unwrap();
         assert_eq!(out.depth, [3.0, 2.0, 1.99, 2.0]);
         assert_eq!(out.mask, [0, 1, 0, 1]);
-        assert!(composite_nearest_into(&b, &[3.0; 3], 0.12, &mut out).is_err());
+        assert!(composite_nearest_into(&b, bounds, &[3.0; 3], 0.12, &mut out).is_err());
     }
 
     fn body(k: Intrinsics, z: f32) -> DepthSample {

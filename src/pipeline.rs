@@ -730,6 +730,7 @@ impl Pipeline {
                 if exact {
                     composite_nearest_into(
                         src,
+                        bounds,
                         depth,
                         self.composite.visibility_tolerance,
                         &mut out,
