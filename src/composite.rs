@@ -77,17 +77,19 @@ pub fn composite(
     match composite_into(body, bounds, background, config, &mut out)? {
         Some(scale) => Ok(Composited::Done { sample: out, scale }),
         None => Ok(Composited::Rejected {
-            scale: needed_scale(body, background, config.margin, bounds),
+            scale: needed_scale(body, background, config.margin, bounds, 0.0),
         }),
     }
 }
 
-/// The smallest depth scale of the body's masked pixels within `bounds` (its mask bounds).
+/// The smallest depth scale of the body's masked pixels within `bounds` (its mask bounds),
+/// or some value below `stop_below` as soon as a row needs one (0 never stops).
 fn needed_scale(
     body: &DepthSample,
     background: &[f32],
     margin: f32,
     bounds: Option<[usize; 4]>,
+    stop_below: f32,
 ) -> f32 {
     let w = body.intrinsics.width as usize;
     let Some([x0, x1, y0, y1]) = bounds else {
@@ -95,6 +97,9 @@ fn needed_scale(
     };
     let mut scale = 1.0f32;
     for y in y0..y1 {
+        if scale < stop_below {
+            break;
+        }
         let r = y * w + x0..y * w + x1;
         scale = scale.min(row_scale(
             &body.mask[r.clone()],
@@ -104,6 +109,26 @@ fn needed_scale(
         ));
     }
     scale
+}
+
+/// The smallest depth scale `config`'s conflict policy accepts (1 for `Reject`).
+fn lowest_scale(config: &CompositeConfig) -> f32 {
+    match config.conflict {
+        Conflict::MoveCloser { min_scale } => min_scale.min(1.0),
+        Conflict::Reject => 1.0,
+    }
+}
+
+/// Whether [`composite_into`] accepts `body` (mask bounds `bounds`) over `background`, without
+/// compositing: a cheap test before drawing another background.
+pub fn accepts(
+    body: &DepthSample,
+    bounds: Option<[usize; 4]>,
+    background: &[f32],
+    config: &CompositeConfig,
+) -> bool {
+    let lowest = lowest_scale(config);
+    needed_scale(body, background, config.margin, bounds, lowest) >= lowest
 }
 
 crate::simd::avx2_dispatch!(
@@ -282,12 +307,11 @@ pub fn composite_into(
         k.width,
         k.height
     );
-    let mut scale = needed_scale(body, background, config.margin, bounds);
+    let lowest = lowest_scale(config);
+    let mut scale = needed_scale(body, background, config.margin, bounds, lowest);
     if scale < 1.0 {
-        match config.conflict {
-            Conflict::Reject => return Ok(None),
-            Conflict::MoveCloser { min_scale } if scale < min_scale => return Ok(None),
-            Conflict::MoveCloser { .. } => {}
+        if scale < lowest {
+            return Ok(None);
         }
         // Guard against rounding leaving a pixel exactly at the margin.
         scale *= 1.0 - 1e-6;

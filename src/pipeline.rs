@@ -59,8 +59,8 @@ use crate::augment::{Applied, AugmentConfig, Augmenter};
 use crate::background::{BackgroundConfig, BackgroundSet, Fold, FoldPolicy};
 use crate::camera::Intrinsics;
 use crate::composite::{
-    composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict, DepthSample,
-    MaskSpans,
+    accepts, composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict,
+    DepthSample, MaskSpans,
 };
 use crate::noise::{NoiseModel, Noiser};
 use crate::rng::Rng;
@@ -710,7 +710,7 @@ impl Pipeline {
                 let (src, spans) = if resample {
                     let r = ws.resampled.get_or_insert_with(|| empty(frame.intrinsics));
                     if resampled_for != Some(frame.intrinsics) {
-                        reproject_into(body, frame.intrinsics, r);
+                        reproject_into(body, ws.body_spans.bounds, frame.intrinsics, r);
                         resampled_for = Some(frame.intrinsics);
                         ws.resampled_spans
                             .fill(&r.mask, r.intrinsics.width as usize);
@@ -722,7 +722,10 @@ impl Pipeline {
                 let bounds = spans.bounds;
                 // Cheap rejection on the body's bounding box before the full composite.
                 let exact = attempt == 0 && matched.is_some() && !resample;
-                if !exact && src.depth.len() == depth.len() && !self.clears(src, bounds, depth) {
+                if !exact
+                    && src.depth.len() == depth.len()
+                    && !accepts(src, bounds, depth, &self.composite)
+                {
                     continue;
                 }
                 // A body rendered for this frame is composited by the nearest surface: moving it
@@ -802,44 +805,6 @@ impl Pipeline {
     }
 }
 
-impl Pipeline {
-    /// Whether compositing `body` over `background` is accepted by the conflict policy (the
-    /// rule of [`composite_into`], evaluated on the body's mask bounds only).
-    fn clears(&self, body: &DepthSample, bounds: Option<[usize; 4]>, background: &[f32]) -> bool {
-        let Some([x0, x1, y0, y1]) = bounds else {
-            return true;
-        };
-        let w = body.intrinsics.width as usize;
-        let margin = self.composite.margin;
-        // Scales below this are rejected: stop at the first row that needs one.
-        let floor = match self.composite.conflict {
-            Conflict::MoveCloser { min_scale } => min_scale,
-            Conflict::Reject => 1.0,
-        };
-        let mut scale = 1.0f32;
-        for y in y0..y1 {
-            if scale < floor {
-                return false;
-            }
-            let r = y * w + x0..y * w + x1;
-            for ((&m, &z), &b) in body.mask[r.clone()]
-                .iter()
-                .zip(&body.depth[r.clone()])
-                .zip(&background[r])
-            {
-                if m != 0 && z > 0.0 && b > 0.0 && z > b - margin {
-                    scale = scale.min((b - margin) / z);
-                }
-            }
-        }
-        match self.composite.conflict {
-            _ if scale >= 1.0 => true,
-            Conflict::MoveCloser { min_scale } => scale >= min_scale,
-            Conflict::Reject => false,
-        }
-    }
-}
-
 fn empty(k: Intrinsics) -> DepthSample {
     DepthSample {
         intrinsics: k,
@@ -862,11 +827,18 @@ fn copy_sample(src: &DepthSample, dst: &mut DepthSample) {
 /// (nearest neighbour along viewing rays; see the module notes on resampling).
 pub fn reproject(body: &DepthSample, to: Intrinsics) -> DepthSample {
     let mut out = empty(to);
-    reproject_into(body, to, &mut out);
+    let bounds = mask_bounds(&body.mask, body.intrinsics.width as usize);
+    reproject_into(body, bounds, to, &mut out);
     out
 }
 
-fn reproject_into(body: &DepthSample, to: Intrinsics, out: &mut DepthSample) {
+/// [`reproject`] into `out`; `bounds` are the body's mask bounds.
+fn reproject_into(
+    body: &DepthSample,
+    bounds: Option<[usize; 4]>,
+    to: Intrinsics,
+    out: &mut DepthSample,
+) {
     let k = body.intrinsics;
     let (w, h) = (to.width as usize, to.height as usize);
     let src = |u: usize, c: f32, f: f32, sc: f32, sf: f32, n: u32| -> Option<usize> {
@@ -883,7 +855,7 @@ fn reproject_into(body: &DepthSample, to: Intrinsics, out: &mut DepthSample) {
     out.mask.resize(w * h, 0);
     let kw = k.width as usize;
     // Outside its mask a clean body has no data: copy only what maps into the mask's bounds.
-    let [bx0, bx1, by0, by1] = mask_bounds(&body.mask, kw).unwrap_or([0, kw, 0, k.height as usize]);
+    let [bx0, bx1, by0, by1] = bounds.unwrap_or([0, kw, 0, k.height as usize]);
     let ucols: Vec<(usize, usize)> = cols
         .iter()
         .enumerate()
