@@ -972,11 +972,12 @@ impl Generator {
                 Some(meta) => stand_points(&meta.stand, &floor),
                 None => Vec::new(),
             };
-            let first = if stand.is_empty() {
+            let standing = if stand.is_empty() {
                 standing_spots(&floor_spots, &k, &floor)
             } else {
-                stand.clone()
+                Vec::new()
             };
+            let first = if stand.is_empty() { &standing } else { &stand };
             let all_spots: Vec<Vec3> = stand.iter().chain(&floor_spots).copied().collect();
             if all_spots.is_empty() {
                 rejections.push("no_floor_in_view");
@@ -990,7 +991,7 @@ impl Generator {
                     &camera,
                     &people,
                     if people.is_empty() && !first.is_empty() {
-                        &first
+                        first
                     } else {
                         &all_spots
                     },
