@@ -747,12 +747,17 @@ mod tests {
         assert!(solve_eikonal(1.0, 1.5) > 1.5);
     }
 
+    /// A `w × h` depth ramp rising 1 cm per column and 2 cm per row from 1 m.
+    fn ramp(w: u32, h: u32) -> Vec<f32> {
+        (0..w * h)
+            .map(|i| 1.0 + 0.01 * (i % w) as f32 + 0.02 * (i / w) as f32)
+            .collect()
+    }
+
     #[test]
     fn fills_a_ramp_within_its_range_and_leaves_known_pixels() {
         let (w, h) = (40u32, 30u32);
-        let truth: Vec<f32> = (0..w * h)
-            .map(|i| 1.0 + 0.01 * (i % w) as f32 + 0.02 * (i / w) as f32)
-            .collect();
+        let truth = ramp(w, h);
         let mut d = truth.clone();
         for y in 10..20 {
             for x in 12..25 {
@@ -779,9 +784,7 @@ mod tests {
     #[test]
     fn radii_beyond_the_lane_window_fill_through_the_clipped_sum() {
         let (w, h) = (48u32, 36u32);
-        let clean: Vec<f32> = (0..w * h)
-            .map(|i| 1.0 + 0.01 * (i % w) as f32 + 0.02 * (i / w) as f32)
-            .collect();
+        let clean = ramp(w, h);
         let mut d = clean.clone();
         for y in 10..20 {
             for x in 15..30 {
