@@ -262,22 +262,6 @@ impl Stamp {
     }
 }
 
-/// FNV-1a, for output checksums.
-#[derive(Debug, Clone, Copy)]
-struct Fnv(u64);
-
-impl Fnv {
-    fn new() -> Self {
-        Fnv(0xcbf2_9ce4_8422_2325)
-    }
-
-    fn add(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 = (self.0 ^ *b as u64).wrapping_mul(0x100_0000_01b3);
-        }
-    }
-}
-
 /// 1-, 5- and 15-minute load averages.
 pub fn load_average() -> Option<[f64; 3]> {
     let text = std::fs::read_to_string("/proc/loadavg").ok()?;
@@ -425,7 +409,7 @@ pub fn composite(options: &CompositeBenchOptions) -> Result<CompositeBenchReport
     let mut checksum = 0;
     let mut rejected = 0;
     for _ in 0..options.runs.max(1) {
-        let mut hash = Fnv::new();
+        let mut hash = crate::rng::Fnv::new();
         // (wall, CPU) seconds of composite, noise, augment.
         let mut t = [(0.0f64, 0.0f64); 3];
         let add = |acc: &mut (f64, f64), d: (f64, f64)| {
@@ -640,7 +624,7 @@ pub fn inpaint(
             cpu_ms.push(cpu * 1e3);
         }
     }
-    let mut hash = Fnv::new();
+    let mut hash = crate::rng::Fnv::new();
     hash.add(bytemuck::cast_slice(&img));
     Ok(InpaintBenchReport {
         frame: path,

@@ -88,9 +88,7 @@ fn noised_variants(
             if !f.synthetic || variants == 0 {
                 return Vec::new();
             }
-            let id_hash = f.id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-                (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-            });
+            let id_hash = crate::rng::Fnv::of(f.id.as_bytes());
             let mut noiser = Noiser::new();
             (0..variants as u64)
                 .map(|v| {
