@@ -119,18 +119,6 @@ fn lowest_scale(config: &CompositeConfig) -> f32 {
     }
 }
 
-/// Whether [`composite_into`] accepts `body` (mask bounds `bounds`) over `background`, without
-/// compositing: a cheap test before drawing another background.
-pub fn accepts(
-    body: &DepthSample,
-    bounds: Option<[usize; 4]>,
-    background: &[f32],
-    config: &CompositeConfig,
-) -> bool {
-    let lowest = lowest_scale(config);
-    needed_scale(body, background, config.margin, bounds, lowest) >= lowest
-}
-
 crate::simd::avx2_dispatch!(
     /// The smallest depth scale that puts the masked pixels of one row `margin` in front of the
     /// background (1 when they already are).

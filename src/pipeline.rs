@@ -59,8 +59,8 @@ use crate::augment::{Applied, AugmentConfig, Augmenter};
 use crate::background::{BackgroundConfig, BackgroundSet, Fold, FoldPolicy};
 use crate::camera::Intrinsics;
 use crate::composite::{
-    accepts, composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict,
-    DepthSample, MaskSpans,
+    composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict, DepthSample,
+    MaskSpans,
 };
 use crate::noise::{NoiseModel, Noiser};
 use crate::rng::Rng;
@@ -718,14 +718,9 @@ impl Pipeline {
                     (body, &ws.body_spans)
                 };
                 let bounds = spans.bounds;
-                // Cheap rejection on the body's bounding box before the full composite.
+                // A rejected draw costs only the scan of the body's bounds: `composite_into`
+                // rejects before it copies anything.
                 let exact = attempt == 0 && matched.is_some() && !resample;
-                if !exact
-                    && src.depth.len() == depth.len()
-                    && !accepts(src, bounds, depth, &self.composite)
-                {
-                    continue;
-                }
                 // A body rendered for this frame is composited by the nearest surface: moving it
                 // would lift its feet off the frame's floor.
                 if exact {
