@@ -261,8 +261,12 @@ impl Backgrounds {
                         FrameUse::CameraHeight
                     }
                     Some(f) => {
+                        // The floor in view, and the free floor procedural frames name.
                         let range = [view.min_distance, view.zone_radius];
-                        let spots = floor_points(&b.depth, &k, &f, range);
+                        let mut spots = floor_points(&b.depth, &k, &f, range);
+                        if let Some(meta) = &b.meta {
+                            spots.extend(stand_points(&meta.stand, &f));
+                        }
                         if standing_spots(&spots, &k, &f).is_empty() {
                             FrameUse::NoStandingSpot
                         } else {
