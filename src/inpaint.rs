@@ -31,12 +31,8 @@ impl Default for InpaintOptions {
     }
 }
 
-/// Pixel state bits. A pixel without `HOLE` has a value (known, or filled); `FROZEN` marks
-/// pixels whose arrival time is final (popped from the queue, or known and not on the front);
+/// `flags` value of a pixel without a value yet (a hole not filled); 0 for the others.
 const HOLE: u8 = 1;
-const FROZEN: u8 = 2;
-/// Original (not filled) pixel: its arrival time is 0 and `t` is not read for it.
-const ORIGINAL: u8 = 8;
 
 /// Width of one bucket of the arrival-time queue, pixels. Pixels are processed bucket by
 /// bucket, first in first out within a bucket, so the marching order deviates from the exact
@@ -66,18 +62,20 @@ struct Offset {
 /// training sample) do not allocate.
 #[derive(Debug, Default)]
 pub struct Inpainter {
+    /// [`HOLE`] for holes not filled yet, else 0.
     flags: Vec<u8>,
     /// Arrival time per pixel: 0 for original pixels, the marching time for filled ones,
-    /// [`FAR`] for holes not filled yet.
+    /// [`FAR`] for holes not filled yet (so `FAR − t` tells the vectorised sums which pixels
+    /// have a value, see [`has_value`]).
     t: Vec<f32>,
-    /// 1.0 where the pixel has a value (original or filled), 0.0 for holes (as `HOLE`, in the
-    /// form the vectorised window sum reads).
-    known: Vec<f32>,
     /// Slope-limited value gradient per pixel (x and y): of the original values for original
-    /// pixels, and for a filled pixel as of when it was filled.
+    /// pixels within reach of a hole, and for a filled pixel as of when it was filled. Pixels
+    /// beyond the reach of every hole keep whatever they held (finite; never weighted).
     gx: Vec<f32>,
     gy: Vec<f32>,
     holes: Vec<u32>,
+    /// Per row, the columns from its first to past its last hole (empty: `[0, 0]`).
+    hole_cols: Vec<[usize; 2]>,
     /// Ring of FIFO buckets of the arrival-time queue.
     buckets: Vec<Vec<u32>>,
     window: Vec<Offset>,
@@ -135,17 +133,7 @@ impl Inpainter {
             values.len(),
             w * h
         );
-        // One pass: flags and the list of hole pixels. Original pixels start frozen; those on
-        // the front are unfrozen below.
-        self.flags.clear();
-        self.holes.clear();
-        self.flags
-            .extend((0..w * h).map(|i| if hole(i) { HOLE } else { ORIGINAL | FROZEN }));
-        for (i, f) in self.flags.iter().enumerate() {
-            if *f == HOLE {
-                self.holes.push(i as u32);
-            }
-        }
+        self.mark_holes(values, hole, w, h);
         let holes = self.holes.len();
         if holes == 0 {
             return Ok(0);
@@ -155,54 +143,13 @@ impl Inpainter {
             "inpaint: the {width}×{height} image has no valid pixel to fill from"
         );
         self.prepare_window(options.radius, w);
-        // Original pixels have time 0; holes are "far" (1e6) until filled, when they get their
-        // arrival time. Hole values read as 0 until filled, so that the window sum never sees
-        // a non-finite value.
-        self.t.clear();
-        self.t.extend(
-            self.flags
-                .iter()
-                .map(|f| if *f == HOLE { FAR } else { 0.0 }),
-        );
-        self.known.clear();
-        self.known.extend(
-            self.flags
-                .iter()
-                .map(|f| if *f == HOLE { 0.0 } else { 1.0 }),
-        );
-        for &i in &self.holes {
-            values[i as usize] = 0.0;
-        }
-        self.gx.resize(w * h, 0.0);
-        self.gy.resize(w * h, 0.0);
-        for y in 0..h {
-            gradient_row(values, &self.known, [w, h], y, &mut self.gx, &mut self.gy);
-            for x in [0, w - 1] {
-                let q = y * w + x;
-                [self.gx[q], self.gy[q]] = self.value_gradient(values, q, w, h);
-            }
-        }
+        self.original_gradients(values, w, h);
         self.buckets.resize_with(RING, Vec::new);
         for b in &mut self.buckets {
             b.clear();
         }
-        // The front: original pixels that touch a hole, at time 0, in bucket 0.
         let mut front = std::mem::take(&mut self.buckets[0]);
-        for &i in &self.holes {
-            let (x, y) = (i as usize % w, i as usize / w);
-            let i = i as usize;
-            for (ok, n) in [
-                (y > 0, i.wrapping_sub(w)),
-                (x > 0, i.wrapping_sub(1)),
-                (x + 1 < w, i + 1),
-                (y + 1 < h, i + w),
-            ] {
-                if ok && self.flags[n] == ORIGINAL | FROZEN {
-                    self.flags[n] = ORIGINAL;
-                    front.push(n as u32);
-                }
-            }
-        }
+        self.front(w, h, &mut front);
         self.buckets[0] = front;
         let mut filled = 0;
         let mut current = 0usize;
@@ -215,7 +162,6 @@ impl Inpainter {
                 let i = bucket[k] as usize;
                 k += 1;
                 pending -= 1;
-                self.flags[i] |= FROZEN;
                 let (x, y) = (i % w, i / w);
                 for (ok, n) in [
                     (x > 0, i.wrapping_sub(1)),
@@ -230,7 +176,6 @@ impl Inpainter {
                     self.t[n] = t;
                     values[n] = self.fill_value(values, n, w, h);
                     self.flags[n] = 0;
-                    self.known[n] = 1.0;
                     [self.gx[n], self.gy[n]] = self.value_gradient(values, n, w, h);
                     filled += 1;
                     // Times below the current bucket's end go to the current bucket.
@@ -250,6 +195,98 @@ impl Inpainter {
             level += 1;
         }
         Ok(filled)
+    }
+
+    /// One pass per row: the flags, the times (0, or [`FAR`] for holes), hole values set to 0
+    /// (so that the window sums never see a non-finite value), the hole list in raster order
+    /// and each row's hole columns.
+    fn mark_holes(&mut self, values: &mut [f32], hole: impl Fn(usize) -> bool, w: usize, h: usize) {
+        self.flags.resize(w * h, 0);
+        self.t.resize(w * h, 0.0);
+        self.gx.resize(w * h, 0.0);
+        self.gy.resize(w * h, 0.0);
+        self.holes.clear();
+        self.hole_cols.clear();
+        for y in 0..h {
+            let row = y * w..(y + 1) * w;
+            let flags = &mut self.flags[row.clone()];
+            for (x, f) in flags.iter_mut().enumerate() {
+                *f = if hole(y * w + x) { HOLE } else { 0 };
+            }
+            for (t, f) in self.t[row.clone()].iter_mut().zip(&*flags) {
+                *t = f32::from(*f) * FAR;
+            }
+            let first = self.holes.len();
+            push_set(flags, y * w, &mut self.holes);
+            let found = &self.holes[first..];
+            for &i in found {
+                values[i as usize] = 0.0;
+            }
+            self.hole_cols.push(match (found.first(), found.last()) {
+                (Some(&a), Some(&b)) => [a as usize - y * w, b as usize - y * w + 1],
+                _ => [0, 0],
+            });
+        }
+    }
+
+    /// The union of the hole columns of rows `y − reach ..= y + reach`, widened by `widen`
+    /// and clipped to the image (empty when those rows have no hole).
+    fn cols_near(&self, y: usize, reach: usize, widen: usize, w: usize) -> [usize; 2] {
+        let rows =
+            &self.hole_cols[y.saturating_sub(reach)..(y + reach + 1).min(self.hole_cols.len())];
+        let (lo, hi) = rows
+            .iter()
+            .filter(|c| c[0] < c[1])
+            .fold((usize::MAX, 0), |(lo, hi), c| (lo.min(c[0]), hi.max(c[1])));
+        if lo >= hi {
+            return [0, 0];
+        }
+        [lo.saturating_sub(widen), (hi + widen).min(w)]
+    }
+
+    /// The value gradients of the original pixels that a window sum can read: those within the
+    /// window's rows and lanes of some hole.
+    fn original_gradients(&mut self, values: &[f32], w: usize, h: usize) {
+        let r = self.window_radius.max(1) as usize;
+        for y in 0..h {
+            let [x0, x1] = self.cols_near(y, r, r.max(4), w);
+            if x0 >= x1 {
+                continue;
+            }
+            gradient_row(
+                values,
+                &self.t,
+                [w, h],
+                y,
+                [x0, x1],
+                &mut self.gx,
+                &mut self.gy,
+            );
+            for x in [0, w - 1] {
+                if (x0..x1).contains(&x) {
+                    let q = y * w + x;
+                    [self.gx[q], self.gy[q]] = self.value_gradient(values, q, w, h);
+                }
+            }
+        }
+    }
+
+    /// The marching front: original pixels with a hole among their four neighbours, in raster
+    /// order.
+    fn front(&self, w: usize, h: usize, front: &mut Vec<u32>) {
+        let zeros = vec![0u8; w];
+        let mut near = vec![0u8; w];
+        for y in 0..h {
+            let [x0, x1] = self.cols_near(y, 1, 1, w);
+            if x0 >= x1 {
+                continue;
+            }
+            let row = |r: usize| &self.flags[r * w..(r + 1) * w];
+            let up = if y > 0 { row(y - 1) } else { &zeros };
+            let down = if y + 1 < h { row(y + 1) } else { &zeros };
+            beside_holes(row(y), up, down, &mut near);
+            push_set(&near[x0..x1], y * w + x0, front);
+        }
     }
 
     fn prepare_window(&mut self, radius: u32, width: usize) {
@@ -359,7 +396,6 @@ impl Inpainter {
         // A branch-free weighted sum (holes get weight 0), which avoids mispredicted branches on
         // the irregular hole pattern.
         let px = Pixels {
-            known: &self.known,
             t: &self.t,
             values,
             gx: &self.gx,
@@ -449,14 +485,63 @@ fn minmod(back: f32, fwd: f32, kb: f32, kf: f32) -> f32 {
     kb * kf * both + kb * (1.0 - kf) * back + kf * (1.0 - kb) * fwd
 }
 
+/// 1 for a pixel with a value (time below [`FAR`]), 0 for a hole not filled yet.
+#[inline(always)]
+fn has_value(t: f32) -> f32 {
+    let k = FAR - t;
+    if k < 1.0 {
+        k
+    } else {
+        1.0
+    }
+}
+
+/// Sets `near` to 1 where a pixel of row `f` (flags) has a value and a hole to its left, right,
+/// above (`up`) or below (`down`), else 0.
+fn beside_holes(f: &[u8], up: &[u8], down: &[u8], near: &mut [u8]) {
+    let w = f.len();
+    let at = |x: usize| f.get(x).copied().unwrap_or(0);
+    for x in [0, w - 1] {
+        near[x] = (at(x.wrapping_sub(1)) | at(x + 1) | up[x] | down[x]) & !f[x];
+    }
+    if w > 2 {
+        let (l, c, r) = (&f[..w - 2], &f[1..w - 1], &f[2..]);
+        let (u, d) = (&up[1..w - 1], &down[1..w - 1]);
+        for (x, n) in near[1..w - 1].iter_mut().enumerate() {
+            *n = (l[x] | r[x] | u[x] | d[x]) & !c[x];
+        }
+    }
+}
+
+/// Appends `base + k` for each nonzero `bytes[k]`, in order; skips zeros eight at a time.
+fn push_set(bytes: &[u8], base: usize, out: &mut Vec<u32>) {
+    let mut chunks = bytes.chunks_exact(8);
+    let mut x = base;
+    for c in &mut chunks {
+        let mut word = u64::from_le_bytes(c.try_into().unwrap_or_default());
+        while word != 0 {
+            let k = word.trailing_zeros() / 8;
+            out.push((x + k as usize) as u32);
+            word &= !(0xFF << (8 * k));
+        }
+        x += 8;
+    }
+    for (k, b) in chunks.remainder().iter().enumerate() {
+        if *b != 0 {
+            out.push((x + k) as u32);
+        }
+    }
+}
+
 crate::simd::avx2_dispatch!(
-    /// The value gradients of row `y`'s columns 1 ..= w − 2 of a `w × h` image (the two
-    /// border columns are left to the caller). Values of holes must be finite.
+    /// The value gradients of row `y`'s columns `cols` of a `w × h` image, border columns
+    /// excepted (those are left to the caller). Values of holes must be finite.
     fn gradient_row => gradient_row_body(
         values: &[f32],
-        known: &[f32],
+        t: &[f32],
         size: [usize; 2],
         y: usize,
+        cols: [usize; 2],
         gx: &mut [f32],
         gy: &mut [f32],
     )
@@ -465,44 +550,57 @@ crate::simd::avx2_dispatch!(
 #[inline(always)]
 fn gradient_row_body(
     values: &[f32],
-    known: &[f32],
+    t: &[f32],
     [w, h]: [usize; 2],
     y: usize,
+    [x0, x1]: [usize; 2],
     gx: &mut [f32],
     gy: &mut [f32],
 ) {
-    if w < 3 {
+    let (a, b) = (x0.max(1), x1.min(w.saturating_sub(1)));
+    if a >= b {
         return;
     }
-    let n = w - 2;
-    fn at(img: &[f32], w: usize, n: usize, r: usize, dx: usize) -> &[f32] {
-        &img[r * w + dx..r * w + dx + n]
+    let n = b - a;
+    /// Row `r` of `img` from column `a + dx − 1`, `n` pixels.
+    fn span(img: &[f32], s: usize, n: usize) -> &[f32] {
+        &img[s..s + n]
     }
-    let at = |img, r, dx| at(img, w, n, r, dx);
+    let at = |img, r: usize, dx: usize| span(img, r * w + a + dx - 1, n);
     let (vl, vc, vr) = (at(values, y, 0), at(values, y, 1), at(values, y, 2));
-    let (kl, kr) = (at(known, y, 0), at(known, y, 2));
-    let gxr = &mut gx[y * w + 1..y * w + 1 + n];
+    let (tl, tr) = (at(t, y, 0), at(t, y, 2));
+    let gxr = &mut gx[y * w + a..y * w + b];
     for j in 0..n {
-        gxr[j] = minmod(vc[j] - vl[j], vr[j] - vc[j], kl[j], kr[j]);
+        gxr[j] = minmod(
+            vc[j] - vl[j],
+            vr[j] - vc[j],
+            has_value(tl[j]),
+            has_value(tr[j]),
+        );
     }
-    let row = |r: usize| (at(values, r, 1), at(known, r, 1));
+    let row = |r: usize| (at(values, r, 1), at(t, r, 1));
     let up = y.checked_sub(1).map(row);
     let down = (y + 1 < h).then(|| row(y + 1));
-    let gyr = &mut gy[y * w + 1..y * w + 1 + n];
+    let gyr = &mut gy[y * w + a..y * w + b];
     match (up, down) {
-        (Some((vu, ku)), Some((vd, kd))) => {
+        (Some((vu, tu)), Some((vd, td))) => {
             for j in 0..n {
-                gyr[j] = minmod(vc[j] - vu[j], vd[j] - vc[j], ku[j], kd[j]);
+                gyr[j] = minmod(
+                    vc[j] - vu[j],
+                    vd[j] - vc[j],
+                    has_value(tu[j]),
+                    has_value(td[j]),
+                );
             }
         }
-        (Some((vu, ku)), None) => {
+        (Some((vu, tu)), None) => {
             for j in 0..n {
-                gyr[j] = ku[j] * (vc[j] - vu[j]);
+                gyr[j] = has_value(tu[j]) * (vc[j] - vu[j]);
             }
         }
-        (None, Some((vd, kd))) => {
+        (None, Some((vd, td))) => {
             for j in 0..n {
-                gyr[j] = kd[j] * (vd[j] - vc[j]);
+                gyr[j] = has_value(td[j]) * (vd[j] - vc[j]);
             }
         }
         (None, None) => gyr.fill(0.0),
@@ -511,8 +609,7 @@ fn gradient_row_body(
 
 /// The per-pixel state the window sum reads.
 struct Pixels<'a> {
-    /// 1 where the pixel has a value (known or filled), 0 for holes.
-    known: &'a [f32],
+    /// Arrival times ([`FAR`] for holes, see [`has_value`]).
     t: &'a [f32],
     values: &'a [f32],
     gx: &'a [f32],
@@ -542,17 +639,17 @@ fn window_sum_body(
     ti: f32,
 ) -> f32 {
     // Arithmetic only (no branches or selects), so that each window row is one vector
-    // operation per step: holes and lanes outside the disk have weight 0 through `known` and
+    // operation per step: holes and lanes outside the disk have weight 0 through `has_value` and
     // `inv_d2`, and are pushed out of the min/max by ±1e30.
     let (mut sum, mut wsum) = ([0.0f32; 8], [0.0f32; 8]);
     let (mut lo, mut hi) = ([f32::INFINITY; 8], [f32::NEG_INFINITY; 8]);
     for row in lanes {
         let start = (i as isize + row.dy as isize * w as isize - 3) as usize;
         let lanes8 = |x: &[f32]| -> [f32; 8] { x[start..start + 8].try_into().unwrap_or([0.0; 8]) };
-        let (k, t, v) = (lanes8(px.known), lanes8(px.t), lanes8(px.values));
+        let (t, v) = (lanes8(px.t), lanes8(px.values));
         let (qx, qy) = (lanes8(px.gx), lanes8(px.gy));
         for l in 0..8 {
-            let known = k[l] * row.inside[l];
+            let known = has_value(t[l]) * row.inside[l];
             // r = p − q; direction weight |r·∇T| / |r| (floored so that flat fronts still fill).
             let d = (row.rx[l] * gx + row.ry[l] * gy).abs() * row.inv_d[l];
             let dir = if d > 1e-3 { d } else { 1e-3 };
@@ -691,16 +788,14 @@ mod tests {
         let (w, h) = (40usize, 30usize);
         let mut rng = crate::rng::Rng::new(5);
         let mut r = || rng.f64() as f32;
-        let known: Vec<f32> = (0..w * h)
-            .map(|_| if r() < 0.7 { 1.0 } else { 0.0 })
+        let t: Vec<f32> = (0..w * h)
+            .map(|_| if r() < 0.7 { 4.0 * r() } else { FAR })
             .collect();
         let values: Vec<f32> = (0..w * h).map(|_| 1.0 + 3.0 * r()).collect();
-        let t: Vec<f32> = (0..w * h).map(|_| 4.0 * r()).collect();
         let (gx, gy): (Vec<f32>, Vec<f32>) = (0..w * h).map(|_| (r() - 0.5, r() - 0.5)).unzip();
         let mut inp = Inpainter::new();
         inp.prepare_window(3, w);
         let px = Pixels {
-            known: &known,
             t: &t,
             values: &values,
             gx: &gx,
@@ -716,17 +811,14 @@ mod tests {
         let (mut ga, mut gb) = (vec![0.0; w * h], vec![0.0; w * h]);
         let (mut ha, mut hb) = (vec![0.0; w * h], vec![0.0; w * h]);
         for y in 0..h {
-            gradient_row(&values, &known, [w, h], y, &mut ga, &mut ha);
-            gradient_row_body(&values, &known, [w, h], y, &mut gb, &mut hb);
+            gradient_row(&values, &t, [w, h], y, [0, w], &mut ga, &mut ha);
+            gradient_row_body(&values, &t, [w, h], y, [0, w], &mut gb, &mut hb);
         }
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&ga), bits(&gb));
         assert_eq!(bits(&ha), bits(&hb));
         // The vectorised pass is the scalar slope-limited gradient.
-        inp.flags = known
-            .iter()
-            .map(|k| if *k == 0.0 { HOLE } else { 0 })
-            .collect();
+        inp.flags = t.iter().map(|t| if *t == FAR { HOLE } else { 0 }).collect();
         for y in 0..h {
             for x in 1..w - 1 {
                 let q = y * w + x;
@@ -833,10 +925,35 @@ mod tests {
         let ra = reused(a.clone(), 64, 48);
         let rb = reused(b.clone(), 50, 70);
         let ra2 = reused(a.clone(), 64, 48);
+        // Sparse holes: only the gradients near them are recomputed, the rest is stale.
+        let mut c = ramp(64, 48);
+        for (x, y) in (40..45)
+            .flat_map(|x| (30..35).map(move |y| (x, y)))
+            .chain([(2, 3), (63, 0)])
+        {
+            c[y * 64 + x] = 0.0;
+        }
+        let rc = reused(c.clone(), 64, 48);
         assert_eq!(ra, fresh(a, 64, 48));
         assert_eq!(ra2, ra);
         assert_eq!(rb, fresh(b, 50, 70));
-        assert!(ra.iter().all(|v| *v > 0.0));
+        assert_eq!(rc, fresh(c, 64, 48));
+        assert!(ra.iter().chain(&rc).all(|v| *v > 0.0));
+    }
+
+    #[test]
+    fn hole_scans_find_every_hole_and_the_front_in_raster_order() {
+        let bytes = [0u8, 1, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1];
+        let mut found = Vec::new();
+        push_set(&bytes, 100, &mut found);
+        assert_eq!(found, [101, 107, 108, 118]);
+        // Row 1 of a 5×3 image with holes at (1, 1), (4, 1) and (2, 0).
+        let up = [0, 0, 1, 0, 0];
+        let row = [0, 1, 0, 0, 1];
+        let down = [0u8; 5];
+        let mut near = [9u8; 5];
+        beside_holes(&row, &up, &down, &mut near);
+        assert_eq!(near, [1, 0, 1, 1, 0]);
     }
 
     #[test]
