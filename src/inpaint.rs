@@ -54,8 +54,10 @@ struct Offset {
     /// r = p − q as floats.
     rx: f32,
     ry: f32,
+    /// r / |r|, for the direction weight.
+    rx_unit: f32,
+    ry_unit: f32,
     inv_d2: f32,
-    inv_d: f32,
 }
 
 /// Reusable inpainting state: keeps its buffers between frames so that repeated calls (one per
@@ -86,17 +88,21 @@ pub struct Inpainter {
     window_width: usize,
 }
 
-/// One row (fixed dy) of the fill window, 8 lanes for dx = −3 ..= 4; lanes outside the disk
-/// (and the centre) have `inside` false and zero weights.
+/// 8 lanes of the fill window: one row (`dy[0] == dy[1]`) for dx = −3 ..= 4, or the two
+/// outermost rows, whose only offset is dx = 0, as two halves for dx = −3 ..= 0 (lanes 0–3 in row
+/// `dy[0]`, 4–7 in row `dy[1]`). Lanes outside the disk (and the centre) have zero weights.
 #[derive(Debug, Clone, Copy, Default)]
 struct LaneRow {
-    dy: i32,
+    dy: [i32; 2],
+    /// r = p − q.
     rx: [f32; 8],
     ry: [f32; 8],
-    inv_d: [f32; 8],
+    /// r / |r|, for the direction weight.
+    rx_unit: [f32; 8],
+    ry_unit: [f32; 8],
     inv_d2: [f32; 8],
-    /// 1 for lanes in the disk, else 0.
-    inside: [f32; 8],
+    /// 1e30 for lanes in the disk, else 0 (see `window_sum_body`).
+    inside_far: [f32; 8],
 }
 
 /// Arrival time at a pixel from the arrival times of one horizontal and one vertical neighbour
@@ -305,27 +311,31 @@ impl Inpainter {
                         di: dy as isize * width as isize + dx as isize,
                         rx: -dx as f32,
                         ry: -dy as f32,
+                        rx_unit: -dx as f32 / d2.sqrt(),
+                        ry_unit: -dy as f32 / d2.sqrt(),
                         inv_d2: 1.0 / d2,
-                        inv_d: 1.0 / d2.sqrt(),
                     });
                 }
             }
         }
         self.lanes.clear();
         if r <= 3 {
-            for dy in -r..=r {
+            let full = (1 - r..r).map(|dy| ([dy, dy], [-3, 1]));
+            for (dy, dx0) in full.chain([([-r, r], [-3, -3])]) {
                 let mut row = LaneRow {
                     dy,
                     ..Default::default()
                 };
-                for (l, dx) in (-3..=4).enumerate() {
+                for l in 0..8 {
+                    let (dx, dy) = (dx0[l / 4] + (l % 4) as i32, dy[l / 4]);
                     let d2 = (dx * dx + dy * dy) as f32;
                     if (dx, dy) != (0, 0) && d2 <= (r * r) as f32 {
                         row.rx[l] = -dx as f32;
                         row.ry[l] = -dy as f32;
-                        row.inv_d[l] = 1.0 / d2.sqrt();
+                        row.rx_unit[l] = -dx as f32 / d2.sqrt();
+                        row.ry_unit[l] = -dy as f32 / d2.sqrt();
                         row.inv_d2[l] = 1.0 / d2;
-                        row.inside[l] = 1.0;
+                        row.inside_far[l] = 1e30;
                     }
                 }
                 self.lanes.push(row);
@@ -429,7 +439,7 @@ impl Inpainter {
             if f & HOLE != 0 {
                 continue;
             }
-            let dir = ((o.rx * gx + o.ry * gy).abs() * o.inv_d).max(1e-3);
+            let dir = (o.rx_unit * gx + o.ry_unit * gy).abs().max(1e-3);
             let lev = 1.0 / (1.0 + (self.t[q] - ti).abs());
             let wq = dir * o.inv_d2 * lev;
             let vq = values[q];
@@ -640,30 +650,51 @@ fn window_sum_body(
 ) -> f32 {
     // Arithmetic only (no branches or selects), so that each window row is one vector
     // operation per step: holes and lanes outside the disk have weight 0 through `has_value` and
-    // `inv_d2`, and are pushed out of the min/max by ±1e30.
+    // `inv_d2`, and are pushed out of the min/max by `far` (1e30, else 0).
     let (mut sum, mut wsum) = ([0.0f32; 8], [0.0f32; 8]);
     let (mut lo, mut hi) = ([f32::INFINITY; 8], [f32::NEG_INFINITY; 8]);
-    for row in lanes {
-        let start = (i as isize + row.dy as isize * w as isize - 3) as usize;
-        let lanes8 = |x: &[f32]| -> [f32; 8] { x[start..start + 8].try_into().unwrap_or([0.0; 8]) };
-        let (t, v) = (lanes8(px.t), lanes8(px.values));
-        let (qx, qy) = (lanes8(px.gx), lanes8(px.gy));
+    let mut add = |row: &LaneRow, [t, v, qx, qy]: [[f32; 8]; 4]| {
         for l in 0..8 {
-            let known = has_value(t[l]) * row.inside[l];
-            // r = p − q; direction weight |r·∇T| / |r| (floored so that flat fronts still fill).
-            let d = (row.rx[l] * gx + row.ry[l] * gy).abs() * row.inv_d[l];
+            let known = has_value(t[l]);
+            // Direction weight |r·∇T| / |r| (floored so that flat fronts still fill).
+            let d = (row.rx_unit[l] * gx + row.ry_unit[l] * gy).abs();
             let dir = if d > 1e-3 { d } else { 1e-3 };
             let lev = 1.0 / (1.0 + (t[l] - ti).abs());
             let wq = known * dir * row.inv_d2[l] * lev;
             let est = v[l] + qx[l] * row.rx[l] + qy[l] * row.ry[l];
             sum[l] += wq * est;
             wsum[l] += wq;
-            let far = (1.0 - known) * 1e30;
+            let far = 1e30 - known * row.inside_far[l];
             let (vlo, vhi) = (v[l] + far, v[l] - far);
             lo[l] = if vlo < lo[l] { vlo } else { lo[l] };
             hi[l] = if vhi > hi[l] { vhi } else { hi[l] };
         }
+    };
+    let start = |dy: i32| (i as isize + dy as isize * w as isize - 3) as usize;
+    let Some((edge, rows)) = lanes.split_last() else {
+        return 0.0;
+    };
+    for row in rows {
+        let s = start(row.dy[0]);
+        let at = |x: &[f32]| -> [f32; 8] { x[s..s + 8].try_into().unwrap_or([0.0; 8]) };
+        add(row, [at(px.t), at(px.values), at(px.gx), at(px.gy)]);
     }
+    let (a, b) = (start(edge.dy[0]), start(edge.dy[1]));
+    let halves = |x: &[f32]| -> [f32; 8] {
+        let mut o = [0.0; 8];
+        o[..4].copy_from_slice(&x[a..a + 4]);
+        o[4..].copy_from_slice(&x[b..b + 4]);
+        o
+    };
+    add(
+        edge,
+        [
+            halves(px.t),
+            halves(px.values),
+            halves(px.gx),
+            halves(px.gy),
+        ],
+    );
     let total: f32 = wsum.iter().sum();
     if total > 0.0 {
         let lo = lo.iter().copied().fold(f32::INFINITY, f32::min);
