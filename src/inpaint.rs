@@ -33,6 +33,8 @@ impl Default for InpaintOptions {
 
 /// `flags` value of a pixel without a value yet (a hole not filled); 0 for the others.
 const HOLE: u8 = 1;
+/// `flags` bit of the pixels of the hole region being collected, and of its front.
+const REGION: u8 = 2;
 
 /// Width of one bucket of the arrival-time queue, pixels. Pixels are processed bucket by
 /// bucket, first in first out within a bucket, so the marching order deviates from the exact
@@ -64,7 +66,7 @@ struct Offset {
 /// training sample) do not allocate.
 #[derive(Debug, Default)]
 pub struct Inpainter {
-    /// [`HOLE`] for holes not filled yet, else 0.
+    /// [`HOLE`] for holes not filled yet, else 0 ([`REGION`] marks a region being collected).
     flags: Vec<u8>,
     /// Arrival time per pixel: 0 for original pixels, the marching time for filled ones,
     /// [`FAR`] for holes not filled yet (so `FAR − t` tells the vectorised sums which pixels
@@ -76,6 +78,8 @@ pub struct Inpainter {
     gx: Vec<f32>,
     gy: Vec<f32>,
     holes: Vec<u32>,
+    /// Flood-fill stack of [`Self::region_front`].
+    stack: Vec<u32>,
     /// Per row, the columns from its first to past its last hole (empty: `[0, 0]`).
     hole_cols: Vec<[usize; 2]>,
     /// Ring of FIFO buckets of the arrival-time queue.
@@ -101,7 +105,7 @@ struct LaneRow {
     rx_unit: [f32; 8],
     ry_unit: [f32; 8],
     inv_d2: [f32; 8],
-    /// 1e30 for lanes in the disk, else 0 (see `window_sum_body`).
+    /// 1e30 for lanes in the disk, else 0 (see [`window_sum`]).
     inside_far: [f32; 8],
 }
 
@@ -132,6 +136,19 @@ impl Inpainter {
         height: u32,
         options: InpaintOptions,
     ) -> Result<usize> {
+        self.inpaint_with(values, hole, [width, height], options, march)
+    }
+
+    /// [`Self::inpaint_masked`] with the given march (the dispatched one, or for tests the
+    /// baseline build).
+    fn inpaint_with(
+        &mut self,
+        values: &mut [f32],
+        hole: impl Fn(usize) -> bool,
+        [width, height]: [u32; 2],
+        options: InpaintOptions,
+        march: fn(&mut Inpainter, &mut [f32], usize, usize) -> usize,
+    ) -> Result<usize> {
         let (w, h) = (width as usize, height as usize);
         ensure!(
             values.len() == w * h,
@@ -151,56 +168,60 @@ impl Inpainter {
         self.prepare_window(options.radius, w);
         self.original_gradients(values, w, h);
         self.buckets.resize_with(RING, Vec::new);
-        for b in &mut self.buckets {
-            b.clear();
-        }
-        let mut front = std::mem::take(&mut self.buckets[0]);
-        self.front(w, h, &mut front);
-        self.buckets[0] = front;
+        // One march per connected hole region, so that a march's working set is its region
+        // and not every region of the image at once.
         let mut filled = 0;
-        let mut current = 0usize;
-        let mut level = 0u64;
-        let mut pending = self.buckets[0].len();
-        while pending > 0 {
-            let mut bucket = std::mem::take(&mut self.buckets[current]);
-            let mut k = 0;
-            while k < bucket.len() {
-                let i = bucket[k] as usize;
-                k += 1;
-                pending -= 1;
-                let (x, y) = (i % w, i / w);
-                for (ok, n) in [
-                    (x > 0, i.wrapping_sub(1)),
-                    (x + 1 < w, i + 1),
-                    (y > 0, i.wrapping_sub(w)),
-                    (y + 1 < h, i + w),
-                ] {
-                    if !ok || self.flags[n] & HOLE == 0 {
-                        continue;
+        let mut front = std::mem::take(&mut self.buckets[0]);
+        for k in 0..self.holes.len() {
+            let seed = self.holes[k] as usize;
+            if self.flags[seed] == HOLE {
+                front.clear();
+                self.region_front(seed, w, h, &mut front);
+                self.buckets[0] = front;
+                filled += march(self, values, w, h);
+                front = std::mem::take(&mut self.buckets[0]);
+            }
+        }
+        self.buckets[0] = front;
+        Ok(filled)
+    }
+
+    /// Marks the holes 4-connected to hole `seed` as [`REGION`] and collects the pixels with a
+    /// value beside them (the region's marching front).
+    fn region_front(&mut self, seed: usize, w: usize, h: usize, front: &mut Vec<u32>) {
+        let mut stack = std::mem::take(&mut self.stack);
+        stack.clear();
+        stack.push(seed as u32);
+        self.flags[seed] |= REGION;
+        while let Some(i) = stack.pop() {
+            let i = i as usize;
+            let (x, y) = (i % w, i / w);
+            for (ok, n) in [
+                (y > 0, i.wrapping_sub(w)),
+                (x > 0, i.wrapping_sub(1)),
+                (x + 1 < w, i + 1),
+                (y + 1 < h, i + w),
+            ] {
+                if !ok {
+                    continue;
+                }
+                match self.flags[n] {
+                    HOLE => {
+                        self.flags[n] = HOLE | REGION;
+                        stack.push(n as u32);
                     }
-                    let t = self.arrival(n, w, h);
-                    self.t[n] = t;
-                    values[n] = self.fill_value(values, n, w, h);
-                    self.flags[n] = 0;
-                    [self.gx[n], self.gy[n]] = self.value_gradient(values, n, w, h);
-                    filled += 1;
-                    // Times below the current bucket's end go to the current bucket.
-                    let b = ((t / BUCKET) as u64).max(level);
-                    debug_assert!(b - level < RING as u64);
-                    if b == level {
-                        bucket.push(n as u32);
-                    } else {
-                        self.buckets[(b % RING as u64) as usize].push(n as u32);
+                    0 => {
+                        self.flags[n] = REGION;
+                        front.push(n as u32);
                     }
-                    pending += 1;
+                    _ => {}
                 }
             }
-            bucket.clear();
-            self.buckets[current] = bucket;
-            current = (current + 1) % RING;
-            level += 1;
         }
-        Ok(filled)
+        for &n in front.iter() {
+            self.flags[n as usize] = 0;
+        }
+        self.stack = stack;
     }
 
     /// One pass per row: the flags, the times (0, or [`FAR`] for holes), hole values set to 0
@@ -277,24 +298,6 @@ impl Inpainter {
         }
     }
 
-    /// The marching front: original pixels with a hole among their four neighbours, in raster
-    /// order.
-    fn front(&self, w: usize, h: usize, front: &mut Vec<u32>) {
-        let zeros = vec![0u8; w];
-        let mut near = vec![0u8; w];
-        for y in 0..h {
-            let [x0, x1] = self.cols_near(y, 1, 1, w);
-            if x0 >= x1 {
-                continue;
-            }
-            let row = |r: usize| &self.flags[r * w..(r + 1) * w];
-            let up = if y > 0 { row(y - 1) } else { &zeros };
-            let down = if y + 1 < h { row(y + 1) } else { &zeros };
-            beside_holes(row(y), up, down, &mut near);
-            push_set(&near[x0..x1], y * w + x0, front);
-        }
-    }
-
     fn prepare_window(&mut self, radius: u32, width: usize) {
         if self.window_radius == radius && self.window_width == width && !self.window.is_empty() {
             return;
@@ -346,18 +349,19 @@ impl Inpainter {
     }
 
     /// Arrival time of a pixel with a value (0 for original pixels).
-    #[inline]
+    #[inline(always)]
     fn time(&self, j: usize) -> f32 {
         self.t[j]
     }
 
     /// Arrival time of neighbour `j`, [`FAR`] when it is a hole.
-    #[inline]
+    #[inline(always)]
     fn time_or_far(&self, j: usize) -> f32 {
         self.t[j]
     }
 
     /// Smallest eikonal solution over the four quadrants of non-hole neighbours.
+    #[inline(always)]
     fn arrival(&self, i: usize, w: usize, h: usize) -> f32 {
         let (x, y) = (i % w, i / w);
         let left = if x > 0 { self.time_or_far(i - 1) } else { FAR };
@@ -377,7 +381,7 @@ impl Inpainter {
 
     /// ∇T along one axis at pixel `i` (time `ti`) from its neighbours `a` (before) and `b`
     /// (after): central difference when both have a value, one-sided otherwise.
-    #[inline]
+    #[inline(always)]
     fn time_gradient(&self, ti: f32, a: Option<usize>, b: Option<usize>) -> f32 {
         let a = a.filter(|&j| self.flags[j] & HOLE == 0);
         let b = b.filter(|&j| self.flags[j] & HOLE == 0);
@@ -390,6 +394,7 @@ impl Inpainter {
     }
 
     /// Telea-weighted mean of the pixels with a value around hole pixel `i` (whose T is set).
+    #[inline(always)]
     fn fill_value(&self, values: &[f32], i: usize, w: usize, h: usize) -> f32 {
         let (x, y) = ((i % w) as i32, (i / w) as i32);
         let ti = self.t[i];
@@ -459,6 +464,7 @@ impl Inpainter {
     /// Slope-limited gradient of the known values at pixel `q`: per axis the smaller of the two
     /// one-sided differences when they agree in sign (minmod), else zero; a single known side
     /// is used as is. The limiter keeps depth edges from being extrapolated across.
+    #[inline(always)]
     fn value_gradient(&self, values: &[f32], q: usize, w: usize, h: usize) -> [f32; 2] {
         let (x, y) = (q % w, q / w);
         let known = |j: usize| self.flags[j] & HOLE == 0;
@@ -495,6 +501,61 @@ fn minmod(back: f32, fwd: f32, kb: f32, kf: f32) -> f32 {
     kb * kf * both + kb * (1.0 - kf) * back + kf * (1.0 - kb) * fwd
 }
 
+crate::simd::avx2_dispatch!(
+    /// Fast marching from the front in bucket 0 until its region is filled; returns how many
+    /// pixels were filled. The whole march is one dispatched unit, so that the window sum is
+    /// inlined into it.
+    fn march => march_body(inp: &mut Inpainter, values: &mut [f32], w: usize, h: usize) -> usize
+);
+
+#[inline(always)]
+fn march_body(inp: &mut Inpainter, values: &mut [f32], w: usize, h: usize) -> usize {
+    let mut filled = 0;
+    let mut current = 0usize;
+    let mut level = 0u64;
+    let mut pending = inp.buckets[0].len();
+    while pending > 0 {
+        let mut bucket = std::mem::take(&mut inp.buckets[current]);
+        let mut k = 0;
+        while k < bucket.len() {
+            let i = bucket[k] as usize;
+            k += 1;
+            pending -= 1;
+            let (x, y) = (i % w, i / w);
+            for (ok, n) in [
+                (x > 0, i.wrapping_sub(1)),
+                (x + 1 < w, i + 1),
+                (y > 0, i.wrapping_sub(w)),
+                (y + 1 < h, i + w),
+            ] {
+                if !ok || inp.flags[n] & HOLE == 0 {
+                    continue;
+                }
+                let t = inp.arrival(n, w, h);
+                inp.t[n] = t;
+                values[n] = inp.fill_value(values, n, w, h);
+                inp.flags[n] = 0;
+                [inp.gx[n], inp.gy[n]] = inp.value_gradient(values, n, w, h);
+                filled += 1;
+                // Times below the current bucket's end go to the current bucket.
+                let b = ((t / BUCKET) as u64).max(level);
+                debug_assert!(b - level < RING as u64);
+                if b == level {
+                    bucket.push(n as u32);
+                } else {
+                    inp.buckets[(b % RING as u64) as usize].push(n as u32);
+                }
+                pending += 1;
+            }
+        }
+        bucket.clear();
+        inp.buckets[current] = bucket;
+        current = (current + 1) % RING;
+        level += 1;
+    }
+    filled
+}
+
 /// 1 for a pixel with a value (time below [`FAR`]), 0 for a hole not filled yet.
 #[inline(always)]
 fn has_value(t: f32) -> f32 {
@@ -503,23 +564,6 @@ fn has_value(t: f32) -> f32 {
         k
     } else {
         1.0
-    }
-}
-
-/// Sets `near` to 1 where a pixel of row `f` (flags) has a value and a hole to its left, right,
-/// above (`up`) or below (`down`), else 0.
-fn beside_holes(f: &[u8], up: &[u8], down: &[u8], near: &mut [u8]) {
-    let w = f.len();
-    let at = |x: usize| f.get(x).copied().unwrap_or(0);
-    for x in [0, w - 1] {
-        near[x] = (at(x.wrapping_sub(1)) | at(x + 1) | up[x] | down[x]) & !f[x];
-    }
-    if w > 2 {
-        let (l, c, r) = (&f[..w - 2], &f[1..w - 1], &f[2..]);
-        let (u, d) = (&up[1..w - 1], &down[1..w - 1]);
-        for (x, n) in near[1..w - 1].iter_mut().enumerate() {
-            *n = (l[x] | r[x] | u[x] | d[x]) & !c[x];
-        }
     }
 }
 
@@ -626,21 +670,10 @@ struct Pixels<'a> {
     gy: &'a [f32],
 }
 
-crate::simd::avx2_dispatch!(
-    /// Telea's weighted mean over the window of interior hole pixel `i` (time `ti`, marching
-    /// normal `g`), 8 lanes per window row.
-    fn window_sum => window_sum_body(
-        px: &Pixels,
-        lanes: &[LaneRow],
-        i: usize,
-        w: usize,
-        g: [f32; 2],
-        ti: f32,
-    ) -> f32
-);
-
+/// Telea's weighted mean over the window of interior hole pixel `i` (time `ti`, marching
+/// normal `g`), 8 lanes per window row.
 #[inline(always)]
-fn window_sum_body(
+fn window_sum(
     px: &Pixels,
     lanes: &[LaneRow],
     i: usize,
@@ -815,7 +848,41 @@ mod tests {
     use super::*;
 
     #[test]
-    fn avx2_and_baseline_window_sums_and_gradients_agree_bit_for_bit() {
+    fn avx2_and_baseline_marches_and_gradients_agree_bit_for_bit() {
+        // A real-looking frame: a slanted floor and a box, 25 % missing in blobs and specks.
+        let (w, h) = (64u32, 48u32);
+        let mut rng = crate::rng::Rng::new(5);
+        let truth: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let boxed = (20..40).contains(&x) && (10..30).contains(&y);
+                if boxed {
+                    1.2
+                } else {
+                    2.0 + 0.02 * y as f32 + 0.004 * x as f32
+                }
+            })
+            .collect();
+        let holes: Vec<bool> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as i32, (i / w) as i32);
+                (x - 38).pow(2) + (y - 20).pow(2) < 30 || rng.f64() < 0.18
+            })
+            .collect();
+        let run = |march: fn(&mut Inpainter, &mut [f32], usize, usize) -> usize| {
+            let mut d = truth.clone();
+            Inpainter::new()
+                .inpaint_with(
+                    &mut d,
+                    |i| holes[i],
+                    [w, h],
+                    InpaintOptions::default(),
+                    march,
+                )
+                .unwrap();
+            d.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        assert_eq!(run(march), run(march_body));
         let (w, h) = (40usize, 30usize);
         let mut rng = crate::rng::Rng::new(5);
         let mut r = || rng.f64() as f32;
@@ -823,22 +890,7 @@ mod tests {
             .map(|_| if r() < 0.7 { 4.0 * r() } else { FAR })
             .collect();
         let values: Vec<f32> = (0..w * h).map(|_| 1.0 + 3.0 * r()).collect();
-        let (gx, gy): (Vec<f32>, Vec<f32>) = (0..w * h).map(|_| (r() - 0.5, r() - 0.5)).unzip();
         let mut inp = Inpainter::new();
-        inp.prepare_window(3, w);
-        let px = Pixels {
-            t: &t,
-            values: &values,
-            gx: &gx,
-            gy: &gy,
-        };
-        for i in [5 * w + 5, 12 * w + 20, 25 * w + 33] {
-            let g = [0.3, -0.8];
-            let a = window_sum(&px, &inp.lanes, i, w, g, 1.5);
-            let b = window_sum_body(&px, &inp.lanes, i, w, g, 1.5);
-            assert_eq!(a.to_bits(), b.to_bits());
-            assert!(a.is_finite() && a > 0.0);
-        }
         let (mut ga, mut gb) = (vec![0.0; w * h], vec![0.0; w * h]);
         let (mut ha, mut hb) = (vec![0.0; w * h], vec![0.0; w * h]);
         for y in 0..h {
@@ -973,18 +1025,11 @@ mod tests {
     }
 
     #[test]
-    fn hole_scans_find_every_hole_and_the_front_in_raster_order() {
+    fn the_hole_scan_finds_every_hole_in_order() {
         let bytes = [0u8, 1, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1];
         let mut found = Vec::new();
         push_set(&bytes, 100, &mut found);
         assert_eq!(found, [101, 107, 108, 118]);
-        // Row 1 of a 5×3 image with holes at (1, 1), (4, 1) and (2, 0).
-        let up = [0, 0, 1, 0, 0];
-        let row = [0, 1, 0, 0, 1];
-        let down = [0u8; 5];
-        let mut near = [9u8; 5];
-        beside_holes(&row, &up, &down, &mut near);
-        assert_eq!(near, [1, 0, 1, 1, 0]);
     }
 
     #[test]
