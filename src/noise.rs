@@ -545,6 +545,14 @@ fn geometry_body(
     }
 }
 
+/// Writes a noised row held back (its start index and values) into `depth` and empties it;
+/// the start is reset too, so that a row held from a larger image never indexes a smaller one.
+fn write_back(depth: &mut [f32], (start, row): &mut (usize, Vec<f32>)) {
+    depth[*start..*start + row.len()].copy_from_slice(row);
+    *start = 0;
+    row.clear();
+}
+
 impl Noiser {
     pub fn new() -> Self {
         Self::default()
@@ -653,8 +661,7 @@ impl Noiser {
             if lo < hi {
                 rows.load(depth, w, h, y, lo, hi);
             }
-            depth[prev.0..prev.0 + prev.1.len()].copy_from_slice(&prev.1);
-            prev.1.clear();
+            write_back(depth, prev);
             if lo >= hi {
                 continue;
             }
@@ -680,9 +687,7 @@ impl Noiser {
             quantize(&mut cur.1, &rows.quantize[..n], model, fb);
             self.noised.swap(0, 1);
         }
-        let last = &mut self.noised[0];
-        depth[last.0..last.0 + last.1.len()].copy_from_slice(&last.1);
-        last.1.clear();
+        write_back(depth, &mut self.noised[0]);
         // Shadowed pixels outside the noised region, and the flags back to all 0.
         for &i in &self.shadowed {
             depth[i as usize] = 0.0;
@@ -1074,5 +1079,35 @@ mod tests {
         assert!(theta(250.0) > 83.0 && theta(420.0) < 65.0);
         assert!(row_holes(250) > 0.2, "{}", row_holes(250));
         assert!(row_holes(420) < 0.01, "{}", row_holes(420));
+    }
+
+    #[test]
+    fn a_noiser_reused_on_a_smaller_image_gives_a_fresh_noisers_result() {
+        // As in the trainer: a 640×480 composite, then a 512×424 clean body on the same worker.
+        let big = Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 585.0,
+            fy: 585.0,
+            cx: 319.5,
+            cy: 239.5,
+        };
+        let small = k();
+        let wall = |k: &Intrinsics| {
+            let (w, h) = (k.width as usize, k.height as usize);
+            let mask: Vec<u8> = (0..w * h)
+                .map(|i| u8::from((i % w) > w / 3 && (i / w) > h / 4))
+                .collect();
+            (vec![2.5f32; w * h], mask)
+        };
+        let m = NoiseModel::kinect_v1();
+        let mut reused = Noiser::new();
+        for k in [big, small] {
+            let (mut a, mask) = wall(&k);
+            let mut b = a.clone();
+            reused.apply(&mut a, Some(&mask), &k, &m, &mut Rng::new(3));
+            Noiser::new().apply(&mut b, Some(&mask), &k, &m, &mut Rng::new(3));
+            assert_eq!(a, b, "{}×{}", k.width, k.height);
+        }
     }
 }
