@@ -80,6 +80,8 @@ pub struct Inpainter {
     holes: Vec<u32>,
     /// Flood-fill stack of [`Self::region_front`].
     stack: Vec<u32>,
+    /// The holes' bounding box (grown) when that is filled instead of the whole image.
+    crop: Vec<f32>,
     /// Per row, the columns from its first to past its last hole (empty: `[0, 0]`).
     hole_cols: Vec<[usize; 2]>,
     /// Ring of FIFO buckets of the arrival-time queue.
@@ -136,7 +138,19 @@ impl Inpainter {
         height: u32,
         options: InpaintOptions,
     ) -> Result<usize> {
-        self.inpaint_with(values, hole, [width, height], options, march)
+        self.inpaint_with(values, |i, _| hole(i), [width, height], options, march)
+    }
+
+    /// Fills the missing pixels of a meter depth image (see [`is_missing`]) in place; returns
+    /// how many were filled.
+    pub fn inpaint_missing(
+        &mut self,
+        depth: &mut [f32],
+        width: u32,
+        height: u32,
+        options: InpaintOptions,
+    ) -> Result<usize> {
+        self.inpaint_with(depth, |_, d| is_missing(d), [width, height], options, march)
     }
 
     /// [`Self::inpaint_masked`] with the given march (the dispatched one, or for tests the
@@ -144,7 +158,7 @@ impl Inpainter {
     fn inpaint_with(
         &mut self,
         values: &mut [f32],
-        hole: impl Fn(usize) -> bool,
+        hole: impl Fn(usize, f32) -> bool,
         [width, height]: [u32; 2],
         options: InpaintOptions,
         march: fn(&mut Inpainter, &mut [f32], usize, usize) -> usize,
@@ -156,14 +170,56 @@ impl Inpainter {
             values.len(),
             w * h
         );
-        self.mark_holes(values, hole, w, h);
+        let Some([x0, x1, y0, y1]) = self.flag_holes(values, hole, w, h) else {
+            return Ok(0);
+        };
+        // A fill reads pixels up to the window's reach (and their neighbours) from a hole, so
+        // the holes' bounding box grown by more than that is filled exactly as the whole image
+        // is, at the cost of the box.
+        let m = options.radius.max(4) as usize + 1;
+        let [cx0, cx1, cy0, cy1] = [
+            x0.saturating_sub(m),
+            (x1 + m).min(w),
+            y0.saturating_sub(m),
+            (y1 + m).min(h),
+        ];
+        let (cw, ch) = (cx1 - cx0, cy1 - cy0);
+        if 2 * cw * ch > w * h {
+            return self.inpaint_image(values, [w, h], options, march);
+        }
+        // The box's values, and its flags moved to the front of the flags (row by row, each
+        // to an index no later than its own).
+        let mut crop = std::mem::take(&mut self.crop);
+        crop.clear();
+        for y in cy0..cy1 {
+            crop.extend_from_slice(&values[y * w + cx0..y * w + cx1]);
+            let to = (y - cy0) * cw;
+            self.flags.copy_within(y * w + cx0..y * w + cx1, to);
+        }
+        let filled = self.inpaint_image(&mut crop, [cw, ch], options, march);
+        for (y, row) in (cy0..cy1).zip(crop.chunks_exact(cw)) {
+            values[y * w + cx0..y * w + cx1].copy_from_slice(row);
+        }
+        self.crop = crop;
+        filled
+    }
+
+    /// [`Self::inpaint_with`] on the whole `w × h` image, whose holes `flags` holds.
+    fn inpaint_image(
+        &mut self,
+        values: &mut [f32],
+        [w, h]: [usize; 2],
+        options: InpaintOptions,
+        march: fn(&mut Inpainter, &mut [f32], usize, usize) -> usize,
+    ) -> Result<usize> {
+        self.mark_holes(values, w, h);
         let holes = self.holes.len();
         if holes == 0 {
             return Ok(0);
         }
         ensure!(
             holes < w * h,
-            "inpaint: the {width}×{height} image has no valid pixel to fill from"
+            "inpaint: the {w}×{h} image has no valid pixel to fill from"
         );
         self.prepare_window(options.radius, w);
         self.original_gradients(values, w, h);
@@ -224,11 +280,41 @@ impl Inpainter {
         self.stack = stack;
     }
 
-    /// One pass per row: the flags, the times (0, or [`FAR`] for holes), hole values set to 0
-    /// (so that the window sums never see a non-finite value), the hole list in raster order
-    /// and each row's hole columns.
-    fn mark_holes(&mut self, values: &mut [f32], hole: impl Fn(usize) -> bool, w: usize, h: usize) {
+    /// The flags of a `w × h` image ([`HOLE`] where `hole` says so) and the columns and rows
+    /// `[x0, x1, y0, y1)` its holes span, `None` without holes.
+    fn flag_holes(
+        &mut self,
+        values: &[f32],
+        hole: impl Fn(usize, f32) -> bool,
+        w: usize,
+        h: usize,
+    ) -> Option<[usize; 4]> {
         self.flags.resize(w * h, 0);
+        let (mut x0, mut x1, mut y0, mut y1) = (usize::MAX, 0, usize::MAX, 0);
+        for (y, (flags, row)) in self
+            .flags
+            .chunks_exact_mut(w.max(1))
+            .zip(values.chunks_exact(w.max(1)))
+            .enumerate()
+            .take(h)
+        {
+            // Flags first (vectorises for simple predicates), then a word-wise search.
+            for ((x, f), &v) in flags.iter_mut().enumerate().zip(row) {
+                *f = if hole(y * w + x, v) { HOLE } else { 0 };
+            }
+            if let Some([first, end]) = set_span(flags) {
+                (x0, x1) = (x0.min(first), x1.max(end));
+                (y0, y1) = (y0.min(y), y + 1);
+            }
+        }
+        (y0 < y1).then_some([x0, x1, y0, y1])
+    }
+
+    /// One pass per row over the flagged `w × h` image: the times (0, or [`FAR`] for holes),
+    /// hole values set to 0 (so that the window sums never see a non-finite value), the hole
+    /// list in raster order and each row's hole columns.
+    fn mark_holes(&mut self, values: &mut [f32], w: usize, h: usize) {
+        self.flags.truncate(w * h);
         self.t.resize(w * h, 0.0);
         self.gx.resize(w * h, 0.0);
         self.gy.resize(w * h, 0.0);
@@ -236,11 +322,8 @@ impl Inpainter {
         self.hole_cols.clear();
         for y in 0..h {
             let row = y * w..(y + 1) * w;
-            let flags = &mut self.flags[row.clone()];
-            for (x, f) in flags.iter_mut().enumerate() {
-                *f = if hole(y * w + x) { HOLE } else { 0 };
-            }
-            for (t, f) in self.t[row.clone()].iter_mut().zip(&*flags) {
+            let flags = &self.flags[row.clone()];
+            for (t, f) in self.t[row.clone()].iter_mut().zip(flags) {
                 *t = f32::from(*f) * FAR;
             }
             let first = self.holes.len();
@@ -567,6 +650,27 @@ fn has_value(t: f32) -> f32 {
     }
 }
 
+/// From the first to past the last nonzero byte of `bytes`, `None` when all are zero; tests
+/// eight bytes at a time.
+fn set_span(bytes: &[u8]) -> Option<[usize; 2]> {
+    let word = |c: &[u8]| u64::from_le_bytes(c.try_into().unwrap_or_default());
+    let head = bytes.len() / 8 * 8;
+    let (words, tail) = bytes.split_at(head);
+    let first = words
+        .chunks_exact(8)
+        .position(|c| word(c) != 0)
+        .map(|k| 8 * k + word(&words[8 * k..8 * k + 8]).trailing_zeros() as usize / 8)
+        .or_else(|| tail.iter().position(|b| *b != 0).map(|k| head + k))?;
+    let last = match tail.iter().rposition(|b| *b != 0) {
+        Some(k) => head + k,
+        None => {
+            let k = words.chunks_exact(8).rposition(|c| word(c) != 0)?;
+            8 * k + 7 - word(&words[8 * k..8 * k + 8]).leading_zeros() as usize / 8
+        }
+    };
+    Some([first, last + 1])
+}
+
 /// Appends `base + k` for each nonzero `bytes[k]`, in order; skips zeros eight at a time.
 fn push_set(bytes: &[u8], base: usize, out: &mut Vec<u32>) {
     let mut chunks = bytes.chunks_exact(8);
@@ -739,8 +843,10 @@ fn window_sum(
 }
 
 /// True for depth values that count as missing: zero, negative or not finite.
+#[inline(always)]
 pub fn is_missing(d: f32) -> bool {
-    !(d.is_finite() && d > 0.0)
+    // Two comparisons without a branch (NaN fails both), so that scans with it vectorise.
+    !((d > 0.0) & (d < f32::INFINITY))
 }
 
 /// Fills missing depth (see [`is_missing`]) in a meter depth image, in place; returns how many
@@ -751,8 +857,7 @@ pub fn inpaint_depth(
     height: u32,
     options: InpaintOptions,
 ) -> Result<usize> {
-    let holes: Vec<bool> = depth.iter().map(|d| is_missing(*d)).collect();
-    Inpainter::new().inpaint_masked(depth, |i| holes[i], width, height, options)
+    Inpainter::new().inpaint_missing(depth, width, height, options)
 }
 
 /// Fills a millimeter depth image in place: pixels equal to any of `invalid` (for example 0 and
@@ -874,7 +979,7 @@ mod tests {
             Inpainter::new()
                 .inpaint_with(
                     &mut d,
-                    |i| holes[i],
+                    |i, _| holes[i],
                     [w, h],
                     InpaintOptions::default(),
                     march,
@@ -1025,11 +1130,55 @@ mod tests {
     }
 
     #[test]
+    fn holes_in_a_small_box_fill_exactly_as_over_the_whole_image() {
+        // A step edge and slanted surfaces, with holes in a box well inside the image, and in
+        // one touching its right border.
+        let (w, h) = (120u32, 90u32);
+        let mut rng = crate::rng::Rng::new(11);
+        let image: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let v = if x + y / 3 < 60 {
+                    1.5 + 0.01 * y as f32
+                } else {
+                    3.0 - 0.004 * x as f32
+                };
+                let boxed = (50..64).contains(&x) && (30..41).contains(&y);
+                let edge = x >= 112 && (5..12).contains(&y);
+                if (boxed || edge) && rng.f64() < 0.6 {
+                    0.0
+                } else {
+                    v
+                }
+            })
+            .collect();
+        for (radius, holes_in) in [(3, 0..w * h), (5, 0..w * 60)] {
+            let options = InpaintOptions { radius };
+            let holes = |i: usize, v: f32| holes_in.contains(&(i as u32)) && is_missing(v);
+            let (mut a, mut b) = (image.clone(), image.clone());
+            let filled = Inpainter::new()
+                .inpaint_with(&mut a, holes, [w, h], options, march)
+                .unwrap();
+            let mut whole = Inpainter::new();
+            let size = [w as usize, h as usize];
+            whole.flag_holes(&b, holes, size[0], size[1]).unwrap();
+            whole.inpaint_image(&mut b, size, options, march).unwrap();
+            assert!(filled > 50, "{filled}");
+            let differ = a.iter().zip(&b).filter(|(x, y)| x.to_bits() != y.to_bits());
+            assert_eq!(differ.count(), 0, "radius {radius}");
+        }
+    }
+
+    #[test]
     fn the_hole_scan_finds_every_hole_in_order() {
         let bytes = [0u8, 1, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1];
         let mut found = Vec::new();
         push_set(&bytes, 100, &mut found);
         assert_eq!(found, [101, 107, 108, 118]);
+        assert_eq!(set_span(&bytes), Some([1, 19]));
+        assert_eq!(set_span(&bytes[..18]), Some([1, 9]));
+        assert_eq!(set_span(&bytes[2..7]), None);
+        assert_eq!(set_span(&[0, 0, 0, 0, 0, 0, 0, 0, 0, 4]), Some([9, 10]));
     }
 
     #[test]
