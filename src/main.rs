@@ -300,6 +300,9 @@ struct TrainArgs {
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     resume: bool,
+    /// Fill the missing depth of composites before augmentation (`[pipeline] inpaint`).
+    #[arg(long)]
+    inpaint: bool,
 }
 
 #[derive(Subcommand)]
@@ -686,6 +689,7 @@ mod training {
             c.device = v.parse()?;
         }
         c.resume |= a.resume;
+        c.pipeline.inpaint |= a.inpaint;
         Ok(c)
     }
 

@@ -7,9 +7,15 @@
 //!    has its own noise). A synthetic (procedural) frame is noised whole once per variant when
 //!    the pipeline opens (`synthetic_noise_variants`), and then treated as a recorded frame; with
 //!    0 variants the whole frame is noised for every sample.
-//! 3. **Augmentation** ([`crate::augment`]): the paper's pixel dropout of 20 % of the silhouette
+//! 3. **Inpainting** ([`crate::inpaint`], optional): every missing pixel of a composite (the
+//!    background's own holes and the sensor noise's shadows, edge and grazing dropouts) is
+//!    filled, as `eval --inpaint` and `infer --inpaint` fill real frames before the network. A
+//!    clean body (nothing composited) is left as is: its zeros are empty space.
+//! 4. **Augmentation** ([`crate::augment`]): the paper's pixel dropout of 20 % of the silhouette
 //!    and rotation with p = 0.1 by an angle uniform in ±30° (keypoints rotated with it), plus
 //!    optional scale jitter, crop and flip. Off in [`Mode::Eval`] (validation is deterministic).
+//!    It comes after inpainting: its zeroed pixels and rotated-in corners are the paper's
+//!    augmentation, not sensor holes.
 //!
 //! Keypoints, visibility and the mask stay consistent through every step.
 //!
@@ -62,6 +68,7 @@ use crate::composite::{
     composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict, DepthSample,
     MaskSpans,
 };
+use crate::inpaint::{is_missing, InpaintOptions, Inpainter};
 use crate::noise::{NoiseModel, Noiser};
 use crate::rng::Rng;
 use crate::sample::SampleMeta;
@@ -72,6 +79,68 @@ const NOISE_STREAM: u64 = 0x2015_0000_0000_0012;
 const AUGMENT_STREAM: u64 = 0xA5A5_0000_0000_0013;
 const VARIANT_STREAM: u64 = 0x7A21_0000_0000_0014;
 const BACKGROUND_NOISE_STREAM: u64 = 0xB9A0_0000_0000_0015;
+
+/// A background's own holes as filled from it alone: (pixel index, value) per hole.
+type Fill = Vec<(u32, f32)>;
+
+/// Gives the composite's pixels off the body that are holes of the background as drawn the
+/// background's own fill (`fill`: index and value of each of its holes); returns how many.
+fn take_background_fill(depth: &mut [f32], mask: &[u8], fill: &[(u32, f32)]) -> usize {
+    let mut n = 0;
+    for &(i, v) in fill {
+        let i = i as usize;
+        // The body may cover the hole, or the noise leave it as it was (a hole).
+        if mask[i] == 0 && is_missing(depth[i]) {
+            depth[i] = v;
+            n += 1;
+        }
+    }
+    n
+}
+
+/// For inpainting: the fill of the holes of every background as drawn (each noised variant of
+/// a synthetic frame, else the frame itself) from the background alone, computed once, as
+/// (pixel index, value) pairs; empty for synthetic frames noised whole per sample (no variants).
+fn background_fills(
+    backgrounds: &Backgrounds,
+    noised: &[Vec<Vec<f32>>],
+    noise: Option<&NoiseModel>,
+    options: InpaintOptions,
+) -> Result<Vec<Vec<Fill>>> {
+    backgrounds
+        .frames
+        .par_iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let drawn: Vec<&Vec<f32>> = match noised.get(i) {
+                Some(v) if !v.is_empty() => v.iter().collect(),
+                _ if f.synthetic && noise.is_some() => Vec::new(),
+                _ => vec![&f.depth],
+            };
+            let mut inpainter = Inpainter::new();
+            drawn
+                .into_iter()
+                .map(|raw| {
+                    let mut d = raw.clone();
+                    let k = f.intrinsics;
+                    inpainter
+                        .inpaint_missing(&mut d, k.width, k.height, options)
+                        .with_context(|| {
+                            format!(
+                                "backgrounds {}: inpainting frame {}",
+                                backgrounds.source, f.id
+                            )
+                        })?;
+                    Ok((0u32..)
+                        .zip(raw.iter().zip(d))
+                        .filter(|(_, (r, _))| is_missing(**r))
+                        .map(|(i, (_, v))| (i, v))
+                        .collect())
+                })
+                .collect()
+        })
+        .collect()
+}
 
 /// The noised variants of every synthetic frame of `backgrounds` (empty for other frames),
 /// each seeded by the frame's id and the variant's number, so they do not depend on the run.
@@ -237,6 +306,11 @@ pub struct PipelineConfig {
     /// a sample draws one and gets noise on its body only, as over a recorded frame. 0 noises
     /// the whole frame for every sample instead (fresh background noise, about 20× slower).
     pub synthetic_noise_variants: u32,
+    /// Fill the missing depth of composites after the noise and before augmentation (see the
+    /// module docs).
+    pub inpaint: bool,
+    /// Inpainting neighbourhood radius, pixels.
+    pub inpaint_radius: u32,
     pub augment: Augment,
 }
 
@@ -261,6 +335,8 @@ impl Default for PipelineConfig {
             draws: 8,
             noise: NoisePreset::None,
             synthetic_noise_variants: 4,
+            inpaint: false,
+            inpaint_radius: InpaintOptions::default().radius,
             augment: Augment::default(),
         }
     }
@@ -281,6 +357,11 @@ impl PipelineConfig {
             self.synthetic_noise_variants <= 64,
             "pipeline.synthetic_noise_variants must be at most 64 (each is a frame in memory), got {}",
             self.synthetic_noise_variants
+        );
+        ensure!(
+            (1..=16).contains(&self.inpaint_radius),
+            "pipeline.inpaint_radius must be in 1..=16 pixels, got {}",
+            self.inpaint_radius
         );
         let a = &self.augment;
         ensure!(
@@ -327,6 +408,12 @@ impl PipelineConfig {
             self.folds
         );
         Ok(())
+    }
+
+    fn inpaint_options(&self) -> InpaintOptions {
+        InpaintOptions {
+            radius: self.inpaint_radius,
+        }
     }
 
     fn background_config(&self) -> BackgroundConfig {
@@ -504,6 +591,7 @@ pub enum Mode {
 #[derive(Debug, Default)]
 pub struct Workspace {
     noiser: Noiser,
+    inpainter: Inpainter,
     augmenter: Augmenter,
     resampled: Option<DepthSample>,
     /// Mask spans of the body, of its reprojection, and of the sample as composited.
@@ -546,6 +634,8 @@ pub struct Outcome {
     pub draws: u32,
     /// Whether the body was resampled into a background camera with other intrinsics.
     pub resampled: bool,
+    /// Pixels filled by inpainting (0 when it is off).
+    pub inpainted: usize,
     /// The augmentation applied (`None` in [`Mode::Eval`]).
     pub augment: Option<Applied>,
 }
@@ -558,6 +648,9 @@ pub struct Pipeline {
     /// Per frame of `backgrounds`: its noised variants (synthetic frames with a noise model and
     /// `synthetic_noise_variants` > 0), else none.
     noised: std::sync::Arc<Vec<Vec<Vec<f32>>>>,
+    /// With `inpaint`: per frame, the fill of each background as drawn (see
+    /// `background_fills`).
+    fills: std::sync::Arc<Vec<Vec<Fill>>>,
     composite: CompositeConfig,
     noise: Option<NoiseModel>,
     augment: AugmentConfig,
@@ -576,10 +669,17 @@ impl Pipeline {
             (Some(b), Some(model)) => noised_variants(b, &model, config.synthetic_noise_variants),
             _ => Vec::new(),
         };
+        let fills = match &backgrounds {
+            Some(b) if config.inpaint => {
+                background_fills(b, &noised, noise.as_ref(), config.inpaint_options())?
+            }
+            _ => Vec::new(),
+        };
         Ok(Self {
             config: config.clone(),
             backgrounds,
             noised: std::sync::Arc::new(noised),
+            fills: std::sync::Arc::new(fills),
             composite: config.composite_config(),
             noise,
             augment: config.augment.config(),
@@ -605,6 +705,19 @@ impl Pipeline {
 
     pub fn backgrounds(&self) -> Option<&Backgrounds> {
         self.backgrounds.as_deref()
+    }
+
+    /// The depth of frame `index` as drawn: its noised `variant`, else the frame itself.
+    fn drawn_depth<'a>(
+        &'a self,
+        bgs: &'a Backgrounds,
+        index: usize,
+        variant: Option<usize>,
+    ) -> &'a [f32] {
+        match variant {
+            Some(v) => &self.noised[index][v],
+            None => &bgs.frames[index].depth,
+        }
     }
 
     /// Checks that the fold `fold` has background frames (call once before loading that fold).
@@ -666,9 +779,12 @@ impl Pipeline {
             scale: 1.0,
             draws: 0,
             resampled: false,
+            inpainted: 0,
             augment: None,
         };
         let mut synthetic = false;
+        // The accepted background: frame index and noised variant.
+        let mut drawn = None;
         if let Some(bgs) = &self.backgrounds {
             let body: &DepthSample = sample;
             let mut out = ws.scratch.take().unwrap_or_else(|| empty(body.intrinsics));
@@ -697,12 +813,11 @@ impl Pipeline {
                 };
                 let frame = &bgs.frames[index];
                 // A noised variant of a synthetic frame stands in for it, as a recorded frame.
-                let (depth, noised) = match self.noised.get(index) {
-                    Some(v) if !v.is_empty() => {
-                        (&v[variant_rng.below(v.len() as u64) as usize][..], true)
-                    }
-                    _ => (&frame.depth[..], false),
+                let variant = match self.noised.get(index) {
+                    Some(v) if !v.is_empty() => Some(variant_rng.below(v.len() as u64) as usize),
+                    _ => None,
                 };
+                let depth = self.drawn_depth(bgs, index, variant);
                 outcome.draws += 1;
                 let resample = frame.intrinsics != body.intrinsics;
                 let (src, spans) = if resample {
@@ -751,7 +866,8 @@ impl Pipeline {
                     outcome.matched = attempt == 0 && matched.is_some();
                     outcome.scale = scale;
                     outcome.resampled = resample;
-                    synthetic = frame.synthetic && !noised;
+                    synthetic = frame.synthetic && variant.is_none();
+                    drawn = Some((index, variant));
                     break;
                 }
             }
@@ -785,6 +901,28 @@ impl Pipeline {
                     &mut rng,
                 );
             }
+        }
+        // A clean body's zeros are empty space, not sensor holes: only composites are filled.
+        if let (true, Some((index, variant))) = (self.config.inpaint, drawn) {
+            // The background's own holes off the body take its fill, computed once; the holes
+            // the body and its noise leave are filled here.
+            if let Some(fill) = self
+                .fills
+                .get(index)
+                .and_then(|f| f.get(variant.unwrap_or(0)))
+            {
+                outcome.inpainted += take_background_fill(&mut sample.depth, &sample.mask, fill);
+            }
+            let k = sample.intrinsics;
+            outcome.inpainted += ws
+                .inpainter
+                .inpaint_missing(
+                    &mut sample.depth,
+                    k.width,
+                    k.height,
+                    self.config.inpaint_options(),
+                )
+                .with_context(|| format!("sample {}: inpainting", meta.key))?;
         }
         if mode == Mode::Train && !self.config.augment.is_none() {
             let mut rng = Rng::for_item(seed ^ AUGMENT_STREAM, item);
@@ -1270,6 +1408,11 @@ mod tests {
         );
         let e = err("draw = 3");
         assert!(e.contains("unknown field") && e.contains("draw"), "{e}");
+        let e = err("inpaint = true\ninpaint_radius = 0");
+        assert!(
+            e.contains("pipeline.inpaint_radius") && e.contains("got 0"),
+            "{e}"
+        );
         // The embedded rooms open by name.
         let p = Pipeline::open(&PipelineConfig {
             backgrounds: Some("default".into()),

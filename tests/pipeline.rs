@@ -208,3 +208,67 @@ fn training_mode_is_reproducible_and_uses_the_fold_pools_and_matched_frames() {
     let finished = pipeline::finished_meta(&m, ws.sample(), &o);
     assert_eq!(finished.background, m.background);
 }
+
+#[test]
+fn inpainting_fills_every_hole_of_noised_composites_and_keeps_the_rest() {
+    let base = PipelineConfig {
+        noise: NoisePreset::KinectV1,
+        ..PipelineConfig::default()
+    };
+    let Some(holes_kept) = seven_scenes(&base) else {
+        return;
+    };
+    let filled = PipelineConfig {
+        inpaint: true,
+        ..holes_kept.clone()
+    };
+    let (a, b) = (
+        Pipeline::open(&holes_kept).unwrap(),
+        Pipeline::open(&filled).unwrap(),
+    );
+    let (mut wa, mut wb) = (Workspace::new(), Workspace::new());
+    let mut composited = 0;
+    for (item, (meta, body)) in bodies(12, 31).iter().enumerate() {
+        let run = |p: &Pipeline, ws: &mut Workspace, mode| {
+            let o = p
+                .process(ws, body, meta, Fold::Train, 5, item as u64, mode)
+                .unwrap();
+            (o, ws.sample().clone())
+        };
+        let (oa, sa) = run(&a, &mut wa, Mode::Eval);
+        let (ob, sb) = run(&b, &mut wb, Mode::Eval);
+        // The same draws and labels; only the holes differ.
+        assert_eq!(oa.background, ob.background);
+        assert_eq!((&sa.mask, &sa.people), (&sb.mask, &sb.people));
+        let missing: Vec<usize> = (0..sa.depth.len())
+            .filter(|&i| dihgen::inpaint::is_missing(sa.depth[i]))
+            .collect();
+        if oa.background.is_none() {
+            assert_eq!((ob.inpainted, sb.depth), (0, sa.depth));
+            continue;
+        }
+        composited += 1;
+        assert!(missing.len() > 1000, "{} holes", missing.len());
+        assert_eq!(ob.inpainted, missing.len());
+        let (lo, hi) = sa
+            .depth
+            .iter()
+            .filter(|d| **d > 0.0)
+            .fold((f32::MAX, 0.0f32), |(lo, hi), d| (lo.min(*d), hi.max(*d)));
+        for (i, (&da, &db)) in sa.depth.iter().zip(&sb.depth).enumerate() {
+            if da > 0.0 {
+                assert_eq!(da, db, "pixel {i} was not a hole");
+            } else {
+                assert!(
+                    (lo..=hi).contains(&db),
+                    "pixel {i}: {db} outside {lo}..{hi}"
+                );
+            }
+        }
+        // Training applies the augmentation after the fill: its dropout zeros stay.
+        let (ot, st) = run(&b, &mut wb, Mode::Train);
+        let dropped = st.depth.iter().filter(|d| **d == 0.0).count();
+        assert!(ot.augment.is_some() && dropped > 0, "{dropped}");
+    }
+    assert!(composited >= 2, "{composited}");
+}
