@@ -834,9 +834,21 @@ fn window_sum(
     );
     let total: f32 = wsum.iter().sum();
     if total > 0.0 {
-        let lo = lo.iter().copied().fold(f32::INFINITY, f32::min);
-        let hi = hi.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-        (sum.iter().sum::<f32>() / total).clamp(lo, hi)
+        // No NaN can occur here (every term is finite), so plain comparisons fold the lanes.
+        let lo = lo
+            .iter()
+            .fold(f32::INFINITY, |a, &b| if b < a { b } else { a });
+        let hi = hi
+            .iter()
+            .fold(f32::NEG_INFINITY, |a, &b| if b > a { b } else { a });
+        let mean = sum.iter().sum::<f32>() / total;
+        if mean < lo {
+            lo
+        } else if mean > hi {
+            hi
+        } else {
+            mean
+        }
     } else {
         0.0
     }
