@@ -10,7 +10,9 @@
 //! 3. **Inpainting** ([`crate::inpaint`], optional): every missing pixel of a composite (the
 //!    background's own holes and the sensor noise's shadows, edge and grazing dropouts) is
 //!    filled, as `eval --inpaint` and `infer --inpaint` fill real frames before the network. A
-//!    clean body (nothing composited) is left as is: its zeros are empty space.
+//!    background's own holes are filled once, from the background alone, when the pipeline
+//!    opens; per sample only the holes the body and its noise leave are filled. A clean body
+//!    (nothing composited) is left as is: its zeros are empty space.
 //! 4. **Augmentation** ([`crate::augment`]): the paper's pixel dropout of 20 % of the silhouette
 //!    and rotation with p = 0.1 by an angle uniform in ±30° (keypoints rotated with it), plus
 //!    optional scale jitter, crop and flip. Off in [`Mode::Eval`] (validation is deterministic).
