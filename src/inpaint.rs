@@ -13,6 +13,11 @@
 //! one-sided differences, so a depth jump beside q is not extrapolated), and the result is
 //! clamped to the range of the known values in the window, so a fill never leaves the range of
 //! its neighbours.
+//!
+//! Each 4-connected hole region is marched on its own, in the raster order of its first pixel
+//! (OpenCV marches all regions at once); a region within `radius` of one filled before it reads
+//! that region's fill as known. Only the holes' bounding box, grown past the window's reach, is
+//! processed, which gives the same fill as the whole image.
 
 use std::path::Path;
 
