@@ -135,10 +135,12 @@ pub fn forward_fps(net: &Net, device: Device, config: &FpsConfig) -> Result<FpsR
         config.width,
         config.height
     );
-    let x = Tensor::rand(
-        [1, 1, config.height as i64, config.width as i64],
-        (Kind::Float, device),
-    ) - 0.5;
+    let x = crate::net::with_torch_rng(|| {
+        Tensor::rand(
+            [1, 1, config.height as i64, config.width as i64],
+            (Kind::Float, device),
+        )
+    }) - 0.5;
     let pass = || {
         let out = tch::no_grad(|| net.forward(&x, false));
         sync(device);
@@ -183,9 +185,8 @@ pub fn bench_fps(
 ) -> Result<(FpsReport, i64)> {
     ensure!(stages >= 1, "stages must be at least 1");
     ensure!(arch == Arch::Cpm || width >= 1, "width must be positive");
-    tch::manual_seed(0);
     let vs = nn::VarStore::new(device);
-    let net = Net::new(&vs.root(), arch, stages, width);
+    let net = Net::seeded(&vs.root(), arch, stages, width, 0);
     let report = forward_fps(&net, device, config)?;
     Ok((report, net::parameter_count(&vs)))
 }

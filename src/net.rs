@@ -38,9 +38,35 @@ pub enum Net {
     Cpm(Box<Cpm>),
 }
 
+/// libtorch has one random generator per process; see [`with_torch_rng`].
+static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `f`, which seeds or draws from libtorch's process-wide random generator, while no other
+/// thread does: a seeded network then gets its seed's weights even when other networks or
+/// random tensors are made at the same time in the process (parallel tests, a library user's
+/// threads).
+pub fn with_torch_rng<T>(f: impl FnOnce() -> T) -> T {
+    let _only = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
+    f()
+}
+
 impl Net {
-    /// Builds `arch` with `stages` stages (and `width` for RPM) under `p`.
+    /// Builds `arch` with `stages` stages (and `width` for RPM) under `p`, its initial weights
+    /// drawn from libtorch's generator as it stands.
     pub fn new(p: &nn::Path, arch: Arch, stages: usize, width: i64) -> Self {
+        with_torch_rng(|| Self::build(p, arch, stages, width))
+    }
+
+    /// As [`Net::new`], with the generator seeded with `seed` first: the same seed gives the
+    /// same initial weights.
+    pub fn seeded(p: &nn::Path, arch: Arch, stages: usize, width: i64, seed: u64) -> Self {
+        with_torch_rng(|| {
+            tch::manual_seed(seed as i64);
+            Self::build(p, arch, stages, width)
+        })
+    }
+
+    fn build(p: &nn::Path, arch: Arch, stages: usize, width: i64) -> Self {
         match arch {
             Arch::Rpm => Net::Rpm(Box::new(Rpm::new(p, stages, width))),
             Arch::Cpm => Net::Cpm(Box::new(Cpm::new(p, stages))),

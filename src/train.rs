@@ -1108,9 +1108,14 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
     if val_index.is_some() {
         pipeline.check_fold(Fold::Val)?;
     }
-    tch::manual_seed(config.seed as i64);
     let vs = nn::VarStore::new(device);
-    let mut net = Net::new(&vs.root(), config.arch, config.stages, config.width);
+    let mut net = Net::seeded(
+        &vs.root(),
+        config.arch,
+        config.stages,
+        config.width,
+        config.seed,
+    );
     if let (Some(file), Net::Cpm(cpm)) = (&config.vgg_weights, &mut net) {
         cpm.load_vgg(file)?;
     }
@@ -1314,14 +1319,19 @@ pub fn bench_train(
 ) -> Result<BenchReport> {
     config.validate()?;
     let device = config.device.device()?;
-    tch::manual_seed(config.seed as i64);
     let vs = nn::VarStore::new(device);
-    let net = Net::new(&vs.root(), config.arch, config.stages, config.width);
+    let net = Net::seeded(
+        &vs.root(),
+        config.arch,
+        config.stages,
+        config.width,
+        config.seed,
+    );
     let mut sgd = Sgd::new(&vs, config.lr, config.momentum, config.weight_decay);
     let (w, h) = (config.input_width as i64, config.input_height as i64);
     let (mw, mh) = maps::output_size(config.input_width, config.input_height, 8);
     let n = config.batch as i64;
-    let x = Tensor::rand([n, 1, h, w], (Kind::Float, device)) - 0.5;
+    let x = crate::net::with_torch_rng(|| Tensor::rand([n, 1, h, w], (Kind::Float, device))) - 0.5;
     let p = Tensor::zeros(
         [n, PAFS as i64, mh as i64, mw as i64],
         (Kind::Float, device),

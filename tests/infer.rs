@@ -229,7 +229,9 @@ fn exr_inputs_batches_and_inpainting() {
         },
     )
     .unwrap();
-    let x = tch::Tensor::rand([3, 1, 104, 128], (tch::Kind::Float, tch::Device::Cpu)) - 0.5;
+    let x = dihgen::net::with_torch_rng(|| {
+        tch::Tensor::rand([3, 1, 104, 128], (tch::Kind::Float, tch::Device::Cpu))
+    }) - 0.5;
     let (_, together) = tch::no_grad(|| engine.net().forward(&x, false))
         .pop()
         .unwrap();

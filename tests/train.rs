@@ -283,9 +283,8 @@ fn progressive_training_starts_a_two_stage_net_from_a_one_stage_checkpoint() {
         ..small_config(data.path(), tempfile::tempdir().unwrap().path().into())
     };
     let build = || {
-        tch::manual_seed(two.seed as i64);
         let vs = nn::VarStore::new(tch::Device::Cpu);
-        let _net = dihgen::net::Net::new(&vs.root(), two.arch, two.stages, two.width);
+        let _net = dihgen::net::Net::seeded(&vs.root(), two.arch, two.stages, two.width, two.seed);
         vs
     };
     let fresh = build();
