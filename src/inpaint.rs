@@ -436,15 +436,9 @@ impl Inpainter {
         self.window_width = width;
     }
 
-    /// Arrival time of a pixel with a value (0 for original pixels).
+    /// Arrival time of pixel `j`: 0 for original pixels, [`FAR`] for holes not filled yet.
     #[inline(always)]
     fn time(&self, j: usize) -> f32 {
-        self.t[j]
-    }
-
-    /// Arrival time of neighbour `j`, [`FAR`] when it is a hole.
-    #[inline(always)]
-    fn time_or_far(&self, j: usize) -> f32 {
         self.t[j]
     }
 
@@ -452,18 +446,10 @@ impl Inpainter {
     #[inline(always)]
     fn arrival(&self, i: usize, w: usize, h: usize) -> f32 {
         let (x, y) = (i % w, i / w);
-        let left = if x > 0 { self.time_or_far(i - 1) } else { FAR };
-        let right = if x + 1 < w {
-            self.time_or_far(i + 1)
-        } else {
-            FAR
-        };
-        let up = if y > 0 { self.time_or_far(i - w) } else { FAR };
-        let down = if y + 1 < h {
-            self.time_or_far(i + w)
-        } else {
-            FAR
-        };
+        let left = if x > 0 { self.time(i - 1) } else { FAR };
+        let right = if x + 1 < w { self.time(i + 1) } else { FAR };
+        let up = if y > 0 { self.time(i - w) } else { FAR };
+        let down = if y + 1 < h { self.time(i + w) } else { FAR };
         solve_eikonal(left.min(right), up.min(down))
     }
 
