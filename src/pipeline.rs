@@ -1488,6 +1488,23 @@ mod tests {
     }
 
     #[test]
+    fn inpainting_a_background_without_a_valid_pixel_is_an_error_naming_it() {
+        let kk = k(32, 24, 30.0);
+        let mut fs = frames(kk, 3);
+        fs[1].depth.fill(0.0);
+        let bgs = std::sync::Arc::new(Backgrounds::from_frames("walls", fs).unwrap());
+        let config = PipelineConfig {
+            inpaint: true,
+            ..PipelineConfig::clean()
+        };
+        let e = format!("{:#}", Pipeline::new(&config, Some(bgs)).unwrap_err());
+        assert!(
+            e.contains("backgrounds walls: inpainting frame f1") && e.contains("no valid pixel"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn rejected_draws_fall_back_to_the_clean_body_and_results_are_reproducible() {
         let kk = k(32, 24, 30.0);
         let mut fs = frames(kk, 3);
