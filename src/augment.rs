@@ -35,7 +35,7 @@ struct RowMap {
     outside: u32,
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// The source pixel of each output pixel of one row of a general warp (its inverse map,
     /// nearest pixel), `map.outside` where it falls outside the source.
     fn warp_row => warp_row_body(map: &RowMap, col: &[(f32, f32)], src: &mut [u32])

@@ -119,7 +119,7 @@ fn lowest_scale(config: &CompositeConfig) -> f32 {
     }
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// The smallest depth scale that puts the masked pixels of one row `margin` in front of the
     /// background (1 when they already are).
     fn row_scale => row_scale_body(mask: &[u8], depth: &[f32], background: &[f32], margin: f32) -> f32
@@ -157,7 +157,7 @@ fn row_scale_body(mask: &[u8], depth: &[f32], background: &[f32], margin: f32) -
     scale
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// `out[i] = depth[i] · scale` where `mask[i]` is set (one row of the paste).
     fn paste_row => paste_row_body(mask: &[u8], depth: &[f32], scale: f32, out: &mut [f32])
 );
@@ -208,7 +208,7 @@ impl MaskSpans {
     }
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// One row of [`composite_nearest_into`]: where the mask is set, the body's depth where it
     /// is nearer than the background (or the background has none), else the pixel leaves the
     /// mask.

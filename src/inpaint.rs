@@ -575,7 +575,7 @@ fn minmod(back: f32, fwd: f32, kb: f32, kf: f32) -> f32 {
     kb * kf * both + kb * (1.0 - kf) * back + kf * (1.0 - kb) * fwd
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// Fast marching from the front in bucket 0 until its region is filled; returns how many
     /// pixels were filled. The whole march is one dispatched unit, so that the window sum is
     /// inlined into it.
@@ -682,7 +682,7 @@ fn push_set(bytes: &[u8], base: usize, out: &mut Vec<u32>) {
     }
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// The value gradients of row `y`'s columns `cols` of a `w × h` image, border columns
     /// excepted (those are left to the caller). Values of holes must be finite.
     fn gradient_row => gradient_row_body(
@@ -956,7 +956,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn avx2_and_baseline_marches_and_gradients_agree_bit_for_bit() {
+    fn every_vector_level_and_the_baseline_march_and_gradients_agree_bit_for_bit() {
+        for level in crate::simd::wide_levels() {
+            crate::simd::capped(level, march_and_gradients_agree_with_the_baseline);
+        }
+    }
+
+    fn march_and_gradients_agree_with_the_baseline() {
         // A real-looking frame: a slanted floor and a box, 25 % missing in blobs and specks.
         let (w, h) = (64u32, 48u32);
         let mut rng = crate::rng::Rng::new(5);

@@ -924,6 +924,7 @@ mod evaluation {
 }
 
 fn run(cli: Cli) -> Result<()> {
+    dihgen::simd::env_cap().map_err(anyhow::Error::msg)?;
     match cli.command {
         Command::Render(args) => render(args),
         Command::Character {

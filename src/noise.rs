@@ -192,7 +192,7 @@ fn pixel_draws(key: u64, c: u32) -> (f32, [f32; 3]) {
     (normal, [unit16(h4 & 0xffff), unit16(h4 >> 16), u_drop])
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// The noised depth of row `y`'s candidate pixels (after [`geometry`] and [`candidates`])
     /// into `out` (columns `lo..`, `n` of them), flagging in `rows.quantize` those that got
     /// Gaussian noise. `first` is the frame index of column `lo`.
@@ -327,7 +327,7 @@ impl RowWork {
     }
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// `rows.candidate` of row `y`'s columns `lo..hi` (after [`RowWork::load`]; the frame is
     /// `w × h`): depth, no shadow, and near the mask when there is one.
     fn candidates => candidates_body(
@@ -428,7 +428,7 @@ impl PowKind {
 /// Scan steps of the projector-shadow scan whose disparities are computed at once.
 const SHADOW_BLOCK: usize = 64;
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// `out[j] = fb / z[j]` (the projector disparity; values for z ≤ 0 are not used).
     fn disparities => disparities_body(z: &[f32], fb: f32, out: &mut [f32])
 );
@@ -440,7 +440,7 @@ fn disparities_body(z: &[f32], fb: f32, out: &mut [f32]) {
     }
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// Disparity quantization and the valid range, on the pixels of `row` flagged in `noised`.
     fn quantize => quantize_body(row: &mut [f32], noised: &[f32], model: &NoiseModel, fb: f32)
 );
@@ -470,7 +470,7 @@ fn quantize_body(row: &mut [f32], noised: &[f32], model: &NoiseModel, fb: f32) {
     }
 }
 
-crate::simd::avx2_dispatch!(
+crate::simd::simd_dispatch!(
     /// The per-pixel terms of one row (`rows.other`, `rows.graze`, `rows.sigma` for its `n`
     /// visited columns) from the depth around each pixel: `rx` holds the ray x of columns
     /// `lo − 1 ..= hi`, `ry` the ray y of rows `y − 1 ..= y + 1`.
@@ -813,7 +813,13 @@ mod tests {
     }
 
     #[test]
-    fn avx2_and_baseline_row_passes_agree_bit_for_bit() {
+    fn every_vector_level_and_the_baseline_row_passes_agree_bit_for_bit() {
+        for level in crate::simd::wide_levels() {
+            crate::simd::capped(level, row_passes_agree_with_the_baseline);
+        }
+    }
+
+    fn row_passes_agree_with_the_baseline() {
         // Slopes, depth steps and holes, so that every branch of the model is taken.
         let k = Intrinsics::kinect_v2();
         let (w, h) = (k.width as usize, k.height as usize);

@@ -1562,6 +1562,77 @@ mod tests {
     }
 
     #[test]
+    fn every_vector_level_gives_the_baselines_bytes() {
+        // A rounded body on a slanted wall with holes, so that compositing, every noise term,
+        // inpainting and each augmentation (rotation, scale, flip, dropout) take their paths.
+        let kk = k(96, 72, 70.0);
+        let w = 96usize;
+        let mut b = body(kk, 2.0);
+        for (i, d) in b.depth.iter_mut().enumerate() {
+            let (x, y) = ((i % w) as f32 - 48.0, (i / w) as f32 - 36.0);
+            if *d > 0.0 {
+                *d = 2.0 + 0.002 * (x * x + y * y) + 0.3 * (x > 4.0) as u8 as f32;
+            }
+        }
+        let mut fs = frames(kk, 3);
+        for f in &mut fs {
+            for (i, d) in f.depth.iter_mut().enumerate() {
+                let (x, y) = (i % w, i / w);
+                *d = if (x * 5 + y * 11) % 17 == 0 || (x > 70 && y < 20) {
+                    0.0
+                } else {
+                    3.5 + 0.01 * x as f32 + 0.02 * y as f32
+                };
+            }
+        }
+        let config = PipelineConfig {
+            noise: NoisePreset::KinectV1,
+            inpaint: true,
+            augment: Augment {
+                rotation_probability: 0.6,
+                scale: [0.9, 1.1],
+                flip_probability: 0.5,
+                ..Augment::default()
+            },
+            ..Default::default()
+        };
+        let bgs = std::sync::Arc::new(Backgrounds::from_frames("walls", fs).unwrap());
+        let p = Pipeline::new(&config, Some(bgs)).unwrap();
+        let run = || {
+            let mut ws = Workspace::new();
+            (0..12)
+                .map(|item| {
+                    let o = p
+                        .process(
+                            &mut ws,
+                            &b,
+                            &meta(kk, None, None),
+                            Fold::Train,
+                            9,
+                            item,
+                            Mode::Train,
+                        )
+                        .unwrap();
+                    let s = ws.sample();
+                    let bits: Vec<u32> = s.depth.iter().map(|d| d.to_bits()).collect();
+                    (
+                        o.background,
+                        o.inpainted,
+                        bits,
+                        s.mask.clone(),
+                        s.people.clone(),
+                    )
+                })
+                .collect::<Vec<_>>()
+        };
+        let baseline = crate::simd::capped(crate::simd::Level::Baseline, run);
+        assert!(baseline.iter().any(|s| s.0.is_some() && s.1 > 0));
+        for level in crate::simd::wide_levels() {
+            assert!(crate::simd::capped(level, run) == baseline, "{level:?}");
+        }
+    }
+
+    #[test]
     fn finished_meta_follows_the_sample() {
         let kk = k(32, 24, 30.0);
         let mut m = meta(kk, Some("train"), None);

@@ -654,3 +654,47 @@ fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
     let frac = dropped as f64 / body_px as f64;
     assert!((frac - 0.2).abs() < 0.02, "dropout {frac}");
 }
+
+#[test]
+fn composite_runs_give_the_same_bytes_at_every_vector_level() {
+    // Noise, inpainting and the paper's augmentation, run with the CPU's widest vector loops
+    // and capped to AVX2 and to baseline x86-64 (`DIHGEN_SIMD`).
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        "count = 3\nseed = 12\n[pipeline]\nnoise = \"kinect_v1\"\ninpaint = true\n\
+         [pipeline.augment]\nrotation_probability = 1.0\nflip_probability = 0.5\n",
+    )
+    .unwrap();
+    let run = |level: Option<&str>| {
+        let out = tmp.path().join(level.unwrap_or("widest"));
+        let mut cmd = common::dihgen();
+        cmd.args(["render", "--no-progress", "--renderer", "cpu", "--config"])
+            .arg(&cfg)
+            .args(["--backgrounds", "default", "--composite", "--out"])
+            .arg(&out);
+        match level {
+            Some(l) => cmd.env("DIHGEN_SIMD", l),
+            None => cmd.env_remove("DIHGEN_SIMD"),
+        };
+        let o = cmd.output().expect("run dihgen");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        files(&out)
+    };
+    let widest = run(None);
+    assert!(run(Some("avx2")) == widest, "AVX2 run differs");
+    assert!(run(Some("baseline")) == widest, "baseline run differs");
+    let o = common::dihgen()
+        .args(["render", "--count", "1", "--out"])
+        .arg(tmp.path().join("never"))
+        .env("DIHGEN_SIMD", "sse9")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("DIHGEN_SIMD=\"sse9\" is not a vector level: use baseline, avx2 or avx512"),
+        "{err}"
+    );
+}
