@@ -13,7 +13,7 @@ use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
@@ -674,6 +674,8 @@ pub fn depth_input(
     }
 }
 
+/// Builds the batch of `iteration` into `spare`'s buffers when given one (a batch the trainer
+/// is done with: every value is overwritten), else into new ones.
 fn make_batch(
     index: &Index,
     prep: &Prep,
@@ -681,19 +683,27 @@ fn make_batch(
     iteration: u64,
     order: &mut (u64, Vec<u32>),
     times: &mut StageTimes,
+    spare: Option<Batch>,
 ) -> Result<Batch> {
     let (w, h) = (prep.width as usize, prep.height as usize);
     let cells = batch_cells(prep);
     let b = prep.batch;
-    let mut batch = Batch {
-        size: b,
-        input: vec![0.0; b * w * h],
-        pafs: vec![0.0; b * PAFS * cells],
-        heatmaps: vec![0.0; b * HEATMAPS * cells],
-        people: vec![Vec::new(); b],
-        backgrounds: vec![None; b],
-        items: vec![0; b],
-    };
+    let mut batch = spare.unwrap_or_else(|| Batch {
+        size: 0,
+        input: Vec::new(),
+        pafs: Vec::new(),
+        heatmaps: Vec::new(),
+        people: Vec::new(),
+        backgrounds: Vec::new(),
+        items: Vec::new(),
+    });
+    batch.size = b;
+    batch.input.resize(b * w * h, 0.0);
+    batch.pafs.resize(b * PAFS * cells, 0.0);
+    batch.heatmaps.resize(b * HEATMAPS * cells, 0.0);
+    batch.people.resize(b, Vec::new());
+    batch.backgrounds.resize(b, None);
+    batch.items.resize(b, 0);
     let n = index.len() as u64;
     for slot in 0..b {
         let k = iteration * b as u64 + slot as u64;
@@ -719,6 +729,9 @@ pub struct Loader {
     rx: Receiver<(u64, Result<Batch>)>,
     pending: BTreeMap<u64, Result<Batch>>,
     next: u64,
+    /// Batches handed back by [`Loader::recycle`], whose buffers the workers fill again.
+    spares: Arc<Mutex<Vec<Batch>>>,
+    max_spares: usize,
 }
 
 impl Loader {
@@ -736,15 +749,19 @@ impl Loader {
         let threads = config.loader_threads;
         let (tx, rx) = sync_channel(threads * 2);
         let claim = Arc::new(AtomicU64::new(first));
+        let spares = Arc::new(Mutex::new(Vec::new()));
         for _ in 0..threads {
             let (tx, claim, index, prep) = (tx.clone(), claim.clone(), index.clone(), prep.clone());
+            let spares = spares.clone();
             std::thread::spawn(move || {
                 let mut order = (u64::MAX, Vec::new());
                 let mut ws = LoaderWork::new();
                 let mut times = StageTimes::default();
                 loop {
                     let i = claim.fetch_add(1, Ordering::Relaxed);
-                    let batch = make_batch(&index, &prep, &mut ws, i, &mut order, &mut times);
+                    let spare = spares.lock().ok().and_then(|mut s| s.pop());
+                    let batch =
+                        make_batch(&index, &prep, &mut ws, i, &mut order, &mut times, spare);
                     if tx.send((i, batch)).is_err() {
                         break;
                     }
@@ -755,6 +772,18 @@ impl Loader {
             rx,
             pending: BTreeMap::new(),
             next: first,
+            spares,
+            max_spares: threads,
+        }
+    }
+
+    /// Hands a batch the caller is done with back to the workers, whose next batches then reuse
+    /// its buffers instead of faulting in fresh pages (about a fifth of a sample's cost).
+    pub fn recycle(&self, batch: Batch) {
+        if let Ok(mut spares) = self.spares.lock() {
+            if spares.len() < self.max_spares {
+                spares.push(batch);
+            }
         }
     }
 
@@ -1190,6 +1219,7 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         let t0 = Instant::now();
         let batch = loader.next_batch()?;
         let (x, pafs, heat) = to_tensors(&batch, config, device);
+        loader.recycle(batch);
         let outputs = net.forward(&x, true);
         let per_stage = stage_losses(&outputs, &pafs, &heat);
         let total = per_stage
@@ -1284,6 +1314,7 @@ pub fn validation_loss(
     for _ in 0..config.val_batches.max(1) {
         let b = loader.next_batch()?;
         let (x, p, h) = to_tensors(&b, config, device);
+        loader.recycle(b);
         let l = tch::no_grad(|| {
             stage_losses(&net.forward(&x, false), &p, &h)
                 .iter()
@@ -1396,10 +1427,18 @@ pub fn bench_loader(config: &TrainConfig, batches: u64) -> Result<LoaderBench> {
         (u64::MAX, Vec::new()),
         StageTimes::default(),
     );
-    make_batch(&index, &prep, &mut ws, 0, &mut order, &mut stages)?;
+    let mut spare = make_batch(&index, &prep, &mut ws, 0, &mut order, &mut stages, None)?;
     stages = StageTimes::default();
     for i in 1..=batches {
-        make_batch(&index, &prep, &mut ws, i, &mut order, &mut stages)?;
+        spare = make_batch(
+            &index,
+            &prep,
+            &mut ws,
+            i,
+            &mut order,
+            &mut stages,
+            Some(spare),
+        )?;
     }
     let mut loader = Loader::new(index, pipeline, config, Mode::Train, 0);
     loader.next_batch()?;
@@ -1408,6 +1447,7 @@ pub fn bench_loader(config: &TrainConfig, batches: u64) -> Result<LoaderBench> {
         let b = loader.next_batch()?;
         composited += b.backgrounds.iter().filter(|b| b.is_some()).count();
         total += b.size;
+        loader.recycle(b);
     }
     Ok(LoaderBench {
         samples_per_s: total as f64 / t0.elapsed().as_secs_f64(),

@@ -386,6 +386,27 @@ fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
         composited >= 9,
         "only {composited} of 12 samples composited"
     );
+    // A loader whose batches are handed back, so that later batches are built in their
+    // buffers, gives the same batches as one that builds each in fresh buffers.
+    let index = std::sync::Arc::new(train::Index::open(data.path()).unwrap());
+    let pipeline = std::sync::Arc::new(Pipeline::open(&config.pipeline).unwrap());
+    let mut fresh = train::Loader::new(index.clone(), pipeline.clone(), &config, Mode::Train, 0);
+    let mut recycled = train::Loader::new(index, pipeline, &config, Mode::Train, 0);
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    // (The workers run up to 2 × threads batches ahead, so the reuse begins a few batches in.)
+    for i in 0..12 {
+        let (a, b) = (fresh.next_batch().unwrap(), recycled.next_batch().unwrap());
+        assert_eq!(a.items, b.items, "batch {i}");
+        assert_eq!(a.backgrounds, b.backgrounds, "batch {i}");
+        assert_eq!(a.people, b.people, "batch {i}");
+        assert!(bits(&a.input) == bits(&b.input), "batch {i}: input");
+        assert!(bits(&a.pafs) == bits(&b.pafs), "batch {i}: PAFs");
+        assert!(
+            bits(&a.heatmaps) == bits(&b.heatmaps),
+            "batch {i}: heatmaps"
+        );
+        recycled.recycle(b);
+    }
 
     let summary = train::train(&config).unwrap();
     eprintln!("losses: {:?}", summary.losses);
