@@ -1082,6 +1082,18 @@ pub fn body_sample(
     })
 }
 
+crate::simd::simd_dispatch!(
+    /// Big-endian 16-bit millimeters (a PNG's samples) to meters.
+    fn be_mm_to_m => be_mm_to_m_body(bytes: &[u8], out: &mut [f32])
+);
+
+#[inline(always)]
+fn be_mm_to_m_body(bytes: &[u8], out: &mut [f32]) {
+    for (o, c) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+        *o = u16::from_be_bytes([c[0], c[1]]) as f32 * 1e-3;
+    }
+}
+
 /// Decodes a shard entry straight into `out`, reusing its buffers: the 16-bit millimeter depth
 /// PNG to meters, the 8-bit mask PNG, and the keypoints of `meta` (as [`body_sample`], without
 /// the intermediate images). `buf` is scratch space kept by the caller.
@@ -1126,12 +1138,8 @@ pub fn decode_body_into(
         Ok(())
     }
     read(depth_png, meta, "depth.png", png::BitDepth::Sixteen, buf)?;
-    out.depth.clear();
-    out.depth.extend(
-        buf[..2 * n]
-            .chunks_exact(2)
-            .map(|c| u16::from_be_bytes([c[0], c[1]]) as f32 * 1e-3),
-    );
+    out.depth.resize(n, 0.0);
+    be_mm_to_m(&buf[..2 * n], &mut out.depth);
     read(
         mask_png,
         meta,
