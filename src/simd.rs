@@ -1,8 +1,8 @@
 //! Runs hot pixel loops with the CPU's wider vector instructions when it has them.
 //!
 //! The binary is built for baseline x86-64 (SSE2) so that it runs on any machine; loops that
-//! LLVM vectorises well run 2–3× faster with AVX2's 8 lanes and blends, and 10–20 % faster
-//! again with AVX-512's 16 lanes and masks. The bodies use no fused multiply-add (Rust never
+//! LLVM vectorises well run 2–3× faster with AVX2's 8 lanes and blends, and the noise passes
+//! about 20 % faster again with AVX-512's 16 lanes and masks. The bodies use no fused multiply-add (Rust never
 //! contracts `a * b + c` on its own) and no approximate reciprocals, so every level does the
 //! same IEEE operations and gives bit-identical results: the output does not depend on the
 //! machine.
