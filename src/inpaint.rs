@@ -957,9 +957,7 @@ mod tests {
 
     #[test]
     fn every_vector_level_and_the_baseline_march_and_gradients_agree_bit_for_bit() {
-        for level in crate::simd::wide_levels() {
-            crate::simd::capped(level, march_and_gradients_agree_with_the_baseline);
-        }
+        crate::simd::at_every_wide_level(march_and_gradients_agree_with_the_baseline);
     }
 
     fn march_and_gradients_agree_with_the_baseline() {

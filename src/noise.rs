@@ -814,9 +814,7 @@ mod tests {
 
     #[test]
     fn every_vector_level_and_the_baseline_row_passes_agree_bit_for_bit() {
-        for level in crate::simd::wide_levels() {
-            crate::simd::capped(level, row_passes_agree_with_the_baseline);
-        }
+        crate::simd::at_every_wide_level(row_passes_agree_with_the_baseline);
     }
 
     fn row_passes_agree_with_the_baseline() {

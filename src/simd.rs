@@ -2,10 +2,10 @@
 //!
 //! The binary is built for baseline x86-64 (SSE2) so that it runs on any machine; loops that
 //! LLVM vectorises well run 2–3× faster with AVX2's 8 lanes and blends, and the noise passes
-//! about 20 % faster again with AVX-512's 16 lanes and masks. The bodies use no fused multiply-add (Rust never
-//! contracts `a * b + c` on its own) and no approximate reciprocals, so every level does the
-//! same IEEE operations and gives bit-identical results: the output does not depend on the
-//! machine.
+//! about 20 % faster again with AVX-512's 16 lanes and masks. The bodies use no fused
+//! multiply-add (Rust never contracts `a * b + c` on its own) and no approximate reciprocals,
+//! so every level does the same IEEE operations and gives bit-identical results: the output
+//! does not depend on the machine.
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
@@ -120,6 +120,14 @@ pub fn wide_levels() -> Vec<Level> {
         .into_iter()
         .filter(|l| *l <= detected())
         .collect()
+}
+
+/// Runs `f` once at each of [`wide_levels`], for tests that compare a level with the baseline.
+#[cfg(test)]
+pub fn at_every_wide_level(f: impl Fn()) {
+    for level in wide_levels() {
+        capped(level, &f);
+    }
 }
 
 /// `simd_dispatch!(fn name => body(a: A, b: B) -> R);` defines `fn name(a: A, b: B) -> R` that
