@@ -40,7 +40,10 @@ pub const ENV: &str = "DIHGEN_SIMD";
 /// The cap `DIHGEN_SIMD` sets, if any; an error naming the variable for an unknown value.
 pub fn env_cap() -> Result<Option<Level>, String> {
     match std::env::var(ENV) {
-        Err(_) => Ok(None),
+        Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(std::env::VarError::NotUnicode(v)) => Err(format!(
+            "{ENV}={v:?} is not a vector level: use baseline, avx2 or avx512"
+        )),
         Ok(v) => Level::ALL
             .into_iter()
             .find(|l| l.name() == v.trim().to_ascii_lowercase())

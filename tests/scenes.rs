@@ -697,4 +697,16 @@ fn composite_runs_give_the_same_bytes_at_every_vector_level() {
         err.contains("DIHGEN_SIMD=\"sse9\" is not a vector level: use baseline, avx2 or avx512"),
         "{err}"
     );
+    // A value that is not UTF-8 is an error too, not ignored.
+    use std::os::unix::ffi::OsStrExt;
+    let o = common::dihgen()
+        .args(["render", "--count", "1", "--out"])
+        .arg(tmp.path().join("never"))
+        .env("DIHGEN_SIMD", std::ffi::OsStr::from_bytes(b"avx\xff"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("is not a vector level"), "{err}");
+    assert!(!tmp.path().join("never").exists());
 }
