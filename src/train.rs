@@ -403,7 +403,7 @@ struct Prep {
 }
 
 /// One batch on the host: input `[B, 1, H, W]`, PAFs `[B, 32, h, w]`, heatmaps `[B, 17, h, w]`.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Batch {
     pub size: usize,
     pub input: Vec<f32>,
@@ -688,15 +688,7 @@ fn make_batch(
     let (w, h) = (prep.width as usize, prep.height as usize);
     let cells = batch_cells(prep);
     let b = prep.batch;
-    let mut batch = spare.unwrap_or_else(|| Batch {
-        size: 0,
-        input: Vec::new(),
-        pafs: Vec::new(),
-        heatmaps: Vec::new(),
-        people: Vec::new(),
-        backgrounds: Vec::new(),
-        items: Vec::new(),
-    });
+    let mut batch = spare.unwrap_or_default();
     batch.size = b;
     batch.input.resize(b * w * h, 0.0);
     batch.pafs.resize(b * PAFS * cells, 0.0);
@@ -778,7 +770,7 @@ impl Loader {
     }
 
     /// Hands a batch the caller is done with back to the workers, whose next batches then reuse
-    /// its buffers instead of faulting in fresh pages (about a fifth of a sample's cost).
+    /// its buffers instead of faulting in fresh pages (about 10 % more samples/s here).
     pub fn recycle(&self, batch: Batch) {
         if let Ok(mut spares) = self.spares.lock() {
             if spares.len() < self.max_spares {
