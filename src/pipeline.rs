@@ -1606,20 +1606,13 @@ mod tests {
         };
         let bgs = std::sync::Arc::new(Backgrounds::from_frames("walls", fs).unwrap());
         let p = Pipeline::new(&config, Some(bgs)).unwrap();
+        let m = meta(kk, None, None);
         let run = || {
             let mut ws = Workspace::new();
             (0..12)
                 .map(|item| {
                     let o = p
-                        .process(
-                            &mut ws,
-                            &b,
-                            &meta(kk, None, None),
-                            Fold::Train,
-                            9,
-                            item,
-                            Mode::Train,
-                        )
+                        .process(&mut ws, &b, &m, Fold::Train, 9, item, Mode::Train)
                         .unwrap();
                     let s = ws.sample();
                     let bits: Vec<u32> = s.depth.iter().map(|d| d.to_bits()).collect();
