@@ -3,7 +3,7 @@
 //! [--device auto|cpu|cuda] [--data DIR]` (until `dihgen bench train` is wired).
 
 use anyhow::{bail, Context, Result};
-use dihgen::train::{bench_train, TrainConfig};
+use dihgen_train::train::{bench_train, TrainConfig};
 
 fn main() -> Result<()> {
     let mut config = TrainConfig::default();

@@ -9,8 +9,8 @@
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use dihgen::camera::Intrinsics;
-use dihgen::render::{
+use dihgen_types::camera::Intrinsics;
+use dihgen_render::{
     ellipsoid_mesh, Frame, MeshRef, RenderOptions, Renderer, Scene, SoftRenderer,
 };
 use glam::Vec3;

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 
-use dihgen::config::RenderConfig;
+use dihgen_synth::config::RenderConfig;
 
 #[derive(Parser)]
 #[command(
@@ -477,7 +477,7 @@ struct Settings {
     batch: Option<usize>,
     /// Rasteriser: wgpu (GPU, or lavapipe on the CPU) or dihgen's own CPU rasteriser.
     #[arg(long, value_enum)]
-    renderer: Option<dihgen::config::RendererKind>,
+    renderer: Option<dihgen_synth::config::RendererKind>,
     /// People per image: a number, or a range MIN..MAX drawn uniformly (1 to 4).
     #[arg(long, value_parser = parse_people, value_name = "N|MIN..MAX")]
     people: Option<[u32; 2]>,
@@ -589,7 +589,7 @@ impl Settings {
         if let Some(source) = self.backgrounds {
             match &mut c.backgrounds {
                 Some(b) => b.source = source,
-                None => c.backgrounds = Some(dihgen::config::BackgroundsConfig::new(source)),
+                None => c.backgrounds = Some(dihgen_synth::config::BackgroundsConfig::new(source)),
             }
         }
         c.validate()?;
@@ -599,15 +599,15 @@ impl Settings {
 
 fn render(args: RenderArgs) -> Result<()> {
     let config = args.settings.resolve()?;
-    let generator = dihgen::dataset::Generator::new(config)?;
-    let options = dihgen::dataset::RunOptions {
+    let generator = dihgen_synth::run::Generator::new(config)?;
+    let options = dihgen_synth::run::RunOptions {
         out: args.out.clone(),
         shard_index: args.shard_index,
         shard_count: args.shard_count,
         resume: args.resume,
         progress: !args.no_progress,
     };
-    let s = dihgen::dataset::run(&generator, &options)?;
+    let s = dihgen_synth::run::run(&generator, &options)?;
     let secs = s.elapsed.as_secs_f64();
     println!(
         "wrote {} samples in {} shards to {} ({} shards already complete) in {secs:.1} s: {:.1} images/s on {}",
@@ -652,7 +652,7 @@ mod training {
     use std::path::PathBuf;
 
     use anyhow::Result;
-    use dihgen::train::TrainConfig;
+    use dihgen_train::train::TrainConfig;
 
     use super::{InferArgs, TrainArgs};
 
@@ -694,7 +694,7 @@ mod training {
     }
 
     pub fn train(a: TrainArgs) -> Result<()> {
-        let s = dihgen::train::train(&config(a)?)?;
+        let s = dihgen_train::train::train(&config(a)?)?;
         println!(
             "trained {} iterations, final loss {:.4}; checkpoint {}",
             s.iterations,
@@ -706,16 +706,16 @@ mod training {
 
     pub fn infer(a: InferArgs) -> Result<()> {
         let e = super::evaluation::engine(&a.engine)?;
-        let options = dihgen::infer::InferOptions {
+        let options = dihgen_train::infer::InferOptions {
             device: e.device,
             expect_arch: e.expect_arch,
             inpaint: e.inpaint,
             batch: e.batch,
             per_image_json: !a.no_image_json,
             overlay: a.overlay,
-            ..dihgen::infer::InferOptions::new(a.model, a.input, a.out)
+            ..dihgen_train::infer::InferOptions::new(a.model, a.input, a.out)
         };
-        let s = dihgen::infer::infer(&options)?;
+        let s = dihgen_train::infer::infer(&options)?;
         println!(
             "{} frames, {} people on {}: {:.1} ms/frame (forward + association), {:.1} frames/s \
              end to end (median); wrote {} and {}",
@@ -733,7 +733,7 @@ mod training {
     pub fn summary(arch: &str, stages: usize, width: i64) -> Result<()> {
         print!(
             "{}",
-            dihgen::train::model_summary(arch.parse()?, stages, width)
+            dihgen_train::train::model_summary(arch.parse()?, stages, width)
         );
         Ok(())
     }
@@ -741,7 +741,7 @@ mod training {
     pub fn bench(a: TrainArgs, timed: u64) -> Result<()> {
         let with_loader = a.data.is_some();
         let c = config(a)?;
-        let r = dihgen::train::bench_train(&c, timed, with_loader)?;
+        let r = dihgen_train::train::bench_train(&c, timed, with_loader)?;
         println!(
             "{:?}-{}S w={} batch {} at {}×{} on {}: {:.3} s/iteration, {:.3} iterations/s",
             c.arch,
@@ -771,7 +771,7 @@ mod training {
         }
         for (what, dir) in runs {
             c.pipeline.backgrounds = dir;
-            let r = dihgen::train::bench_loader(&c, batches)?;
+            let r = dihgen_train::train::bench_loader(&c, batches)?;
             let per = |t: f64| 1e3 * t / r.stages.samples as f64;
             println!(
                 "{what}: {:.0} samples/s with {} threads ({:.0} % composited; batch {}, {}×{}); \
@@ -831,8 +831,8 @@ mod evaluation {
     //! `eval --model/--compare` and `bench fps` (feature `train`).
 
     use anyhow::Result;
-    use dihgen::fps::FpsConfig;
-    use dihgen::infer::{EngineOptions, EvalModelOptions};
+    use dihgen_train::fps::FpsConfig;
+    use dihgen_train::infer::{EngineOptions, EvalModelOptions};
 
     use super::{EngineArgs, EvalArgs, FpsArgs};
 
@@ -861,9 +861,9 @@ mod evaluation {
             data: a.data,
             engine: engine(&a.engine)?,
             fps: fps(&a.fps),
-            eval: dihgen::metrics::EvalConfig::default(),
+            eval: dihgen_eval::metrics::EvalConfig::default(),
         };
-        let table = dihgen::infer::eval_models(&models, &options, &a.out)?;
+        let table = dihgen_train::infer::eval_models(&models, &options, &a.out)?;
         print!("{}", table.to_markdown());
         println!("results written to {}", a.out.display());
         Ok(())
@@ -876,14 +876,14 @@ mod evaluation {
         device: &str,
         a: &FpsArgs,
     ) -> Result<()> {
-        let arch: dihgen::net::Arch = arch.parse()?;
-        let device = device.parse::<dihgen::train::DeviceChoice>()?.device()?;
+        let arch: dihgen_train::net::Arch = arch.parse()?;
+        let device = device.parse::<dihgen_train::train::DeviceChoice>()?.device()?;
         let c = fps(a);
-        let (r, params) = dihgen::fps::bench_fps(arch, stages, width, device, &c)?;
-        let name = dihgen::report::architecture_name(&format!("{arch:?}"), stages);
+        let (r, params) = dihgen_train::fps::bench_fps(arch, stages, width, device, &c)?;
+        let name = dihgen_eval::report::architecture_name(&format!("{arch:?}"), stages);
         let w = match arch {
-            dihgen::net::Arch::Rpm => format!(" w={width}"),
-            dihgen::net::Arch::Cpm => String::new(),
+            dihgen_train::net::Arch::Rpm => format!(" w={width}"),
+            dihgen_train::net::Arch::Cpm => String::new(),
         };
         println!(
             "{name}{w} ({params} parameters) at {}×{}, batch 1, {} frames after {} warm-up: \
@@ -924,7 +924,7 @@ mod evaluation {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    dihgen::simd::env_cap().map_err(anyhow::Error::msg)?;
+    dihgen_data::simd::env_cap().map_err(anyhow::Error::msg)?;
     match cli.command {
         Command::Render(args) => render(args),
         Command::Character {
@@ -936,7 +936,7 @@ fn run(cli: Cli) -> Result<()> {
                     ..
                 },
         } => {
-            let cast = dihgen::default_cast::build_default_cast(&mpfb2, &out)?;
+            let cast = dihgen_authoring::default_cast::build_default_cast(&mpfb2, &out)?;
             println!(
                 "wrote {} characters, cast.json and README.md to {}",
                 cast.characters.len(),
@@ -953,7 +953,7 @@ fn run(cli: Cli) -> Result<()> {
                     ..
                 },
         } => {
-            let written = dihgen::makehuman::write_defaults(&mpfb2, &out)?;
+            let written = dihgen_authoring::makehuman::write_defaults(&mpfb2, &out)?;
             for p in written {
                 println!("wrote {}", p.display());
             }
@@ -971,13 +971,13 @@ fn run(cli: Cli) -> Result<()> {
                     ..
                 },
         } => {
-            let options = dihgen::cast::CastOptions {
+            let options = dihgen_authoring::cast::CastOptions {
                 count,
                 seed,
                 outfits: !no_outfits && clothes.is_none(),
                 clothes,
             };
-            let cast = dihgen::cast::build_cast_with(&mpfb2, &options, &out)?;
+            let cast = dihgen_authoring::cast::build_cast_with(&mpfb2, &options, &out)?;
             println!(
                 "wrote {} characters and cast.json to {}",
                 cast.characters.len(),
@@ -988,7 +988,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Mocap {
             command: MocapCommand::Author { out },
         } => {
-            for p in dihgen::motion::author_defaults(&out)? {
+            for p in dihgen_authoring::motion::author_defaults(&out)? {
                 println!("wrote {}", p.display());
             }
             Ok(())
@@ -996,7 +996,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Export {
             command: ExportCommand::Coco { dataset, out },
         } => {
-            let summary = dihgen::coco::export_coco(&dataset, &out)?;
+            let summary = dihgen_eval::coco::export_coco(&dataset, &out)?;
             println!(
                 "wrote {}: {} images, {} people, {} labelled keypoints ({} people without mask pixels left out)",
                 out.display(),
@@ -1013,7 +1013,7 @@ fn run(cli: Cli) -> Result<()> {
             count,
             columns,
         } => {
-            dihgen::preview::preview(&dataset, &out, count, columns)
+            dihgen_view::preview::preview(&dataset, &out, count, columns)
                 .with_context(|| format!("preview of {}", dataset.display()))?;
             println!("wrote {}", out.display());
             Ok(())
@@ -1041,7 +1041,7 @@ fn run(cli: Cli) -> Result<()> {
         } => training::bench_loader(settings, backgrounds, batches),
         Command::Eval(args) => match &args.predictions {
             Some(predictions) => {
-                let report = dihgen::metrics::eval_predictions(&args.data, predictions, &args.out)?;
+                let report = dihgen_eval::metrics::eval_predictions(&args.data, predictions, &args.out)?;
                 print!("{}", report.to_markdown());
                 println!("report written to {}", args.out.display());
                 Ok(())
@@ -1063,8 +1063,8 @@ fn run(cli: Cli) -> Result<()> {
             output,
             radius,
         } => {
-            let options = dihgen::inpaint::InpaintOptions { radius };
-            let report = dihgen::inpaint::inpaint_file(&input, &output, options)?;
+            let options = dihgen_data::inpaint::InpaintOptions { radius };
+            let report = dihgen_data::inpaint::inpaint_file(&input, &output, options)?;
             println!(
                 "wrote {} ({}×{}, {} pixels filled)",
                 output.display(),
@@ -1084,12 +1084,12 @@ fn run(cli: Cli) -> Result<()> {
                     max_range,
                 },
         } => {
-            let options = dihgen::room::RoomOptions {
-                intrinsics: dihgen::room::parse_intrinsics(&intrinsics)?,
+            let options = dihgen_scene::room::RoomOptions {
+                intrinsics: dihgen_scene::room::parse_intrinsics(&intrinsics)?,
                 max_range_m: max_range,
                 ..Default::default()
             };
-            let r = dihgen::room::build_set(&out, count, seed, &options)?;
+            let r = dihgen_scene::room::build_set(&out, count, seed, &options)?;
             println!(
                 "wrote {} backgrounds to {} ({:.1} KiB) in {:.2} s ({:.1} frames/s)",
                 r.frames,
@@ -1106,7 +1106,7 @@ fn run(cli: Cli) -> Result<()> {
             host,
             port,
             workers,
-        } => dihgen::view::serve(&dihgen::view::ViewOptions {
+        } => dihgen_view::serve(&dihgen_view::ViewOptions {
             dataset,
             results,
             host,
@@ -1116,7 +1116,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench {
             command: BenchCommand::View { samples },
         } => {
-            print!("{}", dihgen::view::bench(samples)?);
+            print!("{}", dihgen_view::bench(samples)?);
             Ok(())
         }
         Command::Bench {
@@ -1126,7 +1126,7 @@ fn run(cli: Cli) -> Result<()> {
             if config.count == RenderConfig::default().count {
                 config.count = 500;
             }
-            let report = dihgen::bench::render(config, runs)?;
+            let report = dihgen_synth::bench::render(config, runs)?;
             print!("{report}");
             Ok(())
         }
@@ -1146,10 +1146,10 @@ fn run(cli: Cli) -> Result<()> {
                 },
         } => {
             let (noise, noise_name) = match noise {
-                NoisePreset::KinectV1 => (dihgen::noise::NoiseModel::kinect_v1(), "kinect-v1"),
-                NoisePreset::KinectV2 => (dihgen::noise::NoiseModel::kinect_v2(), "kinect-v2"),
+                NoisePreset::KinectV1 => (dihgen_data::noise::NoiseModel::kinect_v1(), "kinect-v1"),
+                NoisePreset::KinectV2 => (dihgen_data::noise::NoiseModel::kinect_v2(), "kinect-v2"),
             };
-            let options = dihgen::bench::CompositeBenchOptions {
+            let options = dihgen_synth::bench::CompositeBenchOptions {
                 backgrounds,
                 data,
                 bodies,
@@ -1158,17 +1158,17 @@ fn run(cli: Cli) -> Result<()> {
                 runs,
                 noise,
                 noise_name: noise_name.into(),
-                augment: dihgen::augment::AugmentConfig {
+                augment: dihgen_data::augment::AugmentConfig {
                     flip_probability: flip,
                     ..Default::default()
                 },
-                composite: dihgen::composite::CompositeConfig {
-                    conflict: dihgen::composite::Conflict::MoveCloser { min_scale },
+                composite: dihgen_data::composite::CompositeConfig {
+                    conflict: dihgen_data::composite::Conflict::MoveCloser { min_scale },
                     ..Default::default()
                 },
                 seed,
             };
-            print!("{}", dihgen::bench::composite(&options)?);
+            print!("{}", dihgen_synth::bench::composite(&options)?);
             Ok(())
         }
         Command::Bench {
@@ -1181,7 +1181,7 @@ fn run(cli: Cli) -> Result<()> {
                     runs,
                 },
         } => {
-            let report = dihgen::bench::inpaint(
+            let report = dihgen_synth::bench::inpaint(
                 &backgrounds,
                 frame.as_deref(),
                 [size[0], size[1]],

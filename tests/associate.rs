@@ -2,9 +2,9 @@
 
 use std::time::Instant;
 
-use dihgen::associate::{AssociationConfig, Associator, Maps, PAF_CHANNELS, PART_CHANNELS};
-use dihgen::label::{KEYPOINTS, LIMBS};
-use dihgen::predictions::PredictedPerson;
+use dihgen_eval::associate::{AssociationConfig, Associator, Maps, PAF_CHANNELS, PART_CHANNELS};
+use dihgen_types::label::{KEYPOINTS, LIMBS};
+use dihgen_eval::predictions::PredictedPerson;
 
 /// Keypoints of a standing person in units of its height, x right of centre, y down from the top.
 const TEMPLATE: [(f32, f32); 17] = [
@@ -255,9 +255,9 @@ fn bench_four_people() {
 /// Association output scored by the evaluation protocol: the painted people score P = R = 1.
 #[test]
 fn associated_people_score_perfectly() {
-    use dihgen::metrics::{evaluate, EvalConfig};
-    use dihgen::predictions::Predictions;
-    use dihgen::sample::{Keypoint, Person, SampleMeta, SCHEMA};
+    use dihgen_eval::metrics::{evaluate, EvalConfig};
+    use dihgen_eval::predictions::Predictions;
+    use dihgen_types::sample::{Keypoint, Person, SampleMeta, SCHEMA};
     let truth = [
         person(60.0, 60.0, 260.0),
         person(170.0, 40.0, 300.0),
@@ -282,7 +282,7 @@ fn associated_people_score_perfectly() {
                 mirrored: false,
                 clip: "k".into(),
                 frame: 0,
-                bbox_keypoints: dihgen::label::keypoint_bbox(&keypoints),
+                bbox_keypoints: dihgen_types::label::keypoint_bbox(&keypoints),
                 keypoints,
                 bbox_mask: [0.0; 4],
                 mask_area: 0,
@@ -294,7 +294,7 @@ fn associated_people_score_perfectly() {
         key: "s000000000".into(),
         index: 0,
         seed: 0,
-        intrinsics: dihgen::camera::Intrinsics::kinect_v2(),
+        intrinsics: dihgen_types::camera::Intrinsics::kinect_v2(),
         world_to_camera: [[0.0; 4]; 4],
         camera_position: [0.0; 3],
         people,

@@ -2,7 +2,7 @@
 
 mod common;
 
-use dihgen::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit, Fold, FoldPolicy};
+use dihgen_data::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit, Fold, FoldPolicy};
 
 #[test]
 fn seven_scenes_folder_loads_with_intrinsics_folds_and_invalid_pixels() {
@@ -43,7 +43,7 @@ fn seven_scenes_folder_loads_with_intrinsics_folds_and_invalid_pixels() {
         .map(|i| {
             (
                 i,
-                dihgen::shard::decode_depth_png(&std::fs::read(&set.frames[i].0).unwrap()).unwrap(),
+                dihgen_format::shard::decode_depth_png(&std::fs::read(&set.frames[i].0).unwrap()).unwrap(),
             )
         })
         .find(|(_, r)| r.data.contains(&65535))
@@ -78,7 +78,7 @@ fn missing_intrinsics_is_a_clear_error() {
     let e = BackgroundSet::open(dir.path(), &BackgroundConfig::default()).unwrap_err();
     assert!(format!("{e:#}").contains("camera-intrinsics.txt"), "{e:#}");
     let cfg = BackgroundConfig {
-        intrinsics: Some(dihgen::camera::Intrinsics {
+        intrinsics: Some(dihgen_types::camera::Intrinsics {
             width: 640,
             height: 480,
             fx: 585.0,

@@ -2,7 +2,7 @@
 
 mod common;
 
-use dihgen::bvh::{Bvh, Channel};
+use dihgen_synth::bvh::{Bvh, Channel};
 use std::path::{Path, PathBuf};
 
 fn cmu(name: &str) -> Option<PathBuf> {

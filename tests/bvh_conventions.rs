@@ -5,9 +5,9 @@ mod common;
 
 use std::sync::Arc;
 
-use dihgen::bvh::Bvh;
-use dihgen::character::Character;
-use dihgen::retarget::{self, JointMap, LengthUnit, Naming, Retarget};
+use dihgen_synth::bvh::Bvh;
+use dihgen_synth::character::Character;
+use dihgen_synth::retarget::{self, JointMap, LengthUnit, Naming, Retarget};
 use glam::Vec3;
 
 /// Roles of the test skeleton: (role, parent role, offset in meters).
@@ -115,7 +115,7 @@ fn bvh_text(names: &dyn Fn(&str) -> Option<String>, scale: f32) -> String {
 }
 
 fn character() -> Character {
-    dihgen::assets::characters(&[]).unwrap().remove(0)
+    dihgen_synth::assets::characters(&[]).unwrap().remove(0)
 }
 
 fn table<'a>(pairs: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
@@ -335,7 +335,7 @@ fn units_are_detected_and_do_not_change_the_pose() {
         let ankle = bvh.joint_index("mixamorig:LeftFoot").unwrap();
         assert_eq!(retarget::detect_unit(rest[hip].distance(rest[ankle])), unit);
         let rt = Retarget::new(&bvh, &c.skeleton).unwrap();
-        poses.push(dihgen::skin::joint_positions(&rt.pose(1)));
+        poses.push(dihgen_synth::skin::joint_positions(&rt.pose(1)));
     }
     for p in &poses[1..] {
         for (a, b) in p.iter().zip(&poses[0]) {

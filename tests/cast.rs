@@ -6,12 +6,12 @@ mod common;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use dihgen::bvh::Bvh;
-use dihgen::cast::{self, CastFile};
-use dihgen::character::Character;
-use dihgen::clothes::{self, Garment, SurfaceQuery};
-use dihgen::makehuman::{self, Builder, Built, CharacterSpec, MacroParams};
-use dihgen::retarget::Retarget;
+use dihgen_synth::bvh::Bvh;
+use dihgen_authoring::cast::{self, CastFile};
+use dihgen_synth::character::Character;
+use dihgen_authoring::clothes::{self, Garment, SurfaceQuery};
+use dihgen_authoring::makehuman::{self, Builder, Built, CharacterSpec, MacroParams};
+use dihgen_synth::retarget::Retarget;
 use glam::{Mat4, Vec3};
 
 fn mpfb2() -> Option<PathBuf> {
@@ -354,11 +354,11 @@ fn mhclo_garments_fit_outside_the_body() {
         assert!(min_y.abs() < 1e-6);
         let rt = Retarget::new(&clip, &body.skeleton).unwrap();
         let pose = rt.pose(rt.num_frames() / 2);
-        let m = dihgen::skin::skinning_matrices(&body.skeleton, &pose);
+        let m = dihgen_synth::skin::skinning_matrices(&body.skeleton, &pose);
         let mut posed_body = Vec::new();
-        dihgen::skin::skin(body, &m, Mat4::IDENTITY, &mut posed_body);
+        dihgen_synth::skin::skin(body, &m, Mat4::IDENTITY, &mut posed_body);
         let mut posed_garment = Vec::new();
-        dihgen::skin::skin(&garment_only, &m, Mat4::IDENTITY, &mut posed_garment);
+        dihgen_synth::skin::skin(&garment_only, &m, Mat4::IDENTITY, &mut posed_garment);
         let (n, worst) = inside_count(&posed_body, &body.indices, &posed_garment, 0.005);
         let frac = n as f64 / posed_garment.len() as f64;
         report.push(format!(
@@ -375,7 +375,7 @@ fn mhclo_garments_fit_outside_the_body() {
 
 /// The garment alone as a character (fitted, pushed out of the body, skinned; unlifted).
 fn garment_character(built: &Built, g: &Garment) -> Character {
-    let mut weights = dihgen::character::SkinWeights {
+    let mut weights = dihgen_synth::character::SkinWeights {
         offsets: vec![0],
         joints: Vec::new(),
         weights: Vec::new(),

@@ -3,7 +3,7 @@
 
 mod common;
 
-use dihgen::character::{Character, Pose};
+use dihgen_synth::character::{Character, Pose};
 use glam::{Mat4, Quat, Vec3};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};

@@ -8,8 +8,8 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use dihgen::character::Character;
-use dihgen::makehuman::{self, Built, CharacterSpec};
+use dihgen_synth::character::Character;
+use dihgen_authoring::makehuman::{self, Built, CharacterSpec};
 use glam::Vec3;
 
 fn required() -> bool {
@@ -64,7 +64,7 @@ fn anchor(c: &Character, name: &str) -> Vec3 {
 }
 
 fn glb_bytes(spec: &CharacterSpec, c: &Character) -> Vec<u8> {
-    dihgen::glb::to_glb(c, &serde_json::to_value(spec.params).unwrap()).unwrap()
+    dihgen_authoring::glb::to_glb(c, &serde_json::to_value(spec.params).unwrap()).unwrap()
 }
 
 const CMU_JOINTS: [&str; 31] = [
@@ -273,8 +273,8 @@ fn builds_are_reproducible() {
     for (spec, b) in build_all(&dir) {
         let extras = serde_json::to_value(spec.params).unwrap();
         let (p1, p2) = (tmp.path().join("a.glb"), tmp.path().join("b.glb"));
-        dihgen::glb::write_glb_with_extras(&b.character, &extras, &p1).unwrap();
-        dihgen::glb::write_glb_with_extras(&b.character, &extras, &p2).unwrap();
+        dihgen_authoring::glb::write_glb_with_extras(&b.character, &extras, &p1).unwrap();
+        dihgen_authoring::glb::write_glb_with_extras(&b.character, &extras, &p2).unwrap();
         let (a, bb) = (std::fs::read(&p1).unwrap(), std::fs::read(&p2).unwrap());
         assert_eq!(a, bb, "{}: two writes differ", spec.id);
         // A second build from scratch gives the same bytes too.
@@ -396,17 +396,17 @@ fn glb_files_pass_khronos_validator() {
     if let Some(dir) = mpfb2() {
         let spec = &makehuman::default_specs()[0];
         let fresh = tmp.path().join("fresh.glb");
-        dihgen::glb::write_glb(&makehuman::build(&dir, spec).unwrap(), &fresh).unwrap();
+        dihgen_authoring::glb::write_glb(&makehuman::build(&dir, spec).unwrap(), &fresh).unwrap();
         files.push(fresh);
         // A sampled character dressed with the shared MakeHuman garments.
         if let Some(assets) = common::assets() {
-            let opts = dihgen::cast::CastOptions {
+            let opts = dihgen_authoring::cast::CastOptions {
                 count: 1,
                 seed: 2,
                 clothes: Some(assets.join("makehuman/clothes")),
                 outfits: false,
             };
-            let cast = dihgen::cast::build_cast_with(&dir, &opts, tmp.path()).unwrap();
+            let cast = dihgen_authoring::cast::build_cast_with(&dir, &opts, tmp.path()).unwrap();
             files.push(tmp.path().join(&cast.characters[0].file));
         }
     }

@@ -3,9 +3,9 @@
 mod common;
 mod synth;
 
-use dihgen::coco::export_coco;
-use dihgen::label::{KEYPOINTS, LIMBS};
-use dihgen::shard::Dataset;
+use dihgen_eval::coco::export_coco;
+use dihgen_types::label::{KEYPOINTS, LIMBS};
+use dihgen_format::shard::Dataset;
 use serde_json::Value;
 
 fn pycocotools_available() -> bool {

@@ -5,14 +5,14 @@ mod common;
 
 use std::path::PathBuf;
 
-use dihgen::bvh::Bvh;
-use dihgen::camera::{Camera, Intrinsics};
-use dihgen::character::{Character, Pose};
-use dihgen::default_cast;
-use dihgen::makehuman::{self, Builder};
-use dihgen::render::{MeshRef, RenderOptions, Scene, SoftRenderer};
-use dihgen::retarget::Retarget;
-use dihgen::skin;
+use dihgen_synth::bvh::Bvh;
+use dihgen_types::camera::{Camera, Intrinsics};
+use dihgen_synth::character::{Character, Pose};
+use dihgen_authoring::default_cast;
+use dihgen_authoring::makehuman::{self, Builder};
+use dihgen_render::{MeshRef, RenderOptions, Scene, SoftRenderer};
+use dihgen_synth::retarget::Retarget;
+use dihgen_synth::skin;
 use glam::Vec3;
 
 fn mpfb2() -> Option<PathBuf> {
@@ -52,7 +52,7 @@ impl Stats {
     }
 }
 
-fn render(r: &SoftRenderer, c: &Character, pose: &Pose, cam: &Camera) -> dihgen::render::Frame {
+fn render(r: &SoftRenderer, c: &Character, pose: &Pose, cam: &Camera) -> dihgen_render::Frame {
     let mut v = Vec::new();
     skin::skin(
         c,
@@ -73,7 +73,7 @@ fn render(r: &SoftRenderer, c: &Character, pose: &Pose, cam: &Camera) -> dihgen:
 /// Poses: the bind pose and frames of a walk and of the shared CMU clips.
 fn poses(c: &Character) -> Vec<(String, Pose)> {
     let mut out = vec![("bind".to_string(), Pose::bind(&c.skeleton))];
-    for clip in dihgen::assets::clips(&[]).unwrap() {
+    for clip in dihgen_synth::assets::clips(&[]).unwrap() {
         let rt = Retarget::new_shared(clip.bvh.clone(), &c.skeleton).unwrap();
         let f = rt.num_frames() / 2;
         out.push((format!("{}#{f}", clip.id), rt.pose(f)));

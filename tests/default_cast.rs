@@ -10,14 +10,14 @@ mod common;
 use std::path::PathBuf;
 use std::process::Command;
 
-use dihgen::bvh::Bvh;
-use dihgen::cast::{CastFile, Sex};
-use dihgen::character::Character;
-use dihgen::default_cast;
-use dihgen::glb::GlbOptions;
-use dihgen::makehuman::{self, Builder};
-use dihgen::retarget::Retarget;
-use dihgen::skin;
+use dihgen_synth::bvh::Bvh;
+use dihgen_authoring::cast::{CastFile, Sex};
+use dihgen_synth::character::Character;
+use dihgen_authoring::default_cast;
+use dihgen_authoring::glb::GlbOptions;
+use dihgen_authoring::makehuman::{self, Builder};
+use dihgen_synth::retarget::Retarget;
+use dihgen_synth::skin;
 
 fn required() -> bool {
     std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref() == Ok("1")
@@ -45,7 +45,7 @@ fn characters_dir() -> PathBuf {
 }
 
 fn cast_file() -> CastFile {
-    let path = characters_dir().join(dihgen::cast::CAST_JSON);
+    let path = characters_dir().join(dihgen_authoring::cast::CAST_JSON);
     serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap()
 }
 
@@ -58,7 +58,7 @@ fn committed() -> Vec<(Character, serde_json::Value)> {
             let path = characters_dir().join(&e.file);
             let bytes = std::fs::read(&path).unwrap();
             let c = Character::load(&path).unwrap();
-            let params = dihgen::assets::gltf_params(&bytes)
+            let params = dihgen_synth::assets::gltf_params(&bytes)
                 .and_then(|e| e.get("params").cloned())
                 .unwrap_or_else(|| panic!("{}: no build parameters", path.display()));
             (c, params)
@@ -87,7 +87,7 @@ fn cast_covers_both_sexes_heights_and_builds() {
         assert!((h - entry.height_m).abs() < 1e-9, "{}", c.id);
         // The decimated mesh still reaches the body's height (hair may add some) and stands on
         // the floor.
-        let (lo, hi) = dihgen::decimate::y_range(&c.positions);
+        let (lo, hi) = dihgen_authoring::decimate::y_range(&c.positions);
         assert!(lo.abs() < 0.01, "{}: lowest vertex at y = {lo}", c.id);
         assert!(
             hi as f64 > h - 0.01 && (hi as f64) < h + 0.15,
@@ -111,7 +111,7 @@ fn cast_covers_both_sexes_heights_and_builds() {
     assert!(wl < 0.15 && wh > 0.85, "weight sliders {wl}–{wh}");
 
     // The binary embeds exactly these files.
-    let embedded: Vec<&str> = dihgen::assets::embedded::CHARACTERS
+    let embedded: Vec<&str> = dihgen_synth::assets::embedded::CHARACTERS
         .iter()
         .map(|(id, _)| *id)
         .collect();
@@ -193,7 +193,7 @@ fn cast_regenerates_byte_identically() {
         "characters/README.md differs in line endings"
     );
     // Entries compare as JSON values: both sides go through the same text-to-float parsing.
-    let value = |e: &dihgen::cast::CastEntry| -> serde_json::Value {
+    let value = |e: &dihgen_authoring::cast::CastEntry| -> serde_json::Value {
         serde_json::from_str(&serde_json::to_string(e).unwrap()).unwrap()
     };
 
@@ -218,7 +218,7 @@ fn cast_regenerates_byte_identically() {
         let m = default_cast::build_member(&builder, &plan[k]).unwrap();
         assert_eq!(value(&m.entry), value(&cast.characters[k]));
         let bytes =
-            dihgen::glb::to_glb_with(&m.character, &m.extras, &GlbOptions::compact()).unwrap();
+            dihgen_authoring::glb::to_glb_with(&m.character, &m.extras, &GlbOptions::compact()).unwrap();
         let path = dir.join(&m.entry.file);
         assert!(
             bytes == std::fs::read(&path).unwrap(),
@@ -257,7 +257,7 @@ fn lowest_points(c: &Character, clip: &Bvh) -> Vec<f32> {
                 glam::Mat4::IDENTITY,
                 &mut v,
             );
-            dihgen::decimate::y_range(&v).0
+            dihgen_authoring::decimate::y_range(&v).0
         })
         .collect()
 }
@@ -278,7 +278,7 @@ fn tallest_and_shortest_walk_with_feet_on_the_floor() {
             })
             .unwrap()
     };
-    let mut clips: Vec<(String, Bvh)> = dihgen::assets::clips(&[])
+    let mut clips: Vec<(String, Bvh)> = dihgen_synth::assets::clips(&[])
         .unwrap()
         .into_iter()
         .filter(|c| c.id == "walk")

@@ -7,8 +7,8 @@ mod common;
 
 use std::path::Path;
 
-use dihgen::net::Arch;
-use dihgen::report::ResultsTable;
+use dihgen_train::net::Arch;
+use dihgen_eval::report::ResultsTable;
 
 fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
     common::tiny_model(data, out, 2, 2)
@@ -16,9 +16,9 @@ fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
 
 /// Copies a rendered dataset, assigning folds: sample i is "test" when i % 2 == 1.
 fn with_folds(src: &Path, dst: &Path) -> Vec<String> {
-    let dataset = dihgen::shard::Dataset::open(src).unwrap();
+    let dataset = dihgen_format::shard::Dataset::open(src).unwrap();
     std::fs::create_dir_all(dst).unwrap();
-    let mut writer = dihgen::shard::ShardWriter::create(dst, &dataset.manifest().name, 0).unwrap();
+    let mut writer = dihgen_format::shard::ShardWriter::create(dst, &dataset.manifest().name, 0).unwrap();
     let mut test_keys = Vec::new();
     for (i, r) in dataset.samples().enumerate() {
         let mut r = r.unwrap();
@@ -32,7 +32,7 @@ fn with_folds(src: &Path, dst: &Path) -> Vec<String> {
     let info = writer.finish(&Default::default()).unwrap();
     let mut manifest = dataset.manifest().clone();
     manifest.shards = vec![info];
-    dihgen::shard::write_manifest(dst, &manifest).unwrap();
+    dihgen_format::shard::write_manifest(dst, &manifest).unwrap();
     test_keys
 }
 
@@ -76,8 +76,8 @@ fn eval_model_and_compare_write_table_one() {
     assert_eq!(table.rows.len(), 1);
     let row = &table.rows[0];
     let vs = tch::nn::VarStore::new(tch::Device::Cpu);
-    let _net = dihgen::net::Net::new(&vs.root(), Arch::Rpm, 1, 32);
-    assert_eq!(row.parameters, dihgen::net::parameter_count(&vs));
+    let _net = dihgen_train::net::Net::new(&vs.root(), Arch::Rpm, 1, 32);
+    assert_eq!(row.parameters, dihgen_train::net::parameter_count(&vs));
     assert_eq!((row.stages, row.width), (1, Some(32)));
     assert_eq!(row.images, 2, "only the test fold is evaluated");
     assert!(row.fps > 0.0 && row.end_to_end_fps > 0.0);
@@ -93,7 +93,7 @@ fn eval_model_and_compare_write_table_one() {
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["images"], 2);
-    let preds = dihgen::predictions::Predictions::read(&out.join("predictions.json")).unwrap();
+    let preds = dihgen_eval::predictions::Predictions::read(&out.join("predictions.json")).unwrap();
     assert_eq!(preds.images.keys().cloned().collect::<Vec<_>>(), test_keys);
     assert!(out.join("results_coco.json").is_file() && out.join("fps.json").is_file());
 

@@ -9,12 +9,12 @@ mod common;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use dihgen::bvh::Bvh;
-use dihgen::character::Character;
-use dihgen::clothes::SurfaceQuery;
-use dihgen::garment::{self, HairStyle, Outfit, Piece};
-use dihgen::makehuman::{self, Builder, Built, CharacterSpec, MacroParams};
-use dihgen::retarget::Retarget;
+use dihgen_synth::bvh::Bvh;
+use dihgen_synth::character::Character;
+use dihgen_authoring::clothes::SurfaceQuery;
+use dihgen_authoring::garment::{self, HairStyle, Outfit, Piece};
+use dihgen_authoring::makehuman::{self, Builder, Built, CharacterSpec, MacroParams};
+use dihgen_synth::retarget::Retarget;
 use glam::{Mat4, Vec3};
 
 fn mpfb2() -> Option<PathBuf> {
@@ -194,7 +194,7 @@ fn assert_valid(c: &Character, what: &str) {
         assert!(j.iter().all(|&j| (j as usize) < c.skeleton.joints.len()));
     }
     // Every vertex has a normal (no vertex only on degenerate triangles).
-    dihgen::glb::vertex_normals(&c.positions, &c.indices).unwrap();
+    dihgen_authoring::glb::vertex_normals(&c.positions, &c.indices).unwrap();
 }
 
 /// Front and side orthographic depth views (garment vertices brighter) as one PNG.
@@ -366,11 +366,11 @@ fn posed_garments_stay_mostly_outside_the_body() {
                 for f in [0.2, 0.5, 0.8] {
                     let frame = ((rt.num_frames() - 1) as f64 * f) as usize;
                     let pose = rt.pose(frame);
-                    let m = dihgen::skin::skinning_matrices(&body.skeleton, &pose);
+                    let m = dihgen_synth::skin::skinning_matrices(&body.skeleton, &pose);
                     let mut posed_body = Vec::new();
-                    dihgen::skin::skin(&body, &m, Mat4::IDENTITY, &mut posed_body);
+                    dihgen_synth::skin::skin(&body, &m, Mat4::IDENTITY, &mut posed_body);
                     let mut posed = Vec::new();
-                    dihgen::skin::skin(&d.character, &m, Mat4::IDENTITY, &mut posed);
+                    dihgen_synth::skin::skin(&d.character, &m, Mat4::IDENTITY, &mut posed);
                     for (name, range) in &d.garments {
                         let (n, worst) =
                             inside(&posed_body, &body.indices, &posed[range.clone()], 0.005);
@@ -509,7 +509,7 @@ fn dressing_is_deterministic_and_fast() {
     let other = Builder::new(&dir).unwrap().build(spec).unwrap();
     let b = garment::dress(&other, outfit).unwrap();
     let extras = serde_json::to_value(outfit).unwrap();
-    let bytes = |c: &Character| dihgen::glb::to_glb(c, &extras).unwrap();
+    let bytes = |c: &Character| dihgen_authoring::glb::to_glb(c, &extras).unwrap();
     assert!(bytes(&a.character) == bytes(&b.character));
     assert_eq!(a.garments, b.garments);
     // A different outfit gives a different character.
@@ -523,16 +523,16 @@ fn cast_build_samples_and_records_outfits() {
     let Some(dir) = mpfb2() else { return };
     let out = tempfile::tempdir().unwrap();
     let t = Instant::now();
-    let opts = dihgen::cast::CastOptions {
+    let opts = dihgen_authoring::cast::CastOptions {
         count: 4,
         seed: 9,
         clothes: None,
         outfits: true,
     };
-    let cast = dihgen::cast::build_cast_with(&dir, &opts, out.path()).unwrap();
+    let cast = dihgen_authoring::cast::build_cast_with(&dir, &opts, out.path()).unwrap();
     eprintln!("4 dressed characters in {:.2} s", t.elapsed().as_secs_f64());
-    let json: dihgen::cast::CastFile = serde_json::from_str(
-        &std::fs::read_to_string(out.path().join(dihgen::cast::CAST_JSON)).unwrap(),
+    let json: dihgen_authoring::cast::CastFile = serde_json::from_str(
+        &std::fs::read_to_string(out.path().join(dihgen_authoring::cast::CAST_JSON)).unwrap(),
     )
     .unwrap();
     for (a, b) in json.characters.iter().zip(&cast.characters) {
@@ -571,7 +571,7 @@ fn cast_build_samples_and_records_outfits() {
         String::from_utf8_lossy(&run.stderr)
     );
     let text = std::fs::read_to_string(cli.path().join("cast.json")).unwrap();
-    let cli_cast: dihgen::cast::CastFile = serde_json::from_str(&text).unwrap();
+    let cli_cast: dihgen_authoring::cast::CastFile = serde_json::from_str(&text).unwrap();
     for (a, e) in cli_cast.characters.iter().zip(&cast.characters[..2]) {
         assert_eq!(
             (&a.id, &a.outfit, &a.garments),

@@ -6,11 +6,11 @@ mod common;
 
 use std::path::Path;
 
-use dihgen::associate::AssociationConfig;
-use dihgen::infer::{self, InferOptions};
-use dihgen::net::Arch;
-use dihgen::predictions::Predictions;
-use dihgen::train::DeviceChoice;
+use dihgen_eval::associate::AssociationConfig;
+use dihgen_train::infer::{self, InferOptions};
+use dihgen_train::net::Arch;
+use dihgen_eval::predictions::Predictions;
+use dihgen_train::train::DeviceChoice;
 
 fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
     common::tiny_model(data, out, 4, 3)
@@ -39,7 +39,7 @@ fn permissive() -> AssociationConfig {
 /// Writes `w × h` depth PNGs with a ramp.
 fn write_png(path: &Path, w: u32, h: u32) {
     let depth: Vec<u16> = (0..w * h).map(|i| 1000 + (i % w) as u16).collect();
-    let png = dihgen::shard::encode_depth_mm_png(&depth, w, h).unwrap();
+    let png = dihgen_format::shard::encode_depth_mm_png(&depth, w, h).unwrap();
     std::fs::write(path, png).unwrap();
 }
 
@@ -71,7 +71,7 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
     assert!(summary.forward_ms > 0.0);
 
     let preds = Predictions::read(&summary.predictions).unwrap();
-    let dataset = dihgen::shard::Dataset::open(data.path()).unwrap();
+    let dataset = dihgen_format::shard::Dataset::open(data.path()).unwrap();
     let metas: Vec<_> = dataset.samples().map(|r| r.unwrap().meta).collect();
     let keys: Vec<&str> = metas.iter().map(|m| m.key.as_str()).collect();
     assert_eq!(
@@ -103,7 +103,7 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
     assert_eq!(coco.as_array().unwrap().len(), people);
     assert!(summary.end_to_end_fps > 0.0 && summary.median_end_to_end_ms > 0.0);
     let report =
-        dihgen::metrics::evaluate(&metas, &preds, &dihgen::metrics::EvalConfig::default()).unwrap();
+        dihgen_eval::metrics::evaluate(&metas, &preds, &dihgen_eval::metrics::EvalConfig::default()).unwrap();
     assert!(report.to_json().unwrap().contains("precision"));
 
     // The same frames as PNG files give the same people, keyed by file stem; runs repeat exactly.
@@ -112,7 +112,7 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
     for r in dataset.samples() {
         let r = r.unwrap();
         let (w, h) = r.size();
-        let png = dihgen::shard::encode_depth_mm_png(&r.depth_mm, w, h).unwrap();
+        let png = dihgen_format::shard::encode_depth_mm_png(&r.depth_mm, w, h).unwrap();
         std::fs::write(pngs.join(format!("{}.png", r.key)), png).unwrap();
     }
     let out2 = run.path().join("infer-png");
@@ -174,12 +174,12 @@ fn exr_inputs_batches_and_inpainting() {
     // EXR files in meters give exactly the dataset's predictions.
     let exrs = run.path().join("exr");
     std::fs::create_dir_all(&exrs).unwrap();
-    let dataset = dihgen::shard::Dataset::open(data.path()).unwrap();
+    let dataset = dihgen_format::shard::Dataset::open(data.path()).unwrap();
     for r in dataset.samples() {
         let r = r.unwrap();
         let (w, h) = r.size();
         let m: Vec<f32> = r.depth_mm.iter().map(|&d| d as f32 / 1000.0).collect();
-        let exr = dihgen::shard::encode_depth_exr(&m, w, h).unwrap();
+        let exr = dihgen_format::shard::encode_depth_exr(&m, w, h).unwrap();
         std::fs::write(exrs.join(format!("{}.exr", r.key)), exr).unwrap();
     }
     let from_exr = infer::infer(&InferOptions {
@@ -229,7 +229,7 @@ fn exr_inputs_batches_and_inpainting() {
         },
     )
     .unwrap();
-    let x = dihgen::net::with_torch_rng(|| {
+    let x = dihgen_train::net::with_torch_rng(|| {
         tch::Tensor::rand([3, 1, 104, 128], (tch::Kind::Float, tch::Device::Cpu))
     }) - 0.5;
     let (_, together) = tch::no_grad(|| engine.net().forward(&x, false))
@@ -284,7 +284,7 @@ fn coco_results_use_the_image_ids_of_export_coco() {
     })
     .unwrap();
     let gt = run.path().join("gt.json");
-    dihgen::coco::export_coco(data.path(), &gt).unwrap();
+    dihgen_eval::coco::export_coco(data.path(), &gt).unwrap();
     let gt_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&gt).unwrap()).unwrap();
     let ids: Vec<(u64, String)> = gt_json["images"]
         .as_array()

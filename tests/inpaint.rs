@@ -4,8 +4,8 @@ mod common;
 
 use std::path::PathBuf;
 
-use dihgen::inpaint::{inpaint_depth_mm, inpaint_file, InpaintOptions, Inpainter};
-use dihgen::rng::Rng;
+use dihgen_data::inpaint::{inpaint_depth_mm, inpaint_file, InpaintOptions, Inpainter};
+use dihgen_types::rng::Rng;
 
 fn frames() -> Option<Vec<PathBuf>> {
     let dir = common::assets()?.join("depth-backgrounds/7scenes");
@@ -24,7 +24,7 @@ fn frames() -> Option<Vec<PathBuf>> {
 }
 
 fn load(p: &PathBuf) -> (u32, u32, Vec<u16>) {
-    let plane = dihgen::shard::decode_depth_png(&std::fs::read(p).unwrap()).unwrap();
+    let plane = dihgen_format::shard::decode_depth_png(&std::fs::read(p).unwrap()).unwrap();
     (plane.width, plane.height, plane.data)
 }
 

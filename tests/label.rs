@@ -1,20 +1,21 @@
 //! Keypoint visibility on a real rendered MakeHuman character: keypoints behind the body are
 //! occluded, keypoints facing the camera are visible, and visible ones sit just behind the surface.
 
-use dihgen::camera::{Camera, Intrinsics};
-use dihgen::character::{Character, Pose};
-use dihgen::label::{self, keypoint_index, KeypointRig};
-use dihgen::render::{MeshRef, RenderOptions, Renderer, Scene};
-use dihgen::sample::Keypoint;
-use dihgen::skin;
+use dihgen_types::camera::{Camera, Intrinsics};
+use dihgen_synth::character::{Character, Pose};
+use dihgen_synth::rig::KeypointRig;
+use dihgen_types::label::{self, keypoint_index};
+use dihgen_render::{MeshRef, RenderOptions, Renderer, Scene};
+use dihgen_types::sample::Keypoint;
+use dihgen_synth::skin;
 use glam::Vec3;
 
 /// MakeHuman's default body, undressed (garments would hide the hips from the front), built
 /// from `.deps/mpfb2`; None (with a skip message) when that folder is absent.
 fn neutral() -> Option<Character> {
     let dir =
-        dihgen::makehuman::default_mpfb2_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")));
-    if !dir.join(dihgen::makehuman::BASE_OBJ).is_file() {
+        dihgen_authoring::makehuman::default_mpfb2_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")));
+    if !dir.join(dihgen_authoring::makehuman::BASE_OBJ).is_file() {
         assert!(
             std::env::var("DIHGEN_REQUIRE_TEST_ASSETS").as_deref() != Ok("1"),
             "{} missing (run scripts/fetch-anny.sh)",
@@ -26,8 +27,8 @@ fn neutral() -> Option<Character> {
         );
         return None;
     }
-    let spec = &dihgen::makehuman::default_specs()[0];
-    Some(dihgen::makehuman::build(&dir, spec).unwrap())
+    let spec = &dihgen_authoring::makehuman::default_specs()[0];
+    Some(dihgen_authoring::makehuman::build(&dir, spec).unwrap())
 }
 
 /// Labels the rest pose of `character` seen from `eye`, aimed at the chest.

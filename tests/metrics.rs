@@ -4,11 +4,11 @@ mod common;
 
 use std::time::Instant;
 
-use dihgen::camera::Intrinsics;
-use dihgen::label::KEYPOINTS;
-use dihgen::metrics::{eval_predictions, evaluate, EvalConfig, Report};
-use dihgen::predictions::{PredictedKeypoint, PredictedPerson, Predictions};
-use dihgen::sample::{Keypoint, Person, SampleMeta, SCHEMA};
+use dihgen_types::camera::Intrinsics;
+use dihgen_types::label::KEYPOINTS;
+use dihgen_eval::metrics::{eval_predictions, evaluate, EvalConfig, Report};
+use dihgen_eval::predictions::{PredictedKeypoint, PredictedPerson, Predictions};
+use dihgen_types::sample::{Keypoint, Person, SampleMeta, SCHEMA};
 
 /// A ground-truth person: 17 pixels (all visible unless `vis` says otherwise).
 fn gt_person(pixels: &[[f32; 2]; 17], vis: &[u8; 17]) -> Person {
@@ -28,7 +28,7 @@ fn gt_person(pixels: &[[f32; 2]; 17], vis: &[u8; 17]) -> Person {
         mirrored: false,
         clip: "k".into(),
         frame: 0,
-        bbox_keypoints: dihgen::label::keypoint_bbox(&keypoints),
+        bbox_keypoints: dihgen_types::label::keypoint_bbox(&keypoints),
         keypoints,
         bbox_mask: [0.0; 4],
         mask_area: 0,
@@ -245,7 +245,7 @@ fn occluded_ground_truth_counts_and_outside_does_not() {
 
 /// Predictions equal to the ground truth of a dataset (in-image keypoints only), jittered.
 fn gt_predictions(metas: &[SampleMeta], jitter: f32) -> Predictions {
-    let mut rng = dihgen::rng::Rng::new(3);
+    let mut rng = dihgen_types::rng::Rng::new(3);
     let mut out = Predictions::default();
     for m in metas {
         let people = m
@@ -276,8 +276,8 @@ fn gt_predictions(metas: &[SampleMeta], jitter: f32) -> Predictions {
 
 #[test]
 fn rendered_dataset_end_to_end_and_file_errors() {
-    use dihgen::config::RenderConfig;
-    use dihgen::dataset::{run, Generator, RunOptions};
+    use dihgen_synth::config::RenderConfig;
+    use dihgen_synth::run::{run, Generator, RunOptions};
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
     let generator = Generator::new(RenderConfig {
@@ -298,7 +298,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
         },
     )
     .unwrap();
-    let metas: Vec<SampleMeta> = dihgen::shard::Dataset::open(&data)
+    let metas: Vec<SampleMeta> = dihgen_format::shard::Dataset::open(&data)
         .unwrap()
         .samples()
         .map(|r| r.unwrap().meta)
@@ -345,7 +345,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
     assert_eq!(svg.matches("<circle").count(), dots);
     assert!(svg.contains(">complete body</text>") && svg.ends_with("</svg>\n"));
     let bars = std::fs::read_to_string(out.join("per_landmark.svg")).unwrap();
-    for name in dihgen::label::KEYPOINTS {
+    for name in dihgen_types::label::KEYPOINTS {
         assert!(bars.contains(&format!(">{name}</text>")), "{name}");
     }
     assert_eq!(
@@ -424,7 +424,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
 #[test]
 #[ignore]
 fn bench_ten_thousand_images() {
-    let mut rng = dihgen::rng::Rng::new(9);
+    let mut rng = dihgen_types::rng::Rng::new(9);
     let mut metas = Vec::new();
     for i in 0..10_000 {
         let people = (0..4)

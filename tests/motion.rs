@@ -4,7 +4,7 @@
 
 mod common;
 
-use dihgen::motion::{self, CMU_UNIT_M};
+use dihgen_authoring::motion::{self, CMU_UNIT_M};
 use glam::{DQuat, DVec3};
 use std::path::Path;
 
@@ -500,13 +500,13 @@ fn author_defaults_reports_bad_folder() {
 
 #[test]
 fn default_clips_parse_with_dihgen_bvh_and_retarget_onto_the_default_characters() {
-    let clips = dihgen::assets::clips(&[]).unwrap();
+    let clips = dihgen_synth::assets::clips(&[]).unwrap();
     let names: Vec<&str> = clips.iter().map(|c| c.id.as_str()).collect();
     assert_eq!(names, ["pick_up", "stand_idle", "turn", "walk"]);
-    for character in dihgen::assets::characters(&[]).unwrap() {
+    for character in dihgen_synth::assets::characters(&[]).unwrap() {
         for clip in &clips {
             assert_eq!(clip.bvh.joints.len(), 31, "{}", clip.id);
-            let rt = dihgen::retarget::Retarget::new_shared(clip.bvh.clone(), &character.skeleton)
+            let rt = dihgen_synth::retarget::Retarget::new_shared(clip.bvh.clone(), &character.skeleton)
                 .unwrap();
             assert_eq!(rt.matched().len(), 31, "{} onto {}", clip.id, character.id);
             assert_eq!(rt.num_frames(), clip.bvh.num_frames);

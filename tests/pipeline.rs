@@ -7,12 +7,12 @@ mod common;
 
 use std::sync::Arc;
 
-use dihgen::background::Fold;
-use dihgen::camera::Intrinsics;
-use dihgen::composite::DepthSample;
-use dihgen::pipeline::{self, Backgrounds, Mode, NoisePreset, Pipeline, PipelineConfig, Workspace};
-use dihgen::sample::{BackgroundRef, SampleMeta};
-use dihgen::shard::{Dataset, Plane};
+use dihgen_data::background::Fold;
+use dihgen_types::camera::Intrinsics;
+use dihgen_data::composite::DepthSample;
+use dihgen_data::pipeline::{self, Backgrounds, Mode, NoisePreset, Pipeline, PipelineConfig, Workspace};
+use dihgen_types::sample::{BackgroundRef, SampleMeta};
+use dihgen_format::shard::{Dataset, Plane};
 
 fn bodies(count: u32, seed: u32) -> Vec<(SampleMeta, DepthSample)> {
     let dir = common::render_dataset(count, seed);
@@ -33,8 +33,8 @@ fn bodies(count: u32, seed: u32) -> Vec<(SampleMeta, DepthSample)> {
             };
             let body = pipeline::body_sample(&r.meta, &depth, &mask).unwrap();
             // The loader's direct decode gives the same sample.
-            let depth_png = dihgen::shard::encode_depth_mm_png(&r.depth_mm, k.width, k.height);
-            let mask_png = dihgen::shard::encode_mask_png(&r.mask, k.width, k.height);
+            let depth_png = dihgen_format::shard::encode_depth_mm_png(&r.depth_mm, k.width, k.height);
+            let mask_png = dihgen_format::shard::encode_mask_png(&r.mask, k.width, k.height);
             let mut direct = pipeline::reproject(&body, Intrinsics::kinect_v2());
             let mut buf = Vec::new();
             pipeline::decode_body_into(
@@ -118,7 +118,7 @@ fn bodies_over_real_frames_stay_in_front_with_consistent_labels() {
             assert_eq!(kp.visibility, if hidden { 1 } else { 2 }, "{}", kp.name);
         }
         let finished = pipeline::finished_meta(meta, s, &o);
-        dihgen::shard::validate_meta(&finished).unwrap();
+        dihgen_format::shard::validate_meta(&finished).unwrap();
         assert_eq!(finished.intrinsics, frame.intrinsics);
         assert_eq!(
             finished.people[0].mask_area as usize,
@@ -241,7 +241,7 @@ fn inpainting_fills_every_hole_of_noised_composites_and_keeps_the_rest() {
         assert_eq!(oa.background, ob.background);
         assert_eq!((&sa.mask, &sa.people), (&sb.mask, &sb.people));
         let missing: Vec<usize> = (0..sa.depth.len())
-            .filter(|&i| dihgen::inpaint::is_missing(sa.depth[i]))
+            .filter(|&i| dihgen_data::inpaint::is_missing(sa.depth[i]))
             .collect();
         if oa.background.is_none() {
             assert_eq!((ob.inpainted, sb.depth), (0, sa.depth));

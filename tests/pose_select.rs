@@ -2,18 +2,18 @@
 
 use std::sync::Arc;
 
-use dihgen::bvh::Bvh;
-use dihgen::pose_select::{self, DEFAULT_THRESHOLD_M};
-use dihgen::retarget::Retarget;
-use dihgen::skin::joint_positions;
+use dihgen_synth::bvh::Bvh;
+use dihgen_synth::pose_select::{self, DEFAULT_THRESHOLD_M};
+use dihgen_synth::retarget::Retarget;
+use dihgen_synth::skin::joint_positions;
 
 #[test]
 fn a_clip_that_repeats_itself_loses_its_duplicates() {
-    let character = dihgen::assets::characters(&[]).unwrap().remove(0);
+    let character = dihgen_synth::assets::characters(&[]).unwrap().remove(0);
     let skel = &character.skeleton;
     let mut report = Vec::new();
     let mut most = 0;
-    for clip in dihgen::assets::clips(&[]).unwrap() {
+    for clip in dihgen_synth::assets::clips(&[]).unwrap() {
         let once = Retarget::new_shared(Arc::clone(&clip.bvh), skel).unwrap();
         let single =
             pose_select::select_clip(&clip.id, &once, skel, DEFAULT_THRESHOLD_M, 1).unwrap();
@@ -48,9 +48,9 @@ fn a_clip_that_repeats_itself_loses_its_duplicates() {
 
 #[test]
 fn mirroring_swaps_sides_and_is_an_involution() {
-    let character = dihgen::assets::characters(&[]).unwrap().remove(0);
+    let character = dihgen_synth::assets::characters(&[]).unwrap().remove(0);
     let skel = &character.skeleton;
-    let clip = dihgen::assets::clips(&[]).unwrap().remove(0);
+    let clip = dihgen_synth::assets::clips(&[]).unwrap().remove(0);
     let rt = Retarget::new_shared(Arc::clone(&clip.bvh), skel).unwrap();
     let pose = rt.pose(rt.num_frames() / 3);
     let m = pose_select::mirror_pose(skel, &pose);

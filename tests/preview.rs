@@ -3,8 +3,8 @@
 mod common;
 mod synth;
 
-use dihgen::preview::*;
-use dihgen::shard::Dataset;
+use dihgen_view::preview::*;
+use dihgen_format::shard::Dataset;
 
 fn load(path: &std::path::Path) -> image::RgbImage {
     image::open(path).unwrap().to_rgb8()

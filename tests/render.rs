@@ -5,8 +5,8 @@
 
 mod common;
 
-use dihgen::camera::Intrinsics;
-use dihgen::render::{
+use dihgen_types::camera::Intrinsics;
+use dihgen_render::{
     ellipsoid_mesh, Frame, MeshRef, RenderOptions, Renderer, Scene, SoftRenderer,
 };
 use glam::Vec3;

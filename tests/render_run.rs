@@ -6,7 +6,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use dihgen::shard::Dataset;
+use dihgen_format::shard::Dataset;
 
 /// Runs `dihgen render` in shards of 4 (10 samples, seed 11, unless `extra` says otherwise).
 fn try_render(out: &Path, extra: &[&str]) -> std::process::Output {
@@ -347,7 +347,7 @@ fn cpu_rasteriser_gives_the_same_labels_and_masks_as_wgpu() {
         .collect();
     assert_eq!(a.len(), 4);
     for (x, y) in a.iter().zip(&b) {
-        let vis = |s: &dihgen::shard::SampleRecord| {
+        let vis = |s: &dihgen_format::shard::SampleRecord| {
             s.meta.people[0]
                 .keypoints
                 .iter()

@@ -2,9 +2,9 @@
 
 mod common;
 
-use dihgen::bvh::Bvh;
-use dihgen::character::{Joint, Skeleton};
-use dihgen::retarget::{Naming, Retarget};
+use dihgen_synth::bvh::Bvh;
+use dihgen_synth::character::{Joint, Skeleton};
+use dihgen_synth::retarget::{Naming, Retarget};
 use glam::{Mat3, Mat4, Quat, Vec3};
 
 /// Largest allowed angle between a character bone and the source bone, in degrees.
@@ -560,8 +560,8 @@ fn shared_cmu_clips_retarget_onto_the_default_makehuman_characters() {
     if common::assets().is_none() {
         return;
     }
-    for (id, bytes) in dihgen::assets::embedded::CHARACTERS {
-        let character = dihgen::character::Character::from_glb(bytes, id).unwrap();
+    for (id, bytes) in dihgen_synth::assets::embedded::CHARACTERS {
+        let character = dihgen_synth::character::Character::from_glb(bytes, id).unwrap();
         let skel = &character.skeleton;
         for clip in CLIPS {
             let src = load(clip).unwrap();

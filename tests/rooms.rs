@@ -4,9 +4,9 @@ mod common;
 
 use std::path::Path;
 
-use dihgen::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit};
-use dihgen::camera::Intrinsics;
-use dihgen::room::{build_set, generate, RoomOptions, LABEL_CLUTTER, LABEL_FLOOR, LABEL_FURNITURE};
+use dihgen_data::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit};
+use dihgen_types::camera::Intrinsics;
+use dihgen_scene::room::{build_set, generate, RoomOptions, LABEL_CLUTTER, LABEL_FLOOR, LABEL_FURNITURE};
 use glam::Vec3;
 
 /// Frames of the committed default set (see backgrounds/README.md).
@@ -160,7 +160,7 @@ fn every_frame_shows_floor_low_and_a_free_stand_area() {
 #[test]
 fn other_intrinsics_and_ranges_are_honoured() {
     let o = RoomOptions {
-        intrinsics: dihgen::room::kinect_v1(),
+        intrinsics: dihgen_scene::room::kinect_v1(),
         max_range_m: 4.0,
         ..RoomOptions::default()
     };

@@ -6,11 +6,11 @@ mod common;
 use std::collections::BTreeSet;
 use std::path::Path;
 
-use dihgen::camera::Camera;
-use dihgen::config::RenderConfig;
-use dihgen::dataset::{Generator, PersonSpec};
-use dihgen::sample::{Person, SampleMeta};
-use dihgen::shard::{Dataset, SampleRecord};
+use dihgen_types::camera::Camera;
+use dihgen_synth::config::RenderConfig;
+use dihgen_synth::run::{Generator, PersonSpec};
+use dihgen_types::sample::{Person, SampleMeta};
+use dihgen_format::shard::{Dataset, SampleRecord};
 use glam::Vec3;
 
 fn render(out: &Path, args: &[&str]) {
@@ -227,7 +227,7 @@ fn mirrored_poses_keep_left_keypoints_on_the_body_left() {
 
     // A mirrored pose is the reflection of the original with sides swapped.
     let generator = Generator::new(RenderConfig {
-        renderer: dihgen::config::RendererKind::Cpu,
+        renderer: dihgen_synth::config::RendererKind::Cpu,
         ..Default::default()
     })
     .unwrap();
@@ -249,7 +249,7 @@ fn mirrored_poses_keep_left_keypoints_on_the_body_left() {
     let b = generator.render_scene(0, &camera, &[spec(true)]).unwrap();
     let (pa, pb) = (&a.meta.people[0], &b.meta.people[0]);
     for (i, kp) in pb.keypoints.iter().enumerate() {
-        let other = &pa.keypoints[dihgen::label::mirrored(i)];
+        let other = &pa.keypoints[dihgen_types::label::mirrored(i)];
         let reflected = Vec3::from(other.world) * Vec3::new(-1.0, 1.0, 1.0);
         assert!(
             (Vec3::from(kp.world) - reflected).length() < 0.01,
@@ -322,7 +322,7 @@ fn multi_person_runs_are_deterministic_with_one_mask_id_per_person() {
 #[test]
 fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
     let generator = Generator::new(RenderConfig {
-        renderer: dihgen::config::RendererKind::Cpu,
+        renderer: dihgen_synth::config::RendererKind::Cpu,
         ..Default::default()
     })
     .unwrap();
@@ -393,8 +393,8 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
 
 /// Renders 10 samples for backgrounds `source` (`extra` TOML lines added) and checks them
 /// against the frames of `set`: tied folds, the recorded floor, feet on it and bodies in front.
-fn check_background_run(source: &str, extra: &str, set: &dihgen::background::BackgroundSet) {
-    use dihgen::background::Fold;
+fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background::BackgroundSet) {
+    use dihgen_data::background::Fold;
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("bg.toml");
     std::fs::write(
@@ -503,7 +503,7 @@ fn check_background_run(source: &str, extra: &str, set: &dihgen::background::Bac
 
 #[test]
 fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() {
-    use dihgen::background::{BackgroundConfig, BackgroundSet};
+    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
     let Some(assets) = common::assets() else {
         return;
     };
@@ -554,14 +554,14 @@ fn background_frames_where_nobody_can_stand_are_left_out_with_a_clear_error() {
 
 #[test]
 fn bodies_rendered_for_the_default_rooms_stand_on_their_known_floor() {
-    use dihgen::background::{BackgroundConfig, BackgroundSet};
+    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
     let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
     check_background_run("default", "", &set);
 }
 
 #[test]
 fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
-    use dihgen::background::{BackgroundConfig, BackgroundSet};
+    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("c.toml");
     // No rotation, so every pixel off the body is the background's own.
@@ -621,7 +621,7 @@ fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
             if m == 0 || mb == 0 {
                 assert_eq!(
                     zb,
-                    dihgen::shard::depth_m_to_mm(g),
+                    dihgen_format::shard::depth_m_to_mm(g),
                     "{}: background pixel",
                     a.key
                 );

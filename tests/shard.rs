@@ -7,7 +7,7 @@ use std::fs;
 use std::path::Path;
 use std::time::Instant;
 
-use dihgen::shard::*;
+use dihgen_format::shard::*;
 
 const SEED: u64 = 7;
 

@@ -3,8 +3,8 @@
 
 mod common;
 
-use dihgen::character::{Character, Joint, Pose, Skeleton, SkinWeights};
-use dihgen::skin::{anchor_positions, joint_positions, skin, skinning_matrices};
+use dihgen_synth::character::{Character, Joint, Pose, Skeleton, SkinWeights};
+use dihgen_synth::skin::{anchor_positions, joint_positions, skin, skinning_matrices};
 use glam::{DMat4, DVec3, Mat4, Quat, Vec3};
 use serde_json::json;
 use std::f32::consts::FRAC_PI_2;

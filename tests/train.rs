@@ -6,9 +6,9 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use dihgen::net::Arch;
-use dihgen::pipeline::{Mode, Pipeline, PipelineConfig};
-use dihgen::train::{self, DeviceChoice, Metrics, TrainConfig};
+use dihgen_train::net::Arch;
+use dihgen_data::pipeline::{Mode, Pipeline, PipelineConfig};
+use dihgen_train::train::{self, DeviceChoice, Metrics, TrainConfig};
 
 /// A small, fast configuration: RPM-1S at 128×104 on the CPU.
 fn small_config(data: &Path, out: PathBuf) -> TrainConfig {
@@ -67,7 +67,7 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
     let pipeline = std::sync::Arc::new(Pipeline::open(&config.pipeline).unwrap());
     let mut loader = train::Loader::new(index, pipeline, &config, Mode::Eval, 0);
     let batch = loader.next_batch().unwrap();
-    let (mw, mh) = dihgen::maps::output_size(128, 104, 8);
+    let (mw, mh) = dihgen_data::maps::output_size(128, 104, 8);
     let x = tch::Tensor::from_slice(&batch.input).view([4, 1, 104, 128]);
     let (_, heat) = tch::no_grad(|| net.forward(&x, false)).pop().unwrap();
     let (mut near, mut total) = (0, 0);
@@ -177,7 +177,7 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
 
 /// A copy of the dataset at `src` whose sample `i` records fold `folds[i % folds.len()]`.
 fn with_folds(src: &Path, folds: &[&str]) -> tempfile::TempDir {
-    use dihgen::shard::{self, Dataset, Manifest, ShardCounts, ShardWriter};
+    use dihgen_format::shard::{self, Dataset, Manifest, ShardCounts, ShardWriter};
     let ds = Dataset::open(src).unwrap();
     let m = ds.manifest().clone();
     let dir = tempfile::tempdir().unwrap();
@@ -223,7 +223,7 @@ fn validation_loss_every_m_iterations_is_computed_on_the_val_fold() {
             .collect()
     };
     let train_index =
-        train::Index::open_fold(data.path(), dihgen::background::Fold::Train, true).unwrap();
+        train::Index::open_fold(data.path(), dihgen_data::background::Fold::Train, true).unwrap();
     assert_eq!(fold_of(&train_index), ["train"; 3]);
     let val_index = train::validation_index(&config).unwrap();
     assert_eq!(fold_of(&val_index), ["val"; 2]);
@@ -284,7 +284,7 @@ fn progressive_training_starts_a_two_stage_net_from_a_one_stage_checkpoint() {
     };
     let build = || {
         let vs = nn::VarStore::new(tch::Device::Cpu);
-        let _net = dihgen::net::Net::seeded(&vs.root(), two.arch, two.stages, two.width, two.seed);
+        let _net = dihgen_train::net::Net::seeded(&vs.root(), two.arch, two.stages, two.width, two.seed);
         vs
     };
     let fresh = build();
@@ -333,7 +333,7 @@ fn progressive_training_starts_a_two_stage_net_from_a_one_stage_checkpoint() {
         },
     ] {
         let vs = nn::VarStore::new(tch::Device::Cpu);
-        let _net = dihgen::net::Net::new(&vs.root(), bad.arch, bad.stages, bad.width);
+        let _net = dihgen_train::net::Net::new(&vs.root(), bad.arch, bad.stages, bad.width);
         let err = format!("{:#}", train::init_from(&vs, &bad, &ck_path).unwrap_err());
         assert!(
             err.contains("init_from")
@@ -358,8 +358,8 @@ fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
             backgrounds: Some(assets.join("depth-backgrounds/7scenes")),
             // The office frames are close: let bodies move far toward the camera.
             min_scale: 0.1,
-            noise: dihgen::pipeline::NoisePreset::KinectV1,
-            augment: dihgen::pipeline::Augment::none(),
+            noise: dihgen_data::pipeline::NoisePreset::KinectV1,
+            augment: dihgen_data::pipeline::Augment::none(),
             ..PipelineConfig::default()
         },
         ..small_config(data.path(), out.path().to_path_buf())
@@ -374,7 +374,7 @@ fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
         let n = b.input.len() / b.size;
         for (slot, id) in b.backgrounds.iter().enumerate() {
             let Some(id) = id else { continue };
-            assert_eq!(bgs.get(id).unwrap().fold, dihgen::background::Fold::Train);
+            assert_eq!(bgs.get(id).unwrap().fold, dihgen_data::background::Fold::Train);
             composited += 1;
             // The composite fills the frame, unlike a clean body on "no data".
             let input = &b.input[slot * n..(slot + 1) * n];

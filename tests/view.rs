@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 use std::time::Duration;
 
-use dihgen::predictions::{PredictedKeypoint, PredictedPerson, Predictions};
-use dihgen::sample::SampleMeta;
+use dihgen_eval::predictions::{PredictedKeypoint, PredictedPerson, Predictions};
+use dihgen_types::sample::SampleMeta;
 use serde_json::{json, Value};
 
 /// A running `dihgen view`, killed on drop.
@@ -92,7 +92,7 @@ impl Drop for Server {
 }
 
 fn metas(data: &Path) -> Vec<SampleMeta> {
-    dihgen::shard::Dataset::open(data)
+    dihgen_format::shard::Dataset::open(data)
         .unwrap()
         .samples()
         .map(|r| r.unwrap().meta)

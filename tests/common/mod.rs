@@ -75,11 +75,11 @@ pub fn tiny_model(
     batch: usize,
     iterations: u64,
 ) -> PathBuf {
-    use dihgen::train::{self, DeviceChoice, TrainConfig};
+    use dihgen_train::train::{self, DeviceChoice, TrainConfig};
     let config = TrainConfig {
         data: data.to_path_buf(),
         out: out.to_path_buf(),
-        arch: dihgen::net::Arch::Rpm,
+        arch: dihgen_train::net::Arch::Rpm,
         stages: 1,
         width: 32,
         input_width: 128,
@@ -90,7 +90,7 @@ pub fn tiny_model(
         plateau_patience: None,
         loader_threads: (batch / 2).clamp(1, 2),
         checkpoint_every: 1000,
-        pipeline: dihgen::pipeline::PipelineConfig::clean(),
+        pipeline: dihgen_data::pipeline::PipelineConfig::clean(),
         device: DeviceChoice::Cpu,
         ..Default::default()
     };

@@ -7,11 +7,11 @@
 
 use std::path::Path;
 
-use dihgen::camera::Intrinsics;
-use dihgen::label::KEYPOINTS;
-use dihgen::rng::Rng;
-use dihgen::sample::{Keypoint, Person, SampleMeta, SCHEMA};
-use dihgen::shard::{write_manifest, Manifest, SampleRecord, ShardCounts, ShardWriter};
+use dihgen_types::camera::Intrinsics;
+use dihgen_types::label::KEYPOINTS;
+use dihgen_types::rng::Rng;
+use dihgen_types::sample::{Keypoint, Person, SampleMeta, SCHEMA};
+use dihgen_format::shard::{write_manifest, Manifest, SampleRecord, ShardCounts, ShardWriter};
 use glam::{Mat4, Vec3, Vec4};
 
 /// Camera height above the floor (m); the camera looks along world −z.

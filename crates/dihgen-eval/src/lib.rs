@@ -1,0 +1,11 @@
+//! Evaluation: [`predictions`] (the pose results file), [`associate`] (part association with
+//! PAFs), [`metrics`] (the paper's precision/recall protocol), [`report`] and [`plot`] (tables
+//! and figures), [`coco`] (export) and [`overlay`] (skeletons drawn on depth).
+
+pub mod associate;
+pub mod coco;
+pub mod metrics;
+pub mod overlay;
+pub mod plot;
+pub mod predictions;
+pub mod report;

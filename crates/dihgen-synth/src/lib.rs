@@ -1,0 +1,19 @@
+//! Posed bodies and the render run.
+//!
+//! Data flows: [`bvh`] (motion capture) and [`character`] (rigged glTF), with the embedded
+//! defaults in [`assets`] → [`retarget`] (the clip onto the character), [`pose_select`]
+//! (distinct frames), [`skin`] → the camera and rendering (`dihgen_render`) → [`rig`] (where
+//! the keypoints sit) and labels → shards, all driven by [`run`] with its [`config`] and the
+//! identity-disjoint folds of [`split`]. [`bench`] times a run.
+
+pub mod assets;
+pub mod bench;
+pub mod bvh;
+pub mod character;
+pub mod config;
+pub mod pose_select;
+pub mod retarget;
+pub mod rig;
+pub mod run;
+pub mod skin;
+pub mod split;

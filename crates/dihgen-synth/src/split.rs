@@ -1,0 +1,234 @@
+//! Identity-disjoint train/val/test folds: characters and motion clips are each split over the
+//! folds (at least one of each per fold), and an image belongs to the fold whose character and
+//! clip it uses, so no character and no clip is shared between folds.
+//!
+//! The paper split its images 85/5/10; here each image first draws its fold with the target
+//! fractions ([`Splits::draw_fold`]) and then a character and a clip of that fold, so the image
+//! fractions follow the targets whatever the identity counts; [`image_fractions`] reports them.
+
+use anyhow::{ensure, Result};
+use serde::{Deserialize, Serialize};
+
+use dihgen_types::rng::Rng;
+
+/// Fold names, in order.
+pub const FOLDS: [&str; 3] = ["train", "val", "test"];
+/// The paper's image fractions.
+pub const DEFAULT_FRACTIONS: [f64; 3] = [0.85, 0.05, 0.10];
+
+/// One fold's identities (sorted).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Fold {
+    pub name: String,
+    pub characters: Vec<String>,
+    pub clips: Vec<String>,
+}
+
+/// The folds and their target image fractions (what the manifest records).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Splits {
+    pub fractions: [f64; 3],
+    pub folds: Vec<Fold>,
+}
+
+/// Sizes of the three parts of `n` items: proportional to `fractions` (largest remainder),
+/// each at least 1.
+fn part_sizes(n: usize, fractions: [f64; 3]) -> [usize; 3] {
+    let total: f64 = fractions.iter().sum();
+    let exact: Vec<f64> = fractions.iter().map(|f| f / total * n as f64).collect();
+    let mut sizes: [usize; 3] = [0; 3];
+    for k in 0..3 {
+        sizes[k] = (exact[k].floor() as usize).max(1);
+    }
+    // Give or take the remainder, largest fractional parts first, never below 1.
+    let mut order: Vec<usize> = (0..3).collect();
+    order.sort_by(|&a, &b| {
+        (exact[b] - exact[b].floor())
+            .total_cmp(&(exact[a] - exact[a].floor()))
+            .then(a.cmp(&b))
+    });
+    while sizes.iter().sum::<usize>() < n {
+        let k = order[0];
+        sizes[k] += 1;
+        order.rotate_left(1);
+    }
+    while sizes.iter().sum::<usize>() > n {
+        let k = (0..3)
+            .filter(|&k| sizes[k] > 1)
+            .max_by(|&a, &b| (sizes[a] as f64 - exact[a]).total_cmp(&(sizes[b] as f64 - exact[b])))
+            .expect("n >= 3");
+        sizes[k] -= 1;
+    }
+    sizes
+}
+
+fn split_ids(
+    what: &str,
+    ids: &[String],
+    fractions: [f64; 3],
+    seed: u64,
+) -> Result<[Vec<String>; 3]> {
+    let mut ids: Vec<String> = ids.to_vec();
+    ids.sort();
+    ids.dedup();
+    ensure!(
+        ids.len() >= 3,
+        "identity-disjoint folds need at least 3 distinct {what} (one per fold), got {}",
+        ids.len()
+    );
+    // Deterministic Fisher–Yates shuffle of the sorted ids.
+    let mut rng = Rng::new(seed);
+    for i in (1..ids.len()).rev() {
+        let j = rng.below(i as u64 + 1) as usize;
+        ids.swap(i, j);
+    }
+    let sizes = part_sizes(ids.len(), fractions);
+    let mut out: [Vec<String>; 3] = Default::default();
+    let mut it = ids.into_iter();
+    for k in 0..3 {
+        out[k] = it.by_ref().take(sizes[k]).collect();
+        out[k].sort();
+    }
+    Ok(out)
+}
+
+impl Splits {
+    /// Splits characters and clips into train/val/test in proportion to `fractions`
+    /// (deterministic in `seed`).
+    pub fn new(
+        characters: &[String],
+        clips: &[String],
+        fractions: [f64; 3],
+        seed: u64,
+    ) -> Result<Splits> {
+        ensure!(
+            fractions.iter().all(|f| *f > 0.0 && f.is_finite()),
+            "fold fractions {fractions:?} must all be positive"
+        );
+        let c = split_ids("characters", characters, fractions, seed)?;
+        let m = split_ids("clips", clips, fractions, seed ^ 0x9e37_79b9_7f4a_7c15)?;
+        let folds = (0..3)
+            .map(|k| Fold {
+                name: FOLDS[k].to_string(),
+                characters: c[k].clone(),
+                clips: m[k].clone(),
+            })
+            .collect();
+        let total: f64 = fractions.iter().sum();
+        Ok(Splits {
+            fractions: fractions.map(|f| f / total),
+            folds,
+        })
+    }
+
+    /// Draws the fold of an image with the target fractions.
+    pub fn draw_fold(&self, rng: &mut Rng) -> usize {
+        let u = rng.f64();
+        let mut acc = 0.0;
+        for (k, f) in self.fractions.iter().enumerate() {
+            acc += f;
+            if u < acc {
+                return k;
+            }
+        }
+        self.fractions.len() - 1
+    }
+
+    /// The fold an image of `character` posed by `clip` belongs to; `None` when they are in
+    /// different folds (such an image must not be made).
+    pub fn fold_of(&self, character: &str, clip: &str) -> Option<usize> {
+        self.folds.iter().position(|f| {
+            f.characters.iter().any(|c| c == character) && f.clips.iter().any(|c| c == clip)
+        })
+    }
+
+    /// Whether no character and no clip is in two folds.
+    pub fn is_disjoint(&self) -> bool {
+        for (a, fa) in self.folds.iter().enumerate() {
+            for fb in &self.folds[a + 1..] {
+                if fa.characters.iter().any(|c| fb.characters.contains(c))
+                    || fa.clips.iter().any(|c| fb.clips.contains(c))
+                {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
+/// Fraction of images per fold from per-image fold indices.
+pub fn image_fractions(folds_of_images: &[usize]) -> [f64; 3] {
+    let mut n = [0usize; 3];
+    for &f in folds_of_images {
+        if f < 3 {
+            n[f] += 1;
+        }
+    }
+    let total = folds_of_images.len().max(1) as f64;
+    n.map(|k| k as f64 / total)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn part_sizes_are_proportional_and_never_empty() {
+        assert_eq!(part_sizes(3, DEFAULT_FRACTIONS), [1, 1, 1]);
+        assert_eq!(part_sizes(20, DEFAULT_FRACTIONS), [17, 1, 2]);
+        assert_eq!(part_sizes(100, DEFAULT_FRACTIONS), [85, 5, 10]);
+        for n in 3..60 {
+            let s = part_sizes(n, DEFAULT_FRACTIONS);
+            assert_eq!(s.iter().sum::<usize>(), n);
+            assert!(s.iter().all(|&k| k >= 1), "{n}: {s:?}");
+        }
+    }
+
+    fn names(prefix: &str, n: usize) -> Vec<String> {
+        (0..n).map(|i| format!("{prefix}{i:02}")).collect()
+    }
+
+    #[test]
+    fn folds_are_identity_disjoint_and_images_follow_the_targets() {
+        let s = Splits::new(&names("c", 24), &names("clip", 7), DEFAULT_FRACTIONS, 3).unwrap();
+        assert!(s.is_disjoint());
+        assert_eq!(
+            s,
+            Splits::new(&names("c", 24), &names("clip", 7), DEFAULT_FRACTIONS, 3).unwrap()
+        );
+        let all_c: usize = s.folds.iter().map(|f| f.characters.len()).sum();
+        let all_m: usize = s.folds.iter().map(|f| f.clips.len()).sum();
+        assert_eq!((all_c, all_m), (24, 7));
+        for f in &s.folds {
+            assert!(
+                !f.characters.is_empty() && !f.clips.is_empty(),
+                "{}",
+                f.name
+            );
+        }
+        // Images drawn as the render run would: fold first, then identities of that fold.
+        let mut rng = Rng::new(9);
+        let mut folds = Vec::new();
+        for _ in 0..20_000 {
+            let k = s.draw_fold(&mut rng);
+            let f = &s.folds[k];
+            let c = &f.characters[rng.below(f.characters.len() as u64) as usize];
+            let m = &f.clips[rng.below(f.clips.len() as u64) as usize];
+            assert_eq!(s.fold_of(c, m), Some(k));
+            folds.push(k);
+        }
+        let frac = image_fractions(&folds);
+        for k in 0..3 {
+            assert!((frac[k] - DEFAULT_FRACTIONS[k]).abs() < 0.01, "{frac:?}");
+        }
+        // Cross-fold pairs have no fold.
+        let (c0, m1) = (&s.folds[0].characters[0], &s.folds[1].clips[0]);
+        assert_eq!(s.fold_of(c0, m1), None);
+        let err = Splits::new(&names("c", 2), &names("m", 5), DEFAULT_FRACTIONS, 1).unwrap_err();
+        assert!(
+            err.to_string().contains("at least 3 distinct characters"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,15 @@
+//! The shared vocabulary of dihgen: what every later stage of the data flow speaks.
+//!
+//! - [`camera`]: the pinhole camera model (intrinsics, world-to-camera) and the paper's random
+//!   views; [`floor`]: the floor plane of a view.
+//! - [`label`]: the 17 keypoints and 16 limbs, and labelling from rendered buffers.
+//! - [`sample`]: the per-sample metadata written next to every depth image.
+//! - [`rng`]: seeded, splittable random streams (every sample owns one).
+//! - [`draw`]: the depth colormap shared by previews, overlays and the viewer.
+
+pub mod camera;
+pub mod draw;
+pub mod floor;
+pub mod label;
+pub mod rng;
+pub mod sample;

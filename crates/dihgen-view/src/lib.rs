@@ -1,0 +1,662 @@
+//! `dihgen view`: a local web viewer for QA of datasets and evaluation results.
+//!
+//! The server ([`http`]) answers a single-page front-end shipped in the binary (`web/view/`) and
+//! a small JSON API over the dataset's [`index`]: paged, filtered and sorted sample lists
+//! ([`query`]), dashboard statistics, each sample's JSON, and PNG renderings of samples
+//! ([`draw`]) made on demand from byte ranges of the tar shards and kept in a bounded cache.
+//! With a results folder ([`results`]) it adds predictions, per-image errors and the report.
+//!
+//! API (all GET; malformed or unknown parameters give 400, unknown ids or paths 404):
+//! - `/api/info`: dataset name, sample count, fold/character/clip names, the gallery's depth
+//!   range, what results are loaded;
+//! - `/api/samples?<filters>&sort=index|error|visible&offset=N&limit=N`: `{total, items}`;
+//! - `/api/stats?<filters>`: [`query::Stats`];
+//! - `/api/sample/<id>`: the sample JSON, its depth range, predictions and error counts;
+//! - `/api/report`: `report.json` of the results;
+//! - `/img/<id>.png?size=thumb|full&layers=<list>&scale=1..3`: a rendering;
+//! - `/files/data/<path>`, `/files/results/<path>`: files inside the two folders only.
+
+pub mod draw;
+pub mod preview;
+pub mod http;
+pub mod index;
+pub mod query;
+pub mod results;
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use anyhow::{anyhow, ensure, Context, Result};
+use serde_json::json;
+
+use draw::{Layers, Planes, Scene};
+use http::{Request, Response};
+use index::{Index, Span};
+use query::{BadRequest, Filter, Query, FILTER_PARAMS};
+use results::Results;
+
+const INDEX_HTML: &str = include_str!("../web/view/index.html");
+const APP_JS: &str = include_str!("../web/view/app.js");
+const STYLE_CSS: &str = include_str!("../web/view/style.css");
+
+/// Width of gallery thumbnails, pixels.
+pub const THUMB_WIDTH: u32 = 192;
+
+/// Bytes of rendered PNGs kept in memory.
+pub const CACHE_BYTES: usize = 48 << 20;
+
+/// Largest file served from `/files/...` (keeps memory bounded; shards are not downloads).
+pub const MAX_FILE_BYTES: u64 = 64 << 20;
+
+/// Largest page of `/api/samples`.
+pub const MAX_LIMIT: u64 = 500;
+
+/// Reads `span` (offset, length) of `path`.
+pub fn read_span(path: &Path, span: Span) -> Result<Vec<u8>> {
+    let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    f.seek(SeekFrom::Start(span[0]))
+        .with_context(|| format!("{}: seeking to {}", path.display(), span[0]))?;
+    let mut buf = vec![0; span[1] as usize];
+    f.read_exact(&mut buf).with_context(|| {
+        format!(
+            "{}: reading {} bytes at {} (shard changed since indexing?)",
+            path.display(),
+            span[1],
+            span[0]
+        )
+    })?;
+    Ok(buf)
+}
+
+/// Least-recently-used cache of rendered PNGs, bounded in bytes.
+struct PngCache {
+    map: BTreeMap<String, (u64, Arc<Vec<u8>>)>,
+    bytes: usize,
+    tick: u64,
+}
+
+impl PngCache {
+    fn get(&mut self, key: &str) -> Option<Arc<Vec<u8>>> {
+        self.tick += 1;
+        let tick = self.tick;
+        self.map.get_mut(key).map(|(t, v)| {
+            *t = tick;
+            v.clone()
+        })
+    }
+
+    fn put(&mut self, key: String, png: Arc<Vec<u8>>) {
+        self.tick += 1;
+        self.bytes += png.len();
+        if let Some((_, old)) = self.map.insert(key, (self.tick, png)) {
+            self.bytes -= old.len();
+        }
+        while self.bytes > CACHE_BYTES && self.map.len() > 1 {
+            let oldest = self
+                .map
+                .iter()
+                .min_by_key(|(_, (t, _))| *t)
+                .map(|(k, _)| k.clone())
+                .expect("non-empty cache");
+            if let Some((_, v)) = self.map.remove(&oldest) {
+                self.bytes -= v.len();
+            }
+        }
+    }
+}
+
+/// Outcome of a handler: a response, a client error (400) or a missing thing (404).
+enum Fail {
+    Bad(String),
+    NotFound(String),
+    Internal(anyhow::Error),
+}
+
+impl From<BadRequest> for Fail {
+    fn from(e: BadRequest) -> Fail {
+        Fail::Bad(e.0)
+    }
+}
+
+impl From<anyhow::Error> for Fail {
+    fn from(e: anyhow::Error) -> Fail {
+        Fail::Internal(e)
+    }
+}
+
+/// The viewer: a dataset's index, optional results, and the rendering cache.
+pub struct Viewer {
+    dir: PathBuf,
+    index: Index,
+    results: Option<Results>,
+    /// Depth range of the gallery's colormap, meters.
+    depth_range: [f32; 2],
+    cache: Mutex<PngCache>,
+}
+
+fn percentile(mut v: Vec<f32>, q: f32) -> Option<f32> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f32::total_cmp);
+    Some(v[((v.len() - 1) as f32 * q).round() as usize])
+}
+
+impl Viewer {
+    /// Opens a dataset (building or loading its cached index) and an optional results folder.
+    /// The flag tells whether the index was built rather than loaded.
+    pub fn open(dataset: &Path, results: Option<&Path>) -> Result<(Viewer, bool)> {
+        let (index, built) = Index::open(dataset)?;
+        let results = results
+            .map(|r| Results::load(r, &index, dataset))
+            .transpose()?;
+        Ok((Viewer::from_index(dataset, index, results), built))
+    }
+
+    /// A viewer over an index already in memory.
+    pub fn from_index(dir: &Path, index: Index, results: Option<Results>) -> Viewer {
+        let lo = percentile(
+            index
+                .entries
+                .iter()
+                .filter_map(|e| e.depth_m.map(|d| d[0]))
+                .collect(),
+            0.05,
+        );
+        let hi = percentile(
+            index
+                .entries
+                .iter()
+                .filter_map(|e| e.depth_m.map(|d| d[2]))
+                .collect(),
+            0.95,
+        );
+        let (lo, hi) = (lo.unwrap_or(0.5), hi.unwrap_or(8.0));
+        Viewer {
+            dir: dir.to_path_buf(),
+            index,
+            results,
+            depth_range: [lo, hi.max(lo + 0.1)],
+            cache: Mutex::new(PngCache {
+                map: BTreeMap::new(),
+                bytes: 0,
+                tick: 0,
+            }),
+        }
+    }
+
+    /// The index.
+    pub fn index(&self) -> &Index {
+        &self.index
+    }
+
+    /// Answers one request; never panics on bad input (errors map to 400/404/500).
+    pub fn handle(&self, req: &Request) -> Response {
+        match self.route(req) {
+            Ok(r) => r,
+            Err(Fail::Bad(m)) => Response::error(400, &m),
+            Err(Fail::NotFound(m)) => Response::error(404, &m),
+            Err(Fail::Internal(e)) => Response::error(500, &format!("{e:#}")),
+        }
+    }
+
+    fn route(&self, req: &Request) -> Result<Response, Fail> {
+        let q = Query::parse(&req.query)?;
+        let p = req.path.as_str();
+        let text = |ct: &'static str, s: &str| {
+            q.only(&[])?;
+            Ok(Response::ok(ct, s.as_bytes().to_vec()))
+        };
+        match p {
+            "/" | "/index.html" => text("text/html; charset=utf-8", INDEX_HTML),
+            "/app.js" => text("text/javascript; charset=utf-8", APP_JS),
+            "/style.css" => text("text/css; charset=utf-8", STYLE_CSS),
+            "/api/info" => {
+                q.only(&[])?;
+                self.info()
+            }
+            "/api/samples" => self.samples(&q),
+            "/api/stats" => {
+                q.only(&FILTER_PARAMS)?;
+                let ids = Filter::parse(&q, &self.index)?.select(&self.index);
+                json_response(&query::stats(&self.index, &ids))
+            }
+            "/api/report" => {
+                q.only(&[])?;
+                match self.results.as_ref().and_then(|r| r.report.as_ref()) {
+                    Some(r) => json_response(r),
+                    None => Err(Fail::NotFound("no report.json loaded".into())),
+                }
+            }
+            _ => {
+                if let Some(id) = p.strip_prefix("/api/sample/") {
+                    q.only(&[])?;
+                    self.sample(self.id(id)?)
+                } else if let Some(id) =
+                    p.strip_prefix("/img/").and_then(|s| s.strip_suffix(".png"))
+                {
+                    self.image(self.id(id)?, &q)
+                } else if let Some(rel) = p.strip_prefix("/files/data/") {
+                    q.only(&[])?;
+                    serve_file(&self.dir, rel)
+                } else if let Some(rel) = p.strip_prefix("/files/results/") {
+                    q.only(&[])?;
+                    match &self.results {
+                        Some(r) => serve_file(&r.dir, rel),
+                        None => Err(Fail::NotFound("no results loaded".into())),
+                    }
+                } else {
+                    Err(Fail::NotFound(format!("no such page {p:?}")))
+                }
+            }
+        }
+    }
+
+    fn id(&self, s: &str) -> Result<usize, Fail> {
+        let id: usize = s
+            .parse()
+            .map_err(|_| Fail::Bad(format!("sample id {s:?} is not a number")))?;
+        if id >= self.index.entries.len() {
+            return Err(Fail::NotFound(format!("no sample {id}")));
+        }
+        Ok(id)
+    }
+
+    fn info(&self) -> Result<Response, Fail> {
+        let r = self.results.as_ref();
+        json_response(&json!({
+            "name": self.index.name,
+            "samples": self.index.entries.len(),
+            "shards": self.index.shards.len(),
+            "folds": self.index.folds,
+            "characters": self.index.characters,
+            "clips": self.index.clips,
+            "depth_range": self.depth_range,
+            "layers": draw::LAYER_NAMES,
+            "results": {
+                "report": r.is_some_and(|r| r.report.is_some()),
+                "predictions": r.is_some_and(|r| r.predictions.is_some()),
+                "error_kappa": results::ERROR_KAPPA,
+            },
+        }))
+    }
+
+    fn error_of(&self, id: usize) -> Option<(u32, u32)> {
+        let m = self.results.as_ref()?.errors.get(id)?.as_ref()?;
+        Some((m.missed_total(), m.spurious_total()))
+    }
+
+    fn samples(&self, q: &Query) -> Result<Response, Fail> {
+        let mut allowed = FILTER_PARAMS.to_vec();
+        allowed.extend(["sort", "offset", "limit"]);
+        q.only(&allowed)?;
+        let mut ids = Filter::parse(q, &self.index)?.select(&self.index);
+        match q.str("sort").unwrap_or("index") {
+            "index" => {}
+            "error" => {
+                if self
+                    .results
+                    .as_ref()
+                    .is_none_or(|r| r.predictions.is_none())
+                {
+                    return Err(Fail::Bad(
+                        "sort=error needs --results with predictions".into(),
+                    ));
+                }
+                ids.sort_by_key(|&id| {
+                    let e = self
+                        .error_of(id as usize)
+                        .map_or(-1, |(m, s)| (m + s) as i64);
+                    (std::cmp::Reverse(e), id)
+                });
+            }
+            "visible" => ids.sort_by(|&a, &b| {
+                let f = |id: u32| self.index.entries[id as usize].visible_fraction();
+                f(a).total_cmp(&f(b)).then(a.cmp(&b))
+            }),
+            other => {
+                return Err(Fail::Bad(format!(
+                    "sort={other:?} (expected index, error or visible)"
+                )))
+            }
+        }
+        let offset = q.int("offset", 0, 0, u32::MAX as u64)? as usize;
+        let limit = q.int("limit", 48, 1, MAX_LIMIT)? as usize;
+        let items: Vec<_> = ids
+            .iter()
+            .skip(offset)
+            .take(limit)
+            .map(|&id| self.summary(id as usize))
+            .collect();
+        json_response(&json!({ "total": ids.len(), "offset": offset, "items": items }))
+    }
+
+    fn summary(&self, id: usize) -> serde_json::Value {
+        let e = &self.index.entries[id];
+        let ix = &self.index;
+        let names =
+            |f: &dyn Fn(&index::PersonEntry) -> String| e.people.iter().map(f).collect::<Vec<_>>();
+        json!({
+            "id": id,
+            "key": e.key,
+            "fold": e.fold.map(|f| ix.folds[f as usize].clone()),
+            "people": e.people.len(),
+            "visible": e.visible_fraction(),
+            "characters": names(&|p| ix.characters[p.character as usize].clone()),
+            "clips": names(&|p| ix.clips[p.clip as usize].clone()),
+            "height_px": e.people.iter().map(|p| p.height_px).collect::<Vec<_>>(),
+            "error": self.error_of(id).map(|(m, s)| json!({"missed": m, "spurious": s})),
+        })
+    }
+
+    fn sample(&self, id: usize) -> Result<Response, Fail> {
+        let e = &self.index.entries[id];
+        let path = self.dir.join(&self.index.shards[e.shard as usize]);
+        let raw = read_span(&path, e.json)?;
+        let meta: serde_json::Value = serde_json::from_slice(&raw)
+            .with_context(|| format!("{}: member {}.json", path.display(), e.key))?;
+        let r = self.results.as_ref();
+        let preds = r.and_then(|r| r.people(id)).map(|people| {
+            people
+                .iter()
+                .map(|p| {
+                    json!({
+                        "score": p.score,
+                        "keypoints": p.keypoints.iter().map(|k| k.map(|k| [k.x, k.y, k.score])).collect::<Vec<_>>(),
+                    })
+                })
+                .collect::<Vec<_>>()
+        });
+        let matching = r.and_then(|r| r.errors.get(id)).and_then(|m| m.as_ref());
+        json_response(&json!({
+            "summary": self.summary(id),
+            "shard": self.index.shards[e.shard as usize],
+            "depth_range": self.sample_range(id),
+            "person_depth_m": e.depth_m,
+            "camera_height": e.camera_height,
+            "persons": e.people.iter().map(|p| json!({
+                "distance_m": p.distance, "azimuth_deg": p.azimuth, "height_px": p.height_px,
+            })).collect::<Vec<_>>(),
+            "meta": meta,
+            "predictions": preds,
+            "match": matching,
+        }))
+    }
+
+    fn sample_range(&self, id: usize) -> [f32; 2] {
+        match self.index.entries[id].depth_m {
+            Some(d) => [d[0], d[2].max(d[0] + 0.1)],
+            None => self.depth_range,
+        }
+    }
+
+    fn image(&self, id: usize, q: &Query) -> Result<Response, Fail> {
+        q.only(&["size", "layers", "scale"])?;
+        let layers = match q.str("layers") {
+            Some(l) => Layers::parse(l)?,
+            None if q.has("layers") => Layers::parse("")?,
+            None => Layers::default_set(),
+        };
+        let thumb = match q.str("size").unwrap_or("thumb") {
+            "thumb" => true,
+            "full" => false,
+            s => return Err(Fail::Bad(format!("size={s:?} (expected thumb or full)"))),
+        };
+        let scale = q.int("scale", 1, 1, 3)? as u32;
+        let key = format!("{id}/{thumb}/{scale}/{}", layers.key());
+        if let Some(png) = self
+            .cache
+            .lock()
+            .map_err(|_| anyhow!("cache lock"))?
+            .get(&key)
+        {
+            return Ok(png_response(png.as_ref().clone()));
+        }
+        let png = Arc::new(self.render(id, layers, thumb, scale)?);
+        self.cache
+            .lock()
+            .map_err(|_| anyhow!("cache lock"))?
+            .put(key, png.clone());
+        Ok(png_response(png.as_ref().clone()))
+    }
+
+    /// Renders sample `id` to PNG bytes.
+    pub fn render(&self, id: usize, layers: Layers, thumb: bool, scale: u32) -> Result<Vec<u8>> {
+        let e = &self.index.entries[id];
+        let path = self.dir.join(&self.index.shards[e.shard as usize]);
+        let meta = results::read_meta(&self.index, &self.dir, id)?;
+        let depth = dihgen_format::shard::decode_depth_png(&read_span(&path, e.depth)?)
+            .with_context(|| format!("{}: member {}.depth.png", path.display(), e.key))?;
+        let mask = dihgen_format::shard::decode_mask_png(&read_span(&path, e.mask)?)
+            .with_context(|| format!("{}: member {}.mask.png", path.display(), e.key))?;
+        ensure!(
+            (depth.width, depth.height) == (mask.width, mask.height),
+            "{}: sample {}: depth and mask sizes differ",
+            path.display(),
+            e.key
+        );
+        let (w, h) = (depth.width, depth.height);
+        let (ow, oh, range) = if thumb {
+            let oh = ((h as f32 * THUMB_WIDTH as f32 / w as f32).round() as u32).max(1);
+            (THUMB_WIDTH, oh, self.depth_range)
+        } else {
+            (w * scale, h * scale, self.sample_range(id))
+        };
+        let scene = Scene {
+            planes: Planes {
+                width: w,
+                height: h,
+                depth_mm: &depth.data,
+                mask: &mask.data,
+            },
+            meta: &meta,
+            predictions: self.results.as_ref().and_then(|r| r.people(id)),
+            range,
+        };
+        draw::draw(&scene, layers, ow, oh).png()
+    }
+}
+
+fn json_response<T: serde::Serialize>(v: &T) -> Result<Response, Fail> {
+    let body = serde_json::to_vec(v).map_err(|e| Fail::Internal(e.into()))?;
+    Ok(Response::ok("application/json", body))
+}
+
+fn png_response(body: Vec<u8>) -> Response {
+    Response {
+        cacheable: true,
+        ..Response::ok("image/png", body)
+    }
+}
+
+fn serve_file(root: &Path, rel: &str) -> Result<Response, Fail> {
+    let path = http::resolve_within(root, rel)
+        .ok_or_else(|| Fail::NotFound(format!("no file {rel:?} in the served folder")))?;
+    let len = std::fs::metadata(&path)
+        .with_context(|| format!("reading {}", path.display()))?
+        .len();
+    if len > MAX_FILE_BYTES {
+        return Err(Fail::NotFound(format!(
+            "{rel:?} is {len} bytes; the viewer serves files up to {MAX_FILE_BYTES} bytes"
+        )));
+    }
+    let body = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(Response::ok(http::content_type(&path), body))
+}
+
+/// Settings of `dihgen view`.
+#[derive(Debug, Clone)]
+pub struct ViewOptions {
+    pub dataset: PathBuf,
+    pub results: Option<PathBuf>,
+    pub host: String,
+    /// 0 picks a free port.
+    pub port: u16,
+    pub workers: usize,
+}
+
+/// Opens the dataset, binds the server, prints the URL and serves until killed.
+pub fn serve(opts: &ViewOptions) -> Result<()> {
+    let t0 = Instant::now();
+    let (viewer, built) = Viewer::open(&opts.dataset, opts.results.as_deref())?;
+    let listener = TcpListener::bind((opts.host.as_str(), opts.port))
+        .with_context(|| format!("binding {}:{}", opts.host, opts.port))?;
+    let addr = listener.local_addr()?;
+    eprintln!(
+        "{} {} samples of {} in {:.2} s",
+        if built {
+            "indexed"
+        } else {
+            "loaded the index of"
+        },
+        viewer.index.entries.len(),
+        opts.dataset.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    let host = if addr.ip().is_unspecified() {
+        "127.0.0.1".to_string()
+    } else {
+        addr.ip().to_string()
+    };
+    println!("dihgen view: serving on http://{host}:{}/", addr.port());
+    use std::io::Write;
+    std::io::stdout().flush()?;
+    let viewer = Arc::new(viewer);
+    http::serve(
+        listener,
+        opts.workers,
+        Arc::new(move |req: &Request| viewer.handle(req)),
+    )?;
+    Ok(())
+}
+
+/// Timings of `dihgen bench view`, seconds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchView {
+    pub samples: usize,
+    pub index_bytes: u64,
+    /// Reading and checking the cached index.
+    pub load_s: f64,
+    /// Building the viewer and answering `/api/info` and the first gallery page.
+    pub first_page_s: f64,
+}
+
+impl std::fmt::Display for BenchView {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "view: {} samples, index {:.1} MB: load {:.3} s + first page {:.3} s = open {:.3} s",
+            self.samples,
+            self.index_bytes as f64 / 1e6,
+            self.load_s,
+            self.first_page_s,
+            self.load_s + self.first_page_s
+        )
+    }
+}
+
+/// Writes a synthetic index of `samples` entries, then times opening it and serving the first
+/// gallery page (the viewer's start-up on a dataset of that size with its index cached).
+pub fn bench(samples: usize) -> Result<BenchView> {
+    let dir = tempfile::tempdir()?;
+    let path = index::cache_path(dir.path());
+    Index::synthetic(samples).save(&path)?;
+    let index_bytes = std::fs::metadata(&path)?.len();
+    let t0 = Instant::now();
+    let index = Index::load(&path)?;
+    let load_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let viewer = Viewer::from_index(dir.path(), index, None);
+    for target in ["/api/info", "/api/samples?offset=0&limit=48"] {
+        let (path, query) = target.split_once('?').unwrap_or((target, ""));
+        let resp = viewer.handle(&Request {
+            method: "GET".into(),
+            path: path.into(),
+            query: query.into(),
+        });
+        ensure!(
+            resp.status == 200,
+            "{target}: {}",
+            String::from_utf8_lossy(&resp.body)
+        );
+    }
+    Ok(BenchView {
+        samples,
+        index_bytes,
+        load_s,
+        first_page_s: t1.elapsed().as_secs_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn get(v: &Viewer, target: &str) -> Response {
+        let (path, query) = target.split_once('?').unwrap_or((target, ""));
+        v.handle(&Request {
+            method: "GET".into(),
+            path: path.into(),
+            query: query.into(),
+        })
+    }
+
+    #[test]
+    fn handler_answers_every_request_with_a_status() {
+        let dir = tempfile::tempdir().unwrap();
+        index::tests::tiny_dataset(dir.path());
+        let (v, built) = Viewer::open(dir.path(), None).unwrap();
+        assert!(built);
+        for (target, status) in [
+            ("/", 200),
+            ("/app.js", 200),
+            ("/api/info", 200),
+            ("/api/samples?fold=train", 200),
+            ("/api/samples?sort=visible&limit=1", 200),
+            ("/api/stats?character=bob", 200),
+            ("/api/sample/2", 200),
+            (
+                "/img/1.png?size=full&layers=depth,mask,outline,keypoints,limbs,bbox,parts",
+                200,
+            ),
+            ("/img/2.png?layers=", 200),
+            ("/files/data/manifest.json", 200),
+            ("/api/samples?sort=error", 400),
+            ("/api/samples?offset=1e3", 400),
+            ("/api/sample/3", 404),
+            ("/api/sample/18446744073709551616", 400),
+            ("/api/report", 404),
+            ("/files/results/report.json", 404),
+            ("/files/data/.%2e/x", 404),
+            ("/img/1.png?layers=%", 400),
+            ("/nothing", 404),
+        ] {
+            let r = get(&v, target);
+            assert_eq!(
+                r.status,
+                status,
+                "{target}: {}",
+                String::from_utf8_lossy(&r.body)
+            );
+        }
+        let page: serde_json::Value =
+            serde_json::from_slice(&get(&v, "/api/samples?sort=visible").body).unwrap();
+        let ids: Vec<u64> = page["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["id"].as_u64().unwrap())
+            .collect();
+        assert_eq!(ids, [2, 1, 0]);
+        // Rendering is cached: the same request gives the same bytes.
+        let a = get(&v, "/img/0.png?size=full&scale=2").body;
+        assert_eq!(a, get(&v, "/img/0.png?size=full&scale=2").body);
+        let img = image::load_from_memory(&a).unwrap();
+        assert_eq!((img.width(), img.height()), (16, 12));
+    }
+}
