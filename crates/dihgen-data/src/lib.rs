@@ -6,6 +6,7 @@ pub mod augment;
 pub mod background;
 pub mod composite;
 pub mod inpaint;
+pub mod loader;
 pub mod maps;
 pub mod noise;
 pub mod pipeline;

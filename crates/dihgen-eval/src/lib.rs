@@ -1,9 +1,12 @@
 //! Evaluation: [`predictions`] (the pose results file), [`associate`] (part association with
 //! PAFs), [`metrics`] (the paper's precision/recall protocol), [`report`] and [`plot`] (tables
-//! and figures), [`coco`] (export) and [`overlay`] (skeletons drawn on depth).
+//! and figures), [`coco`] (export) and [`overlay`] (skeletons drawn on depth); [`infer`] runs a
+//! network behind its [`infer::Engine`] trait over frames and datasets, and [`fps`] times it.
 
 pub mod associate;
 pub mod coco;
+pub mod fps;
+pub mod infer;
 pub mod metrics;
 pub mod overlay;
 pub mod plot;

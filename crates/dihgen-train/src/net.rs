@@ -3,33 +3,13 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use serde::{Deserialize, Serialize};
 use tch::nn;
 use tch::Tensor;
 
+pub use dihgen_model::Arch;
+
 use crate::cpm::Cpm;
 use crate::rpm::{Rpm, StageOutputs};
-
-/// Network architecture.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Arch {
-    /// Residual Pose Machines (configurable width).
-    Rpm,
-    /// The CPM baseline on VGG-19 (128-channel stages; width is ignored).
-    Cpm,
-}
-
-impl std::str::FromStr for Arch {
-    type Err = anyhow::Error;
-    fn from_str(s: &str) -> anyhow::Result<Self> {
-        match s {
-            "rpm" => Ok(Arch::Rpm),
-            "cpm" => Ok(Arch::Cpm),
-            _ => anyhow::bail!("unknown architecture {s:?} (expected rpm or cpm)"),
-        }
-    }
-}
 
 /// A constructed network.
 #[derive(Debug)]

@@ -1,17 +1,19 @@
 //! `dihgen infer` and `dihgen eval --model/--compare`: poses from depth frames with a trained
-//! checkpoint, and the paper's evaluation of checkpoints on a labelled dataset.
+//! model, and the paper's evaluation of models on a labelled dataset. The network runs behind the
+//! [`Engine`] trait (`dihgen_train::engine::TorchEngine` runs libtorch checkpoints); everything
+//! around it, from reading frames to writing reports, is here.
 //!
 //! Inputs are dihgen dataset folders (with `manifest.json`), 16-bit millimeter depth PNG files
 //! (0 = no data), float32 meter depth EXR files (one channel, as `render --depth-exr` and the
 //! background folders write them; converted to millimeters with `shard::depth_m_to_mm`), or
 //! folders of such files (their `*.png` and `*.exr` files, sorted by name). Each frame is
 //! optionally inpainted (`--inpaint`: `inpaint::inpaint_depth_mm`, 0 and 65535 missing, radius 3),
-//! preprocessed exactly as in training (`train::depth_input`: resized to the network input, depth
-//! clipped and scaled), run through the network (eval mode, no gradients, `batch` frames at a
+//! preprocessed exactly as in training (`dihgen_data::loader::depth_input`: resized to the network input, depth
+//! clipped and scaled), run through the engine (`batch` frames at a
 //! time), and the last stage's maps are associated into people (`associate::Associator`).
 //!
 //! Sizes: all frames of one run must have the same size, and its aspect ratio must be within 5 %
-//! of the network input's (`input_width / input_height` of the checkpoint's training config);
+//! of the network input's ([`Engine::input`]);
 //! otherwise the run stops with an error naming the file and both sizes, since resizing would
 //! distort the people.
 //!
@@ -34,19 +36,18 @@ use std::time::Instant;
 
 use anyhow::{bail, ensure, Context, Result};
 use serde::Serialize;
-use tch::{nn, Device, Kind, Tensor};
 
-use dihgen_eval::associate::{AssociationConfig, Associator, Maps};
-use crate::fps::{self, FpsConfig};
 use dihgen_data::inpaint::{self, InpaintOptions};
+use dihgen_data::loader::depth_input;
 use dihgen_data::maps;
-use dihgen_eval::metrics::{self, EvalConfig, Report};
-use crate::net::{self, Arch, Net};
-use dihgen_eval::predictions::{self, PredictedPerson, Predictions};
-use dihgen_eval::report::{self, ResultsTable, TableRow};
-use dihgen_types::sample::SampleMeta;
 use dihgen_format::shard::{self, Dataset, Plane};
-use crate::train::{self, DeviceChoice, TrainConfig};
+use dihgen_types::sample::SampleMeta;
+
+use crate::associate::{AssociationConfig, Associator, Maps};
+use crate::fps::{self, FpsConfig, FpsReport};
+use crate::metrics::{self, EvalConfig, Report};
+use crate::predictions::{self, PredictedPerson, Predictions};
+use crate::report::{self, ResultsTable, TableRow};
 
 /// Network stride (input pixels per map cell).
 const STRIDE: u32 = 8;
@@ -54,12 +55,58 @@ const STRIDE: u32 = 8;
 /// Largest relative difference between the aspect ratios of the images and the network input.
 pub const MAX_ASPECT_MISMATCH: f64 = 0.05;
 
-/// How frames are turned into people: device, checks, preprocessing, association.
+/// The network input an engine expects.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputSpec {
+    pub width: u32,
+    pub height: u32,
+    /// Depth clip (meters): [0, max_depth_m] maps linearly to [−0.5, 0.5].
+    pub max_depth_m: f32,
+}
+
+/// The last stage's maps of a batch on the host, channel-major per image: `parts` holds
+/// `n × 17 × height × width` values, `pafs` `n × 32 × height × width`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageMaps {
+    pub parts: Vec<f32>,
+    pub pafs: Vec<f32>,
+    pub width: usize,
+    pub height: usize,
+}
+
+/// What the results table says about a model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelInfo {
+    /// "RPM-2S", "CPM-1S", ...
+    pub architecture: String,
+    pub stages: usize,
+    /// RPM's width (None for CPM).
+    pub width: Option<i64>,
+    /// How the network was initialised before training (see `report::TableRow`).
+    pub initialisation: String,
+    /// Trainable parameters.
+    pub parameters: i64,
+}
+
+/// A loaded pose network: what runs the forward pass.
+pub trait Engine {
+    /// The model file, for messages.
+    fn path(&self) -> &Path;
+    /// The network input (the training config's size and depth clip).
+    fn input(&self) -> InputSpec;
+    /// The last stage's maps of `n` stacked inputs of [`Engine::input`]'s size.
+    fn forward(&self, input: &[f32], n: usize) -> Result<StageMaps>;
+    /// Where the network runs, for summaries ("CPU: ...", "CUDA 0: ...").
+    fn device(&self) -> String;
+    /// The paper's FPS protocol on this network.
+    fn time_forward(&self, config: &FpsConfig) -> Result<FpsReport>;
+    /// Architecture, initialisation and size for the results table.
+    fn info(&self) -> ModelInfo;
+}
+
+/// How frames are turned into people around the engine: preprocessing, batching, association.
 #[derive(Debug, Clone)]
-pub struct EngineOptions {
-    pub device: DeviceChoice,
-    /// The architecture the caller expects the checkpoint to hold (`--arch`), if any.
-    pub expect_arch: Option<Arch>,
+pub struct RunOptions {
     pub association: AssociationConfig,
     /// Inpaint missing depth before the network.
     pub inpaint: bool,
@@ -67,11 +114,9 @@ pub struct EngineOptions {
     pub batch: usize,
 }
 
-impl Default for EngineOptions {
+impl Default for RunOptions {
     fn default() -> Self {
         Self {
-            device: DeviceChoice::Auto,
-            expect_arch: None,
             association: AssociationConfig::default(),
             inpaint: false,
             batch: 1,
@@ -79,50 +124,29 @@ impl Default for EngineOptions {
     }
 }
 
-/// What `infer` reads, runs and writes.
+/// What `infer` reads and writes.
 #[derive(Debug, Clone)]
 pub struct InferOptions {
-    /// Checkpoint written by `dihgen train`.
-    pub model: PathBuf,
     /// Dataset folders, depth PNG/EXR files, or folders of them.
     pub inputs: Vec<PathBuf>,
     /// Output folder (created).
     pub out: PathBuf,
-    pub device: DeviceChoice,
-    pub association: AssociationConfig,
     /// Also write `<out>/images/<key>.json` per frame.
     pub per_image_json: bool,
     /// Also write `<out>/overlay/<key>.png` per frame.
     pub overlay: bool,
-    pub inpaint: bool,
-    pub batch: usize,
-    pub expect_arch: Option<Arch>,
+    pub run: RunOptions,
 }
 
 impl InferOptions {
-    /// Options with the default device (auto), association and per-image files, batch 1.
-    pub fn new(model: PathBuf, inputs: Vec<PathBuf>, out: PathBuf) -> Self {
+    /// Options with the default association and per-image files, batch 1.
+    pub fn new(inputs: Vec<PathBuf>, out: PathBuf) -> Self {
         Self {
-            model,
             inputs,
             out,
-            device: DeviceChoice::Auto,
-            association: AssociationConfig::default(),
             per_image_json: true,
             overlay: false,
-            inpaint: false,
-            batch: 1,
-            expect_arch: None,
-        }
-    }
-
-    fn engine(&self) -> EngineOptions {
-        EngineOptions {
-            device: self.device,
-            expect_arch: self.expect_arch,
-            association: self.association.clone(),
-            inpaint: self.inpaint,
-            batch: self.batch,
+            run: RunOptions::default(),
         }
     }
 }
@@ -165,132 +189,6 @@ struct Frame {
     depth: Plane<u16>,
 }
 
-/// A loaded network with its preprocessing settings and the association.
-pub struct Engine {
-    net: Net,
-    _vs: nn::VarStore,
-    state: train::CheckpointState,
-    path: PathBuf,
-    device: Device,
-    parameters: i64,
-    associator: Associator,
-    inpaint: bool,
-    batch: usize,
-}
-
-impl Engine {
-    /// Loads a checkpoint. Errors name the file: unreadable or foreign files, tensors that do not
-    /// fit the checkpoint's own recorded network (name and shapes), another architecture than
-    /// `expect_arch`.
-    pub fn load(path: &Path, options: &EngineOptions) -> Result<Self> {
-        ensure!(options.batch >= 1, "batch must be at least 1");
-        let device = options.device.device()?;
-        let (vs, net, state) = train::load_net(path, device)
-            .with_context(|| format!("{} is not a usable dihgen checkpoint", path.display()))?;
-        let c = &state.config;
-        if let Some(want) = options.expect_arch {
-            if want != c.arch {
-                bail!(
-                    "checkpoint {} holds a {} network (its training config), not {:?} as asked \
-                     (--arch {})",
-                    path.display(),
-                    report::architecture_name(arch_name(c.arch), c.stages),
-                    want,
-                    arch_name(want)
-                );
-            }
-        }
-        Ok(Self {
-            parameters: net::parameter_count(&vs),
-            net,
-            _vs: vs,
-            state,
-            path: path.to_path_buf(),
-            device,
-            associator: Associator::new(options.association.clone()),
-            inpaint: options.inpaint,
-            batch: options.batch,
-        })
-    }
-
-    /// The checkpoint's training config (architecture, input size, depth clip).
-    pub fn config(&self) -> &TrainConfig {
-        &self.state.config
-    }
-
-    /// Trainable parameters of the network.
-    pub fn parameters(&self) -> i64 {
-        self.parameters
-    }
-
-    pub fn net(&self) -> &Net {
-        &self.net
-    }
-
-    pub fn device(&self) -> Device {
-        self.device
-    }
-
-    /// How the network was initialised before training (see `report::TableRow`).
-    pub fn initialisation(&self) -> String {
-        let c = self.config();
-        let name = |p: &Path| {
-            p.file_name()
-                .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into())
-        };
-        let mut parts = Vec::new();
-        if let (Arch::Cpm, Some(v)) = (c.arch, &c.vgg_weights) {
-            parts.push(format!("VGG-19 weights ({})", name(v)));
-        }
-        if let Some(f) = &c.init_from {
-            parts.push(format!("from {}", report::model_label(f)));
-        }
-        if parts.is_empty() {
-            "scratch".into()
-        } else {
-            parts.join(", then ")
-        }
-    }
-
-    /// Last-stage (part maps, PAFs) of `n` stacked inputs on the host, channel-major per image,
-    /// and the map size.
-    fn forward(&self, input: &[f32], n: usize) -> Result<(Vec<f32>, Vec<f32>, usize, usize)> {
-        let c = self.config();
-        let (w, h) = (c.input_width, c.input_height);
-        let x = Tensor::from_slice(input)
-            .view([n as i64, 1, h as i64, w as i64])
-            .to_device(self.device);
-        let (paf, heat) = tch::no_grad(|| self.net.forward(&x, false))
-            .pop()
-            .context("the network has no stages")?;
-        let (mw, mh) = maps::output_size(w, h, STRIDE);
-        let host = |t: Tensor, what: &str, channels: usize| -> Result<Vec<f32>> {
-            let t = t.to_device(Device::Cpu).to_kind(Kind::Float).contiguous();
-            let expect = n * channels * mw * mh;
-            let v = Vec::<f32>::try_from(t.flatten(0, -1))
-                .with_context(|| format!("reading the network's {what}"))?;
-            if v.len() != expect {
-                bail!(
-                    "the network's {what} hold {} values, expected {expect} ({n} × {channels} × \
-                     {mh} × {mw})",
-                    v.len()
-                );
-            }
-            Ok(v)
-        };
-        let heat = host(heat, "part maps", maps::HEATMAPS)?;
-        let paf = host(paf, "affinity fields", maps::PAFS)?;
-        Ok((heat, paf, mw, mh))
-    }
-}
-
-fn arch_name(a: Arch) -> &'static str {
-    match a {
-        Arch::Rpm => "rpm",
-        Arch::Cpm => "cpm",
-    }
-}
-
 /// Timings and counts of a run.
 #[derive(Default)]
 struct RunStats {
@@ -315,7 +213,10 @@ type Sink<'s> = dyn FnMut(&Frame, Vec<PredictedPerson>) -> Result<()> + 's;
 
 /// Pushes frames through an engine in batches; checks sizes (see the module doc).
 struct Runner<'e> {
-    engine: &'e Engine,
+    engine: &'e dyn Engine,
+    associator: Associator,
+    inpaint: bool,
+    batch: usize,
     pending: Vec<Prepared>,
     first: Option<(u32, u32, String)>,
     keys: BTreeMap<String, String>,
@@ -323,14 +224,18 @@ struct Runner<'e> {
 }
 
 impl<'e> Runner<'e> {
-    fn new(engine: &'e Engine) -> Self {
-        Self {
+    fn new(engine: &'e dyn Engine, options: &RunOptions) -> Result<Self> {
+        ensure!(options.batch >= 1, "batch must be at least 1");
+        Ok(Self {
             engine,
+            associator: Associator::new(options.association.clone()),
+            inpaint: options.inpaint,
+            batch: options.batch,
             pending: Vec::new(),
             first: None,
             keys: BTreeMap::new(),
             stats: RunStats::default(),
-        }
+        })
     }
 
     fn check_size(&mut self, frame: &Frame) -> Result<()> {
@@ -346,8 +251,8 @@ impl<'e> Runner<'e> {
                 }
             }
             None => {
-                let c = self.engine.config();
-                let (iw, ih) = (c.input_width, c.input_height);
+                let c = self.engine.input();
+                let (iw, ih) = (c.width, c.height);
                 let ratio = (w as f64 / h as f64) / (iw as f64 / ih as f64);
                 if (ratio - 1.0).abs() > MAX_ASPECT_MISMATCH {
                     bail!(
@@ -356,7 +261,7 @@ impl<'e> Runner<'e> {
                          {:.0} %",
                         frame.source,
                         w as f64 / h as f64,
-                        self.engine.path.display(),
+                        self.engine.path().display(),
                         iw as f64 / ih as f64,
                         100.0 * MAX_ASPECT_MISMATCH
                     );
@@ -378,9 +283,9 @@ impl<'e> Runner<'e> {
             );
         }
         self.check_size(&frame)?;
-        let c = self.engine.config();
-        let (iw, ih) = (c.input_width, c.input_height);
-        if self.engine.inpaint {
+        let c = self.engine.input();
+        let (iw, ih) = (c.width, c.height);
+        if self.inpaint {
             let d = &mut frame.depth;
             inpaint::inpaint_depth_mm(
                 &mut d.data,
@@ -392,15 +297,13 @@ impl<'e> Runner<'e> {
             .with_context(|| format!("{}: inpainting", frame.source))?;
         }
         let mut input = vec![0f32; iw as usize * ih as usize];
-        train::depth_input(&frame.depth, iw, ih, c.max_depth_m, 0.0, &mut input, |_| {
-            false
-        });
+        depth_input(&frame.depth, iw, ih, c.max_depth_m, 0.0, &mut input, |_| false);
         self.pending.push(Prepared {
             frame,
             input,
             pre_s: decode_s + t0.elapsed().as_secs_f64(),
         });
-        if self.pending.len() >= self.engine.batch {
+        if self.pending.len() >= self.batch {
             self.flush(sink)?;
         }
         Ok(())
@@ -412,11 +315,16 @@ impl<'e> Runner<'e> {
         }
         let batch = std::mem::take(&mut self.pending);
         let n = batch.len();
-        let c = self.engine.config();
-        let (iw, ih) = (c.input_width, c.input_height);
+        let c = self.engine.input();
+        let (iw, ih) = (c.width, c.height);
         let t1 = Instant::now();
         let input: Vec<f32> = batch.iter().flat_map(|p| p.input.iter().copied()).collect();
-        let (heat, paf, mw, mh) = self
+        let StageMaps {
+            parts: heat,
+            pafs: paf,
+            width: mw,
+            height: mh,
+        } = self
             .engine
             .forward(&input, n)
             .with_context(|| format!("{}: forward pass", batch[0].frame.source))?;
@@ -432,7 +340,6 @@ impl<'e> Runner<'e> {
                 pafs: &paf[i * np..(i + 1) * np],
             };
             let mut found = self
-                .engine
                 .associator
                 .run(&m, fw, fh)
                 .with_context(|| format!("{}: association", p.frame.source))?;
@@ -572,7 +479,7 @@ impl Collector {
         }
         if let Some(dir) = &self.overlay_dir {
             let path = dir.join(format!("{}.png", frame.key));
-            let png = dihgen_eval::overlay::overlay_png(&frame.depth, &people)
+            let png = crate::overlay::overlay_png(&frame.depth, &people)
                 .with_context(|| format!("{}: overlay", frame.source))?;
             shard::write_atomic(&path, &png)
                 .with_context(|| format!("writing {}", path.display()))?;
@@ -594,7 +501,7 @@ impl Collector {
     }
 }
 
-fn summary(stats: &mut RunStats, engine: &Engine, files: (PathBuf, PathBuf)) -> InferSummary {
+fn summary(stats: &mut RunStats, engine: &dyn Engine, files: (PathBuf, PathBuf)) -> InferSummary {
     let frames = stats.frames;
     let per = |t: f64| {
         if frames == 0 {
@@ -613,7 +520,7 @@ fn summary(stats: &mut RunStats, engine: &Engine, files: (PathBuf, PathBuf)) -> 
         people: stats.people,
         predictions: files.0,
         coco_results: files.1,
-        device: fps::device_description(engine.device),
+        device: engine.device(),
         preprocess_ms: per(stats.pre_s),
         forward_ms: per(stats.fwd_s),
         association_ms: per(stats.assoc_s),
@@ -627,9 +534,8 @@ fn summary(stats: &mut RunStats, engine: &Engine, files: (PathBuf, PathBuf)) -> 
     }
 }
 
-/// Runs the model on every input frame and writes the outputs (see the module doc).
-pub fn infer(options: &InferOptions) -> Result<InferSummary> {
-    let engine = Engine::load(&options.model, &options.engine())?;
+/// Runs the engine on every input frame and writes the outputs (see the module doc).
+pub fn infer(engine: &dyn Engine, options: &InferOptions) -> Result<InferSummary> {
     let sources = sources(&options.inputs)?;
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("creating {}", options.out.display()))?;
@@ -638,7 +544,7 @@ pub fn infer(options: &InferOptions) -> Result<InferSummary> {
         options.overlay.then(|| options.out.join("overlay")),
     )?;
     let mut sink = |f: &Frame, p: Vec<PredictedPerson>| collector.add(f, p);
-    let mut runner = Runner::new(&engine);
+    let mut runner = Runner::new(engine, &options.run)?;
     let mut next_id = 1u64;
     for source in &sources {
         match source {
@@ -663,7 +569,7 @@ pub fn infer(options: &InferOptions) -> Result<InferSummary> {
     }
     let mut stats = runner.finish(&mut sink)?;
     let files = collector.write(&options.out)?;
-    Ok(summary(&mut stats, &engine, files))
+    Ok(summary(&mut stats, engine, files))
 }
 
 fn dataset_frame(dir: &Path, r: shard::SampleRecord, image_id: u64) -> Frame {
@@ -685,7 +591,7 @@ fn dataset_frame(dir: &Path, r: shard::SampleRecord, image_id: u64) -> Frame {
 pub struct EvalModelOptions {
     /// Labelled dihgen dataset.
     pub data: PathBuf,
-    pub engine: EngineOptions,
+    pub run: RunOptions,
     pub fps: FpsConfig,
     pub eval: EvalConfig,
 }
@@ -696,23 +602,23 @@ pub fn is_evaluated(meta: &SampleMeta) -> bool {
     meta.fold.as_deref().is_none_or(|f| f == "test")
 }
 
-/// Evaluates one checkpoint on `options.data` (see `is_evaluated`) with the paper's protocol,
+/// Evaluates one model on `options.data` (see `is_evaluated`) with the paper's protocol,
 /// writing into `out`: predictions.json, results_coco.json (ids of `dihgen export coco`), the
 /// report files of `metrics::Report::write`, and `fps.json`; returns the report and the
-/// checkpoint's row of the results table.
+/// model's row of the results table.
 pub fn eval_model(
-    model: &Path,
+    engine: &dyn Engine,
     options: &EvalModelOptions,
     out: &Path,
 ) -> Result<(Report, TableRow)> {
-    let engine = Engine::load(model, &options.engine)?;
+    let model = engine.path();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let dir = &options.data;
     let dataset = Dataset::open(dir)?;
     let mut collector = Collector::new(None, None)?;
     let mut metas = Vec::new();
     let mut sink = |f: &Frame, p: Vec<PredictedPerson>| collector.add(f, p);
-    let mut runner = Runner::new(&engine);
+    let mut runner = Runner::new(engine, &options.run)?;
     let mut t0 = Instant::now();
     for (i, record) in dataset.samples().enumerate() {
         let r = record.with_context(|| format!("reading dataset {}", dir.display()))?;
@@ -732,25 +638,26 @@ pub fn eval_model(
     );
     let mut stats = runner.finish(&mut sink)?;
     let files = collector.write(out)?;
-    let run = summary(&mut stats, &engine, files);
+    let run = summary(&mut stats, engine, files);
     let report = metrics::evaluate(&metas, &collector.predictions, &options.eval)
         .with_context(|| format!("evaluating {} on {}", model.display(), dir.display()))?;
     report.write(out)?;
-    let timing = fps::forward_fps(engine.net(), engine.device(), &options.fps)
+    let timing = engine
+        .time_forward(&options.fps)
         .with_context(|| format!("timing {}", model.display()))?;
     let fps_path = out.join("fps.json");
     let json = serde_json::json!({ "forward": &timing, "run": &run });
     shard::write_atomic(&fps_path, serde_json::to_string_pretty(&json)?.as_bytes())
         .with_context(|| format!("writing {}", fps_path.display()))?;
-    let c = engine.config();
+    let info = engine.info();
     let row = TableRow {
         model: report::model_label(model),
         checkpoint: model.display().to_string(),
-        architecture: report::architecture_name(arch_name(c.arch), c.stages),
-        stages: c.stages,
-        width: (c.arch == Arch::Rpm).then_some(c.width),
-        initialisation: engine.initialisation(),
-        parameters: engine.parameters(),
+        architecture: info.architecture,
+        stages: info.stages,
+        width: info.width,
+        initialisation: info.initialisation,
+        parameters: info.parameters,
         fps: timing.fps,
         forward_median_ms: timing.median_ms,
         end_to_end_fps: run.end_to_end_fps,
@@ -762,11 +669,12 @@ pub fn eval_model(
     Ok((report, row))
 }
 
-/// `dihgen eval --model A [--compare B C ...]`: evaluates each checkpoint into its own folder of
-/// `out` (`out` itself for a single model, else `out/<label>`, with `-2`, `-3`, ... for repeated
-/// labels) and writes the results table (`table.md`, `table.json`) into `out`.
+/// `dihgen eval --model A [--compare B C ...]`: evaluates each model (loaded by `load`) into its
+/// own folder of `out` (`out` itself for a single model, else `out/<label>`, with `-2`, `-3`,
+/// ... for repeated labels) and writes the results table (`table.md`, `table.json`) into `out`.
 pub fn eval_models(
     models: &[PathBuf],
+    load: &mut dyn FnMut(&Path) -> Result<Box<dyn Engine>>,
     options: &EvalModelOptions,
     out: &Path,
 ) -> Result<ResultsTable> {
@@ -786,7 +694,8 @@ pub fn eval_models(
             }
             out.join(name)
         };
-        rows.push(eval_model(model, options, &dir)?.1);
+        let engine = load(model)?;
+        rows.push(eval_model(engine.as_ref(), options, &dir)?.1);
     }
     let table = ResultsTable {
         dataset: options.data.display().to_string(),

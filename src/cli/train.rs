@@ -1,0 +1,138 @@
+//! `dihgen train` and `dihgen model summary` (libtorch, feature `train`), and the training
+//! settings shared with `dihgen bench train|loader`.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Args, Subcommand};
+
+use dihgen_model::config::TrainConfig;
+
+/// Training settings: a TOML file, overridden by flags.
+#[derive(Args)]
+pub struct TrainArgs {
+    /// TOML training config (see docs/training.md).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Training dataset folder (dihgen shards).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Output folder: checkpoint.ot, metrics.jsonl, loss.png.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// rpm or cpm.
+    #[arg(long)]
+    arch: Option<String>,
+    #[arg(long)]
+    stages: Option<usize>,
+    /// RPM width w.
+    #[arg(long)]
+    width: Option<i64>,
+    #[arg(long)]
+    batch: Option<usize>,
+    #[arg(long)]
+    iterations: Option<u64>,
+    /// Initial learning rate.
+    #[arg(long)]
+    lr: Option<f64>,
+    /// auto, cpu or cuda.
+    #[arg(long)]
+    device: Option<String>,
+    /// Continue from the checkpoint in --out.
+    #[arg(long)]
+    resume: bool,
+    /// Fill the missing depth of composites before augmentation (`[pipeline] inpaint`).
+    #[arg(long)]
+    inpaint: bool,
+}
+
+impl TrainArgs {
+    /// The config file (or the defaults) with the flags applied.
+    pub fn config(self) -> Result<TrainConfig> {
+        let mut c = match &self.config {
+            Some(p) => TrainConfig::load(p)?,
+            None => TrainConfig::default(),
+        };
+        if let Some(v) = self.data {
+            c.data = v;
+        }
+        if let Some(v) = self.out {
+            c.out = v;
+        }
+        if let Some(v) = self.arch {
+            c.arch = v.parse()?;
+        }
+        if let Some(v) = self.stages {
+            c.stages = v;
+        }
+        if let Some(v) = self.width {
+            c.width = v;
+        }
+        if let Some(v) = self.batch {
+            c.batch = v;
+        }
+        if let Some(v) = self.iterations {
+            c.iterations = v;
+        }
+        if let Some(v) = self.lr {
+            c.lr = v;
+        }
+        if let Some(v) = self.device {
+            c.device = v.parse()?;
+        }
+        c.resume |= self.resume;
+        c.pipeline.inpaint |= self.inpaint;
+        Ok(c)
+    }
+}
+
+#[derive(Subcommand)]
+pub enum ModelCommand {
+    /// Print the layers and exact parameter counts of a network.
+    Summary {
+        /// rpm or cpm.
+        #[arg(long, default_value = "rpm")]
+        arch: String,
+        #[arg(long, default_value_t = 2)]
+        stages: usize,
+        /// RPM width w (ignored by CPM).
+        #[arg(long, default_value_t = 64)]
+        width: i64,
+    },
+}
+
+#[cfg(feature = "train")]
+pub fn run(a: TrainArgs) -> Result<()> {
+    let s = dihgen_train::train::train(&a.config()?)?;
+    println!(
+        "trained {} iterations, final loss {:.4}; checkpoint {}",
+        s.iterations,
+        s.final_loss,
+        s.checkpoint.display()
+    );
+    Ok(())
+}
+
+#[cfg(feature = "train")]
+pub fn model(command: ModelCommand) -> Result<()> {
+    let ModelCommand::Summary {
+        arch,
+        stages,
+        width,
+    } = command;
+    print!(
+        "{}",
+        dihgen_train::train::model_summary(arch.parse()?, stages, width)
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "train"))]
+pub fn run(_: TrainArgs) -> Result<()> {
+    super::needs_libtorch()
+}
+
+#[cfg(not(feature = "train"))]
+pub fn model(_: ModelCommand) -> Result<()> {
+    super::needs_libtorch()
+}
