@@ -6,7 +6,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --test
 scripts/setup-torch.sh
-cargo fmt --check
-cargo clippy --all-targets --locked -- -D warnings
-cargo clippy --all-targets --locked --features train -- -D warnings
-cargo test --all-targets --locked --features train
+cargo fmt --all --check
+# Without `train` the libtorch crate is left out: everything else must build and lint on its own.
+cargo clippy --workspace --exclude dihgen-train --all-targets --locked -- -D warnings
+cargo clippy --workspace --all-targets --locked --features train -- -D warnings
+cargo test --workspace --all-targets --locked --features train

@@ -7,7 +7,6 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-
 use cli::{
     backgrounds, bench, character, eval, export, infer, inpaint, mocap, preview, render, train,
     view,

@@ -83,9 +83,8 @@ fn eval_models(a: EvalArgs) -> Result<()> {
         fps: a.fps.config(),
         eval: dihgen_eval::metrics::EvalConfig::default(),
     };
-    let mut load = |m: &std::path::Path| -> Result<Box<dyn Engine>> {
-        Ok(Box::new(a.engine.load(m)?))
-    };
+    let mut load =
+        |m: &std::path::Path| -> Result<Box<dyn Engine>> { Ok(Box::new(a.engine.load(m)?)) };
     let table = dihgen_eval::infer::eval_models(&models, &mut load, &options, &a.out)?;
     print!("{}", table.to_markdown());
     println!("results written to {}", a.out.display());

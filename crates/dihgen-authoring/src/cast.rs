@@ -24,8 +24,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::makehuman::{Builder, Built, CharacterSpec, MacroParams};
 use dihgen_types::rng::Rng;
+
+use crate::makehuman::{Builder, Built, CharacterSpec, MacroParams};
 
 /// Name of the parameter file [`build_cast`] writes next to the characters.
 pub const CAST_JSON: &str = "cast.json";

@@ -15,10 +15,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use glam::{DVec3, Vec3};
 
-use crate::cast::Sex;
 use dihgen_synth::character::{Character, SkinWeights};
-use crate::makehuman::{parse_obj, read_text, Built, OBJ_TO_METERS};
 use dihgen_types::rng::Rng;
+
+use crate::cast::Sex;
+use crate::makehuman::{parse_obj, read_text, Built, OBJ_TO_METERS};
 
 /// Most skin influences kept per garment vertex.
 const MAX_INFLUENCES: usize = 8;

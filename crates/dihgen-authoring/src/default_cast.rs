@@ -17,13 +17,14 @@ use std::path::Path;
 
 use anyhow::{ensure, Context, Result};
 
-use crate::cast::{age_slider, age_years, height_of, CastEntry, CastFile, Sex, ShapeDistribution};
 use dihgen_synth::character::Character;
+use dihgen_types::rng::Rng;
+
+use crate::cast::{age_slider, age_years, height_of, CastEntry, CastFile, Sex, ShapeDistribution};
 use crate::decimate::{decimate, DecimateOptions};
 use crate::garment::{dress, sample_outfit, Outfit, OUTFIT_SEED};
 use crate::glb::GlbOptions;
 use crate::makehuman::{Builder, Built, CharacterSpec, MacroParams};
-use dihgen_types::rng::Rng;
 
 /// Seed of every random choice of the default cast.
 pub const DEFAULT_CAST_SEED: u64 = 20_260_313;

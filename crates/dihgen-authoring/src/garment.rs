@@ -24,10 +24,11 @@ use anyhow::{anyhow, ensure, Result};
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-use crate::cast::Sex;
 use dihgen_synth::character::{Character, SkinWeights};
-use crate::makehuman::Built;
 use dihgen_types::rng::Rng;
+
+use crate::cast::Sex;
+use crate::makehuman::Built;
 
 /// Mixed into a cast's seed for its outfit draws (independent of the shape draws).
 pub const OUTFIT_SEED: u64 = 0x6761_726d_656e_7473;

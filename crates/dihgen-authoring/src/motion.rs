@@ -22,10 +22,11 @@
 //! feet are placed on the floor first (rolling over heel and forefoot in gait, never sliding)
 //! and the legs are solved to reach them, so the root translation follows from the stance legs.
 
-use anyhow::{Context, Result};
-use glam::{DMat3, DQuat, DVec3, EulerRot};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use glam::{DMat3, DQuat, DVec3, EulerRot};
 
 /// Metres per CMU BVH length unit ((1/0.45) inch, CMU's own unit).
 pub const CMU_UNIT_M: f64 = 0.056444;

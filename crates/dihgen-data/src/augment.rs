@@ -16,8 +16,9 @@
 //! it remains the label).
 
 use dihgen_types::camera::Intrinsics;
-use crate::composite::{DepthSample, MaskSpans};
 use dihgen_types::rng::Rng;
+
+use crate::composite::{DepthSample, MaskSpans};
 use crate::simd::round_i32;
 
 /// The inverse map of one output row of a general warp (see [`Augmenter::warp`]).

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, ensure, Context, Result};
 use glam::Vec3;
+
 use dihgen_format::background::{sidecar_name, BackgroundMeta};
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::floor::FloorPlane;
@@ -145,8 +146,8 @@ fn decode_frame(name: &str, bytes: &[u8], invalid_mm: &[u16], path: &str) -> Res
     let name = name.to_string();
     let lower = name.to_ascii_lowercase();
     let (width, height, depth) = if lower.ends_with(".png") {
-        let p =
-            dihgen_format::shard::decode_depth_png(bytes).with_context(|| format!("decoding {path}"))?;
+        let p = dihgen_format::shard::decode_depth_png(bytes)
+            .with_context(|| format!("decoding {path}"))?;
         let d = p
             .data
             .iter()
@@ -160,8 +161,8 @@ fn decode_frame(name: &str, bytes: &[u8], invalid_mm: &[u16], path: &str) -> Res
             .collect();
         (p.width, p.height, d)
     } else if lower.ends_with(".exr") {
-        let p =
-            dihgen_format::shard::decode_depth_exr(bytes).with_context(|| format!("decoding {path}"))?;
+        let p = dihgen_format::shard::decode_depth_exr(bytes)
+            .with_context(|| format!("decoding {path}"))?;
         let d = p
             .data
             .iter()

@@ -332,7 +332,12 @@ pub fn composite_into(
                 *c *= scale;
             }
         }
-        dihgen_types::label::apply_depth_test(person, &out.depth, k.width, config.visibility_tolerance);
+        dihgen_types::label::apply_depth_test(
+            person,
+            &out.depth,
+            k.width,
+            config.visibility_tolerance,
+        );
     }
     Ok(Some(scale))
 }

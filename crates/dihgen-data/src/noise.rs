@@ -32,8 +32,9 @@
 //! grazing and random dropout each have their own uniform (16, 16 and 24 bits).
 
 use dihgen_types::camera::Intrinsics;
-use crate::composite::MaskSpans;
 use dihgen_types::rng::Rng;
+
+use crate::composite::MaskSpans;
 
 /// Axial noise model σ(z, θ) (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -63,18 +63,19 @@ use anyhow::{bail, ensure, Context, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use dihgen_format::shard::Plane;
+use dihgen_types::camera::Intrinsics;
+use dihgen_types::rng::Rng;
+use dihgen_types::sample::SampleMeta;
+
 use crate::augment::{Applied, AugmentConfig, Augmenter};
 use crate::background::{BackgroundConfig, BackgroundSet, Fold, FoldPolicy};
-use dihgen_types::camera::Intrinsics;
 use crate::composite::{
     composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict, DepthSample,
     MaskSpans,
 };
 use crate::inpaint::{is_missing, InpaintOptions, Inpainter};
 use crate::noise::{NoiseModel, Noiser};
-use dihgen_types::rng::Rng;
-use dihgen_types::sample::SampleMeta;
-use dihgen_format::shard::Plane;
 
 const DRAW_STREAM: u64 = 0xB6D0_0000_0000_0011;
 const NOISE_STREAM: u64 = 0x2015_0000_0000_0012;

@@ -38,6 +38,7 @@
 use anyhow::{bail, Result};
 
 use dihgen_types::label::LIMBS;
+
 use crate::predictions::{PredictedKeypoint, PredictedPerson};
 
 /// Number of part confidence maps.

@@ -11,8 +11,8 @@ use std::path::Path;
 use anyhow::{ensure, Context, Result};
 use serde::Serialize;
 
-use dihgen_types::label::{KEYPOINTS, LIMBS};
 use dihgen_format::shard::{write_atomic, Dataset};
+use dihgen_types::label::{KEYPOINTS, LIMBS};
 
 /// What [`export_coco`] wrote.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]

@@ -297,7 +297,9 @@ impl<'e> Runner<'e> {
             .with_context(|| format!("{}: inpainting", frame.source))?;
         }
         let mut input = vec![0f32; iw as usize * ih as usize];
-        depth_input(&frame.depth, iw, ih, c.max_depth_m, 0.0, &mut input, |_| false);
+        depth_input(&frame.depth, iw, ih, c.max_depth_m, 0.0, &mut input, |_| {
+            false
+        });
         self.pending.push(Prepared {
             frame,
             input,

@@ -27,8 +27,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use dihgen_types::label::{keypoint_bbox, KEYPOINTS};
-use crate::predictions::Predictions;
 use dihgen_types::sample::SampleMeta;
+
+use crate::predictions::Predictions;
 
 /// The DIH keypoints that make up the head: Head, HeadTop, LeftEye, RightEye.
 pub const HEAD: [usize; 4] = [1, 2, 15, 16];
@@ -628,7 +629,8 @@ impl Report {
     /// needed).
     pub fn write(&self, dir: &std::path::Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let w = |name: &str, bytes: &[u8]| dihgen_format::shard::write_atomic(&dir.join(name), bytes);
+        let w =
+            |name: &str, bytes: &[u8]| dihgen_format::shard::write_atomic(&dir.join(name), bytes);
         w("report.json", self.to_json()?.as_bytes())?;
         w("report.md", self.to_markdown().as_bytes())?;
         w("per_landmark.csv", self.per_landmark_csv().as_bytes())?;

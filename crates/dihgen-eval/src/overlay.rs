@@ -8,10 +8,11 @@
 
 use anyhow::{Context, Result};
 
-use dihgen_types::label::LIMBS;
-use crate::predictions::PredictedPerson;
-use dihgen_types::draw::turbo;
 use dihgen_format::shard::Plane;
+use dihgen_types::draw::turbo;
+use dihgen_types::label::LIMBS;
+
+use crate::predictions::PredictedPerson;
 
 /// Person colors, cycled in output order.
 pub const PALETTE: [[u8; 3]; 6] = [

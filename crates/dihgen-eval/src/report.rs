@@ -15,8 +15,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::PrecisionRecall;
 use dihgen_format::shard::write_atomic;
+
+use crate::metrics::PrecisionRecall;
 
 /// How the FPS column was measured.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -18,8 +18,9 @@ use anyhow::Result;
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
-use super::{validate_mesh, validate_setup, Frame, MeshRef, RenderOptions, Scene};
 use dihgen_types::camera::Intrinsics;
+
+use super::{validate_mesh, validate_setup, Frame, MeshRef, RenderOptions, Scene};
 
 /// Sub-pixel resolution of the snapped vertex positions.
 const SUB: f64 = 256.0;

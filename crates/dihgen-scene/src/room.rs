@@ -21,9 +21,9 @@ use rayon::prelude::*;
 use dihgen_format::background::{
     sidecar_name, BackgroundMeta, CameraPose, FloorSidecar, RoomSummary, StandArea,
 };
-use dihgen_types::floor::FloorPlane;
-use dihgen_types::camera::Intrinsics;
 use dihgen_render::{MeshRef, RenderOptions, Scene, SoftRenderer};
+use dihgen_types::camera::Intrinsics;
+use dihgen_types::floor::FloorPlane;
 use dihgen_types::rng::Rng;
 
 /// Surface label of floor pixels (also in doorway thresholds, floor-level alcoves and the

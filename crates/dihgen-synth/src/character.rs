@@ -3,9 +3,10 @@
 //! Characters are stored as glTF 2.0 (`.glb` or `.gltf` with external buffers). All coordinates
 //! are in the dihgen world convention: Y up, meters, the floor is y = 0.
 
+use std::path::Path;
+
 use anyhow::{Context, Result};
 use glam::{Mat4, Vec3};
-use std::path::Path;
 
 /// One joint of a skeleton, in the bind (rest) pose.
 #[derive(Debug, Clone, PartialEq)]

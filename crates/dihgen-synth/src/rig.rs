@@ -151,7 +151,6 @@ impl KeypointRig {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

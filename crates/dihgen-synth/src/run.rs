@@ -11,30 +11,31 @@ use anyhow::{Context, Result};
 use glam::{Mat4, Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::assets::{self, Clip};
 use dihgen_data::background::{BackgroundConfig, BackgroundSet, Fold as BgFold};
-use dihgen_format::background::StandArea;
-use dihgen_types::floor::FloorPlane;
-use dihgen_types::camera::Intrinsics;
-use dihgen_types::camera::{Camera, Torso, ViewSampling};
-use crate::character::{Character, Pose};
 use dihgen_data::composite::{Conflict, DepthSample};
-use crate::config::RendererKind;
-use crate::config::{BackgroundsConfig, RenderConfig};
-use crate::rig::KeypointRig;
-use dihgen_types::label;
 use dihgen_data::pipeline::{
     finished_meta, Backgrounds as PipelineBackgrounds, Frame as PipelineFrame, Mode, Pipeline,
     Workspace,
 };
-use crate::pose_select;
-use dihgen_render::{Renderer, SoftRenderer};
-use crate::retarget::Retarget;
-use dihgen_types::rng::Rng;
-use dihgen_types::sample::{BackgroundRef, Keypoint, Person, SampleMeta, SCHEMA};
+use dihgen_format::background::StandArea;
 use dihgen_format::shard::{
     self, ClipPoses, EncodedSample, FoldSummary, SampleRecord, ShardCounts, ShardWriter,
 };
+use dihgen_render::{Renderer, SoftRenderer};
+use dihgen_types::camera::Intrinsics;
+use dihgen_types::camera::{Camera, Torso, ViewSampling};
+use dihgen_types::floor::FloorPlane;
+use dihgen_types::label;
+use dihgen_types::rng::Rng;
+use dihgen_types::sample::{BackgroundRef, Keypoint, Person, SampleMeta, SCHEMA};
+
+use crate::assets::{self, Clip};
+use crate::character::{Character, Pose};
+use crate::config::RendererKind;
+use crate::config::{BackgroundsConfig, RenderConfig};
+use crate::pose_select;
+use crate::retarget::Retarget;
+use crate::rig::KeypointRig;
 use crate::skin;
 use crate::split::Splits;
 

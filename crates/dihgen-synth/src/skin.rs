@@ -1,8 +1,9 @@
 //! Linear blend skinning: pose a character's mesh, anchors and joints.
 
-use crate::character::{Character, Pose, Skeleton};
 use glam::{Mat4, Vec3, Vec4};
 use rayon::prelude::*;
+
+use crate::character::{Character, Pose, Skeleton};
 
 /// Vertices per parallel work item: large enough to amortize scheduling, small enough to
 /// balance a 15k-vertex mesh over a few cores.

@@ -6,10 +6,10 @@ use std::fmt::Write as _;
 use tch::nn;
 use tch::Tensor;
 
-pub use dihgen_model::Arch;
-
 use crate::cpm::Cpm;
 use crate::rpm::{Rpm, StageOutputs};
+
+pub use dihgen_model::Arch;
 
 /// A constructed network.
 #[derive(Debug)]
@@ -68,6 +68,13 @@ pub fn parameter_count(vs: &nn::VarStore) -> i64 {
         .iter()
         .map(|t| t.numel() as i64)
         .sum()
+}
+
+/// Trainable parameters of `arch` with `stages` stages (and `width` for RPM).
+pub fn parameters(arch: Arch, stages: usize, width: i64) -> i64 {
+    let vs = nn::VarStore::new(tch::Device::Cpu);
+    let _net = Net::new(&vs.root(), arch, stages, width);
+    parameter_count(&vs)
 }
 
 /// Layers (variable groups) with their parameter shapes and counts, and the exact total.

@@ -18,13 +18,12 @@ use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
 
-pub use dihgen_model::config::{checkpoint_path, metrics_path, DeviceChoice, TrainConfig};
-
 use dihgen_data::background::Fold;
 use dihgen_data::loader::{self, Batch, Index, Loader};
 use dihgen_data::maps::{self, HEATMAPS, PAFS};
 use dihgen_data::pipeline::{Mode, Pipeline};
 use dihgen_format::shard;
+use dihgen_model::config::{checkpoint_path, metrics_path, DeviceChoice, TrainConfig};
 
 use crate::net::{Arch, Net};
 

@@ -47,11 +47,7 @@ mod tests {
         let [r5, g5, b5] = turbo(0.5);
         assert!(g5 > 200 && g5 > r5 && g5 > b5, "{:?}", turbo(0.5));
         let [r1, g1, b1] = turbo(0.93);
-        assert!(
-            r1 > 150 && r1 > 4 * g1 && r1 > 4 * b1,
-            "{:?}",
-            turbo(0.93)
-        );
+        assert!(r1 > 150 && r1 > 4 * g1 && r1 > 4 * b1, "{:?}", turbo(0.93));
         // Brightness never approaches the black background inside the used range.
         for i in 0..=100 {
             let t = 0.1 + (0.93 - 0.1) * i as f32 / 100.0;

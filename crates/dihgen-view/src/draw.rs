@@ -12,12 +12,13 @@ use anyhow::{Context, Result};
 use image::codecs::png::{CompressionType, FilterType, PngEncoder};
 use image::{ExtendedColorType, ImageEncoder};
 
-use super::query::BadRequest;
-use dihgen_types::label::LIMBS;
 use dihgen_data::maps::{ground_truth, person_points, MapConfig};
 use dihgen_eval::predictions::PredictedPerson;
 use dihgen_types::draw::turbo;
+use dihgen_types::label::LIMBS;
 use dihgen_types::sample::SampleMeta;
+
+use super::query::BadRequest;
 
 /// Colormap positions of the far and near ends of the range (turbo without its dark ends).
 const FAR_T: f32 = 0.1;

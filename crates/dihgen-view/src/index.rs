@@ -20,9 +20,11 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
+use dihgen_format::shard::{
+    decode_depth_png, decode_mask_png, write_atomic, Dataset, MANIFEST_FILE,
+};
 use dihgen_types::label::KEYPOINTS;
 use dihgen_types::sample::SampleMeta;
-use dihgen_format::shard::{decode_depth_png, decode_mask_png, write_atomic, Dataset, MANIFEST_FILE};
 
 /// Version of the cached index layout; a different version rebuilds the cache.
 pub const INDEX_SCHEMA: u32 = 1;
@@ -830,9 +832,9 @@ impl Index {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use dihgen_format::shard::{write_manifest, Manifest, SampleRecord, ShardCounts, ShardWriter};
     use dihgen_types::camera::Intrinsics;
     use dihgen_types::sample::{Keypoint, Person};
-    use dihgen_format::shard::{write_manifest, Manifest, SampleRecord, ShardCounts, ShardWriter};
 
     /// A person standing at the origin facing +z (left hip at +x), 17 keypoints with the given
     /// visibilities, mask box `h` pixels tall.

@@ -17,9 +17,9 @@
 //! - `/files/data/<path>`, `/files/results/<path>`: files inside the two folders only.
 
 pub mod draw;
-pub mod preview;
 pub mod http;
 pub mod index;
+pub mod preview;
 pub mod query;
 pub mod results;
 
@@ -32,13 +32,12 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{anyhow, ensure, Context, Result};
-use serde_json::json;
-
 use draw::{Layers, Planes, Scene};
 use http::{Request, Response};
 use index::{Index, Span};
 use query::{BadRequest, Filter, Query, FILTER_PARAMS};
 use results::Results;
+use serde_json::json;
 
 const INDEX_HTML: &str = include_str!("../web/view/index.html");
 const APP_JS: &str = include_str!("../web/view/app.js");

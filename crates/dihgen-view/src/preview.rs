@@ -14,9 +14,9 @@ use anyhow::{bail, ensure, Context, Result};
 use image::codecs::png::PngEncoder;
 use image::{ExtendedColorType, ImageEncoder};
 
+use dihgen_format::shard::{write_atomic, Dataset, SampleRecord};
 use dihgen_types::draw::turbo;
 use dihgen_types::label::LIMBS;
-use dihgen_format::shard::{write_atomic, Dataset, SampleRecord};
 
 /// Width in pixels of the grey frame between and around tiles.
 pub const GAP: u32 = 2;
@@ -288,7 +288,6 @@ fn render_tile(rec: &SampleRecord, tw: u32, th: u32) -> Canvas {
 #[cfg(test)]
 mod tests {
     use super::*;
-
 
     #[test]
     fn ring_is_hollow_and_disc_is_filled() {

@@ -4,8 +4,9 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::index::Index;
 use dihgen_types::label::KEYPOINTS;
+
+use super::index::Index;
 
 /// A request the client got wrong (answered with 400).
 #[derive(Debug, thiserror::Error)]

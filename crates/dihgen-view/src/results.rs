@@ -6,10 +6,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use rayon::prelude::*;
 
-use super::index::Index;
 use dihgen_eval::metrics::{match_image, ImageMatch, Report};
 use dihgen_eval::predictions::{PredictedPerson, Predictions};
 use dihgen_types::sample::SampleMeta;
+
+use super::index::Index;
 
 /// κ of the per-image error counts (the middle of the protocol's range).
 pub const ERROR_KAPPA: f32 = 0.10;
@@ -119,9 +120,9 @@ pub fn read_meta(index: &Index, data_dir: &Path, id: usize) -> Result<SampleMeta
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::index::tests::{meta, person, tiny_dataset};
     use dihgen_eval::metrics::{evaluate, EvalConfig};
     use dihgen_eval::predictions::PredictedKeypoint;
-    use crate::index::tests::{meta, person, tiny_dataset};
 
     fn kp(x: f32, y: f32) -> Option<PredictedKeypoint> {
         Some(PredictedKeypoint { x, y, score: 1.0 })

@@ -1,0 +1,5 @@
+//! The data path on real rendered bodies and real depth backgrounds.
+
+mod background;
+mod inpaint;
+mod pipeline;

@@ -1,0 +1,631 @@
+//! Tar shard format: round trips, determinism, atomic writes, resume checks and error reports.
+
+use std::fs;
+use std::path::Path;
+use std::time::Instant;
+
+use dihgen_format::shard::*;
+
+const SEED: u64 = 7;
+
+fn write_shard(dir: &Path, name: &str, index: u64, samples: std::ops::Range<u64>) -> ShardInfo {
+    let mut w = ShardWriter::create(dir, name, index).unwrap();
+    for i in samples.clone() {
+        w.add(&dihgen_testkit::synthetic::record(SEED, i, i % 2 == 0))
+            .unwrap();
+    }
+    let counts = ShardCounts {
+        rendered: samples.end - samples.start + 2,
+        rejected: [("too_small".to_string(), 2)].into_iter().collect(),
+    };
+    w.finish(&counts).unwrap()
+}
+
+fn errors_of(path: &Path) -> Vec<String> {
+    ShardReader::open(path)
+        .unwrap()
+        .filter_map(|r| r.err())
+        .map(|e| format!("{e:#}"))
+        .collect()
+}
+
+/// A tar of raw members, for building damaged shards.
+fn raw_tar(path: &Path, members: &[(String, Vec<u8>)]) {
+    let mut b = tar::Builder::new(fs::File::create(path).unwrap());
+    for (name, data) in members {
+        let mut h = tar::Header::new_ustar();
+        h.set_size(data.len() as u64);
+        h.set_mode(0o644);
+        b.append_data(&mut h, name, data.as_slice()).unwrap();
+    }
+    b.finish().unwrap();
+}
+
+fn members_of(e: &EncodedSample) -> Vec<(String, Vec<u8>)> {
+    vec![
+        (format!("{}.depth.png", e.key), e.depth_png.clone()),
+        (format!("{}.mask.png", e.key), e.mask_png.clone()),
+        (format!("{}.json", e.key), e.json.clone()),
+    ]
+}
+
+#[test]
+fn write_then_read_back_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let info = write_shard(dir.path(), "train", 0, 0..5);
+    assert_eq!(info.file, "train-000000.tar");
+    assert_eq!(info.samples, 5);
+    assert_eq!(
+        file_sha256(&dir.path().join(&info.file)).unwrap(),
+        (info.sha256.clone(), info.bytes)
+    );
+
+    let read: Vec<SampleRecord> = ShardReader::open(&dir.path().join(&info.file))
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(read.len(), 5);
+    for (i, rec) in read.iter().enumerate() {
+        let (meta, depth_m, mask) = dihgen_testkit::synthetic::sample(
+            SEED,
+            i as u64,
+            dihgen_testkit::synthetic::people_in(i as u64),
+        );
+        assert_eq!(rec.key, meta.key);
+        assert_eq!(rec.meta, meta);
+        assert_eq!(rec.mask, mask);
+        let mut person_px = 0;
+        for (&mm, &m) in rec.depth_mm.iter().zip(&depth_m) {
+            if m > 0.0 {
+                person_px += 1;
+                assert!((mm as f32 - m * 1000.0).abs() <= 0.5, "{mm} mm vs {m} m");
+            } else {
+                assert_eq!(mm, 0);
+            }
+        }
+        let fraction = person_px as f64 / depth_m.len() as f64;
+        assert!((0.02..0.5).contains(&fraction), "person covers {fraction}");
+        match &rec.depth_exr {
+            Some(exr) => {
+                assert_eq!(i % 2, 0);
+                assert_eq!(exr, &depth_m, "EXR depth is lossless");
+            }
+            None => assert_eq!(i % 2, 1),
+        }
+    }
+    let sidecar = read_sidecar(dir.path(), "train", 0).unwrap().unwrap();
+    assert_eq!(sidecar.shard, info);
+    assert_eq!(sidecar.counts.rendered, 7);
+}
+
+#[test]
+fn shards_are_byte_deterministic_with_fixed_headers() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let ia = write_shard(a.path(), "d", 3, 10..13);
+    let ib = write_shard(b.path(), "d", 3, 10..13);
+    assert_eq!(ia, ib);
+    let (ba, bb) = (
+        fs::read(a.path().join(&ia.file)).unwrap(),
+        fs::read(b.path().join(&ib.file)).unwrap(),
+    );
+    assert_eq!(ba, bb);
+    let mut archive = tar::Archive::new(ba.as_slice());
+    let names: Vec<String> = archive
+        .entries()
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            let h = e.header();
+            assert_eq!(h.mtime().unwrap(), 0);
+            assert_eq!((h.uid().unwrap(), h.gid().unwrap()), (0, 0));
+            assert_eq!(h.mode().unwrap(), 0o644);
+            assert_eq!(h.username_bytes().unwrap_or_default(), b"");
+            assert_eq!(h.groupname_bytes().unwrap_or_default(), b"");
+            String::from_utf8(e.path_bytes().into_owned()).unwrap()
+        })
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "s000000010.depth.png",
+            "s000000010.mask.png",
+            "s000000010.json",
+            "s000000010.depth.exr",
+            "s000000011.depth.png",
+            "s000000011.mask.png",
+            "s000000011.json",
+            "s000000012.depth.png",
+            "s000000012.mask.png",
+            "s000000012.json",
+            "s000000012.depth.exr",
+        ]
+    );
+}
+
+#[test]
+fn unfinished_writer_leaves_no_final_file() {
+    let dir = tempfile::tempdir().unwrap();
+    {
+        let mut w = ShardWriter::create(dir.path(), "x", 0).unwrap();
+        w.add(&dihgen_testkit::synthetic::record(SEED, 0, false))
+            .unwrap();
+        assert!(
+            dir.path().join("x-000000.tar.tmp").exists(),
+            "writes go to the temp name"
+        );
+        assert!(!dir.path().join("x-000000.tar").exists());
+    }
+    let left: Vec<_> = fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert!(left.is_empty(), "dropped writer left {left:?}");
+    assert!(!shard_is_complete(dir.path(), "x", 0).unwrap());
+}
+
+#[test]
+fn rewriting_a_shard_removes_its_stale_sidecar_first() {
+    let dir = tempfile::tempdir().unwrap();
+    write_shard(dir.path(), "x", 0, 0..2);
+    assert!(shard_is_complete(dir.path(), "x", 0).unwrap());
+    let w = ShardWriter::create(dir.path(), "x", 0).unwrap();
+    assert!(!dir.path().join("x-000000.json").exists());
+    assert!(!shard_is_complete(dir.path(), "x", 0).unwrap());
+    drop(w);
+}
+
+#[test]
+fn shard_is_complete_detects_damage() {
+    let dir = tempfile::tempdir().unwrap();
+    let info = write_shard(dir.path(), "t", 1, 0..3);
+    let tar = dir.path().join(&info.file);
+    let sidecar = dir.path().join("t-000001.json");
+    assert!(shard_is_complete(dir.path(), "t", 1).unwrap());
+    assert!(
+        !shard_is_complete(dir.path(), "t", 0).unwrap(),
+        "other index"
+    );
+    let good = fs::read(&tar).unwrap();
+
+    // Truncated tar.
+    fs::write(&tar, &good[..good.len() - 1024]).unwrap();
+    assert!(!shard_is_complete(dir.path(), "t", 1).unwrap());
+    // Same size, one byte changed.
+    let mut bad = good.clone();
+    bad[good.len() / 2] ^= 0x40;
+    fs::write(&tar, &bad).unwrap();
+    assert!(!shard_is_complete(dir.path(), "t", 1).unwrap());
+    // Restored.
+    fs::write(&tar, &good).unwrap();
+    assert!(shard_is_complete(dir.path(), "t", 1).unwrap());
+    // Corrupt sidecar, then missing sidecar, then missing tar.
+    let side = fs::read(&sidecar).unwrap();
+    fs::write(&sidecar, &side[..side.len() / 2]).unwrap();
+    assert!(!shard_is_complete(dir.path(), "t", 1).unwrap());
+    fs::remove_file(&sidecar).unwrap();
+    assert!(!shard_is_complete(dir.path(), "t", 1).unwrap());
+    fs::write(&sidecar, &side).unwrap();
+    fs::remove_file(&tar).unwrap();
+    assert!(!shard_is_complete(dir.path(), "t", 1).unwrap());
+}
+
+#[test]
+fn truncated_tar_is_reported_with_file_and_member() {
+    let dir = tempfile::tempdir().unwrap();
+    let info = write_shard(dir.path(), "t", 0, 0..3);
+    let path = dir.path().join(&info.file);
+    let good = fs::read(&path).unwrap();
+
+    // Locate member boundaries.
+    let mut archive = tar::Archive::new(good.as_slice());
+    let spans: Vec<(String, u64, u64)> = archive
+        .entries()
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (
+                String::from_utf8(e.path_bytes().into_owned()).unwrap(),
+                e.raw_file_position(),
+                e.size(),
+            )
+        })
+        .collect();
+
+    // Cut inside the data of the second sample's mask PNG.
+    let (name, start, size) = spans
+        .iter()
+        .find(|s| s.0 == "s000000001.mask.png")
+        .unwrap()
+        .clone();
+    fs::write(&path, &good[..(start + size / 2) as usize]).unwrap();
+    let items: Vec<_> = ShardReader::open(&path).unwrap().collect();
+    assert_eq!(items.len(), 2, "first sample intact, then the error");
+    assert!(items[0].is_ok());
+    let err = format!("{:#}", items[1].as_ref().unwrap_err());
+    assert!(
+        err.contains("t-000000.tar") && err.contains(&name) && err.contains("truncated"),
+        "{err}"
+    );
+
+    // Cut exactly at a header boundary (after a whole member): the end marker is missing.
+    let (name, start, size) = spans
+        .iter()
+        .find(|s| s.0 == "s000000002.json")
+        .unwrap()
+        .clone();
+    let cut = (start + size.div_ceil(512) * 512) as usize;
+    fs::write(&path, &good[..cut]).unwrap();
+    let errs = errors_of(&path);
+    assert_eq!(errs.len(), 1);
+    assert!(
+        errs[0].contains("t-000000.tar") && errs[0].contains(&name),
+        "{}",
+        errs[0]
+    );
+    assert!(errs[0].contains("end-of-archive"), "{}", errs[0]);
+
+    // Cut inside a header block.
+    fs::write(&path, &good[..(spans[3].1 - 300) as usize]).unwrap();
+    let errs = errors_of(&path);
+    assert_eq!(errs.len(), 1);
+    assert!(
+        errs[0].contains("t-000000.tar") && errs[0].contains(&spans[2].0),
+        "{}",
+        errs[0]
+    );
+}
+
+#[test]
+fn corrupt_members_are_reported_with_file_and_member() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = dihgen_testkit::synthetic::record(SEED, 1, false)
+        .encode()
+        .unwrap();
+    let path = dir.path().join("bad.tar");
+
+    // Corrupt depth PNG data.
+    let mut m = members_of(&good);
+    let n = m[0].1.len();
+    m[0].1[n / 2] ^= 0xff;
+    m[0].1[n / 2 + 1] ^= 0xff;
+    raw_tar(&path, &m);
+    let errs = errors_of(&path);
+    assert!(
+        errs[0].contains("bad.tar") && errs[0].contains("s000000001.depth.png"),
+        "{}",
+        errs[0]
+    );
+
+    // Mask stored as 16-bit.
+    let mut m = members_of(&good);
+    m[1].1 = good.depth_png.clone();
+    raw_tar(&path, &m);
+    let errs = errors_of(&path);
+    assert!(
+        errs[0].contains("s000000001.mask.png") && errs[0].contains("L16"),
+        "{}",
+        errs[0]
+    );
+
+    // Invalid JSON: serde's line and column are included.
+    let mut m = members_of(&good);
+    m[2].1 = b"{\n  \"schema\": 1,\n  \"key\": oops\n}".to_vec();
+    raw_tar(&path, &m);
+    let errs = errors_of(&path);
+    assert!(
+        errs[0].contains("s000000001.json") && errs[0].contains("line 3 column"),
+        "{}",
+        errs[0]
+    );
+
+    // Valid JSON of the wrong shape.
+    let mut m = members_of(&good);
+    m[2].1 = br#"{"schema": 1, "key": "s000000001"}"#.to_vec();
+    raw_tar(&path, &m);
+    let errs = errors_of(&path);
+    assert!(
+        errs[0].contains("s000000001.json") && errs[0].contains("missing field"),
+        "{}",
+        errs[0]
+    );
+
+    // Missing member.
+    let mut m = members_of(&good);
+    m.remove(1);
+    raw_tar(&path, &m);
+    let errs = errors_of(&path);
+    assert!(
+        errs[0].contains("bad.tar") && errs[0].contains("missing member s000000001.mask.png"),
+        "{}",
+        errs[0]
+    );
+
+    // Image size disagreeing with the intrinsics.
+    let mut m = members_of(&good);
+    m[1].1 = encode_mask_png(&[0u8; 12], 4, 3).unwrap();
+    raw_tar(&path, &m);
+    let errs = errors_of(&path);
+    assert!(
+        errs[0].contains("s000000001.mask.png") && errs[0].contains("4×3"),
+        "{}",
+        errs[0]
+    );
+
+    // Unknown member type and a member without a suffix.
+    let mut m = members_of(&good);
+    m.push(("s000000001.rgb.png".to_string(), vec![1, 2, 3]));
+    raw_tar(&path, &m);
+    assert!(errors_of(&path)[0].contains("s000000001.rgb.png"));
+    raw_tar(&path, &[("README".to_string(), b"hi".to_vec())]);
+    assert!(errors_of(&path)[0].contains("member README"));
+}
+
+#[test]
+fn invalid_records_are_refused_when_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut w = ShardWriter::create(dir.path(), "x", 0).unwrap();
+    let mut rec = dihgen_testkit::synthetic::record(SEED, 0, false);
+    rec.mask[100] = 9;
+    let err = format!("{:#}", w.add(&rec).unwrap_err());
+    assert!(err.contains("mask value 9 at pixel (100, 0)"), "{err}");
+    let mut rec = dihgen_testkit::synthetic::record(SEED, 0, false);
+    rec.meta.people[0].keypoints[4].pixel[0] = f32::NAN;
+    let err = format!("{:#}", w.add(&rec).unwrap_err());
+    assert!(
+        err.contains("LeftKnee") && err.contains("non-finite"),
+        "{err}"
+    );
+    let mut rec = dihgen_testkit::synthetic::record(SEED, 0, false);
+    rec.key = "s0.1".to_string();
+    rec.meta.key = rec.key.clone();
+    assert!(format!("{:#}", w.add(&rec).unwrap_err()).contains("no dots"));
+    let rec = dihgen_testkit::synthetic::record(SEED, 0, false);
+    w.add(&rec).unwrap();
+    assert!(format!("{:#}", w.add(&rec).unwrap_err()).contains("added twice"));
+}
+
+#[test]
+fn exr_round_trip() {
+    let (meta, depth, _) = dihgen_testkit::synthetic::sample(SEED, 5, 2);
+    let (w, h) = (meta.intrinsics.width, meta.intrinsics.height);
+    let mut noisy = depth.clone();
+    noisy[0] = f32::NAN;
+    noisy[1] = -3.0;
+    noisy[2] = 123.456;
+    let exr = encode_depth_exr(&noisy, w, h).unwrap();
+    let back = decode_depth_exr(&exr).unwrap();
+    assert_eq!((back.width, back.height), (w, h));
+    assert_eq!(&back.data[3..], &noisy[3..]);
+    assert_eq!(&back.data[..3], &[0.0, 0.0, 123.456]);
+    assert_eq!(
+        encode_depth_exr(&noisy, w, h).unwrap(),
+        exr,
+        "deterministic bytes"
+    );
+    assert!(decode_depth_exr(b"not an exr").is_err());
+    assert!(encode_depth_exr(&noisy, w, h + 1).is_err());
+}
+
+#[test]
+fn depth_png_limits() {
+    let depth = [0.0, 0.0005, 1.0, 65.535, 65.6, f32::INFINITY];
+    let png = encode_depth_png(&depth, 3, 2).unwrap();
+    assert_eq!(
+        decode_depth_png(&png).unwrap().data,
+        [0, 1, 1000, 65535, 0, 0]
+    );
+}
+
+#[test]
+fn dataset_and_manifest() {
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = dihgen_testkit::synthetic::write_dataset(dir.path(), "train", SEED, 7, 3);
+    assert_eq!(manifest.shards.len(), 3);
+    assert!(manifest.is_complete());
+    assert_eq!(
+        manifest
+            .shards
+            .iter()
+            .map(|s| s.samples)
+            .collect::<Vec<_>>(),
+        [3, 3, 1]
+    );
+    assert_eq!(manifest.totals.samples, 7);
+    assert_eq!(manifest.totals.rendered, 10);
+    assert_eq!(manifest.totals.rejected["too_small"], 3);
+
+    let ds = Dataset::open(dir.path()).unwrap();
+    assert_eq!(ds.len(), 7);
+    let keys: Vec<String> = ds.samples().map(|r| r.unwrap().key).collect();
+    let want: Vec<String> = (0..7).map(|i| format!("s{i:09}")).collect();
+    assert_eq!(keys, want);
+
+    // A split run (shards written by separate "processes", in another order, into another
+    // directory) yields the same manifest bytes.
+    let other = tempfile::tempdir().unwrap();
+    for (s, range) in [(2u64, 6..7), (0, 0..3), (1, 3..6)] {
+        let mut w = ShardWriter::create(other.path(), "train", s).unwrap();
+        for i in range.clone() {
+            w.add(&dihgen_testkit::synthetic::record(SEED, i, i % 2 == 0))
+                .unwrap();
+        }
+        let counts = ShardCounts {
+            rendered: range.end - range.start + 1,
+            rejected: [("too_small".to_string(), 1)].into_iter().collect(),
+        };
+        w.finish(&counts).unwrap();
+    }
+    let config = serde_json::json!({ "synthetic": true, "total": 7 });
+    let m2 = Manifest::collect(other.path(), "train", config, SEED, 3, 3).unwrap();
+    write_manifest(other.path(), &m2).unwrap();
+    assert_eq!(
+        fs::read(dir.path().join("manifest.json")).unwrap(),
+        fs::read(other.path().join("manifest.json")).unwrap()
+    );
+
+    // A partial run is not complete; a sidecar whose tar was damaged is an error naming it.
+    fs::remove_file(other.path().join("train-000001.json")).unwrap();
+    let partial =
+        Manifest::collect(other.path(), "train", serde_json::json!({}), SEED, 3, 3).unwrap();
+    assert!(!partial.is_complete());
+    assert_eq!(partial.totals.samples, 4);
+    let t0 = other.path().join("train-000000.tar");
+    let bytes = fs::read(&t0).unwrap();
+    fs::write(&t0, &bytes[..bytes.len() - 512]).unwrap();
+    let err = format!(
+        "{:#}",
+        Manifest::collect(other.path(), "train", serde_json::json!({}), SEED, 3, 3).unwrap_err()
+    );
+    assert!(
+        err.contains("train-000000.json") && err.contains("train-000000.tar"),
+        "{err}"
+    );
+}
+
+#[test]
+fn dataset_reports_sample_count_mismatch_and_missing_shard() {
+    let dir = tempfile::tempdir().unwrap();
+    dihgen_testkit::synthetic::write_dataset(dir.path(), "d", SEED, 4, 2);
+    // Replace shard 1 with a valid one-sample shard (under another name, then moved).
+    let tmp = tempfile::tempdir().unwrap();
+    let info = write_shard(tmp.path(), "d", 1, 2..3);
+    fs::copy(tmp.path().join(&info.file), dir.path().join("d-000001.tar")).unwrap();
+    let mut m = Manifest::read(dir.path()).unwrap();
+    m.shards[1].bytes = info.bytes;
+    write_manifest(dir.path(), &m).unwrap();
+    let ds = Dataset::open(dir.path()).unwrap();
+    let errs: Vec<String> = ds
+        .samples()
+        .filter_map(|r| r.err())
+        .map(|e| format!("{e:#}"))
+        .collect();
+    assert_eq!(errs.len(), 1);
+    assert!(
+        errs[0].contains("d-000001.tar") && errs[0].contains("holds 1 samples"),
+        "{}",
+        errs[0]
+    );
+
+    fs::remove_file(dir.path().join("d-000000.tar")).unwrap();
+    let err = format!("{:#}", Dataset::open(dir.path()).unwrap_err());
+    assert!(
+        err.contains("d-000000.tar") && err.contains("missing"),
+        "{err}"
+    );
+    fs::write(
+        dir.path().join("manifest.json"),
+        "{\"schema\": 1,\n  \"name\": 3}",
+    )
+    .unwrap();
+    let err = format!("{:#}", Dataset::open(dir.path()).unwrap_err());
+    assert!(
+        err.contains("manifest.json") && err.contains("line 2"),
+        "{err}"
+    );
+}
+
+/// 2× nearest-neighbour zoom about the image centre: a closer person, ~4× the coverage.
+fn zoomed(rec: &SampleRecord) -> SampleRecord {
+    let (w, h) = rec.size();
+    let mut out = rec.clone();
+    for y in 0..h {
+        for x in 0..w {
+            let src = ((h / 4 + y / 2) * w + w / 4 + x / 2) as usize;
+            out.depth_mm[(y * w + x) as usize] = rec.depth_mm[src];
+            out.mask[(y * w + x) as usize] = rec.mask[src];
+        }
+    }
+    out
+}
+
+fn bench(label: &str, samples: &[SampleRecord]) {
+    let (w, h) = samples[0].size();
+    let reps = 10;
+    let n = (reps * samples.len()) as f64;
+    let per_image_ms = |f: &mut dyn FnMut(&SampleRecord) -> usize| {
+        let t = Instant::now();
+        let mut bytes = 0;
+        for _ in 0..reps {
+            for s in samples {
+                bytes += f(s);
+            }
+        }
+        (
+            t.elapsed().as_secs_f64() * 1e3 / n,
+            bytes as f64 / n / 1024.0,
+        )
+    };
+    let (depth_ms, depth_kib) =
+        per_image_ms(&mut |s| encode_depth_mm_png(&s.depth_mm, w, h).unwrap().len());
+    let (mask_ms, mask_kib) = per_image_ms(&mut |s| encode_mask_png(&s.mask, w, h).unwrap().len());
+    let encoded: Vec<_> = samples.iter().map(|s| s.encode().unwrap()).collect();
+    let t = Instant::now();
+    for _ in 0..reps {
+        for e in &encoded {
+            decode_depth_png(&e.depth_png).unwrap();
+            decode_mask_png(&e.mask_png).unwrap();
+        }
+    }
+    let decode_ms = t.elapsed().as_secs_f64() * 1e3 / n;
+    let dir = tempfile::tempdir().unwrap();
+    let t = Instant::now();
+    let mut writer = ShardWriter::create(dir.path(), "bench", 0).unwrap();
+    for r in 0..reps {
+        for s in samples {
+            let mut s = s.clone();
+            s.key = format!("{}r{r}", s.key);
+            s.meta.key = s.key.clone();
+            writer.add(&s).unwrap();
+        }
+    }
+    writer.finish(&ShardCounts::default()).unwrap();
+    let write_ms = t.elapsed().as_secs_f64() * 1e3 / n;
+    let cover: f64 = samples
+        .iter()
+        .map(|s| s.mask.iter().filter(|&&m| m > 0).count() as f64 / s.mask.len() as f64)
+        .sum::<f64>()
+        / samples.len() as f64;
+    println!(
+        "{label} {w}x{h}, person cover {:.1}%: depth PNG {depth_ms:.3} ms {depth_kib:.1} KiB; \
+         mask PNG {mask_ms:.3} ms {mask_kib:.1} KiB; decode both {decode_ms:.3} ms; \
+         full add() incl. JSON, tar, sha256 {write_ms:.3} ms",
+        cover * 100.0
+    );
+}
+
+/// Encoding speed and size of realistic depth and mask images (run with `--ignored`).
+#[test]
+#[ignore]
+fn bench_png_encoding() {
+    let samples: Vec<_> = (0..16)
+        .map(|i| dihgen_testkit::synthetic::record(SEED, i, false))
+        .collect();
+    bench("far", &samples);
+    let close: Vec<_> = samples.iter().map(zoomed).collect();
+    bench("close", &close);
+}
+
+#[test]
+fn size_only_collection_trusts_sidecars_but_catches_truncation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    write_shard(dir, "d", 0, 0..3);
+    write_shard(dir, "d", 1, 3..5);
+    let collect =
+        |v: Verify| Manifest::collect_with(dir, "d", serde_json::json!({}), SEED, 3, 2, v);
+    let hashed = collect(Verify::Hash).unwrap();
+    assert_eq!(collect(Verify::Size).unwrap(), hashed);
+    assert!(hashed.is_complete());
+    // Same size, one byte changed: only hashing notices.
+    let tar = dir.join(shard_file_name("d", 1));
+    let mut bytes = fs::read(&tar).unwrap();
+    bytes[600] ^= 0xff;
+    fs::write(&tar, &bytes).unwrap();
+    assert!(collect(Verify::Size).is_ok());
+    let e = format!("{:#}", collect(Verify::Hash).unwrap_err());
+    assert!(e.contains("d-000001.json") && e.contains("--resume"), "{e}");
+    // Truncated: both notice.
+    fs::write(&tar, &bytes[..bytes.len() - 512]).unwrap();
+    let e = format!("{:#}", collect(Verify::Size).unwrap_err());
+    assert!(e.contains("d-000001.json"), "{e}");
+}

@@ -1,0 +1,3 @@
+//! Previews of datasets.
+
+mod preview;

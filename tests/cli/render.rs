@@ -1,0 +1,448 @@
+//! End-to-end tests of `dihgen render` on the embedded MakeHuman characters and clips:
+//! determinism, shard-split equivalence, resume, readback and label consistency.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use dihgen_format::shard::Dataset;
+
+/// Runs `dihgen render` in shards of 4 (10 samples, seed 11, unless `extra` says otherwise).
+fn try_render(out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut cmd = crate::dihgen();
+    cmd.args(["render", "--no-progress", "--shard-size", "4"]);
+    if !extra.contains(&"--count") {
+        cmd.args(["--count", "10"]);
+    }
+    if !extra.contains(&"--seed") {
+        cmd.args(["--seed", "11"]);
+    }
+    cmd.arg("--out").arg(out).args(extra);
+    cmd.output().expect("run dihgen")
+}
+
+fn render(out: &Path, extra: &[&str]) -> std::process::Output {
+    let output = try_render(out, extra);
+    assert!(
+        output.status.success(),
+        "dihgen render failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+/// Every file of a folder, by name.
+fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn same_seed_gives_identical_shards_also_when_split_over_processes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b, split) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("split"),
+    );
+    let out = render(&a, &[]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("images/s"));
+    render(&b, &[]);
+    for i in ["1", "0", "2"] {
+        render(&split, &["--shard-count", "3", "--shard-index", i]);
+    }
+    let (fa, fb, fs) = (files(&a), files(&b), files(&split));
+    let names: Vec<&String> = fa.keys().collect();
+    assert_eq!(
+        names,
+        [
+            "dih-000000.json",
+            "dih-000000.tar",
+            "dih-000001.json",
+            "dih-000001.tar",
+            "dih-000002.json",
+            "dih-000002.tar",
+            "manifest.json"
+        ]
+    );
+    assert!(fa == fb, "two runs with the same seed differ");
+    assert!(
+        fa == fs,
+        "a run split over 3 processes differs from a single-process run"
+    );
+
+    let other = tmp.path().join("other");
+    render(&other, &["--seed", "12"]);
+    assert_ne!(
+        files(&other)["dih-000000.tar"],
+        fa["dih-000000.tar"],
+        "the seed has no effect"
+    );
+}
+
+#[test]
+fn resume_renders_only_missing_shards_and_refuses_to_overwrite_without_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &[]);
+    let before = files(&dir);
+    // Simulate an interrupted run: shard 1 lost, a stale temporary file left behind.
+    std::fs::remove_file(dir.join("dih-000001.tar")).unwrap();
+    std::fs::write(dir.join("dih-000001.tar.tmp"), b"partial").unwrap();
+
+    let refused = try_render(&dir, &[]);
+    assert!(!refused.status.success());
+    let msg = String::from_utf8_lossy(&refused.stderr);
+    assert!(msg.contains("--resume"), "{msg}");
+
+    let other = try_render(&dir, &["--resume", "--seed", "3"]);
+    let msg = String::from_utf8_lossy(&other.stderr);
+    assert!(
+        !other.status.success() && msg.contains("different configuration"),
+        "{msg}"
+    );
+
+    let resumed = render(&dir, &["--resume"]);
+    let stdout = String::from_utf8_lossy(&resumed.stdout);
+    assert!(stdout.contains("wrote 4 samples in 1 shards"), "{stdout}");
+    let after = files(&dir);
+    assert!(!after.contains_key("dih-000001.tar.tmp"));
+    assert!(
+        before == after,
+        "resumed output differs from the uninterrupted run"
+    );
+}
+
+#[test]
+fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--depth-exr"]);
+    let dataset = Dataset::open(&dir).unwrap();
+    assert_eq!(dataset.len(), 10);
+    let manifest = dataset.manifest();
+    assert!(manifest.is_complete());
+    let mut visible_checked = 0;
+    let mut occluded = 0;
+    for (i, sample) in dataset.samples().enumerate() {
+        let s = sample.unwrap();
+        assert_eq!(s.meta.index, i as u64);
+        assert_eq!(s.key, format!("s{i:09}"));
+        let k = s.meta.intrinsics;
+        let (w, h) = (k.width as usize, k.height as usize);
+        assert_eq!((s.depth_mm.len(), s.mask.len()), (w * h, w * h));
+        // Depth exactly where the mask is, and the EXR agrees with the PNG to the millimeter.
+        let exr = s.depth_exr.as_ref().expect("--depth-exr writes EXR");
+        for (p, ((&mm, &m), &e)) in s.depth_mm.iter().zip(&s.mask).zip(exr).enumerate() {
+            assert_eq!(mm > 0, m == 1, "sample {i} pixel {p}");
+            assert!(m <= 1);
+            assert!((e * 1000.0 - mm as f32).abs() <= 0.5 + 1e-3);
+        }
+        let person = &s.meta.people[0];
+        // One of the embedded default cast (f01..f12, m01..m12).
+        let id = person.character.as_str();
+        assert!(
+            id.len() == 3
+                && (id.starts_with('f') || id.starts_with('m'))
+                && id[1..].parse::<u32>().is_ok(),
+            "{id}"
+        );
+        let params = person
+            .character_params
+            .as_ref()
+            .expect("character parameters recorded");
+        assert!(params["params"]["height_m"].is_number(), "{params}");
+        let area = s.mask.iter().filter(|m| **m == 1).count() as u32;
+        assert_eq!(person.mask_area, area);
+        assert!(
+            person.bbox_mask[3] >= 40.0,
+            "person smaller than min_person_height_px"
+        );
+        assert!(person.keypoints.iter().filter(|k| k.visibility > 0).count() >= 8);
+        for kp in &person.keypoints {
+            let [u, v] = kp.pixel;
+            let inside = u >= -0.5 && v >= -0.5 && u < w as f32 - 0.5 && v < h as f32 - 0.5;
+            assert_eq!(
+                kp.visibility > 0,
+                inside && kp.camera[2] > 0.0,
+                "{}",
+                kp.name
+            );
+            if kp.visibility == 1 {
+                occluded += 1;
+            }
+            if kp.visibility != 2 {
+                continue;
+            }
+            // Projection round trip: the depth at a visible keypoint's pixel unprojects onto the
+            // body surface just in front of the keypoint, along the keypoint's own camera ray.
+            let p = v.round() as usize * w + u.round() as usize;
+            if s.mask[p] == 0 {
+                continue;
+            }
+            let z = s.depth_mm[p] as f32 / 1000.0;
+            let surface = k.unproject(u.round(), v.round(), z);
+            let kp_cam = glam::Vec3::from(kp.camera);
+            assert!(
+                kp_cam.z - z > -0.03,
+                "{}: surface {} m behind the keypoint",
+                kp.name,
+                z - kp_cam.z
+            );
+            assert!(
+                (surface - kp_cam).length() < 0.12 + 0.02 * kp_cam.z,
+                "{}: {surface} vs {kp_cam}",
+                kp.name
+            );
+            visible_checked += 1;
+        }
+    }
+    assert!(
+        visible_checked > 50,
+        "only {visible_checked} visible keypoints checked"
+    );
+    assert!(occluded > 0, "10 random views should occlude some keypoint");
+}
+
+#[test]
+fn bad_config_is_reported_with_file_and_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("bad.toml");
+    std::fs::write(&cfg, "count = 3\n[camera]\nzone_radius = \"far\"\n").unwrap();
+    let out = crate::dihgen()
+        .args(["render", "--no-progress", "--out"])
+        .arg(tmp.path().join("o"))
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        msg.contains("bad.toml") && msg.contains("zone_radius") && msg.contains("line 3"),
+        "{msg}"
+    );
+    assert!(!msg.contains("panicked"), "{msg}");
+
+    let out = crate::dihgen()
+        .args([
+            "render",
+            "--no-progress",
+            "--count",
+            "2",
+            "--mocap",
+            "/nonexistent/clips",
+            "--out",
+        ])
+        .arg(tmp.path().join("o2"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        msg.contains("/nonexistent/clips") && msg.contains("does not exist"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn rendered_dataset_exports_to_coco_that_pycocotools_loads_and_previews() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &[]);
+
+    let coco = tmp.path().join("coco.json");
+    let out = crate::dihgen()
+        .args(["export", "coco"])
+        .arg(&dir)
+        .arg("--out")
+        .arg(&coco)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&coco).unwrap()).unwrap();
+    assert_eq!(json["images"].as_array().unwrap().len(), 10);
+    assert_eq!(json["annotations"].as_array().unwrap().len(), 10);
+    assert_eq!(
+        json["categories"][0]["keypoints"].as_array().unwrap().len(),
+        17
+    );
+
+    let have_pycocotools = dihgen_testkit::python()
+        .args(["-c", "import pycocotools.coco"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if have_pycocotools {
+        let check = dihgen_testkit::python()
+            .arg(dihgen_testkit::repo().join("scripts/check_coco.py"))
+            .arg(&coco)
+            .args(["--images", "10", "--annotations", "10"])
+            .output()
+            .unwrap();
+        assert!(
+            check.status.success(),
+            "pycocotools rejected the export: {}{}",
+            String::from_utf8_lossy(&check.stdout),
+            String::from_utf8_lossy(&check.stderr)
+        );
+    } else {
+        assert!(
+            !dihgen_testkit::required(),
+            "pycocotools missing (run scripts/setup.sh --test)"
+        );
+        eprintln!("skipped: pycocotools check (run scripts/setup.sh --test)");
+    }
+
+    let sheet = tmp.path().join("sheet.png");
+    let out = crate::dihgen()
+        .arg("preview")
+        .arg(&dir)
+        .args(["--count", "6", "--columns", "3", "--out"])
+        .arg(&sheet)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = image::open(&sheet).unwrap();
+    assert!(
+        img.width() >= 3 * 512 && img.height() >= 2 * 424,
+        "{}×{}",
+        img.width(),
+        img.height()
+    );
+}
+
+#[test]
+fn cpu_rasteriser_gives_the_same_labels_and_masks_as_wgpu() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (gpu, cpu) = (tmp.path().join("wgpu"), tmp.path().join("cpu"));
+    render(&gpu, &["--count", "4", "--renderer", "wgpu"]);
+    render(&cpu, &["--count", "4", "--renderer", "cpu"]);
+    let a: Vec<_> = Dataset::open(&gpu)
+        .unwrap()
+        .samples()
+        .map(|s| s.unwrap())
+        .collect();
+    let b: Vec<_> = Dataset::open(&cpu)
+        .unwrap()
+        .samples()
+        .map(|s| s.unwrap())
+        .collect();
+    assert_eq!(a.len(), 4);
+    for (x, y) in a.iter().zip(&b) {
+        let vis = |s: &dihgen_format::shard::SampleRecord| {
+            s.meta.people[0]
+                .keypoints
+                .iter()
+                .map(|k| k.visibility)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(vis(x), vis(y), "{}", x.key);
+        let mask_diff = x.mask.iter().zip(&y.mask).filter(|(p, q)| p != q).count();
+        assert!(
+            mask_diff * 1000 <= x.mask.len(),
+            "{}: {mask_diff} mask pixels differ",
+            x.key
+        );
+        let depth_diff = x
+            .depth_mm
+            .iter()
+            .zip(&y.depth_mm)
+            .filter(|(p, q)| p.abs_diff(**q) > 1)
+            .count();
+        assert!(
+            depth_diff * 1000 <= x.depth_mm.len(),
+            "{}: {depth_diff} depth pixels differ by > 1 mm",
+            x.key
+        );
+    }
+}
+
+#[test]
+fn eval_scores_ground_truth_predictions_perfectly_through_the_cli() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--count", "4"]);
+    let mut images = serde_json::Map::new();
+    for s in Dataset::open(&dir).unwrap().samples() {
+        let s = s.unwrap();
+        let people: Vec<serde_json::Value> = s
+            .meta
+            .people
+            .iter()
+            .map(|p| {
+                let kps: Vec<serde_json::Value> = p
+                    .keypoints
+                    .iter()
+                    .map(|k| match k.visibility {
+                        0 => serde_json::Value::Null,
+                        _ => serde_json::json!([k.pixel[0], k.pixel[1], 1.0]),
+                    })
+                    .collect();
+                serde_json::json!({ "score": 1.0, "keypoints": kps })
+            })
+            .collect();
+        images.insert(s.key.clone(), serde_json::Value::Array(people));
+    }
+    let preds = tmp.path().join("preds.json");
+    let body = serde_json::json!({ "schema": 1, "images": images });
+    std::fs::write(&preds, serde_json::to_vec(&body).unwrap()).unwrap();
+    let out_dir = tmp.path().join("eval");
+    let out = crate::dihgen()
+        .args(["eval", "--data"])
+        .arg(&dir)
+        .arg("--predictions")
+        .arg(&preds)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out_dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["images"], 4);
+    assert_eq!(report["complete"]["precision"], 1.0, "{report}");
+    assert_eq!(report["complete"]["recall"], 1.0, "{report}");
+}
+
+#[test]
+fn characters_from_files_carry_their_build_parameters() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    let male = dihgen_testkit::repo().join("characters/m01.glb");
+    render(
+        &dir,
+        &[
+            "--count",
+            "2",
+            "--no-folds",
+            "--characters",
+            male.to_str().unwrap(),
+        ],
+    );
+    for s in Dataset::open(&dir).unwrap().samples() {
+        let person = s.unwrap().meta.people.remove(0);
+        assert_eq!(person.character, "m01");
+        let params = person.character_params.unwrap();
+        assert_eq!(params["params"]["sex"], "male");
+        assert!(params["params"]["params"]["gender"].as_f64().unwrap() >= 0.9);
+    }
+}

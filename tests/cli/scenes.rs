@@ -1,0 +1,711 @@
+//! The render run's scene composition on the embedded characters and clips: identity-disjoint
+//! folds, pose-diversity frames, mirroring, multi-person scenes and their occlusion labels.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use glam::Vec3;
+
+use dihgen_format::shard::{Dataset, SampleRecord};
+use dihgen_synth::config::RenderConfig;
+use dihgen_synth::run::{Generator, PersonSpec};
+use dihgen_types::camera::Camera;
+use dihgen_types::sample::{Person, SampleMeta};
+
+fn render(out: &Path, args: &[&str]) {
+    let output = crate::dihgen()
+        .args(["render", "--no-progress", "--renderer", "cpu", "--out"])
+        .arg(out)
+        .args(args)
+        .output()
+        .expect("run dihgen");
+    assert!(
+        output.status.success(),
+        "dihgen render failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+fn samples(dir: &Path) -> Vec<SampleRecord> {
+    Dataset::open(dir)
+        .unwrap()
+        .samples()
+        .map(|s| s.unwrap())
+        .collect()
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn world(p: &Person, name: &str) -> Vec3 {
+    Vec3::from(p.keypoints.iter().find(|k| k.name == name).unwrap().world)
+}
+
+/// The body's own left, from its face: up × forward, forward pointing from the head centre
+/// between the eyes.
+fn body_left(p: &Person) -> Vec3 {
+    let f = (world(p, "LeftEye") + world(p, "RightEye")) * 0.5 - world(p, "Head");
+    Vec3::Y.cross(Vec3::new(f.x, 0.0, f.z).normalize())
+}
+
+#[test]
+fn folds_are_identity_disjoint_and_recorded_in_samples_and_manifest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--count", "24", "--seed", "4", "--shard-size", "8"]);
+    let manifest = Dataset::open(&dir).unwrap().manifest().clone();
+    assert_eq!(manifest.folds.len(), 3);
+    let names: Vec<&str> = manifest.folds.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(names, ["train", "val", "test"]);
+    let mut all_chars = BTreeSet::new();
+    let mut all_clips = BTreeSet::new();
+    for f in &manifest.folds {
+        assert!(!f.characters.is_empty() && !f.clips.is_empty(), "{f:?}");
+        for c in &f.characters {
+            assert!(all_chars.insert(c.clone()), "character {c} in two folds");
+        }
+        for c in &f.clips {
+            assert!(all_clips.insert(c.clone()), "clip {c} in two folds");
+        }
+    }
+    let recs = samples(&dir);
+    let mut images = [0u64; 3];
+    for s in &recs {
+        let fold = s.meta.fold.as_deref().expect("fold recorded");
+        let k = names.iter().position(|n| *n == fold).unwrap();
+        images[k] += 1;
+        let p = &s.meta.people[0];
+        assert!(
+            manifest.folds[k].characters.contains(&p.character),
+            "{}",
+            s.key
+        );
+        assert!(manifest.folds[k].clips.contains(&p.clip), "{}", s.key);
+    }
+    for (f, n) in manifest.folds.iter().zip(images) {
+        assert_eq!(f.images, n, "{}", f.name);
+        assert!((f.image_fraction - n as f64 / 24.0).abs() < 1e-12);
+    }
+
+    // The same generator: every frame comes from its clip's distinct poses, and the folds
+    // approach the paper's 85/5/10 over many images.
+    let generator = Generator::new(RenderConfig {
+        count: 24,
+        seed: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    let clips = generator.clip_ids();
+    for s in &recs {
+        let p = &s.meta.people[0];
+        let m = clips.iter().position(|c| *c == p.clip).unwrap();
+        assert!(generator.distinct_frames(m).contains(&p.frame), "{}", s.key);
+    }
+    for (c, poses) in clips.iter().zip(&manifest.poses) {
+        assert_eq!(*c, poses.clip);
+        let m = clips.iter().position(|x| x == c).unwrap();
+        assert_eq!(poses.distinct, generator.distinct_frames(m).len() as u64);
+        assert!(
+            poses.distinct >= 1 && poses.distinct < poses.candidates,
+            "{poses:?}"
+        );
+    }
+    let mut counts = [0usize; 3];
+    for i in 0..20_000 {
+        counts[generator.fold_of_sample(i).unwrap()] += 1;
+    }
+    for (n, target) in counts.iter().zip([0.85, 0.05, 0.10]) {
+        assert!((*n as f64 / 20_000.0 - target).abs() < 0.01, "{counts:?}");
+    }
+
+    // Too few characters for folds: a clear error that names the way out.
+    let male = dihgen_testkit::repo().join("characters/m01.glb");
+    let out = crate::dihgen()
+        .args(["render", "--no-progress", "--count", "1", "--characters"])
+        .arg(&male)
+        .arg("--out")
+        .arg(tmp.path().join("one"))
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && msg.contains("at least 3 distinct characters")
+            && msg.contains("--no-folds"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn character_weights_steer_the_draw() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("w.toml");
+    // Every default character but m05 weighted 0.
+    let mut text = String::from("count = 12\n[folds]\nenabled = false\n[character_weights]\n");
+    for sex in ["f", "m"] {
+        for n in 1..=12 {
+            if format!("{sex}{n:02}") != "m05" {
+                text += &format!("{sex}{n:02} = 0.0\n");
+            }
+        }
+    }
+    std::fs::write(&cfg, text).unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--config", cfg.to_str().unwrap()]);
+    for s in samples(&dir) {
+        assert_eq!(s.meta.people[0].character, "m05");
+        assert_eq!(s.meta.fold, None);
+    }
+    std::fs::write(&cfg, "[character_weights]\nnobody = 2.0\n").unwrap();
+    let out = crate::dihgen()
+        .args(["render", "--no-progress", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(tmp.path().join("e"))
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && msg.contains("nobody") && msg.contains("m05"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn mirrored_poses_keep_left_keypoints_on_the_body_left() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(
+        &dir,
+        &[
+            "--count",
+            "16",
+            "--seed",
+            "2",
+            "--mirror",
+            "0.5",
+            "--no-folds",
+        ],
+    );
+    let recs = samples(&dir);
+    let mirrored = recs.iter().filter(|s| s.meta.people[0].mirrored).count();
+    assert!((3..=13).contains(&mirrored), "{mirrored} of 16 mirrored");
+    for s in &recs {
+        let p = &s.meta.people[0];
+        let left = body_left(p);
+        for (l, r) in [("LeftShoulder", "RightShoulder"), ("LeftHip", "RightHip")] {
+            let across = world(p, l) - world(p, r);
+            assert!(
+                across.dot(left) > 0.05,
+                "{} (mirrored {}): {l} is on the body's right",
+                s.key,
+                p.mirrored
+            );
+        }
+    }
+    // The flag is written only when set.
+    let json = |m: &SampleMeta| serde_json::to_string(m).unwrap();
+    for s in &recs {
+        assert_eq!(
+            json(&s.meta).contains("\"mirrored\""),
+            s.meta.people[0].mirrored
+        );
+    }
+
+    // A mirrored pose is the reflection of the original with sides swapped.
+    let generator = Generator::new(RenderConfig {
+        renderer: dihgen_synth::config::RendererKind::Cpu,
+        ..Default::default()
+    })
+    .unwrap();
+    let walk = generator
+        .clip_ids()
+        .iter()
+        .position(|c| *c == "walk")
+        .unwrap();
+    let k = generator.config().intrinsics;
+    let camera = Camera::look_at(k, Vec3::new(0.0, 1.3, 3.5), Vec3::new(0.0, 1.0, 0.0));
+    let spec = |mirrored| PersonSpec {
+        character: 0,
+        clip: walk,
+        frame: 20,
+        mirrored,
+        placement: None,
+    };
+    let a = generator.render_scene(0, &camera, &[spec(false)]).unwrap();
+    let b = generator.render_scene(0, &camera, &[spec(true)]).unwrap();
+    let (pa, pb) = (&a.meta.people[0], &b.meta.people[0]);
+    for (i, kp) in pb.keypoints.iter().enumerate() {
+        let other = &pa.keypoints[dihgen_types::label::mirrored(i)];
+        let reflected = Vec3::from(other.world) * Vec3::new(-1.0, 1.0, 1.0);
+        assert!(
+            (Vec3::from(kp.world) - reflected).length() < 0.01,
+            "{}: {:?} vs reflected {reflected}",
+            kp.name,
+            kp.world
+        );
+    }
+    assert_ne!(a.mask, b.mask);
+}
+
+#[test]
+fn multi_person_runs_are_deterministic_with_one_mask_id_per_person() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, split) = (tmp.path().join("a"), tmp.path().join("split"));
+    let args = [
+        "--count",
+        "8",
+        "--seed",
+        "6",
+        "--shard-size",
+        "3",
+        "--people",
+        "2..4",
+    ];
+    render(&a, &args);
+    for i in ["1", "0"] {
+        let mut v = args.to_vec();
+        v.extend(["--shard-count", "2", "--shard-index", i]);
+        render(&split, &v);
+    }
+    assert!(files(&a) == files(&split), "split multi-person run differs");
+    let mut sizes = BTreeSet::new();
+    for s in samples(&a) {
+        let people = &s.meta.people;
+        sizes.insert(people.len());
+        assert!((2..=4).contains(&people.len()), "{}", s.key);
+        for (i, p) in people.iter().enumerate() {
+            assert_eq!(p.mask_id as usize, i + 1);
+            let area = s.mask.iter().filter(|m| **m == p.mask_id).count() as u32;
+            assert_eq!(p.mask_area, area, "{} person {i}", s.key);
+            assert!(area > 0, "{} person {i} invisible", s.key);
+            // Kept apart on the floor (joints ≥ 0.5 m; keypoints sit on or near joints).
+            for q in &people[i + 1..] {
+                for a in &p.keypoints {
+                    for b in &q.keypoints {
+                        let (a, b) = (Vec3::from(a.world), Vec3::from(b.world));
+                        let d = ((a.x - b.x).powi(2) + (a.z - b.z).powi(2)).sqrt();
+                        assert!(d > 0.35, "{}: people {d} m apart", s.key);
+                    }
+                }
+            }
+        }
+        assert!(s.mask.iter().all(|m| (*m as usize) <= people.len()));
+        for (mm, m) in s.depth_mm.iter().zip(&s.mask) {
+            assert_eq!(*mm > 0, *m > 0);
+        }
+    }
+    assert!(sizes.len() >= 2, "people counts drawn: {sizes:?}");
+
+    let bad = crate::dihgen()
+        .args(["render", "--people", "0..5", "--out"])
+        .arg(tmp.path().join("bad"))
+        .output()
+        .unwrap();
+    let msg = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && msg.contains("1..4"), "{msg}");
+}
+
+#[test]
+fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
+    let generator = Generator::new(RenderConfig {
+        renderer: dihgen_synth::config::RendererKind::Cpu,
+        ..Default::default()
+    })
+    .unwrap();
+    let stand = generator
+        .clip_ids()
+        .iter()
+        .position(|c| *c == "stand_idle")
+        .unwrap();
+    let k = generator.config().intrinsics;
+    // Camera at 1.2 m looking along +z; the front person at 2.5 m, the other 2 m behind it and
+    // shifted 0.4 m sideways, so its body is partly hidden and partly visible.
+    let camera = Camera::look_at(k, Vec3::new(0.0, 1.2, 0.0), Vec3::new(0.0, 1.0, 5.0));
+    let front = PersonSpec {
+        character: 0,
+        clip: stand,
+        frame: 0,
+        mirrored: false,
+        placement: Some((0.3, [0.0, 2.5])),
+    };
+    let back = PersonSpec {
+        character: 1,
+        placement: Some((-0.4, [0.4, 4.5])),
+        ..front
+    };
+    let scene = generator.render_scene(7, &camera, &[front, back]).unwrap();
+    assert_eq!(
+        scene,
+        generator.render_scene(7, &camera, &[front, back]).unwrap()
+    );
+    let w = k.width as usize;
+    let ids: BTreeSet<u8> = scene.mask.iter().copied().collect();
+    assert_eq!(ids, BTreeSet::from([0, 1, 2]));
+    let (p1, p2) = (&scene.meta.people[0], &scene.meta.people[1]);
+    for p in [p1, p2] {
+        let area = scene.mask.iter().filter(|m| **m == p.mask_id).count() as u32;
+        assert_eq!(p.mask_area, area);
+    }
+    // The back person alone: nothing hides it.
+    let alone = generator.render_scene(7, &camera, &[back]).unwrap();
+    let alone_p = &alone.meta.people[0];
+    assert!(
+        alone_p.mask_area > p2.mask_area,
+        "the front person hides nothing"
+    );
+    let (mut hidden, mut seen) = (0, 0);
+    for (kp, solo) in p2.keypoints.iter().zip(&alone_p.keypoints) {
+        assert_eq!(kp.pixel, solo.pixel);
+        if kp.visibility == 0 {
+            continue;
+        }
+        let pixel = kp.pixel[1].round() as usize * w + kp.pixel[0].round() as usize;
+        if scene.mask[pixel] == 1 {
+            // Behind the front body: occluded, although it is visible without it.
+            assert_eq!(kp.visibility, 1, "{} behind the front person", kp.name);
+            if solo.visibility == 2 {
+                hidden += 1;
+            }
+        } else {
+            assert_eq!(kp.visibility, solo.visibility, "{}", kp.name);
+            seen += 1;
+        }
+    }
+    assert!(hidden >= 3 && seen >= 3, "hidden {hidden}, seen {seen}");
+    // The front person's labels are those it has alone.
+    let front_alone = generator.render_scene(7, &camera, &[front]).unwrap();
+    assert_eq!(front_alone.meta.people[0].keypoints, p1.keypoints);
+}
+
+/// Renders 10 samples for backgrounds `source` (`extra` TOML lines added) and checks them
+/// against the frames of `set`: tied folds, the recorded floor, feet on it and bodies in front.
+fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background::BackgroundSet) {
+    use dihgen_data::background::Fold;
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("bg.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "count = 10\nseed = 3\nshard_size = 5\npeople = [1, 2]\n{extra}\n\
+             [backgrounds]\nsource = {source:?}\n"
+        ),
+    )
+    .unwrap();
+    let (dir, split) = (tmp.path().join("d"), tmp.path().join("split"));
+    let c = cfg.to_str().unwrap();
+    render(&dir, &["--config", c]);
+    for i in ["1", "0"] {
+        render(
+            &split,
+            &["--config", c, "--shard-count", "2", "--shard-index", i],
+        );
+    }
+    assert!(files(&dir) == files(&split), "split background run differs");
+
+    let (mut feet_checked, mut pixels) = (0, 0);
+    for s in samples(&dir) {
+        let m = &s.meta;
+        let k = m.intrinsics;
+        assert_eq!(k, set.intrinsics);
+        let r = m.background.as_ref().expect("background recorded");
+        let name = r.id.strip_prefix("default/").unwrap_or(&r.id);
+        assert_eq!(set.is_embedded(), r.id.starts_with("default/"), "{}", r.id);
+        let frame = set
+            .frames
+            .iter()
+            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
+            .unwrap_or_else(|| panic!("{}: unknown background {}", s.key, r.id));
+        // Tied folds: a train body only on a train background, and so on.
+        let fold = match set.frames[frame].1 {
+            Fold::Train => "train",
+            Fold::Val => "val",
+            Fold::Test => "test",
+        };
+        assert_eq!(m.fold.as_deref(), Some(fold), "{}", s.key);
+        // The recorded floor is the frame's (known or fitted) floor, and it is the world's y = 0.
+        let bg = set.load(frame).unwrap();
+        let plane = bg.floor.expect("frame with a floor");
+        let n = Vec3::new(r.floor[0], r.floor[1], r.floor[2]);
+        assert!((n - plane.normal).length() < 1e-5 && (r.floor[3] - plane.offset).abs() < 1e-5);
+        let w2c = glam::Mat4::from_cols_array_2d(&m.world_to_camera).transpose();
+        for p in [
+            Vec3::ZERO,
+            Vec3::X * 3.0,
+            Vec3::Z * 3.0,
+            Vec3::new(-2.0, 0.0, 1.0),
+        ] {
+            let c = w2c.transform_point3(p);
+            assert!(
+                (n.dot(c) + r.floor[3]).abs() < 1e-3,
+                "{}: world floor off the plane",
+                s.key
+            );
+        }
+        for person in &m.people {
+            let mut lowest = f32::INFINITY;
+            for (i, (&mm, &id)) in s.depth_mm.iter().zip(&s.mask).enumerate() {
+                if id != person.mask_id {
+                    continue;
+                }
+                let (u, v) = ((i % k.width as usize) as f32, (i / k.width as usize) as f32);
+                let b = bg.depth[i];
+                let z = mm as f32 / 1000.0;
+                // In front of the background at every body pixel; where the background is the
+                // floor the soles touch it, so there it may be level with the body.
+                let on_floor = b > 0.0 && (n.dot(k.unproject(u, v, b)) + r.floor[3]).abs() < 0.05;
+                assert!(
+                    b == 0.0 || z < b || (on_floor && z <= b + 0.02),
+                    "{}: body pixel ({u}, {v}) at {z} m behind the background at {b} m",
+                    s.key
+                );
+                pixels += 1;
+                let p = k.unproject(u, v, z);
+                lowest = lowest.min(n.dot(p) + r.floor[3]);
+            }
+            if person.mask_area == 0 {
+                continue;
+            }
+            assert!(lowest > -0.02, "{}: body {lowest} m below the floor", s.key);
+            let ankles_seen = person
+                .keypoints
+                .iter()
+                .filter(|kp| kp.name.ends_with("Ankle"))
+                .all(|kp| kp.visibility == 2);
+            if ankles_seen {
+                eprintln!(
+                    "{} person {}: lowest body point {lowest:.4} m above the floor",
+                    s.key, person.mask_id
+                );
+                assert!(lowest < 0.02, "{}: feet {lowest} m above the floor", s.key);
+                feet_checked += 1;
+            }
+        }
+    }
+    assert!(
+        feet_checked >= 3 && pixels > 10_000,
+        "feet {feet_checked}, pixels {pixels}"
+    );
+}
+
+#[test]
+fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() {
+    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
+    let Some(assets) = dihgen_testkit::assets() else {
+        return;
+    };
+    let frames = assets.join("depth-backgrounds/7scenes");
+    let folds = BackgroundConfig {
+        folds: [0.5, 0.25, 0.25],
+        ..BackgroundConfig::default()
+    };
+    let set = BackgroundSet::open(&frames, &folds).unwrap();
+    // The 7-Scenes cameras look down at desks from close by: bodies are often cut at the hips.
+    // Only 12 of the 50 frames show floor where someone can stand in view, some from a camera
+    // 0.2–0.5 m above it; folds of a half and two quarters give each fold one of them.
+    check_background_run(
+        frames.to_str().unwrap(),
+        "[labels]\nmin_keypoints_in_image = 4\n[camera]\nheight = [0.2, 2.0]\n\
+         [folds]\nfractions = [0.5, 0.25, 0.25]",
+        &set,
+    );
+}
+
+#[test]
+fn background_frames_where_nobody_can_stand_are_left_out_with_a_clear_error() {
+    let Some(assets) = dihgen_testkit::assets() else {
+        return;
+    };
+    let frames = assets.join("depth-backgrounds/7scenes");
+    let tmp = tempfile::tempdir().unwrap();
+    let out = crate::dihgen()
+        .args(["render", "--count", "2", "--seed", "1", "--out"])
+        .arg(tmp.path().join("d"))
+        .arg("--backgrounds")
+        .arg(&frames)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    // Before any draw: which frames were left out and why, and what to relax.
+    for want in [
+        "7scenes: 49 of 50 frames left out (0 without a floor, 12 whose camera is outside \
+         camera.height = [0.5, 2] m above its floor, 37 without a floor spot 1–8 m away",
+        "no frame of the val fold can take a standing person",
+        "relax camera.height",
+    ] {
+        assert!(err.contains(want), "{want:?} not in {err}");
+    }
+    assert!(!tmp.path().join("d/manifest.json").exists());
+}
+
+#[test]
+fn bodies_rendered_for_the_default_rooms_stand_on_their_known_floor() {
+    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
+    let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
+    check_background_run("default", "", &set);
+}
+
+#[test]
+fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
+    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    // No rotation, so every pixel off the body is the background's own.
+    std::fs::write(
+        &cfg,
+        "count = 6\nseed = 8\npeople = [1, 2]\n[pipeline.augment]\nrotation_probability = 0.0\n",
+    )
+    .unwrap();
+    let c = cfg.to_str().unwrap();
+    let (clean, comp) = (tmp.path().join("clean"), tmp.path().join("comp"));
+    render(&clean, &["--config", c, "--backgrounds", "default"]);
+    render(
+        &comp,
+        &["--config", c, "--backgrounds", "default", "--composite"],
+    );
+    let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
+    let (mut body_px, mut dropped) = (0usize, 0usize);
+    for (a, b) in samples(&clean).iter().zip(&samples(&comp)) {
+        // The composite's mask is the clean one, less the sole pixels where the floor is a
+        // few millimetres in front of the body (nearest surface wins).
+        let floor_won = a
+            .mask
+            .iter()
+            .zip(&b.mask)
+            .filter(|(ma, mb)| ma != mb)
+            .inspect(|(ma, mb)| assert!(**ma != 0 && **mb == 0, "{}: mask grew", a.key))
+            .count();
+        let area = a.mask.iter().filter(|m| **m != 0).count();
+        assert!(floor_won * 50 <= area, "{}: {floor_won} of {area}", a.key);
+        let r = b
+            .meta
+            .background
+            .as_ref()
+            .expect("composited over its matched frame");
+        assert_eq!(Some(r), a.meta.background.as_ref());
+        let name = r.id.strip_prefix("default/").unwrap();
+        let frame = set
+            .frames
+            .iter()
+            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
+            .unwrap();
+        let bg = set.load(frame).unwrap().depth;
+        // A body rendered for its frame is not moved (its feet stay on the floor).
+        assert_eq!(
+            b.meta.people[0].keypoints[0].camera, a.meta.people[0].keypoints[0].camera,
+            "{}",
+            a.key
+        );
+        let scale = 1.0f32;
+        for (((&m, &mb), (&za, &zb)), &g) in a
+            .mask
+            .iter()
+            .zip(&b.mask)
+            .zip(a.depth_mm.iter().zip(&b.depth_mm))
+            .zip(&bg)
+        {
+            if m == 0 || mb == 0 {
+                assert_eq!(
+                    zb,
+                    dihgen_format::shard::depth_m_to_mm(g),
+                    "{}: background pixel",
+                    a.key
+                );
+            } else {
+                body_px += 1;
+                if zb == 0 {
+                    dropped += 1;
+                } else {
+                    let expect = za as f32 * scale;
+                    assert!(
+                        (zb as f32 - expect).abs() <= 1.0,
+                        "{}: body pixel {zb} mm, clean {za} mm × {scale}",
+                        a.key
+                    );
+                }
+            }
+        }
+        for (pa, pb) in a.meta.people.iter().zip(&b.meta.people) {
+            // In the image or not stays; occlusion is retested on the composite's depth.
+            let vis = |p: &Person| {
+                p.keypoints
+                    .iter()
+                    .map(|k| k.visibility > 0)
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(vis(pa), vis(pb), "{}", a.key);
+        }
+    }
+    // The paper's pixel dropout: 20 % of the silhouette.
+    let frac = dropped as f64 / body_px as f64;
+    assert!((frac - 0.2).abs() < 0.02, "dropout {frac}");
+}
+
+#[test]
+fn composite_runs_give_the_same_bytes_at_every_vector_level() {
+    // Noise, inpainting and the paper's augmentation, run with the CPU's widest vector loops
+    // and capped to AVX2 and to baseline x86-64 (`DIHGEN_SIMD`).
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        "count = 3\nseed = 12\n[pipeline]\nnoise = \"kinect_v1\"\ninpaint = true\n\
+         [pipeline.augment]\nrotation_probability = 1.0\nflip_probability = 0.5\n",
+    )
+    .unwrap();
+    let run = |level: Option<&str>| {
+        let out = tmp.path().join(level.unwrap_or("widest"));
+        let mut cmd = crate::dihgen();
+        cmd.args(["render", "--no-progress", "--renderer", "cpu", "--config"])
+            .arg(&cfg)
+            .args(["--backgrounds", "default", "--composite", "--out"])
+            .arg(&out);
+        match level {
+            Some(l) => cmd.env("DIHGEN_SIMD", l),
+            None => cmd.env_remove("DIHGEN_SIMD"),
+        };
+        let o = cmd.output().expect("run dihgen");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        files(&out)
+    };
+    let widest = run(None);
+    assert!(run(Some("avx2")) == widest, "AVX2 run differs");
+    assert!(run(Some("baseline")) == widest, "baseline run differs");
+    let o = crate::dihgen()
+        .args(["render", "--count", "1", "--out"])
+        .arg(tmp.path().join("never"))
+        .env("DIHGEN_SIMD", "sse9")
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("DIHGEN_SIMD=\"sse9\" is not a vector level: use baseline, avx2 or avx512"),
+        "{err}"
+    );
+    // A value that is not UTF-8 is an error too, not ignored.
+    use std::os::unix::ffi::OsStrExt;
+    let o = crate::dihgen()
+        .args(["render", "--count", "1", "--out"])
+        .arg(tmp.path().join("never"))
+        .env("DIHGEN_SIMD", std::ffi::OsStr::from_bytes(b"avx\xff"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("is not a vector level"), "{err}");
+    assert!(!tmp.path().join("never").exists());
+}

@@ -1,0 +1,513 @@
+//! `dihgen view`: the HTTP API and its confinement on a rendered dataset, and the front-end in
+//! headless chromium over WebDriver.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::time::Duration;
+
+use serde_json::{json, Value};
+
+use dihgen_eval::predictions::{PredictedKeypoint, PredictedPerson, Predictions};
+use dihgen_types::sample::SampleMeta;
+
+/// A running `dihgen view`, killed on drop.
+struct Server {
+    child: Child,
+    port: u16,
+    stderr: PathBuf,
+}
+
+impl Server {
+    fn start(data: &Path, results: Option<&Path>, log_dir: &Path) -> Server {
+        let stderr = log_dir.join(format!("view-{}.err", std::process::id()));
+        let mut cmd = crate::dihgen();
+        cmd.arg("view").arg(data).args(["--port", "0"]);
+        if let Some(r) = results {
+            cmd.arg("--results").arg(r);
+        }
+        let mut child = cmd
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(&stderr).unwrap())
+            .spawn()
+            .expect("start dihgen view");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let port = line
+            .trim()
+            .strip_prefix("dihgen view: serving on http://127.0.0.1:")
+            .and_then(|s| s.strip_suffix('/'))
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| {
+                panic!(
+                    "unexpected first line {line:?}; stderr: {}",
+                    std::fs::read_to_string(&stderr).unwrap_or_default()
+                )
+            });
+        Server {
+            child,
+            port,
+            stderr,
+        }
+    }
+
+    fn url(&self) -> String {
+        format!("http://127.0.0.1:{}/", self.port)
+    }
+
+    /// Sends a raw request target (not normalised in any way) and returns status and body.
+    fn get(&self, target: &str) -> (u16, Vec<u8>) {
+        let mut s = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+        write!(
+            s,
+            "GET {target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
+        let mut raw = Vec::new();
+        s.read_to_end(&mut raw).unwrap();
+        let split = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
+        let head = String::from_utf8_lossy(&raw[..split]).to_string();
+        let status = head.split(' ').nth(1).unwrap().parse().unwrap();
+        (status, raw[split + 4..].to_vec())
+    }
+
+    fn json(&self, target: &str) -> Value {
+        let (status, body) = self.get(target);
+        assert_eq!(status, 200, "{target}: {}", String::from_utf8_lossy(&body));
+        serde_json::from_slice(&body).unwrap()
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn metas(data: &Path) -> Vec<SampleMeta> {
+    dihgen_format::shard::Dataset::open(data)
+        .unwrap()
+        .samples()
+        .map(|r| r.unwrap().meta)
+        .collect()
+}
+
+/// Predictions from the labels: none for sample 0 (all missed), the truth plus one spurious
+/// person for sample 1, the truth shifted by one pixel elsewhere; then `dihgen eval` on them.
+fn make_results(data: &Path, metas: &[SampleMeta]) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let mut preds = Predictions::default();
+    for (i, m) in metas.iter().enumerate() {
+        let mut people: Vec<PredictedPerson> = m
+            .people
+            .iter()
+            .map(|p| {
+                let mut keypoints = [None; 17];
+                for (slot, k) in keypoints.iter_mut().zip(&p.keypoints) {
+                    if k.visibility > 0 {
+                        *slot = Some(PredictedKeypoint {
+                            x: k.pixel[0] + 1.0,
+                            y: k.pixel[1],
+                            score: 0.9,
+                        });
+                    }
+                }
+                PredictedPerson {
+                    keypoints,
+                    score: 10.0,
+                }
+            })
+            .collect();
+        if i == 0 {
+            people.clear();
+        }
+        if i == 1 {
+            let mut keypoints = [None; 17];
+            keypoints[0] = Some(PredictedKeypoint {
+                x: 3.0,
+                y: 3.0,
+                score: 0.5,
+            });
+            people.push(PredictedPerson {
+                keypoints,
+                score: 1.0,
+            });
+        }
+        preds.images.insert(m.key.clone(), people);
+    }
+    let pred_path = dir.path().join("predictions.json");
+    preds.write(&pred_path).unwrap();
+    let out = crate::dihgen()
+        .args(["eval", "--data"])
+        .arg(data)
+        .arg("--predictions")
+        .arg(&pred_path)
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "dihgen eval: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    dir
+}
+
+fn in_image_gt(m: &SampleMeta) -> u64 {
+    m.people
+        .iter()
+        .flat_map(|p| &p.keypoints)
+        .filter(|k| k.visibility > 0)
+        .count() as u64
+}
+
+#[test]
+fn server_answers_the_api_and_confines_files() {
+    let data = crate::render_dataset(6, 71);
+    let metas = metas(data.path());
+    let results = make_results(data.path(), &metas);
+    let tmp = tempfile::tempdir().unwrap();
+    let secret = data
+        .path()
+        .parent()
+        .unwrap()
+        .join(format!("view-secret-{}.txt", std::process::id()));
+    std::fs::write(&secret, "secret").unwrap();
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(&secret, data.path().join("escape.txt")).unwrap();
+    let server = Server::start(data.path(), Some(results.path()), tmp.path());
+
+    let info = server.json("/api/info");
+    assert_eq!(info["samples"], 6);
+    assert_eq!(info["results"]["predictions"], true);
+    assert_eq!(info["results"]["report"], true);
+    let page = server.json("/api/samples?offset=2&limit=3");
+    assert_eq!(page["total"], 6);
+    let keys: Vec<&str> = page["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["key"].as_str().unwrap())
+        .collect();
+    assert_eq!(keys, [&metas[2].key, &metas[3].key, &metas[4].key]);
+
+    // Per-image errors use the protocol's matching: sample 0 misses everything, sample 1 has
+    // one spurious keypoint, the others (shifted by one pixel) are exact matches.
+    let s0 = server.json("/api/sample/0");
+    assert_eq!(s0["summary"]["error"]["missed"], in_image_gt(&metas[0]));
+    assert_eq!(s0["summary"]["error"]["spurious"], 0);
+    let s1 = server.json("/api/sample/1");
+    assert_eq!(s1["summary"]["error"]["missed"], 0);
+    assert_eq!(s1["summary"]["error"]["spurious"], 1);
+    assert_eq!(s1["meta"]["key"], metas[1].key.as_str());
+    assert_eq!(
+        s1["predictions"].as_array().unwrap().len(),
+        metas[1].people.len() + 1
+    );
+    let by_error = server.json("/api/samples?sort=error&limit=2");
+    assert_eq!(by_error["items"][0]["id"], 0);
+    assert_eq!(by_error["items"][1]["id"], 1);
+    let report = server.json("/api/report");
+    assert_eq!(report["images"], 6);
+    assert!(!report["pr_curve"].as_array().unwrap().is_empty());
+
+    let (status, png) = server.get("/img/2.png?size=full&layers=depth,parts,pred&scale=2");
+    assert_eq!(status, 200);
+    let img = image::load_from_memory(&png).unwrap();
+    assert_eq!(
+        (img.width(), img.height()),
+        (
+            2 * metas[2].intrinsics.width,
+            2 * metas[2].intrinsics.height
+        )
+    );
+    let (status, thumb) = server.get("/img/2.png");
+    assert_eq!(status, 200);
+    assert_eq!(image::load_from_memory(&thumb).unwrap().width(), 192);
+    assert_eq!(server.get("/files/data/manifest.json").0, 200);
+    assert_eq!(server.get("/files/results/report.md").0, 200);
+
+    let not_found = [
+        "/files/data/../manifest.json",
+        "/files/data/..%2fmanifest.json",
+        "/files/data/%2e%2e/%2e%2e/etc/passwd",
+        "/files/data/%2E%2E%2F%2E%2E%2Fetc%2Fpasswd",
+        "/files/data/%252e%252e/manifest.json",
+        "/files/data//etc/passwd",
+        "/files/data/%2fetc%2fpasswd",
+        "/files/data/..%5c..%5cetc%5cpasswd",
+        "/files/data/escape.txt",
+        "/files/results/../../etc/passwd",
+        "/files/results/%2e%2e%2fpredictions.json",
+        "/files/data/",
+        "/files/other/manifest.json",
+        "/etc/passwd",
+        "/api/sample/6",
+        "/img/99999.png",
+    ];
+    for target in not_found {
+        let (status, body) = server.get(target);
+        assert_eq!(status, 404, "{target}: {}", String::from_utf8_lossy(&body));
+        assert!(!String::from_utf8_lossy(&body).contains("secret"));
+    }
+    let bad = [
+        "/api/samples?limit=abc",
+        "/api/samples?limit=0",
+        "/api/samples?offset=-1",
+        "/api/samples?sort=sideways",
+        "/api/samples?fold=%zz",
+        "/api/samples?visible_min=NaN",
+        "/api/samples?people_min=3&people_max=1",
+        "/api/samples?character=nobody",
+        "/api/samples?limit=1&limit=2",
+        "/api/samples?bogus=1",
+        "/api/stats?height_min=tall",
+        "/api/sample/abc",
+        "/api/sample/-1",
+        "/img/1.png?layers=depth,x-ray",
+        "/img/1.png?size=huge",
+        "/img/1.png?scale=9",
+        "/api/info?x=1",
+    ];
+    for target in bad {
+        let (status, body) = server.get(target);
+        assert_eq!(status, 400, "{target}: {}", String::from_utf8_lossy(&body));
+    }
+    // A malformed request line and a non-GET method: answered, and the server keeps serving.
+    let mut s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+    s.write_all(b"NONSENSE\r\n\r\n").unwrap();
+    let mut reply = String::new();
+    s.read_to_string(&mut reply).unwrap();
+    assert!(reply.starts_with("HTTP/1.1 400"), "{reply}");
+    let mut s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+    s.write_all(b"POST /api/info HTTP/1.1\r\nContent-Length: 0\r\n\r\n")
+        .unwrap();
+    let mut reply = String::new();
+    s.read_to_string(&mut reply).unwrap();
+    assert!(reply.starts_with("HTTP/1.1 405"), "{reply}");
+    assert_eq!(server.json("/api/info")["samples"], 6);
+    drop(server);
+    std::fs::remove_file(&secret).unwrap();
+
+    // The second start reuses the cached index.
+    let again = Server::start(data.path(), None, tmp.path());
+    assert_eq!(again.json("/api/info")["results"]["predictions"], false);
+    let log = std::fs::read_to_string(&again.stderr).unwrap();
+    assert!(log.contains("loaded the index of 6 samples"), "{log}");
+}
+
+#[test]
+fn bench_view_prints_the_open_time() {
+    let out = crate::dihgen()
+        .args(["bench", "view", "--samples", "3000"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.starts_with("view: 3000 samples, index ") && text.contains(" = open "),
+        "{text}"
+    );
+}
+
+fn artifacts() -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .parent()
+        .unwrap()
+        .join("test-artifacts");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn browser_gallery_sample_filters_dashboard_and_results() {
+    let (chrome, driver) = match crate::webdriver::browser() {
+        Ok(b) => b,
+        Err(why) if dihgen_testkit::required() => {
+            panic!("{why} (DIHGEN_REQUIRE_TEST_ASSETS=1; scripts/setup.sh --test installs it)")
+        }
+        Err(why) => {
+            eprintln!("skipped: {why}");
+            return;
+        }
+    };
+    let data = crate::render_dataset(12, 73);
+    let metas = metas(data.path());
+    let results = make_results(data.path(), &metas);
+    let tmp = tempfile::tempdir().unwrap();
+    let server = Server::start(data.path(), Some(results.path()), tmp.path());
+    let d = crate::webdriver::Driver::start(&chrome, &driver);
+    let long = Duration::from_secs(60);
+    let ready = |hash: &str| format!("return document.body.dataset.ready === {hash:?};");
+    let images_loaded = "return [...document.querySelectorAll('#grid img')]\
+        .every(i => i.complete && i.naturalWidth > 0);";
+
+    // Gallery: 12 thumbnails, each image loaded, the count and the legend.
+    d.goto(&server.url());
+    d.wait("the gallery", &ready("#/gallery"), long);
+    let n = d.script("return document.querySelectorAll('.thumb').length + ' ' + document.body.dataset.ready + ' ' + document.getElementById('error').textContent;", json!([]));
+    assert_eq!(d.find_all(".thumb").len(), 12, "{n}");
+    assert_eq!(d.text(&d.find("#count")), "12 samples");
+    d.wait("thumbnails", images_loaded, long);
+    assert!(d.text(&d.find("#gallery-legend")).contains(" m"));
+    assert_eq!(d.find_all("#gallery-legend .ramp").len(), 1);
+
+    // Click into sample 2: key, facts, JSON, error table, the full-size image.
+    let thumbs = d.find_all(".thumb");
+    d.click(&thumbs[2]);
+    d.wait("sample 2", &ready("#/sample/2"), long);
+    assert_eq!(d.text(&d.find("#sample-key")), metas[2].key);
+    assert_eq!(d.text(&d.find("#sample-pos")), "3 / 12");
+    let json = d.script(
+        "return document.getElementById('sample-json').textContent;",
+        json!([]),
+    );
+    let shown: Value = serde_json::from_str(json.as_str().unwrap()).unwrap();
+    assert_eq!(shown["key"], metas[2].key.as_str());
+    assert_eq!(shown["people"][0]["clip"], metas[2].people[0].clip.as_str());
+    assert_eq!(d.find_all("#match-table tr").len(), 18);
+    let full_loaded = "const i = document.getElementById('sample-img'); \
+        return i.complete && i.naturalWidth === 512;";
+    d.wait("the full-size image", full_loaded, long);
+
+    // Toggle layers: keypoints off changes the image URL; part maps on.
+    let src = d.attr(&d.find("#sample-img"), "src").unwrap();
+    assert!(src.contains("keypoints"), "{src}");
+    d.click(&d.find("#layer-keypoints"));
+    d.click(&d.find("#layer-parts"));
+    let src = d.attr(&d.find("#sample-img"), "src").unwrap();
+    assert!(!src.contains("keypoints") && src.contains("parts"), "{src}");
+    d.wait("the re-rendered image", full_loaded, long);
+    d.click(&d.find("#layer-pred"));
+    d.wait(
+        "the predictions image",
+        "const i = document.getElementById('sample-pred-img'); \
+         return !i.hidden && i.complete && i.naturalWidth === 512;",
+        long,
+    );
+    std::fs::write(artifacts().join("view-sample.png"), d.screenshot()).unwrap();
+
+    // Next / previous.
+    d.click(&d.find("#next"));
+    d.wait("sample 3", &ready("#/sample/3"), long);
+    assert_eq!(d.text(&d.find("#sample-key")), metas[3].key);
+    d.click(&d.find("#prev"));
+    d.wait("sample 2 again", &ready("#/sample/2"), long);
+
+    // Filter by a character and by the visible fraction; counts match the labels.
+    d.click(&d.find("#back"));
+    d.wait("the gallery", &ready("#/gallery"), long);
+    let character = metas[0].people[0].character.clone();
+    let want = metas
+        .iter()
+        .filter(|m| m.people.iter().any(|p| p.character == character))
+        .count();
+    d.script(
+        "document.getElementById('f-character').value = arguments[0];",
+        json!([character]),
+    );
+    d.script("document.body.dataset.ready = '';", json!([]));
+    d.click(&d.find("#apply"));
+    d.wait("the filtered gallery", &ready("#/gallery"), long);
+    assert_eq!(d.find_all(".thumb").len(), want);
+    assert_eq!(d.text(&d.find("#count")), format!("{want} samples"));
+    let caps: Vec<String> = d
+        .find_all(".thumb .cap")
+        .iter()
+        .map(|c| d.text(c))
+        .collect();
+    assert!(caps
+        .iter()
+        .filter(|c| !c.starts_with("missed"))
+        .all(|c| c.contains(&character)));
+    d.script("document.body.dataset.ready = '';", json!([]));
+    d.click(&d.find("#clear"));
+    d.wait("the cleared gallery", &ready("#/gallery"), long);
+    assert_eq!(d.text(&d.find("#count")), "12 samples");
+    let frac = |m: &SampleMeta| {
+        let v = m
+            .people
+            .iter()
+            .flat_map(|p| &p.keypoints)
+            .filter(|k| k.visibility == 2)
+            .count();
+        v as f32 / (17 * m.people.len()).max(1) as f32
+    };
+    let mut fracs: Vec<f32> = metas.iter().map(frac).collect();
+    fracs.sort_by(f32::total_cmp);
+    let cut = fracs[fracs.len() / 2];
+    let want = metas.iter().filter(|m| frac(m) >= cut).count();
+    d.send_keys(&d.find("#f-visible_min"), &format!("{cut}"));
+    d.script("document.body.dataset.ready = '';", json!([]));
+    d.click(&d.find("#apply"));
+    d.wait("the visibility filter", &ready("#/gallery"), long);
+    let q = d.script("return JSON.stringify(state.filters);", json!([]));
+    assert_eq!(
+        d.text(&d.find("#count")),
+        format!("{want} samples"),
+        "{q} {fracs:?}"
+    );
+    assert_eq!(d.find_all(".thumb").len(), want);
+
+    // Sorted by error: sample 0 (everything missed) comes first.
+    d.script("document.body.dataset.ready = '';", json!([]));
+    d.click(&d.find("#clear"));
+    d.wait("the cleared gallery", &ready("#/gallery"), long);
+    assert_eq!(d.text(&d.find("#count")), "12 samples");
+    d.script(
+        "document.getElementById('f-sort').value = 'error';",
+        json!([]),
+    );
+    d.script("document.body.dataset.ready = '';", json!([]));
+    d.click(&d.find("#apply"));
+    d.wait("the error order", &ready("#/gallery"), long);
+    let first = d.find_all(".thumb")[0].clone();
+    assert_eq!(d.attr(&first, "data-id").as_deref(), Some("0"));
+    d.wait("thumbnails", images_loaded, long);
+    std::fs::write(artifacts().join("view-gallery.png"), d.screenshot()).unwrap();
+
+    // Dashboard: 17 visibility bars of 3 parts, 5 histograms, tables of names.
+    d.goto(&format!("{}#/dashboard", server.url()));
+    d.wait("the dashboard", &ready("#/dashboard"), long);
+    assert_eq!(d.find_all("#visibility-chart rect").len(), 17 * 3);
+    assert_eq!(d.find_all("svg.hist").len(), 5);
+    let labels: Vec<Option<String>> = d
+        .find_all("svg.hist")
+        .iter()
+        .map(|h| d.attr(h, "data-label"))
+        .collect();
+    assert!(
+        labels.contains(&Some("camera distance".into())),
+        "{labels:?}"
+    );
+    assert!(d.text(&d.find("#dash-summary")).starts_with("12 samples"));
+    let clips: std::collections::BTreeSet<&str> = metas
+        .iter()
+        .flat_map(|m| m.people.iter().map(|p| p.clip.as_str()))
+        .collect();
+    assert_eq!(d.find_all("#dash-diversity tr").len(), clips.len() + 1);
+    std::fs::write(artifacts().join("view-dashboard.png"), d.screenshot()).unwrap();
+
+    // Results: Table I equivalent and the PR curves.
+    d.goto(&format!("{}#/results", server.url()));
+    d.wait("the results", &ready("#/results"), long);
+    assert_eq!(d.find_all("#table-one tr").len(), 3);
+    assert_eq!(d.find_all("#per-landmark tr").len(), 18);
+    let points = d
+        .attr(&d.find("#pr-svg polyline.pr-complete"), "points")
+        .unwrap();
+    assert!(points.split(' ').count() >= 2, "{points}");
+    let shot = d.screenshot();
+    assert_eq!(&shot[..8], b"\x89PNG\r\n\x1a\n");
+    std::fs::write(artifacts().join("view-results.png"), shot).unwrap();
+}
