@@ -37,7 +37,7 @@ fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
 
 /// Copies a rendered dataset, assigning folds: sample i is "test" when i % 2 == 1.
 fn with_folds(src: &Path, dst: &Path) -> Vec<String> {
-    let dataset = dihgen_format::shard::Dataset::open(src).unwrap();
+    let dataset = dihgen_format::manifest::Dataset::open(src).unwrap();
     std::fs::create_dir_all(dst).unwrap();
     let mut writer =
         dihgen_format::shard::ShardWriter::create(dst, &dataset.manifest().name, 0).unwrap();
@@ -54,7 +54,7 @@ fn with_folds(src: &Path, dst: &Path) -> Vec<String> {
     let info = writer.finish(&Default::default()).unwrap();
     let mut manifest = dataset.manifest().clone();
     manifest.shards = vec![info];
-    dihgen_format::shard::write_manifest(dst, &manifest).unwrap();
+    dihgen_format::manifest::write_manifest(dst, &manifest).unwrap();
     test_keys
 }
 

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use dihgen_format::shard::Dataset;
+use dihgen_format::manifest::Dataset;
 
 /// Runs `dihgen render` in shards of 4 (10 samples, seed 11, unless `extra` says otherwise).
 fn try_render(out: &Path, extra: &[&str]) -> std::process::Output {

@@ -6,7 +6,8 @@ use std::path::Path;
 
 use glam::Vec3;
 
-use dihgen_format::shard::{Dataset, SampleRecord};
+use dihgen_format::manifest::Dataset;
+use dihgen_format::shard::SampleRecord;
 use dihgen_synth::config::RenderConfig;
 use dihgen_synth::run::{Generator, PersonSpec};
 use dihgen_types::camera::Camera;
@@ -620,7 +621,7 @@ fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
             if m == 0 || mb == 0 {
                 assert_eq!(
                     zb,
-                    dihgen_format::shard::depth_m_to_mm(g),
+                    dihgen_format::codec::depth_m_to_mm(g),
                     "{}: background pixel",
                     a.key
                 );

@@ -90,7 +90,7 @@ impl Drop for Server {
 }
 
 fn metas(data: &Path) -> Vec<SampleMeta> {
-    dihgen_format::shard::Dataset::open(data)
+    dihgen_format::manifest::Dataset::open(data)
         .unwrap()
         .samples()
         .map(|r| r.unwrap().meta)

@@ -146,7 +146,7 @@ fn decode_frame(name: &str, bytes: &[u8], invalid_mm: &[u16], path: &str) -> Res
     let name = name.to_string();
     let lower = name.to_ascii_lowercase();
     let (width, height, depth) = if lower.ends_with(".png") {
-        let p = dihgen_format::shard::decode_depth_png(bytes)
+        let p = dihgen_format::codec::decode_depth_png(bytes)
             .with_context(|| format!("decoding {path}"))?;
         let d = p
             .data
@@ -161,7 +161,7 @@ fn decode_frame(name: &str, bytes: &[u8], invalid_mm: &[u16], path: &str) -> Res
             .collect();
         (p.width, p.height, d)
     } else if lower.ends_with(".exr") {
-        let p = dihgen_format::shard::decode_depth_exr(bytes)
+        let p = dihgen_format::codec::decode_depth_exr(bytes)
             .with_context(|| format!("decoding {path}"))?;
         let d = p
             .data

@@ -907,7 +907,7 @@ pub fn inpaint_file(input: &Path, output: &Path, options: InpaintOptions) -> Res
     };
     let (width, height, mut meters) = match ext(input).as_str() {
         "png" => {
-            let plane = dihgen_format::shard::decode_depth_png(&bytes)
+            let plane = dihgen_format::codec::decode_depth_png(&bytes)
                 .with_context(|| format!("decoding {}", input.display()))?;
             let m = plane
                 .data
@@ -923,7 +923,7 @@ pub fn inpaint_file(input: &Path, output: &Path, options: InpaintOptions) -> Res
             (plane.width, plane.height, m)
         }
         "exr" => {
-            let plane = dihgen_format::shard::decode_depth_exr(&bytes)
+            let plane = dihgen_format::codec::decode_depth_exr(&bytes)
                 .with_context(|| format!("decoding {}", input.display()))?;
             (plane.width, plane.height, plane.data)
         }
@@ -935,14 +935,14 @@ pub fn inpaint_file(input: &Path, output: &Path, options: InpaintOptions) -> Res
     let filled = inpaint_depth(&mut meters, width, height, options)
         .with_context(|| format!("inpainting {}", input.display()))?;
     let encoded = match ext(output).as_str() {
-        "png" => dihgen_format::shard::encode_depth_png(&meters, width, height)?,
-        "exr" => dihgen_format::shard::encode_depth_exr(&meters, width, height)?,
+        "png" => dihgen_format::codec::encode_depth_png(&meters, width, height)?,
+        "exr" => dihgen_format::codec::encode_depth_exr(&meters, width, height)?,
         other => anyhow::bail!(
             "{}: unsupported output extension {other:?} (expected .png or .exr)",
             output.display()
         ),
     };
-    dihgen_format::shard::write_atomic(output, &encoded)
+    dihgen_format::atomic::write_atomic(output, &encoded)
         .with_context(|| format!("writing {}", output.display()))?;
     Ok(InpaintReport {
         width,

@@ -7,19 +7,17 @@
 //! resumed run sees the same batches.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufReader, Read};
-use std::os::unix::fs::FileExt;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use anyhow::{anyhow, bail, ensure, Context, Result};
+use anyhow::{anyhow, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 
-use dihgen_format::shard::{self, Dataset};
+use dihgen_format::index::SampleIndex;
+use dihgen_format::manifest::Dataset;
 use dihgen_types::rng::Rng;
 use dihgen_types::sample::SampleMeta;
 
@@ -45,20 +43,11 @@ pub struct LoaderConfig {
     pub threads: usize,
 }
 
-/// Where one sample's members sit in its shard file.
-#[derive(Debug, Clone)]
-struct Entry {
-    shard: usize,
-    depth: (u64, usize),
-    mask: (u64, usize),
-    meta: SampleMeta,
-}
-
-/// Random-access index of the samples of a dataset (labels in memory, images read on demand).
+/// Random-access index of the samples of a dataset in one fold (labels in memory, images read
+/// on demand).
 #[derive(Debug)]
 pub struct Index {
-    shards: Vec<PathBuf>,
-    entries: Vec<Entry>,
+    samples: SampleIndex<SampleMeta>,
     /// The fold these samples are drawn as (backgrounds come from its pool).
     fold: Fold,
 }
@@ -73,8 +62,7 @@ impl Index {
     /// The samples of `dir` in `fold`: those recording it, plus those recording no fold when
     /// `unlabelled` is set; fails when there are none.
     pub fn open_fold(dir: &Path, fold: Fold, unlabelled: bool) -> Result<Self> {
-        let index = Self::scan(dir, fold, |f| f.map_or(unlabelled, |f| f == fold))?;
-        Ok(index)
+        Self::scan(dir, fold, |f| f.map_or(unlabelled, |f| f == fold))
     }
 
     /// The fold these samples are drawn as.
@@ -84,117 +72,52 @@ impl Index {
 
     /// Labels of sample `i`.
     pub fn meta(&self, i: usize) -> &SampleMeta {
-        &self.entries[i].meta
+        &self.samples.samples()[i].value
     }
 
-    fn scan(dir: &Path, fold: Fold, keep: impl Fn(Option<Fold>) -> bool) -> Result<Self> {
-        let mut skipped = 0usize;
+    fn scan(dir: &Path, fold: Fold, keep: impl Fn(Option<Fold>) -> bool + Sync) -> Result<Self> {
+        let skipped = AtomicUsize::new(0);
         let dataset =
             Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?;
-        let mut shards = Vec::new();
-        let mut entries = Vec::new();
-        for info in dataset.shards() {
-            let path = dir.join(&info.file);
-            let file = File::open(&path).with_context(|| format!("opening {}", path.display()))?;
-            let mut archive = tar::Archive::new(BufReader::new(file));
-            let mut parts: BTreeMap<String, [Option<(u64, usize)>; 2]> = BTreeMap::new();
-            let mut metas: BTreeMap<String, SampleMeta> = BTreeMap::new();
-            for entry in archive
-                .entries()
-                .with_context(|| format!("{}: not a tar archive", path.display()))?
-            {
-                let mut entry =
-                    entry.with_context(|| format!("{}: corrupt tar", path.display()))?;
-                let name = String::from_utf8_lossy(&entry.path_bytes()).into_owned();
-                let Some((key, suffix)) = name.split_once('.') else {
-                    bail!("{}: member {name} has no type suffix", path.display());
-                };
-                let at = (entry.raw_file_position(), entry.size() as usize);
-                let slot = parts.entry(key.to_string()).or_default();
-                match suffix {
-                    "depth.png" => slot[0] = Some(at),
-                    "mask.png" => slot[1] = Some(at),
-                    "json" => {
-                        let mut text = Vec::new();
-                        entry
-                            .read_to_end(&mut text)
-                            .with_context(|| format!("{}: reading {name}", path.display()))?;
-                        let meta: SampleMeta =
-                            serde_json::from_slice(&text).with_context(|| {
-                                format!("{}: member {name}: invalid sample JSON", path.display())
-                            })?;
-                        shard::validate_meta(&meta)
-                            .with_context(|| format!("{}: member {name}", path.display()))?;
-                        metas.insert(key.to_string(), meta);
-                    }
-                    _ => {}
-                }
-            }
-            let shard = shards.len();
-            shards.push(path.clone());
-            for (key, slot) in parts {
-                let (Some(depth), Some(mask), Some(meta)) = (slot[0], slot[1], metas.remove(&key))
-                else {
-                    bail!(
-                        "{}: sample {key} lacks its depth.png, mask.png or json member",
-                        path.display()
-                    );
-                };
-                let sample_fold = match &meta.fold {
-                    Some(f) => Some(
-                        crate::pipeline::parse_fold(f)
-                            .with_context(|| format!("{}: sample {key}", path.display()))?,
-                    ),
+        let samples = SampleIndex::build(&dataset, |s| {
+            let sample_fold =
+                match &s.meta.fold {
+                    Some(f) => Some(crate::pipeline::parse_fold(f).with_context(|| {
+                        format!("{}: sample {}", s.path.display(), s.members.key)
+                    })?),
                     None => None,
                 };
-                if !keep(sample_fold) {
-                    skipped += 1;
-                    continue;
-                }
-                entries.push(Entry {
-                    shard,
-                    depth,
-                    mask,
-                    meta,
-                });
+            if keep(sample_fold) {
+                Ok(Some(s.meta))
+            } else {
+                skipped.fetch_add(1, Ordering::Relaxed);
+                Ok(None)
             }
-        }
+        })?;
+        let skipped = skipped.into_inner();
         ensure!(
-            skipped > 0 || !entries.is_empty(),
+            skipped > 0 || !samples.is_empty(),
             "dataset {} holds no samples (manifest lists {} shards)",
             dir.display(),
-            shards.len()
+            samples.shards().len()
         );
         ensure!(
-            !entries.is_empty(),
+            !samples.is_empty(),
             "dataset {} holds no {} samples ({skipped} samples of other folds)",
             dir.display(),
             fold_name(fold)
         );
-        Ok(Self {
-            shards,
-            entries,
-            fold,
-        })
+        Ok(Self { samples, fold })
     }
 
     /// Number of samples.
     pub fn len(&self) -> usize {
-        self.entries.len()
+        self.samples.len()
     }
 
     /// Always false: an index holds at least one sample.
     pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
-    }
-
-    fn read(&self, shard: usize, (offset, len): (u64, usize)) -> Result<Vec<u8>> {
-        let path = &self.shards[shard];
-        let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
-        let mut buf = vec![0u8; len];
-        file.read_exact_at(&mut buf, offset)
-            .with_context(|| format!("{}: reading {len} bytes at {offset}", path.display()))?;
-        Ok(buf)
+        self.samples.is_empty()
     }
 }
 
@@ -275,27 +198,28 @@ fn prepare(
     slot: usize,
     times: &mut StageTimes,
 ) -> Result<()> {
-    let e = &index.entries[item];
-    let shown = || format!("{} sample {}", index.shards[e.shard].display(), e.meta.key);
+    let e = &index.samples.samples()[item];
+    let shard = &index.samples.shards()[e.shard];
+    let shown = || format!("{} sample {}", shard.display(), e.value.key);
     let mut clock = thread_cpu_seconds();
     let mut lap = |slot: &mut f64| {
         let now = thread_cpu_seconds();
         *slot += now - clock;
         clock = now;
     };
-    let depth_png = index.read(e.shard, e.depth)?;
-    let mask_png = index.read(e.shard, e.mask)?;
+    let depth_png = index.samples.read(e.shard, e.members.depth_png)?;
+    let mask_png = index.samples.read(e.shard, e.members.mask_png)?;
     lap(&mut times.read);
     let body = &mut ws.body;
-    crate::pipeline::decode_body_into(&e.meta, &depth_png, &mask_png, body, &mut ws.png)
-        .with_context(|| index.shards[e.shard].display().to_string())?;
+    crate::pipeline::decode_body_into(&e.value, &depth_png, &mask_png, body, &mut ws.png)
+        .with_context(|| shard.display().to_string())?;
     lap(&mut times.decode);
     let outcome = prep
         .pipeline
         .process_in_place(
             &mut ws.pipeline,
             body,
-            &e.meta,
+            &e.value,
             index.fold,
             prep.seed,
             k,
@@ -449,7 +373,7 @@ pub fn sample_input(
 /// order of the input for each source pixel `i` it reads and blanks it when true (silhouette
 /// dropout); training and inference share this so their inputs agree.
 pub fn depth_input(
-    depth: &shard::Plane<u16>,
+    depth: &dihgen_format::codec::Plane<u16>,
     width: u32,
     height: u32,
     max_depth_m: f32,
@@ -675,7 +599,7 @@ mod tests {
         let mm: Vec<u16> = (0..w0 * h0)
             .map(|i| if i % 7 == 0 { 0 } else { (i % 9000) as u16 })
             .collect();
-        let plane = shard::Plane {
+        let plane = dihgen_format::codec::Plane {
             width: w0,
             height: h0,
             data: mm.clone(),

@@ -63,7 +63,7 @@ use anyhow::{bail, ensure, Context, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use dihgen_format::shard::Plane;
+use dihgen_format::codec::Plane;
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::rng::Rng;
 use dihgen_types::sample::SampleMeta;

@@ -11,7 +11,8 @@ use std::path::Path;
 use anyhow::{ensure, Context, Result};
 use serde::Serialize;
 
-use dihgen_format::shard::{write_atomic, Dataset};
+use dihgen_format::atomic::write_atomic;
+use dihgen_format::manifest::Dataset;
 use dihgen_types::label::{KEYPOINTS, LIMBS};
 
 /// What [`export_coco`] wrote.

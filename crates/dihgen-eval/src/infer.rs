@@ -5,7 +5,7 @@
 //!
 //! Inputs are dihgen dataset folders (with `manifest.json`), 16-bit millimeter depth PNG files
 //! (0 = no data), float32 meter depth EXR files (one channel, as `render --depth-exr` and the
-//! background folders write them; converted to millimeters with `shard::depth_m_to_mm`), or
+//! background folders write them; converted to millimeters with `dihgen_format::codec::depth_m_to_mm`), or
 //! folders of such files (their `*.png` and `*.exr` files, sorted by name). Each frame is
 //! optionally inpainted (`--inpaint`: `inpaint::inpaint_depth_mm`, 0 and 65535 missing, radius 3),
 //! preprocessed exactly as in training (`dihgen_data::loader::depth_input`: resized to the network input, depth
@@ -40,7 +40,9 @@ use serde::Serialize;
 use dihgen_data::inpaint::{self, InpaintOptions};
 use dihgen_data::loader::depth_input;
 use dihgen_data::maps;
-use dihgen_format::shard::{self, Dataset, Plane};
+use dihgen_format::codec::Plane;
+use dihgen_format::manifest::Dataset;
+use dihgen_format::shard;
 use dihgen_types::sample::SampleMeta;
 
 use crate::associate::{AssociationConfig, Associator, Maps};
@@ -423,15 +425,15 @@ fn read_image(path: &Path, image_id: u64) -> Result<Frame> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
     let depth = if exr {
-        let m = shard::decode_depth_exr(&bytes)
+        let m = dihgen_format::codec::decode_depth_exr(&bytes)
             .with_context(|| format!("{}: not a float32 meter depth EXR", path.display()))?;
         Plane {
             width: m.width,
             height: m.height,
-            data: shard::depth_image_m_to_mm(&m.data),
+            data: dihgen_format::codec::depth_image_m_to_mm(&m.data),
         }
     } else {
-        shard::decode_depth_png(&bytes)
+        dihgen_format::codec::decode_depth_png(&bytes)
             .with_context(|| format!("{}: not a 16-bit millimeter depth PNG", path.display()))?
     };
     let key = path
@@ -483,7 +485,7 @@ impl Collector {
             let path = dir.join(format!("{}.png", frame.key));
             let png = crate::overlay::overlay_png(&frame.depth, &people)
                 .with_context(|| format!("{}: overlay", frame.source))?;
-            shard::write_atomic(&path, &png)
+            dihgen_format::atomic::write_atomic(&path, &png)
                 .with_context(|| format!("writing {}", path.display()))?;
         }
         self.coco.push((frame.image_id, people.clone()));
@@ -497,7 +499,7 @@ impl Collector {
         self.predictions.write(&path)?;
         let coco_path = out.join("results_coco.json");
         let coco = predictions::coco_results(self.coco.iter().map(|(i, p)| (*i, &p[..])))?;
-        shard::write_atomic(&coco_path, &coco)
+        dihgen_format::atomic::write_atomic(&coco_path, &coco)
             .with_context(|| format!("writing {}", coco_path.display()))?;
         Ok((path, coco_path))
     }
@@ -649,7 +651,7 @@ pub fn eval_model(
         .with_context(|| format!("timing {}", model.display()))?;
     let fps_path = out.join("fps.json");
     let json = serde_json::json!({ "forward": &timing, "run": &run });
-    shard::write_atomic(&fps_path, serde_json::to_string_pretty(&json)?.as_bytes())
+    dihgen_format::atomic::write_atomic(&fps_path, serde_json::to_string_pretty(&json)?.as_bytes())
         .with_context(|| format!("writing {}", fps_path.display()))?;
     let info = engine.info();
     let row = TableRow {

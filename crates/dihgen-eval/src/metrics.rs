@@ -425,7 +425,7 @@ pub fn eval_predictions(
     out_dir: &std::path::Path,
 ) -> Result<Report> {
     let preds = Predictions::read(predictions)?;
-    let dataset = dihgen_format::shard::Dataset::open(data_dir)?;
+    let dataset = dihgen_format::manifest::Dataset::open(data_dir)?;
     let metas = dataset
         .samples()
         .map(|r| r.map(|r| r.meta))
@@ -630,7 +630,7 @@ impl Report {
     pub fn write(&self, dir: &std::path::Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let w =
-            |name: &str, bytes: &[u8]| dihgen_format::shard::write_atomic(&dir.join(name), bytes);
+            |name: &str, bytes: &[u8]| dihgen_format::atomic::write_atomic(&dir.join(name), bytes);
         w("report.json", self.to_json()?.as_bytes())?;
         w("report.md", self.to_markdown().as_bytes())?;
         w("per_landmark.csv", self.per_landmark_csv().as_bytes())?;

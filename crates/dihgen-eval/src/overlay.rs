@@ -8,7 +8,7 @@
 
 use anyhow::{Context, Result};
 
-use dihgen_format::shard::Plane;
+use dihgen_format::codec::Plane;
 use dihgen_types::draw::turbo;
 use dihgen_types::label::LIMBS;
 

@@ -112,7 +112,7 @@ impl Predictions {
 
     /// Writes the file (atomically).
     pub fn write(&self, path: &Path) -> Result<()> {
-        dihgen_format::shard::write_atomic(path, &self.to_json()?)
+        dihgen_format::atomic::write_atomic(path, &self.to_json()?)
             .with_context(|| format!("writing predictions {}", path.display()))
     }
 

@@ -15,7 +15,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-use dihgen_format::shard::write_atomic;
+use dihgen_format::atomic::write_atomic;
 
 use crate::metrics::PrecisionRecall;
 

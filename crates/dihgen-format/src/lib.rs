@@ -1,5 +1,10 @@
-//! dihgen's on-disk formats: image codecs, atomic writes, the WebDataset shards with their
-//! sidecars and manifest, and the sidecars of background frames.
+//! dihgen's on-disk formats: image [`codec`]s, [`atomic`] writes, the WebDataset [`shard`]s with
+//! their sidecars, the dataset [`manifest`], the one reader of shard files and
+//! dataset [`index`], and the sidecars of [`background`] frames.
 
+pub mod atomic;
 pub mod background;
+pub mod codec;
+pub mod index;
+pub mod manifest;
 pub mod shard;

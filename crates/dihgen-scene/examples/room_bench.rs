@@ -24,7 +24,7 @@ fn main() -> anyhow::Result<()> {
         bytes += encode_depth_png_small(&f.depth, k.width, k.height)?.len();
         enc += t.elapsed().as_secs_f64();
         let t = Instant::now();
-        fast_bytes += dihgen_format::shard::encode_depth_png(&f.depth, k.width, k.height)?.len();
+        fast_bytes += dihgen_format::codec::encode_depth_png(&f.depth, k.width, k.height)?.len();
         fast += t.elapsed().as_secs_f64();
     }
     let ms = |s: f64| s * 1e3 / n as f64;

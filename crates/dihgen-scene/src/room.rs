@@ -1514,7 +1514,7 @@ fn layout(rng: &mut Rng, seed: u64, index: u64, o: &RoomOptions) -> Result<Layou
 }
 
 /// Encodes depth in meters as a 16-bit millimeter PNG, compressed harder than
-/// [`dihgen_format::shard::encode_depth_png`] (same pixel values) so that the committed default set stays
+/// [`dihgen_format::codec::encode_depth_png`] (same pixel values) so that the committed default set stays
 /// small: zlib's default level with the Sub filter gives ~33 KiB per 512×424 room in ~50 ms,
 /// against ~190 KiB for the shards' fast setting and ~28 KiB in ~230 ms for the best one.
 pub fn encode_depth_png_small(depth_m: &[f32], width: u32, height: u32) -> Result<Vec<u8>> {
@@ -1525,7 +1525,7 @@ pub fn encode_depth_png_small(depth_m: &[f32], width: u32, height: u32) -> Resul
         "depth image has {} pixels, expected {width}×{height}",
         depth_m.len()
     );
-    let mm = dihgen_format::shard::depth_image_m_to_mm(depth_m);
+    let mm = dihgen_format::codec::depth_image_m_to_mm(depth_m);
     let mut out = Vec::new();
     // The encoder takes native-endian samples (and writes them big-endian, as PNG wants).
     PngEncoder::new_with_quality(&mut out, CompressionType::Default, FilterType::Sub)
@@ -1582,7 +1582,7 @@ pub fn build_set(out: &Path, count: u64, seed: u64, options: &RoomOptions) -> Re
     }
     let k = options.intrinsics;
     let intr = format!("{} 0 {}\n0 {} {}\n0 0 1\n", k.fx, k.cx, k.fy, k.cy);
-    dihgen_format::shard::write_atomic(&out.join("camera-intrinsics.txt"), intr.as_bytes())?;
+    dihgen_format::atomic::write_atomic(&out.join("camera-intrinsics.txt"), intr.as_bytes())?;
     let bytes: Vec<u64> = (0..count)
         .into_par_iter()
         .map(|i| -> Result<u64> {
@@ -1591,8 +1591,8 @@ pub fn build_set(out: &Path, count: u64, seed: u64, options: &RoomOptions) -> Re
             let mut json = serde_json::to_vec_pretty(&f.meta)?;
             json.push(b'\n');
             let name = frame_name(i);
-            dihgen_format::shard::write_atomic(&out.join(&name), &png)?;
-            dihgen_format::shard::write_atomic(&out.join(sidecar_name(&name)), &json)?;
+            dihgen_format::atomic::write_atomic(&out.join(&name), &png)?;
+            dihgen_format::atomic::write_atomic(&out.join(sidecar_name(&name)), &json)?;
             Ok((png.len() + json.len()) as u64)
         })
         .collect::<Result<_>>()?;

@@ -301,7 +301,7 @@ fn body_sample(r: &dihgen_format::shard::SampleRecord) -> dihgen_data::composite
 
 /// Reads the bodies of a rendered dataset.
 fn read_bodies(dir: &std::path::Path) -> Result<Vec<dihgen_data::composite::DepthSample>> {
-    let data = dihgen_format::shard::Dataset::open(dir)?;
+    let data = dihgen_format::manifest::Dataset::open(dir)?;
     data.samples()
         .map(|r| r.map(|r| body_sample(&r)))
         .collect::<Result<Vec<_>>>()

@@ -18,9 +18,8 @@ use dihgen_data::pipeline::{
     Workspace,
 };
 use dihgen_format::background::StandArea;
-use dihgen_format::shard::{
-    self, ClipPoses, EncodedSample, FoldSummary, SampleRecord, ShardCounts, ShardWriter,
-};
+use dihgen_format::manifest::{ClipPoses, FoldSummary};
+use dihgen_format::shard::{self, EncodedSample, SampleRecord, ShardCounts, ShardWriter};
 use dihgen_render::{Renderer, SoftRenderer};
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::camera::{Camera, Torso, ViewSampling};
@@ -1340,7 +1339,7 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
         .with_context(|| format!("cannot create output folder {}", options.out.display()))?;
     let config_json = serde_json::to_value(cfg)?;
     if options.out.join("manifest.json").exists() {
-        let existing = shard::Manifest::read(&options.out)?;
+        let existing = dihgen_format::manifest::Manifest::read(&options.out)?;
         // Compared as parsed configs: JSON float text need not round-trip bit for bit.
         let same = serde_json::from_value::<RenderConfig>(existing.config).is_ok_and(|c| c == *cfg);
         anyhow::ensure!(
@@ -1392,11 +1391,11 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     // Sidecars of a fresh run were just written next to their tars: sizes suffice. A resumed
     // folder may hold shards from earlier, possibly damaged, runs: hash them.
     let verify = if options.resume {
-        shard::Verify::Hash
+        dihgen_format::manifest::Verify::Hash
     } else {
-        shard::Verify::Size
+        dihgen_format::manifest::Verify::Size
     };
-    let manifest = shard::Manifest::collect_with(
+    let manifest = dihgen_format::manifest::Manifest::collect_with(
         &options.out,
         &cfg.name,
         config_json,
@@ -1407,7 +1406,7 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     )?;
     let mut manifest = manifest;
     (manifest.folds, manifest.poses) = generator.manifest_details();
-    shard::write_manifest(&options.out, &manifest)?;
+    dihgen_format::manifest::write_manifest(&options.out, &manifest)?;
     Ok(RunSummary {
         rendered: samples,
         rejected,

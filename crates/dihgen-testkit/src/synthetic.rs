@@ -8,7 +8,8 @@ use std::path::Path;
 
 use glam::{Mat4, Vec3, Vec4};
 
-use dihgen_format::shard::{write_manifest, Manifest, SampleRecord, ShardCounts, ShardWriter};
+use dihgen_format::manifest::{write_manifest, Manifest};
+use dihgen_format::shard::{SampleRecord, ShardCounts, ShardWriter};
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::label::KEYPOINTS;
 use dihgen_types::rng::Rng;

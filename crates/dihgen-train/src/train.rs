@@ -22,7 +22,6 @@ use dihgen_data::background::Fold;
 use dihgen_data::loader::{self, Batch, Index, Loader};
 use dihgen_data::maps::{self, HEATMAPS, PAFS};
 use dihgen_data::pipeline::{Mode, Pipeline};
-use dihgen_format::shard;
 use dihgen_model::config::{checkpoint_path, metrics_path, DeviceChoice, TrainConfig};
 
 use crate::net::{Arch, Net};
@@ -424,13 +423,13 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
                 })
                 .map(|l| format!("{l}\n"))
                 .collect();
-            shard::write_atomic(&log_path, kept.as_bytes())?;
+            dihgen_format::atomic::write_atomic(&log_path, kept.as_bytes())?;
         }
     } else {
         if let Some(file) = &config.init_from {
             init_from(&vs, config, file)?;
         }
-        shard::write_atomic(&log_path, b"")?;
+        dihgen_format::atomic::write_atomic(&log_path, b"")?;
     }
     sgd.lr = state.schedule.lr;
     let mut log = fs::OpenOptions::new()
@@ -685,7 +684,7 @@ pub fn plot_losses(path: &Path, losses: &[f64]) -> Result<()> {
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .with_context(|| format!("encoding {}", path.display()))?;
-    shard::write_atomic(path, &png)
+    dihgen_format::atomic::write_atomic(path, &png)
 }
 
 /// File of the loss-curve plot in an output folder.

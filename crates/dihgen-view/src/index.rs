@@ -16,13 +16,13 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use dihgen_format::shard::{
-    decode_depth_png, decode_mask_png, write_atomic, Dataset, MANIFEST_FILE,
-};
+use dihgen_format::atomic::write_atomic;
+use dihgen_format::codec::{decode_depth_png, decode_mask_png};
+use dihgen_format::index::{SampleIndex, Scanned};
+use dihgen_format::manifest::{Dataset, MANIFEST_FILE};
 use dihgen_types::label::KEYPOINTS;
 use dihgen_types::sample::SampleMeta;
 
@@ -33,7 +33,7 @@ pub const INDEX_SCHEMA: u32 = 1;
 pub const CACHE_DIR: &str = ".dihgen-view";
 
 /// Byte range `[offset, length]` of a tar member inside its shard.
-pub type Span = [u64; 2];
+pub use dihgen_format::index::Span;
 
 /// One person of an indexed sample.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -182,9 +182,6 @@ struct Raw {
     names: Vec<(String, String)>,
 }
 
-/// One shard's samples and its per-clip pose accumulators.
-type ShardScan = (Vec<Raw>, BTreeMap<String, PoseAcc>);
-
 /// SHA-256 of the dataset's manifest file, hex.
 pub fn manifest_hash(dir: &Path) -> Result<String> {
     let path = dir.join(MANIFEST_FILE);
@@ -201,27 +198,6 @@ pub fn cache_path(dir: &Path) -> PathBuf {
     dir.join(CACHE_DIR).join("index.bin")
 }
 
-/// Reads the member table of a tar shard: (name, data offset, length) in file order.
-fn tar_members(path: &Path, bytes: &[u8]) -> Result<Vec<(String, u64, u64)>> {
-    let mut archive = tar::Archive::new(bytes);
-    let mut out = Vec::new();
-    for entry in archive
-        .entries()
-        .with_context(|| format!("{}: not a tar archive", path.display()))?
-    {
-        let entry = entry.with_context(|| format!("{}: corrupt tar", path.display()))?;
-        let name = String::from_utf8_lossy(&entry.path_bytes()).into_owned();
-        let (start, len) = (entry.raw_file_position(), entry.size());
-        ensure!(
-            start + len <= bytes.len() as u64,
-            "{}: member {name} is truncated",
-            path.display()
-        );
-        out.push((name, start, len));
-    }
-    Ok(out)
-}
-
 fn median_range(mut values: Vec<u16>) -> Option<[f32; 3]> {
     if values.is_empty() {
         return None;
@@ -235,76 +211,14 @@ fn median_range(mut values: Vec<u16>) -> Option<[f32; 3]> {
     ])
 }
 
-/// Reads one shard's samples (members must be consecutive per key, as `shard` writes them).
-fn read_shard(dir: &Path, file: &str, shard: u32) -> Result<ShardScan> {
-    let path = dir.join(file);
-    let bytes = fs::read(&path).with_context(|| format!("reading shard {}", path.display()))?;
-    let members = tar_members(&path, &bytes)?;
-    // Group the members by sample, then decode the samples in parallel.
-    let mut groups: Vec<(String, BTreeMap<String, Span>)> = Vec::new();
-    let mut i = 0;
-    while i < members.len() {
-        let key = members[i]
-            .0
-            .split_once('.')
-            .map(|(k, _)| k.to_string())
-            .ok_or_else(|| {
-                anyhow!(
-                    "{}: member {} has no type suffix",
-                    path.display(),
-                    members[i].0
-                )
-            })?;
-        let mut parts = BTreeMap::new();
-        while i < members.len() && members[i].0.split_once('.').map(|(k, _)| k) == Some(&key) {
-            let (name, start, len) = &members[i];
-            parts.insert(name[key.len() + 1..].to_string(), [*start, *len]);
-            i += 1;
-        }
-        groups.push((key, parts));
-    }
-    let decoded: Vec<(Raw, SampleMeta)> = groups
-        .par_iter()
-        .map(|(key, parts)| read_sample(&path, &bytes, shard, key, parts))
-        .collect::<Result<_>>()?;
-    let mut poses: BTreeMap<String, PoseAcc> = BTreeMap::new();
-    let mut out = Vec::with_capacity(decoded.len());
-    for (raw, meta) in decoded {
-        for p in &meta.people {
-            poses.entry(p.clip.clone()).or_default().add(p);
-        }
-        out.push(raw);
-    }
-    Ok((out, poses))
-}
-
-/// Decodes one sample's members into its entry (and its labels, for the pose statistics).
-fn read_sample(
-    path: &Path,
-    bytes: &[u8],
-    shard: u32,
-    key: &str,
-    parts: &BTreeMap<String, Span>,
-) -> Result<(Raw, SampleMeta)> {
-    let get = |suffix: &str| {
-        parts
-            .get(suffix)
-            .copied()
-            .ok_or_else(|| anyhow!("{}: sample {key}: missing {key}.{suffix}", path.display()))
-    };
-    let (json, depth, mask) = (get("json")?, get("depth.png")?, get("mask.png")?);
-    let slice = |s: Span| &bytes[s[0] as usize..(s[0] + s[1]) as usize];
-    let meta: SampleMeta = serde_json::from_slice(slice(json))
-        .with_context(|| format!("{}: member {key}.json: invalid sample JSON", path.display()))?;
-    ensure!(
-        meta.key == key,
-        "{}: member {key}.json holds key {:?}",
-        path.display(),
-        meta.key
-    );
-    let d = decode_depth_png(slice(depth))
+/// One sample's compact entry and the body poses of its people (for the clip statistics), from
+/// its labels and its decoded depth and mask.
+fn read_sample(s: Scanned) -> Result<(Raw, Vec<BodyPose>)> {
+    let (path, key, meta) = (s.path, &s.members.key, &s.meta);
+    let (depth, mask) = (s.members.depth_png, s.members.mask_png);
+    let d = decode_depth_png(s.member(depth))
         .with_context(|| format!("{}: member {key}.depth.png", path.display()))?;
-    let m = decode_mask_png(slice(mask))
+    let m = decode_mask_png(s.member(mask))
         .with_context(|| format!("{}: member {key}.mask.png", path.display()))?;
     ensure!(
         (d.width, d.height) == (m.width, m.height),
@@ -325,14 +239,14 @@ fn read_sample(
     let raw = Raw {
         entry: Entry {
             key: meta.key.clone(),
-            shard,
-            json,
+            shard: s.shard as u32,
+            json: s.members.json,
             depth,
             mask,
             width: meta.intrinsics.width,
             height: meta.intrinsics.height,
             fold: None,
-            people: meta.people.iter().map(|p| person_entry(&meta, p)).collect(),
+            people: meta.people.iter().map(|p| person_entry(meta, p)).collect(),
             camera_height: meta.camera_position[1],
             depth_m: median_range(person_depth),
         },
@@ -343,7 +257,8 @@ fn read_sample(
             .map(|p| (p.character.clone(), p.clip.clone()))
             .collect(),
     };
-    Ok((raw, meta))
+    let poses = meta.people.iter().map(BodyPose::of).collect();
+    Ok((raw, poses))
 }
 
 /// Unit vectors (lateral = towards the person's left, forward) of the body on the floor plane
@@ -399,6 +314,40 @@ fn person_entry(meta: &SampleMeta, p: &dihgen_types::sample::Person) -> PersonEn
     }
 }
 
+/// A person's frame number and keypoints relative to the mid hip, in the body's frame (lateral,
+/// up, forward; `None` when the hips coincide horizontally).
+struct BodyPose {
+    frame: u32,
+    keypoints: Option<Vec<[f64; 3]>>,
+}
+
+impl BodyPose {
+    fn of(p: &dihgen_types::sample::Person) -> Self {
+        let keypoints = body_frame(p).map(|(mid, lateral, forward)| {
+            p.keypoints
+                .iter()
+                .take(KEYPOINTS.len())
+                .map(|kp| {
+                    let d = [
+                        kp.world[0] as f64 - mid[0],
+                        kp.world[1] as f64 - mid[1],
+                        kp.world[2] as f64 - mid[2],
+                    ];
+                    [
+                        d[0] * lateral[0] + d[2] * lateral[2],
+                        d[1],
+                        d[0] * forward[0] + d[2] * forward[2],
+                    ]
+                })
+                .collect()
+        });
+        Self {
+            frame: p.frame,
+            keypoints,
+        }
+    }
+}
+
 /// Accumulates body-frame, root-relative poses per clip.
 #[derive(Default, Clone)]
 struct PoseAcc {
@@ -409,43 +358,21 @@ struct PoseAcc {
 }
 
 impl PoseAcc {
-    fn add(&mut self, p: &dihgen_types::sample::Person) {
+    fn add(&mut self, p: &BodyPose) {
         self.frames.insert(p.frame);
-        let Some((mid, lateral, forward)) = body_frame(p) else {
+        let Some(keypoints) = &p.keypoints else {
             return;
         };
         if self.sum.is_empty() {
             self.sum = vec![0.0; 3 * KEYPOINTS.len()];
         }
-        for (k, kp) in p.keypoints.iter().take(KEYPOINTS.len()).enumerate() {
-            let d = [
-                kp.world[0] as f64 - mid[0],
-                kp.world[1] as f64 - mid[1],
-                kp.world[2] as f64 - mid[2],
-            ];
-            let v = [
-                d[0] * lateral[0] + d[2] * lateral[2],
-                d[1],
-                d[0] * forward[0] + d[2] * forward[2],
-            ];
+        for (k, v) in keypoints.iter().enumerate() {
             for (a, x) in v.iter().enumerate() {
                 self.sum[3 * k + a] += x;
                 self.sumsq += x * x;
             }
         }
         self.n += 1;
-    }
-
-    fn merge(&mut self, o: &PoseAcc) {
-        if self.sum.is_empty() {
-            self.sum = vec![0.0; 3 * KEYPOINTS.len()];
-        }
-        for (a, b) in self.sum.iter_mut().zip(&o.sum) {
-            *a += b;
-        }
-        self.n += o.n;
-        self.sumsq += o.sumsq;
-        self.frames.extend(&o.frames);
     }
 
     fn stats(&self) -> ClipStats {
@@ -469,35 +396,19 @@ impl Index {
     pub fn build(dataset: &Dataset) -> Result<Index> {
         let dir = dataset.dir();
         let shards: Vec<String> = dataset.shards().iter().map(|s| s.file.clone()).collect();
-        let per_shard: Vec<ShardScan> = shards
-            .par_iter()
-            .enumerate()
-            .map(|(i, f)| read_shard(dir, f, i as u32))
-            .collect::<Result<_>>()?;
-        for (info, (raws, _)) in dataset.shards().iter().zip(&per_shard) {
-            ensure!(
-                raws.len() as u64 == info.samples,
-                "{}: shard holds {} samples, the manifest says {}",
-                dir.join(&info.file).display(),
-                raws.len(),
-                info.samples
-            );
-        }
+        let scanned = SampleIndex::build(dataset, |s| read_sample(s).map(Some))?;
         let (mut folds, mut characters, mut clips) =
             (Table::default(), Table::default(), Table::default());
         let mut poses: BTreeMap<String, PoseAcc> = BTreeMap::new();
-        for (raws, acc) in &per_shard {
-            for r in raws {
-                if let Some(f) = &r.fold {
-                    folds.0.insert(f.clone());
-                }
-                for (c, k) in &r.names {
-                    characters.0.insert(c.clone());
-                    clips.0.insert(k.clone());
-                }
+        for sample in scanned.samples() {
+            let (r, bodies) = &sample.value;
+            if let Some(f) = &r.fold {
+                folds.0.insert(f.clone());
             }
-            for (clip, a) in acc {
-                poses.entry(clip.clone()).or_default().merge(a);
+            for ((c, k), body) in r.names.iter().zip(bodies) {
+                characters.0.insert(c.clone());
+                clips.0.insert(k.clone());
+                poses.entry(k.clone()).or_default().add(body);
             }
         }
         let (folds, fold_ids) = folds.ids();
@@ -507,17 +418,16 @@ impl Index {
             .iter()
             .map(|c| poses.remove(c).unwrap_or_default())
             .collect();
-        let mut entries = Vec::with_capacity(dataset.len() as usize);
-        for (raws, _) in per_shard {
-            for r in raws {
-                let mut e = r.entry;
-                e.fold = r.fold.as_ref().map(|f| fold_ids[f]);
-                for (p, (c, k)) in e.people.iter_mut().zip(&r.names) {
-                    p.character = character_ids[c];
-                    p.clip = clip_ids[k];
-                }
-                entries.push(e);
+        let mut entries = Vec::with_capacity(scanned.len());
+        for sample in scanned.samples() {
+            let r = &sample.value.0;
+            let mut e = r.entry.clone();
+            e.fold = r.fold.as_ref().map(|f| fold_ids[f]);
+            for (p, (c, k)) in e.people.iter_mut().zip(&r.names) {
+                p.character = character_ids[c];
+                p.clip = clip_ids[k];
             }
+            entries.push(e);
         }
         Ok(Index {
             schema: INDEX_SCHEMA,
@@ -832,7 +742,8 @@ impl Index {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use dihgen_format::shard::{write_manifest, Manifest, SampleRecord, ShardCounts, ShardWriter};
+    use dihgen_format::manifest::{write_manifest, Manifest};
+    use dihgen_format::shard::{SampleRecord, ShardCounts, ShardWriter};
     use dihgen_types::camera::Intrinsics;
     use dihgen_types::sample::{Keypoint, Person};
 

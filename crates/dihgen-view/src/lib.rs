@@ -429,9 +429,9 @@ impl Viewer {
         let e = &self.index.entries[id];
         let path = self.dir.join(&self.index.shards[e.shard as usize]);
         let meta = results::read_meta(&self.index, &self.dir, id)?;
-        let depth = dihgen_format::shard::decode_depth_png(&read_span(&path, e.depth)?)
+        let depth = dihgen_format::codec::decode_depth_png(&read_span(&path, e.depth)?)
             .with_context(|| format!("{}: member {}.depth.png", path.display(), e.key))?;
-        let mask = dihgen_format::shard::decode_mask_png(&read_span(&path, e.mask)?)
+        let mask = dihgen_format::codec::decode_mask_png(&read_span(&path, e.mask)?)
             .with_context(|| format!("{}: member {}.mask.png", path.display(), e.key))?;
         ensure!(
             (depth.width, depth.height) == (mask.width, mask.height),

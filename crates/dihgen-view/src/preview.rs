@@ -14,7 +14,9 @@ use anyhow::{bail, ensure, Context, Result};
 use image::codecs::png::PngEncoder;
 use image::{ExtendedColorType, ImageEncoder};
 
-use dihgen_format::shard::{write_atomic, Dataset, SampleRecord};
+use dihgen_format::atomic::write_atomic;
+use dihgen_format::manifest::Dataset;
+use dihgen_format::shard::SampleRecord;
 use dihgen_types::draw::turbo;
 use dihgen_types::label::LIMBS;
 

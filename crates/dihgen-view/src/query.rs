@@ -380,7 +380,7 @@ pub fn stats(index: &Index, ids: &[u32]) -> Stats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dihgen_format::shard::Dataset;
+    use dihgen_format::manifest::Dataset;
 
     fn index() -> (tempfile::TempDir, Index) {
         let dir = tempfile::tempdir().unwrap();

@@ -11,7 +11,6 @@ use glam::Vec3;
 use dihgen_authoring::makehuman::{self, Built, CharacterSpec};
 use dihgen_synth::character::Character;
 
-
 fn build_all(dir: &Path) -> Vec<(CharacterSpec, Built)> {
     makehuman::default_specs()
         .into_iter()

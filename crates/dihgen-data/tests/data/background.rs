@@ -43,7 +43,7 @@ fn seven_scenes_folder_loads_with_intrinsics_folds_and_invalid_pixels() {
         .map(|i| {
             (
                 i,
-                dihgen_format::shard::decode_depth_png(&std::fs::read(&set.frames[i].0).unwrap())
+                dihgen_format::codec::decode_depth_png(&std::fs::read(&set.frames[i].0).unwrap())
                     .unwrap(),
             )
         })

@@ -22,7 +22,7 @@ fn frames() -> Option<Vec<PathBuf>> {
 }
 
 fn load(p: &PathBuf) -> (u32, u32, Vec<u16>) {
-    let plane = dihgen_format::shard::decode_depth_png(&std::fs::read(p).unwrap()).unwrap();
+    let plane = dihgen_format::codec::decode_depth_png(&std::fs::read(p).unwrap()).unwrap();
     (plane.width, plane.height, plane.data)
 }
 

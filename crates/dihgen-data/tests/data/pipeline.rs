@@ -10,7 +10,8 @@ use dihgen_data::composite::DepthSample;
 use dihgen_data::pipeline::{
     self, Backgrounds, Mode, NoisePreset, Pipeline, PipelineConfig, Workspace,
 };
-use dihgen_format::shard::{Dataset, Plane};
+use dihgen_format::codec::Plane;
+use dihgen_format::manifest::Dataset;
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::sample::{BackgroundRef, SampleMeta};
 
@@ -34,8 +35,8 @@ fn bodies(count: u64, seed: u64) -> Vec<(SampleMeta, DepthSample)> {
             let body = pipeline::body_sample(&r.meta, &depth, &mask).unwrap();
             // The loader's direct decode gives the same sample.
             let depth_png =
-                dihgen_format::shard::encode_depth_mm_png(&r.depth_mm, k.width, k.height);
-            let mask_png = dihgen_format::shard::encode_mask_png(&r.mask, k.width, k.height);
+                dihgen_format::codec::encode_depth_mm_png(&r.depth_mm, k.width, k.height);
+            let mask_png = dihgen_format::codec::encode_mask_png(&r.mask, k.width, k.height);
             let mut direct = pipeline::reproject(&body, Intrinsics::kinect_v2());
             let mut buf = Vec::new();
             pipeline::decode_body_into(

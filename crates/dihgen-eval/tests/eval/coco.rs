@@ -3,7 +3,7 @@
 use serde_json::Value;
 
 use dihgen_eval::coco::export_coco;
-use dihgen_format::shard::Dataset;
+use dihgen_format::manifest::Dataset;
 use dihgen_types::label::{KEYPOINTS, LIMBS};
 
 fn pycocotools_available() -> bool {

@@ -296,7 +296,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
         },
     )
     .unwrap();
-    let metas: Vec<SampleMeta> = dihgen_format::shard::Dataset::open(&data)
+    let metas: Vec<SampleMeta> = dihgen_format::manifest::Dataset::open(&data)
         .unwrap()
         .samples()
         .map(|r| r.unwrap().meta)

@@ -4,6 +4,8 @@ use std::fs;
 use std::path::Path;
 use std::time::Instant;
 
+use dihgen_format::codec::*;
+use dihgen_format::manifest::*;
 use dihgen_format::shard::*;
 
 const SEED: u64 = 7;

@@ -70,7 +70,7 @@ fn permissive() -> AssociationConfig {
 /// Writes `w × h` depth PNGs with a ramp.
 fn write_png(path: &Path, w: u32, h: u32) {
     let depth: Vec<u16> = (0..w * h).map(|i| 1000 + (i % w) as u16).collect();
-    let png = dihgen_format::shard::encode_depth_mm_png(&depth, w, h).unwrap();
+    let png = dihgen_format::codec::encode_depth_mm_png(&depth, w, h).unwrap();
     std::fs::write(path, png).unwrap();
 }
 
@@ -102,7 +102,7 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
     assert!(summary.forward_ms > 0.0);
 
     let preds = Predictions::read(&summary.predictions).unwrap();
-    let dataset = dihgen_format::shard::Dataset::open(data.path()).unwrap();
+    let dataset = dihgen_format::manifest::Dataset::open(data.path()).unwrap();
     let metas: Vec<_> = dataset.samples().map(|r| r.unwrap().meta).collect();
     let keys: Vec<&str> = metas.iter().map(|m| m.key.as_str()).collect();
     assert_eq!(
@@ -147,7 +147,7 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
     for r in dataset.samples() {
         let r = r.unwrap();
         let (w, h) = r.size();
-        let png = dihgen_format::shard::encode_depth_mm_png(&r.depth_mm, w, h).unwrap();
+        let png = dihgen_format::codec::encode_depth_mm_png(&r.depth_mm, w, h).unwrap();
         std::fs::write(pngs.join(format!("{}.png", r.key)), png).unwrap();
     }
     let out2 = run.path().join("infer-png");
@@ -209,12 +209,12 @@ fn exr_inputs_batches_and_inpainting() {
     // EXR files in meters give exactly the dataset's predictions.
     let exrs = run.path().join("exr");
     std::fs::create_dir_all(&exrs).unwrap();
-    let dataset = dihgen_format::shard::Dataset::open(data.path()).unwrap();
+    let dataset = dihgen_format::manifest::Dataset::open(data.path()).unwrap();
     for r in dataset.samples() {
         let r = r.unwrap();
         let (w, h) = r.size();
         let m: Vec<f32> = r.depth_mm.iter().map(|&d| d as f32 / 1000.0).collect();
-        let exr = dihgen_format::shard::encode_depth_exr(&m, w, h).unwrap();
+        let exr = dihgen_format::codec::encode_depth_exr(&m, w, h).unwrap();
         std::fs::write(exrs.join(format!("{}.exr", r.key)), exr).unwrap();
     }
     let from_exr = infer(&Opts {

@@ -180,7 +180,8 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
 
 /// A copy of the dataset at `src` whose sample `i` records fold `folds[i % folds.len()]`.
 fn with_folds(src: &Path, folds: &[&str]) -> tempfile::TempDir {
-    use dihgen_format::shard::{self, Dataset, Manifest, ShardCounts, ShardWriter};
+    use dihgen_format::manifest::{Dataset, Manifest};
+    use dihgen_format::shard::{ShardCounts, ShardWriter};
     let ds = Dataset::open(src).unwrap();
     let m = ds.manifest().clone();
     let dir = tempfile::tempdir().unwrap();
@@ -202,7 +203,7 @@ fn with_folds(src: &Path, folds: &[&str]) -> tempfile::TempDir {
         1,
     )
     .unwrap();
-    shard::write_manifest(dir.path(), &manifest).unwrap();
+    dihgen_format::manifest::write_manifest(dir.path(), &manifest).unwrap();
     dir
 }
 

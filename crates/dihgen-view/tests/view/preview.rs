@@ -1,6 +1,6 @@
 //! Contact sheets: size, depth colours under the mask, outline, keypoint markers.
 
-use dihgen_format::shard::Dataset;
+use dihgen_format::manifest::Dataset;
 use dihgen_view::preview::*;
 
 fn load(path: &std::path::Path) -> image::RgbImage {
