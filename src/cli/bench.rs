@@ -7,7 +7,7 @@ use clap::Subcommand;
 
 use dihgen_data::augment::AugmentConfig;
 use dihgen_data::composite::{CompositeConfig, Conflict};
-use dihgen_data::noise::NoiseModel;
+use dihgen_data::pipeline::NoisePreset;
 use dihgen_synth::bench::{self, CompositeBenchOptions};
 use dihgen_synth::config::RenderConfig;
 
@@ -52,8 +52,8 @@ pub enum BenchCommand {
         /// Runs; best and median are reported.
         #[arg(long, default_value_t = 5)]
         runs: usize,
-        /// Sensor noise preset on the body.
-        #[arg(long, value_enum, default_value_t = NoisePreset::KinectV1)]
+        /// Sensor noise on the body: kinect_v1 or kinect_v2.
+        #[arg(long, default_value = "kinect_v1")]
         noise: NoisePreset,
         /// Probability of a horizontal flip (the paper's augmentation has none).
         #[arg(long, default_value_t = 0.0)]
@@ -121,13 +121,6 @@ pub enum BenchCommand {
     },
 }
 
-/// Sensor noise presets of `bench composite`.
-#[derive(Clone, Copy, clap::ValueEnum)]
-pub enum NoisePreset {
-    KinectV1,
-    KinectV2,
-}
-
 pub fn run(command: BenchCommand) -> Result<()> {
     match command {
         BenchCommand::Render { settings, runs } => {
@@ -150,9 +143,10 @@ pub fn run(command: BenchCommand) -> Result<()> {
             min_scale,
             seed,
         } => {
-            let (noise, noise_name) = match noise {
-                NoisePreset::KinectV1 => (NoiseModel::kinect_v1(), "kinect-v1"),
-                NoisePreset::KinectV2 => (NoiseModel::kinect_v2(), "kinect-v2"),
+            let Some(model) = noise.model() else {
+                anyhow::bail!(
+                    "bench composite times the noise: --noise must be kinect_v1 or kinect_v2"
+                );
             };
             let options = CompositeBenchOptions {
                 backgrounds,
@@ -161,8 +155,8 @@ pub fn run(command: BenchCommand) -> Result<()> {
                 size: [size[0], size[1]],
                 samples,
                 runs,
-                noise,
-                noise_name: noise_name.into(),
+                noise: model,
+                noise_name: noise.as_str().into(),
                 augment: AugmentConfig {
                     flip_probability: flip,
                     ..Default::default()

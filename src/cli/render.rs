@@ -65,8 +65,8 @@ pub struct Settings {
     /// Images per GPU submission.
     #[arg(long)]
     batch: Option<usize>,
-    /// Rasteriser: wgpu (GPU, or lavapipe on the CPU) or dihgen's own CPU rasteriser.
-    #[arg(long, value_enum)]
+    /// Rasteriser: wgpu (GPU, or lavapipe on the CPU) or cpu (dihgen's own rasteriser).
+    #[arg(long, value_name = "wgpu|cpu")]
     renderer: Option<RendererKind>,
     /// People per image: a number, or a range MIN..MAX drawn uniformly (1 to 4).
     #[arg(long, value_parser = parse_people, value_name = "N|MIN..MAX")]

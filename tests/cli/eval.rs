@@ -5,6 +5,7 @@ use std::path::Path;
 
 use dihgen_eval::report::ResultsTable;
 use dihgen_train::net::Arch;
+use dihgen_types::fold::Fold;
 
 /// Trains RPM-1S (w = 32) at 128×104 on the CPU for 2 iterations of 2 clean, unaugmented bodies
 /// through `dihgen train`; returns the checkpoint. Barely trained: enough to run the evaluation
@@ -44,9 +45,9 @@ fn with_folds(src: &Path, dst: &Path) -> Vec<String> {
     let mut test_keys = Vec::new();
     for (i, r) in dataset.samples().enumerate() {
         let mut r = r.unwrap();
-        let fold = if i % 2 == 1 { "test" } else { "train" };
-        r.meta.fold = Some(fold.into());
-        if fold == "test" {
+        let fold = if i % 2 == 1 { Fold::Test } else { Fold::Train };
+        r.meta.fold = Some(fold);
+        if fold == Fold::Test {
             test_keys.push(r.key.clone());
         }
         writer.add(&r).unwrap();

@@ -84,8 +84,8 @@ fn folds_are_identity_disjoint_and_recorded_in_samples_and_manifest() {
     let recs = samples(&dir);
     let mut images = [0u64; 3];
     for s in &recs {
-        let fold = s.meta.fold.as_deref().expect("fold recorded");
-        let k = names.iter().position(|n| *n == fold).unwrap();
+        let fold = s.meta.fold.expect("fold recorded");
+        let k = names.iter().position(|n| *n == fold.as_str()).unwrap();
         images[k] += 1;
         let p = &s.meta.people[0];
         assert!(
@@ -394,7 +394,6 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
 /// Renders 10 samples for backgrounds `source` (`extra` TOML lines added) and checks them
 /// against the frames of `set`: tied folds, the recorded floor, feet on it and bodies in front.
 fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background::BackgroundSet) {
-    use dihgen_data::background::Fold;
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("bg.toml");
     std::fs::write(
@@ -430,12 +429,7 @@ fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background
             .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
             .unwrap_or_else(|| panic!("{}: unknown background {}", s.key, r.id));
         // Tied folds: a train body only on a train background, and so on.
-        let fold = match set.frames[frame].1 {
-            Fold::Train => "train",
-            Fold::Val => "val",
-            Fold::Test => "test",
-        };
-        assert_eq!(m.fold.as_deref(), Some(fold), "{}", s.key);
+        assert_eq!(m.fold, Some(set.frames[frame].1), "{}", s.key);
         // The recorded floor is the frame's (known or fitted) floor, and it is the world's y = 0.
         let bg = set.load(frame).unwrap();
         let plane = bg.floor.expect("frame with a floor");

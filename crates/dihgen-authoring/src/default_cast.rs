@@ -17,6 +17,7 @@ use std::path::Path;
 
 use anyhow::{ensure, Context, Result};
 
+use dihgen_format::atomic::write_atomic;
 use dihgen_synth::character::Character;
 use dihgen_types::rng::Rng;
 
@@ -282,7 +283,7 @@ fn write_if_changed(path: &Path, bytes: &[u8]) -> Result<()> {
     if std::fs::read(path).is_ok_and(|old| old == bytes) {
         return Ok(());
     }
-    std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    write_atomic(path, bytes)
 }
 
 /// Byte size of a number with thin groups (`1 131 556`).

@@ -5,13 +5,13 @@
 //! are nodes `0..J` with their bind-pose local transforms, the keypoint anchors as child nodes
 //! of their joints (marked with `extras.dihgen_anchor`), and the mesh node at the scene root.
 
-use std::io::Write;
 use std::path::Path;
 
 use anyhow::{anyhow, ensure, Context, Result};
 use glam::{Mat4, Quat, Vec3};
 use serde_json::{json, Value};
 
+use dihgen_format::atomic::write_atomic;
 use dihgen_synth::character::Character;
 
 const GLB_MAGIC: u32 = 0x4654_6C67;
@@ -33,23 +33,7 @@ pub fn write_glb(character: &Character, path: &Path) -> Result<()> {
 pub fn write_glb_with_extras(character: &Character, extras: &Value, path: &Path) -> Result<()> {
     let bytes = to_glb(character, extras)
         .with_context(|| format!("cannot encode character '{}' as glTF", character.id))?;
-    write_atomically(&bytes, path)
-}
-
-/// Writes `bytes` to `path` through a temporary file and a rename.
-fn write_atomically(bytes: &[u8], path: &Path) -> Result<()> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| anyhow!("{}: not a file path", path.display()))?;
-    let tmp = path.with_file_name(format!(".{}.tmp", name.to_string_lossy()));
-    let result = std::fs::File::create(&tmp)
-        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
-        .and_then(|_| std::fs::rename(&tmp, path));
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e).with_context(|| format!("cannot write {}", path.display()));
-    }
-    Ok(())
+    write_atomic(path, &bytes)
 }
 
 /// How a GLB's vertex attributes are encoded; every choice is core glTF 2.0 and read by
@@ -95,7 +79,7 @@ pub fn write_glb_with(
 ) -> Result<()> {
     let bytes = to_glb_with(character, extras, options)
         .with_context(|| format!("cannot encode character '{}' as glTF", character.id))?;
-    write_atomically(&bytes, path)
+    write_atomic(path, &bytes)
 }
 
 /// Weights quantized to `u16` units that sum to exactly 65535 (largest remainders round up).

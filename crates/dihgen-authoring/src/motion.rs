@@ -28,6 +28,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use glam::{DMat3, DQuat, DVec3, EulerRot};
 
+use dihgen_format::atomic::write_atomic;
+
 /// Metres per CMU BVH length unit ((1/0.45) inch, CMU's own unit).
 pub const CMU_UNIT_M: f64 = 0.056444;
 
@@ -912,11 +914,7 @@ pub fn author_defaults(out_dir: &Path) -> Result<Vec<PathBuf>> {
     let mut paths = Vec::new();
     for clip in default_clips() {
         let path = out_dir.join(format!("{}.bvh", clip.name));
-        let tmp = out_dir.join(format!(".{}.bvh.tmp", clip.name));
-        std::fs::write(&tmp, write_bvh(&clip))
-            .with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path)
-            .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+        write_atomic(&path, write_bvh(&clip).as_bytes())?;
         paths.push(path);
     }
     Ok(paths)

@@ -12,10 +12,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, ensure, Context, Result};
 use glam::Vec3;
+use serde::{Deserialize, Serialize};
 
 use dihgen_format::background::{sidecar_name, BackgroundMeta};
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::floor::FloorPlane;
+use dihgen_types::fold::Fold;
 use dihgen_types::rng::Rng;
 
 /// How a background folder is read.
@@ -42,8 +44,9 @@ impl Default for BackgroundConfig {
     }
 }
 
-/// Fold assignment of the frames of a folder.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Fold assignment of the frames of a folder: `sorted` or `hash` in config files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum FoldPolicy {
     /// Frames in file-name order are cut into consecutive blocks (train, then val, then test).
     /// Background folders are usually video sequences: consecutive blocks keep near-identical
@@ -52,14 +55,6 @@ pub enum FoldPolicy {
     /// Each frame's fold comes from the SHA-256 of its file name, so adding or removing frames
     /// never moves the others; fold sizes are then only approximately the fractions.
     Hash,
-}
-
-/// A dataset fold.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum Fold {
-    Train,
-    Val,
-    Test,
 }
 
 /// One background depth frame.

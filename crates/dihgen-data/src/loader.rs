@@ -18,10 +18,10 @@ use serde::{Deserialize, Serialize};
 
 use dihgen_format::index::SampleIndex;
 use dihgen_format::manifest::Dataset;
+use dihgen_types::fold::Fold;
 use dihgen_types::rng::Rng;
 use dihgen_types::sample::SampleMeta;
 
-use crate::background::Fold;
 use crate::maps::{self, MapConfig, Points, HEATMAPS, PAFS};
 use crate::pipeline::{Mode, Pipeline, PipelineConfig, Workspace};
 
@@ -80,14 +80,7 @@ impl Index {
         let dataset =
             Dataset::open(dir).with_context(|| format!("opening dataset {}", dir.display()))?;
         let samples = SampleIndex::build(&dataset, |s| {
-            let sample_fold =
-                match &s.meta.fold {
-                    Some(f) => Some(crate::pipeline::parse_fold(f).with_context(|| {
-                        format!("{}: sample {}", s.path.display(), s.members.key)
-                    })?),
-                    None => None,
-                };
-            if keep(sample_fold) {
+            if keep(s.meta.fold) {
                 Ok(Some(s.meta))
             } else {
                 skipped.fetch_add(1, Ordering::Relaxed);
@@ -105,7 +98,7 @@ impl Index {
             !samples.is_empty(),
             "dataset {} holds no {} samples ({skipped} samples of other folds)",
             dir.display(),
-            fold_name(fold)
+            fold
         );
         Ok(Self { samples, fold })
     }
@@ -161,14 +154,6 @@ impl Prep {
             batch: config.batch,
             seed: config.seed,
         }
-    }
-}
-
-fn fold_name(f: Fold) -> &'static str {
-    match f {
-        Fold::Train => "train",
-        Fold::Val => "val",
-        Fold::Test => "test",
     }
 }
 

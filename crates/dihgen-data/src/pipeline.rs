@@ -59,17 +59,18 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{ensure, Context, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use dihgen_format::codec::Plane;
 use dihgen_types::camera::Intrinsics;
+use dihgen_types::fold::Fold;
 use dihgen_types::rng::Rng;
 use dihgen_types::sample::SampleMeta;
 
 use crate::augment::{Applied, AugmentConfig, Augmenter};
-use crate::background::{BackgroundConfig, BackgroundSet, Fold, FoldPolicy};
+use crate::background::{BackgroundConfig, BackgroundSet, FoldPolicy};
 use crate::composite::{
     composite_into, composite_nearest_into, mask_bounds, CompositeConfig, Conflict, DepthSample,
     MaskSpans,
@@ -240,19 +241,46 @@ impl Augment {
     }
 }
 
-/// Sensor noise preset.
+/// Sensor noise preset: `none`, `kinect_v1` or `kinect_v2` in config files and on the command
+/// line (`kinect-v1` and `kinect-v2` are accepted too).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NoisePreset {
     /// Clean depth.
     None,
     /// Kinect v1 (structured light): [`NoiseModel::kinect_v1`].
+    #[serde(alias = "kinect-v1")]
     KinectV1,
     /// Kinect v2 (time of flight): [`NoiseModel::kinect_v2`].
+    #[serde(alias = "kinect-v2")]
     KinectV2,
 }
 
+impl std::str::FromStr for NoisePreset {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        match s {
+            "none" => Ok(Self::None),
+            "kinect_v1" | "kinect-v1" => Ok(Self::KinectV1),
+            "kinect_v2" | "kinect-v2" => Ok(Self::KinectV2),
+            _ => Err(format!(
+                "unknown noise {s:?} (expected none, kinect_v1 or kinect_v2)"
+            )),
+        }
+    }
+}
+
 impl NoisePreset {
+    /// The preset's name as config files write it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::KinectV1 => "kinect_v1",
+            Self::KinectV2 => "kinect_v2",
+        }
+    }
+
     /// The noise model, or `None` for clean depth.
     pub fn model(self) -> Option<NoiseModel> {
         match self {
@@ -273,14 +301,6 @@ pub enum OnConflict {
     Reject,
 }
 
-/// Fold assignment of background frames (see [`FoldPolicy`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FoldChoice {
-    Sorted,
-    Hash,
-}
-
 /// The `[pipeline]` section of the train TOML (also used by `render --composite`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -294,7 +314,7 @@ pub struct PipelineConfig {
     pub background_intrinsics: Option<Intrinsics>,
     /// Train/val/test fractions of the background frames.
     pub folds: [f64; 3],
-    pub fold_policy: FoldChoice,
+    pub fold_policy: FoldPolicy,
     /// Required gap between the body and the background behind it, meters.
     pub margin: f32,
     pub on_conflict: OnConflict,
@@ -330,7 +350,7 @@ impl Default for PipelineConfig {
             invalid_mm: b.invalid_mm,
             background_intrinsics: None,
             folds: b.folds,
-            fold_policy: FoldChoice::Sorted,
+            fold_policy: FoldPolicy::Sorted,
             margin: c.margin,
             on_conflict: OnConflict::MoveCloser,
             min_scale,
@@ -424,10 +444,7 @@ impl PipelineConfig {
             invalid_mm: self.invalid_mm.clone(),
             intrinsics: self.background_intrinsics,
             folds: self.folds,
-            fold_policy: match self.fold_policy {
-                FoldChoice::Sorted => FoldPolicy::Sorted,
-                FoldChoice::Hash => FoldPolicy::Hash,
-            },
+            fold_policy: self.fold_policy,
         }
     }
 
@@ -442,24 +459,6 @@ impl PipelineConfig {
             },
             visibility_tolerance: self.visibility_tolerance,
         }
-    }
-}
-
-/// Parses a sample's fold name (`train`, `val`, `test`).
-pub fn parse_fold(name: &str) -> Result<Fold> {
-    match name {
-        "train" => Ok(Fold::Train),
-        "val" => Ok(Fold::Val),
-        "test" => Ok(Fold::Test),
-        _ => bail!("unknown fold {name:?} (expected train, val or test)"),
-    }
-}
-
-/// The fold of a sample: its recorded `meta.fold`, else `default`.
-pub fn sample_fold(meta: &SampleMeta, default: Fold) -> Result<Fold> {
-    match &meta.fold {
-        Some(f) => parse_fold(f).with_context(|| format!("sample {}", meta.key)),
-        None => Ok(default),
     }
 }
 
@@ -487,22 +486,6 @@ pub struct Backgrounds {
     by_fold: [Vec<usize>; 3],
 }
 
-fn fold_slot(f: Fold) -> usize {
-    match f {
-        Fold::Train => 0,
-        Fold::Val => 1,
-        Fold::Test => 2,
-    }
-}
-
-fn fold_name(f: Fold) -> &'static str {
-    match f {
-        Fold::Train => "train",
-        Fold::Val => "val",
-        Fold::Test => "test",
-    }
-}
-
 impl Backgrounds {
     /// A pool from frames already in memory (e.g. the embedded procedural set); `source` names it
     /// in messages. Ids must be unique and depth sizes must match their intrinsics.
@@ -524,7 +507,7 @@ impl Backgrounds {
                 "backgrounds {source}: frame id {} appears twice",
                 f.id
             );
-            by_fold[fold_slot(f.fold)].push(i);
+            by_fold[f.fold.index()].push(i);
         }
         ensure!(!frames.is_empty(), "backgrounds {source}: no frames");
         Ok(Self {
@@ -576,7 +559,7 @@ impl Backgrounds {
 
     /// Indices (into [`Self::frames`]) of the frames of a fold.
     pub fn pool(&self, fold: Fold) -> &[usize] {
-        &self.by_fold[fold_slot(fold)]
+        &self.by_fold[fold.index()]
     }
 }
 
@@ -731,7 +714,7 @@ impl Pipeline {
                 "backgrounds {}: no frame in the {} fold ({} frames: {} train, {} val, {} test); \
                  adjust pipeline.folds",
                 b.source,
-                fold_name(fold),
+                fold,
                 b.frames.len(),
                 b.pool(Fold::Train).len(),
                 b.pool(Fold::Val).len(),
@@ -775,7 +758,7 @@ impl Pipeline {
         item: u64,
         mode: Mode,
     ) -> Result<Outcome> {
-        let fold = sample_fold(meta, fold)?;
+        let fold = meta.fold.unwrap_or(fold);
         let mut outcome = Outcome {
             background: None,
             matched: false,
@@ -1302,7 +1285,7 @@ mod tests {
             ],
             camera_position: [0.0; 3],
             people: Vec::new(),
-            fold: fold.map(str::to_string),
+            fold: fold.map(|f| f.parse().expect("a fold name")),
             background: bg.map(|id| dihgen_types::sample::BackgroundRef {
                 id: id.to_string(),
                 floor: [0.0, -1.0, 0.0, 1.0],
@@ -1376,18 +1359,6 @@ mod tests {
             )
             .unwrap_err();
         assert!(format!("{err:#}").contains("nope"), "{err:#}");
-        let err = p
-            .process(
-                &mut ws,
-                &b,
-                &meta(kk, Some("dev"), None),
-                Fold::Train,
-                1,
-                0,
-                Mode::Eval,
-            )
-            .unwrap_err();
-        assert!(format!("{err:#}").contains("\"dev\""), "{err:#}");
     }
 
     #[test]

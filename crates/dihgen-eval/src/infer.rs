@@ -43,6 +43,7 @@ use dihgen_data::maps;
 use dihgen_format::codec::Plane;
 use dihgen_format::manifest::Dataset;
 use dihgen_format::shard;
+use dihgen_types::fold::Fold;
 use dihgen_types::sample::SampleMeta;
 
 use crate::associate::{AssociationConfig, Associator, Maps};
@@ -603,7 +604,7 @@ pub struct EvalModelOptions {
 /// The samples `eval --model` scores: those of the test fold (`meta.fold == "test"`), and those
 /// without a fold (datasets rendered without folds are evaluated whole).
 pub fn is_evaluated(meta: &SampleMeta) -> bool {
-    meta.fold.as_deref().is_none_or(|f| f == "test")
+    meta.fold.is_none_or(|f| f == Fold::Test)
 }
 
 /// Evaluates one model on `options.data` (see `is_evaluated`) with the paper's protocol,

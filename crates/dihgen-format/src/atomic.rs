@@ -7,15 +7,16 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
+/// `<path>.tmp`: where a shard is written before it is complete.
 pub(crate) fn tmp_path(path: &Path) -> PathBuf {
     let mut s = path.as_os_str().to_owned();
     s.push(".tmp");
     PathBuf::from(s)
 }
 
-/// Makes the renames in `dir` durable.
+/// Makes the renames in `dir` durable (directories can be opened read-only and fsynced on
+/// Unix).
 pub(crate) fn sync_dir(dir: &Path) -> Result<()> {
-    // Makes the renames durable; directories can be opened read-only and fsynced on Unix.
     #[cfg(unix)]
     File::open(dir)
         .and_then(|d| d.sync_all())
@@ -25,20 +26,38 @@ pub(crate) fn sync_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Writes `bytes` to `path` via `<path>.tmp.<pid>`, fsync and rename. The process id keeps
-/// processes of a split run that write the same file (the manifest) out of each other's way.
+/// Writes `bytes` to `path` via a temporary file in the same folder, fsync and rename (see
+/// [`write_atomic_with`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = tmp_path(path).into_os_string();
-    tmp.push(format!(".{}", std::process::id()));
+    write_atomic_with(path, |tmp| {
+        let mut f = File::create(tmp).with_context(|| format!("creating {}", tmp.display()))?;
+        f.write_all(bytes)
+            .with_context(|| format!("writing {}", tmp.display()))
+    })
+}
+
+/// Writes `path` atomically with a writer that takes a path: `write` creates the temporary file
+/// it is given, which is then fsynced and renamed to `path` (and removed when anything fails).
+///
+/// The temporary file is `<name>-tmp<pid>` beside `path`: the process id keeps processes of a
+/// split run that write the same file (the manifest) out of each other's way, and the name
+/// keeps `path`'s stem before its last dot, which libtorch writes into checkpoints.
+pub fn write_atomic_with(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!("-tmp{}", std::process::id()));
     let tmp = PathBuf::from(tmp);
-    let mut f = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-    f.write_all(bytes)
-        .with_context(|| format!("writing {}", tmp.display()))?;
-    f.sync_all()
-        .with_context(|| format!("fsync of {}", tmp.display()))?;
-    drop(f);
-    fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+    let finish = || -> Result<()> {
+        write(&tmp)?;
+        File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .with_context(|| format!("fsync of {}", tmp.display()))?;
+        fs::rename(&tmp, path)
+            .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+    };
+    if let Err(e) = finish() {
+        let _ = fs::remove_file(&tmp);
+        return Err(e);
+    }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         sync_dir(dir)?;
     }

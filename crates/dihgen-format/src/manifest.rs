@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use dihgen_types::fold::Fold;
+
 use crate::atomic::write_atomic;
 use crate::shard::{
     read_sidecar, shard_file_name, shard_is_complete, sidecar_file_name, validate_name,
@@ -64,8 +66,7 @@ pub struct Manifest {
 /// One fold of a run, as the manifest records it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FoldSummary {
-    /// `train`, `val` or `test`.
-    pub name: String,
+    pub name: Fold,
     /// Character ids of this fold (sorted).
     pub characters: Vec<String>,
     /// Clip ids of this fold (sorted).

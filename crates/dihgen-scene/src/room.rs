@@ -94,8 +94,8 @@ pub fn kinect_v1() -> Intrinsics {
 /// Parses `kinect_v2`, `kinect_v1` or `fx,fy,cx,cy,w,h`.
 pub fn parse_intrinsics(s: &str) -> Result<Intrinsics> {
     match s {
-        "kinect_v2" => return Ok(Intrinsics::kinect_v2()),
-        "kinect_v1" => return Ok(kinect_v1()),
+        "kinect_v2" | "kinect-v2" => return Ok(Intrinsics::kinect_v2()),
+        "kinect_v1" | "kinect-v1" => return Ok(kinect_v1()),
         _ => {}
     }
     let v: Vec<&str> = s.split(',').map(str::trim).collect();

@@ -8,13 +8,18 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
+use dihgen_data::background::FoldPolicy;
+use dihgen_data::composite::Conflict;
+use dihgen_data::pipeline::OnConflict;
 use dihgen_types::camera::{Intrinsics, ViewSampling};
 use dihgen_types::label::LabelConfig;
 
 /// The rasteriser of a run. Both follow the same conventions and give the same masks; depth
 /// agrees to well under a millimeter (see `tests/render.rs`), so a dataset records which one
 /// made it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+///
+/// Written `wgpu` or `cpu` in config files and on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RendererKind {
     /// wgpu: a GPU when there is one, else Mesa's lavapipe (Vulkan on the CPU) or GL.
@@ -22,6 +27,18 @@ pub enum RendererKind {
     /// dihgen's own multi-threaded CPU rasteriser: on machines without a GPU it renders
     /// bodies with 3–4× less CPU time than lavapipe.
     Cpu,
+}
+
+impl std::str::FromStr for RendererKind {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        match s {
+            "wgpu" => Ok(Self::Wgpu),
+            "cpu" => Ok(Self::Cpu),
+            _ => Err(format!("unknown renderer {s:?} (expected wgpu or cpu)")),
+        }
+    }
 }
 
 /// Everything that determines the output of a render run.
@@ -91,7 +108,7 @@ pub struct BackgroundsConfig {
     pub invalid_mm: Vec<u16>,
     /// How frames are assigned to folds: `sorted` (consecutive blocks) or `hash` (by name).
     #[serde(default = "default_fold_policy")]
-    pub fold_policy: String,
+    pub fold_policy: FoldPolicy,
     /// Required gap between a body and the background behind it, meters.
     #[serde(default = "default_margin")]
     pub margin: f32,
@@ -99,7 +116,7 @@ pub struct BackgroundsConfig {
     /// camera along the floor, by at most a factor `min_scale` of its distance) or `reject`
     /// (place it elsewhere).
     #[serde(default = "default_conflict")]
-    pub conflict: String,
+    pub conflict: OnConflict,
     /// Smallest distance factor `move_closer` may apply.
     #[serde(default = "default_min_scale")]
     pub min_scale: f32,
@@ -111,14 +128,14 @@ pub struct BackgroundsConfig {
 fn default_invalid_mm() -> Vec<u16> {
     vec![0, 65535]
 }
-fn default_fold_policy() -> String {
-    "sorted".into()
+fn default_fold_policy() -> FoldPolicy {
+    FoldPolicy::Sorted
 }
 fn default_margin() -> f32 {
     0.05
 }
-fn default_conflict() -> String {
-    "move_closer".into()
+fn default_conflict() -> OnConflict {
+    OnConflict::MoveCloser
 }
 fn default_min_scale() -> f32 {
     0.5
@@ -141,27 +158,13 @@ impl BackgroundsConfig {
         }
     }
 
-    /// The fold policy as the background loader takes it.
-    pub fn policy(&self) -> Result<dihgen_data::background::FoldPolicy> {
-        match self.fold_policy.as_str() {
-            "sorted" => Ok(dihgen_data::background::FoldPolicy::Sorted),
-            "hash" => Ok(dihgen_data::background::FoldPolicy::Hash),
-            other => anyhow::bail!(
-                "backgrounds.fold_policy must be \"sorted\" or \"hash\", got {other:?}"
-            ),
-        }
-    }
-
-    /// The conflict policy as the compositor names it.
-    pub fn conflict_policy(&self) -> Result<dihgen_data::composite::Conflict> {
-        match self.conflict.as_str() {
-            "move_closer" => Ok(dihgen_data::composite::Conflict::MoveCloser {
+    /// The conflict policy as the compositor takes it.
+    pub fn conflict_policy(&self) -> Conflict {
+        match self.conflict {
+            OnConflict::MoveCloser => Conflict::MoveCloser {
                 min_scale: self.min_scale,
-            }),
-            "reject" => Ok(dihgen_data::composite::Conflict::Reject),
-            other => anyhow::bail!(
-                "backgrounds.conflict must be \"move_closer\" or \"reject\", got {other:?}"
-            ),
+            },
+            OnConflict::Reject => Conflict::Reject,
         }
     }
 }
@@ -327,8 +330,6 @@ impl RenderConfig {
                 .context("invalid [pipeline] section")?;
         }
         if let Some(b) = &self.backgrounds {
-            b.policy()?;
-            b.conflict_policy()?;
             anyhow::ensure!(
                 b.margin.is_finite() && b.margin >= 0.0,
                 "backgrounds.margin must be >= 0 meters, got {}",

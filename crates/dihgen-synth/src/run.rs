@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use glam::{Mat4, Vec2, Vec3};
 use rayon::prelude::*;
 
-use dihgen_data::background::{BackgroundConfig, BackgroundSet, Fold as BgFold};
+use dihgen_data::background::{BackgroundConfig, BackgroundSet};
 use dihgen_data::composite::{Conflict, DepthSample};
 use dihgen_data::pipeline::{
     finished_meta, Backgrounds as PipelineBackgrounds, Frame as PipelineFrame, Mode, Pipeline,
@@ -24,6 +24,8 @@ use dihgen_render::{Renderer, SoftRenderer};
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::camera::{Camera, Torso, ViewSampling};
 use dihgen_types::floor::FloorPlane;
+use dihgen_types::fold::Fold as BgFold;
+use dihgen_types::fold::Fold;
 use dihgen_types::label;
 use dihgen_types::rng::Rng;
 use dihgen_types::sample::{BackgroundRef, Keypoint, Person, SampleMeta, SCHEMA};
@@ -247,7 +249,7 @@ impl Backgrounds {
             invalid_mm: cfg.invalid_mm.clone(),
             intrinsics: None,
             folds: fractions.unwrap_or(crate::split::DEFAULT_FRACTIONS),
-            fold_policy: cfg.policy()?,
+            fold_policy: cfg.fold_policy,
         };
         let set = BackgroundSet::open_source(&cfg.source, &bc)?;
         // Known floors from the frames' sidecars, else the RANSAC fit; and whether the frame's
@@ -325,7 +327,7 @@ impl Backgrounds {
                  use these frames for `train` compositing, which needs no floor",
                 cfg.source.display(),
                 if fractions.is_some() {
-                    crate::split::FOLDS[k]
+                    Fold::ALL[k].as_str()
                 } else {
                     "(all)"
                 },
@@ -338,7 +340,7 @@ impl Backgrounds {
             floors,
             pools,
             margin: cfg.margin,
-            conflict: cfg.conflict_policy()?,
+            conflict: cfg.conflict_policy(),
             attempts: cfg.placement_attempts,
             check: SoftRenderer::new(intrinsics, dihgen_render::RenderOptions::default())?,
         })
@@ -619,7 +621,7 @@ impl Generator {
             anyhow::ensure!(
                 fold.iter().any(|&c| weights[c] > 0.0),
                 "every character of fold '{}' has weight 0 in character_weights",
-                splits.as_ref().map_or("all", |_| crate::split::FOLDS[k])
+                splits.as_ref().map_or("all", |_| Fold::ALL[k].as_str())
             );
         }
         Ok(Self {
@@ -698,7 +700,7 @@ impl Generator {
             .iter()
             .zip(images)
             .map(|(f, n)| FoldSummary {
-                name: f.name.clone(),
+                name: f.name,
                 characters: f.characters.clone(),
                 clips: f.clips.clone(),
                 images: n,
@@ -1172,7 +1174,7 @@ impl Generator {
             world_to_camera: drawn.camera.world_to_camera_rows(),
             camera_position: drawn.camera.position().to_array(),
             people,
-            fold: drawn.fold.map(|f| crate::split::FOLDS[f].to_string()),
+            fold: drawn.fold.map(|f| Fold::ALL[f]),
             background: drawn.background.map(|(frame, floor)| BackgroundRef {
                 id: self
                     .backgrounds

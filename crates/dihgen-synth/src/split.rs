@@ -9,17 +9,16 @@
 use anyhow::{ensure, Result};
 use serde::{Deserialize, Serialize};
 
+use dihgen_types::fold::Fold;
 use dihgen_types::rng::Rng;
 
-/// Fold names, in order.
-pub const FOLDS: [&str; 3] = ["train", "val", "test"];
 /// The paper's image fractions.
 pub const DEFAULT_FRACTIONS: [f64; 3] = [0.85, 0.05, 0.10];
 
 /// One fold's identities (sorted).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Fold {
-    pub name: String,
+pub struct FoldIdentities {
+    pub name: Fold,
     pub characters: Vec<String>,
     pub clips: Vec<String>,
 }
@@ -28,7 +27,7 @@ pub struct Fold {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Splits {
     pub fractions: [f64; 3],
-    pub folds: Vec<Fold>,
+    pub folds: Vec<FoldIdentities>,
 }
 
 /// Sizes of the three parts of `n` items: proportional to `fractions` (largest remainder),
@@ -108,8 +107,8 @@ impl Splits {
         let c = split_ids("characters", characters, fractions, seed)?;
         let m = split_ids("clips", clips, fractions, seed ^ 0x9e37_79b9_7f4a_7c15)?;
         let folds = (0..3)
-            .map(|k| Fold {
-                name: FOLDS[k].to_string(),
+            .map(|k| FoldIdentities {
+                name: Fold::ALL[k],
                 characters: c[k].clone(),
                 clips: m[k].clone(),
             })

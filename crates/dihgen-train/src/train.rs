@@ -18,11 +18,12 @@ use anyhow::{anyhow, bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
 
-use dihgen_data::background::Fold;
 use dihgen_data::loader::{self, Batch, Index, Loader};
 use dihgen_data::maps::{self, HEATMAPS, PAFS};
 use dihgen_data::pipeline::{Mode, Pipeline};
+use dihgen_format::atomic::write_atomic_with;
 use dihgen_model::config::{checkpoint_path, metrics_path, DeviceChoice, TrainConfig};
+use dihgen_types::fold::Fold;
 
 use crate::net::{Arch, Net};
 
@@ -189,12 +190,10 @@ pub fn save_checkpoint(
     }
     let json = serde_json::to_vec(state)?;
     named.push(("state".to_string(), Tensor::from_slice(&json)));
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    Tensor::save_multi(&named, &tmp)
-        .with_context(|| format!("writing checkpoint {}", tmp.display()))?;
-    fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
-    Ok(())
+    write_atomic_with(path, |tmp| {
+        Tensor::save_multi(&named, tmp)
+            .with_context(|| format!("writing checkpoint {}", tmp.display()))
+    })
 }
 
 /// A checkpoint read back: state, model tensors and momentum buffers by variable name.

@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Intrinsics;
+use crate::fold::Fold;
 
 /// Version of the sample JSON layout.
 pub const SCHEMA: u32 = 1;
@@ -30,7 +31,7 @@ pub struct SampleMeta {
     /// Identity-disjoint fold of this sample (`train`, `val` or `test`); absent in runs without
     /// folds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fold: Option<String>,
+    pub fold: Option<Fold>,
     /// The background this sample's camera was matched to; absent for bodies rendered on their
     /// own.
     #[serde(default, skip_serializing_if = "Option::is_none")]

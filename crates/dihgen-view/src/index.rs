@@ -250,7 +250,7 @@ fn read_sample(s: Scanned) -> Result<(Raw, Vec<BodyPose>)> {
             camera_height: meta.camera_position[1],
             depth_m: median_range(person_depth),
         },
-        fold: meta.fold.clone(),
+        fold: meta.fold.map(|f| f.to_string()),
         names: meta
             .people
             .iter()
@@ -815,7 +815,7 @@ pub(crate) mod tests {
             ],
             camera_position: camera,
             people,
-            fold: fold.map(str::to_string),
+            fold: fold.map(|f| f.parse().unwrap()),
             background: None,
         }
     }

@@ -1,8 +1,7 @@
 //! Background folders on the real 7-Scenes Kinect v1 frames.
 
-use dihgen_data::background::{
-    fit_floor, BackgroundConfig, BackgroundSet, FloorFit, Fold, FoldPolicy,
-};
+use dihgen_data::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit, FoldPolicy};
+use dihgen_types::fold::Fold;
 
 #[test]
 fn seven_scenes_folder_loads_with_intrinsics_folds_and_invalid_pixels() {

@@ -5,7 +5,6 @@
 
 use std::sync::Arc;
 
-use dihgen_data::background::Fold;
 use dihgen_data::composite::DepthSample;
 use dihgen_data::pipeline::{
     self, Backgrounds, Mode, NoisePreset, Pipeline, PipelineConfig, Workspace,
@@ -13,6 +12,7 @@ use dihgen_data::pipeline::{
 use dihgen_format::codec::Plane;
 use dihgen_format::manifest::Dataset;
 use dihgen_types::camera::Intrinsics;
+use dihgen_types::fold::Fold;
 use dihgen_types::sample::{BackgroundRef, SampleMeta};
 
 fn bodies(count: u64, seed: u64) -> Vec<(SampleMeta, DepthSample)> {
@@ -83,7 +83,7 @@ fn bodies_over_real_frames_stay_in_front_with_consistent_labels() {
         composited += 1;
         let frame = bgs.get(id).unwrap();
         // Background folds are tied to the sample's fold.
-        let fold = pipeline::sample_fold(meta, Fold::Train).unwrap();
+        let fold = meta.fold.unwrap_or(Fold::Train);
         assert_eq!(frame.fold, fold, "{id}");
         // Resampled into the background's Kinect v1 camera.
         assert!(o.resampled);
@@ -164,7 +164,7 @@ fn training_mode_is_reproducible_and_uses_the_fold_pools_and_matched_frames() {
     // A validation-fold body only ever sees validation-fold frames.
     let bgs = p.backgrounds().unwrap();
     let mut val = meta.clone();
-    val.fold = Some("val".into());
+    val.fold = Some(Fold::Val);
     for item in 0..20 {
         if let (
             pipeline::Outcome {

@@ -8,6 +8,7 @@ use dihgen_data::pipeline::{Mode, Pipeline, PipelineConfig};
 use dihgen_model::config::{metrics_path, DeviceChoice, TrainConfig};
 use dihgen_train::net::Arch;
 use dihgen_train::train::{self, Metrics};
+use dihgen_types::fold::Fold::{self, Test, Train, Val};
 
 /// A small, fast configuration: RPM-1S at 128×104 on the CPU.
 fn small_config(data: &Path, out: PathBuf) -> TrainConfig {
@@ -165,7 +166,8 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
         "{err}"
     );
 
-    // The same shard with its samples removed: a valid, empty tar of the listed size.
+    // The same shard with its samples removed: a valid, empty tar of the listed size, which the
+    // manifest contradicts.
     let shard = std::fs::read_dir(data.path())
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -175,11 +177,14 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
     std::fs::write(&shard, vec![0u8; len]).unwrap();
     let config = small_config(data.path(), out.path().join("fresh"));
     let err = format!("{:#}", train::train(&config).unwrap_err());
-    assert!(err.contains("holds no samples"), "{err}");
+    assert!(
+        err.contains("dih-000000.tar") && err.contains("holds 0 samples, the manifest says 1"),
+        "{err}"
+    );
 }
 
 /// A copy of the dataset at `src` whose sample `i` records fold `folds[i % folds.len()]`.
-fn with_folds(src: &Path, folds: &[&str]) -> tempfile::TempDir {
+fn with_folds(src: &Path, folds: &[Fold]) -> tempfile::TempDir {
     use dihgen_format::manifest::{Dataset, Manifest};
     use dihgen_format::shard::{ShardCounts, ShardWriter};
     let ds = Dataset::open(src).unwrap();
@@ -189,7 +194,7 @@ fn with_folds(src: &Path, folds: &[&str]) -> tempfile::TempDir {
     let mut n = 0;
     for (i, r) in ds.samples().enumerate() {
         let mut r = r.unwrap();
-        r.meta.fold = Some(folds[i % folds.len()].to_string());
+        r.meta.fold = Some(folds[i % folds.len()]);
         w.add(&r).unwrap();
         n += 1;
     }
@@ -210,10 +215,7 @@ fn with_folds(src: &Path, folds: &[&str]) -> tempfile::TempDir {
 #[test]
 fn validation_loss_every_m_iterations_is_computed_on_the_val_fold() {
     let plain = dihgen_testkit::render_dataset(6, 24);
-    let data = with_folds(
-        plain.path(),
-        &["train", "train", "val", "train", "test", "val"],
-    );
+    let data = with_folds(plain.path(), &[Train, Train, Val, Train, Test, Val]);
     let out = tempfile::tempdir().unwrap();
     let config = TrainConfig {
         val_every: 2,
@@ -221,16 +223,12 @@ fn validation_loss_every_m_iterations_is_computed_on_the_val_fold() {
         ..small_config(data.path(), out.path().into())
     };
     // Training reads the train fold only, validation the val fold only; test is never read.
-    let fold_of = |i: &Index| -> Vec<String> {
-        (0..i.len())
-            .map(|k| i.meta(k).fold.clone().unwrap())
-            .collect()
-    };
-    let train_index =
-        Index::open_fold(data.path(), dihgen_data::background::Fold::Train, true).unwrap();
-    assert_eq!(fold_of(&train_index), ["train"; 3]);
+    let fold_of =
+        |i: &Index| -> Vec<Fold> { (0..i.len()).map(|k| i.meta(k).fold.unwrap()).collect() };
+    let train_index = Index::open_fold(data.path(), Train, true).unwrap();
+    assert_eq!(fold_of(&train_index), [Train; 3]);
     let val_index = train::validation_index(&config).unwrap();
-    assert_eq!(fold_of(&val_index), ["val"; 2]);
+    assert_eq!(fold_of(&val_index), [Val; 2]);
 
     train::train(&config).unwrap();
     let m = metrics(out.path());
@@ -382,10 +380,7 @@ fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
         let n = b.input.len() / b.size;
         for (slot, id) in b.backgrounds.iter().enumerate() {
             let Some(id) = id else { continue };
-            assert_eq!(
-                bgs.get(id).unwrap().fold,
-                dihgen_data::background::Fold::Train
-            );
+            assert_eq!(bgs.get(id).unwrap().fold, dihgen_types::fold::Fold::Train);
             composited += 1;
             // The composite fills the frame, unlike a clean body on "no data".
             let input = &b.input[slot * n..(slot + 1) * n];
