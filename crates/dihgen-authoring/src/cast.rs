@@ -82,7 +82,7 @@ pub fn age_slider(years: f64) -> f64 {
 }
 
 /// Age in years of MakeHuman's age slider value (inverse of [`age_slider`] above 1 year).
-pub fn age_years(slider: f64) -> f64 {
+pub(crate) fn age_years(slider: f64) -> f64 {
     if slider < 0.1875 {
         1.0 + slider / 0.1875 * 10.0
     } else if slider < 0.5 {

@@ -224,7 +224,7 @@ impl Garment {
     }
 
     /// Whether this garment is footwear (tag `shoes` or a name containing `shoe`).
-    pub fn is_shoes(&self) -> bool {
+    pub(crate) fn is_shoes(&self) -> bool {
         self.tags.iter().any(|t| t == "shoes") || self.name.to_lowercase().contains("shoe")
     }
 
@@ -434,7 +434,7 @@ impl Wardrobe {
 
     /// A deterministic outfit for item `index` of a cast: one suit fitting `sex` by name
     /// (`female*` / `male*`, or unprefixed for anyone) and one pair of shoes, where available.
-    pub fn outfit_for(&self, sex: Sex, seed: u64, index: u64) -> Vec<&Garment> {
+    pub(crate) fn outfit_for(&self, sex: Sex, seed: u64, index: u64) -> Vec<&Garment> {
         let mut rng = Rng::for_item(seed ^ 0x636c_6f74_6865_7321, index);
         let fits = |g: &&Garment| {
             let n = g.name.to_lowercase();

@@ -19,7 +19,7 @@ use glam::{DMat3, DVec3, Vec3};
 use dihgen_synth::character::{Character, SkinWeights};
 
 /// Most skin influences a decimated vertex keeps (two glTF `JOINTS_n`/`WEIGHTS_n` sets).
-pub const MAX_INFLUENCES: usize = 8;
+pub(crate) const MAX_INFLUENCES: usize = 8;
 
 /// Blended influences below this weight are dropped (they cannot move a vertex visibly).
 const MIN_WEIGHT: f64 = 1e-4;

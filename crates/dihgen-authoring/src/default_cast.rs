@@ -28,15 +28,15 @@ use crate::glb::GlbOptions;
 use crate::makehuman::{Builder, Built, CharacterSpec, MacroParams};
 
 /// Seed of every random choice of the default cast.
-pub const DEFAULT_CAST_SEED: u64 = 20_260_313;
+pub(crate) const DEFAULT_CAST_SEED: u64 = 20_260_313;
 /// Characters per sex.
-pub const PER_SEX: usize = 12;
+pub(crate) const PER_SEX: usize = 12;
 /// Target body heights (meters) of the shortest and tallest woman and man.
-pub const FEMALE_HEIGHTS: [f64; 2] = [1.50, 1.80];
+pub(crate) const FEMALE_HEIGHTS: [f64; 2] = [1.50, 1.80];
 /// See [`FEMALE_HEIGHTS`].
-pub const MALE_HEIGHTS: [f64; 2] = [1.62, 1.95];
+pub(crate) const MALE_HEIGHTS: [f64; 2] = [1.62, 1.95];
 /// Triangles each decimated character keeps.
-pub const TARGET_TRIANGLES: usize = 12000;
+pub(crate) const TARGET_TRIANGLES: usize = 12000;
 /// Tolerance of the height fit, meters.
 const HEIGHT_TOLERANCE: f64 = 0.002;
 
@@ -154,7 +154,7 @@ pub fn default_cast_plan() -> Vec<Planned> {
 /// Builds `spec` with its height slider solved so the body is `target` meters tall (secant
 /// steps from MakeHuman's roughly linear slider-to-height relation); returns the build and the
 /// sliders it used.
-pub fn fit_height(
+pub(crate) fn fit_height(
     builder: &Builder,
     spec: &CharacterSpec,
     target: f64,

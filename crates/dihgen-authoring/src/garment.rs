@@ -31,9 +31,9 @@ use crate::cast::Sex;
 use crate::makehuman::Built;
 
 /// Mixed into a cast's seed for its outfit draws (independent of the shape draws).
-pub const OUTFIT_SEED: u64 = 0x6761_726d_656e_7473;
+pub(crate) const OUTFIT_SEED: u64 = 0x6761_726d_656e_7473;
 /// Minimum distance (meters) of a garment vertex outside the rest-pose body.
-pub const CLEARANCE: f32 = 0.002;
+pub(crate) const CLEARANCE: f32 = 0.002;
 /// Most skin influences kept per garment vertex.
 const MAX_INFLUENCES: usize = 8;
 /// Vertical spacing (meters) of the rings of swept surfaces.
@@ -344,7 +344,7 @@ pub fn sample_outfit(sex: Sex, rng: &mut Rng) -> Outfit {
 /// One generated garment: a triangle mesh in the body's rest-pose world frame, skinned to the
 /// body's skeleton.
 #[derive(Debug, Clone, PartialEq)]
-pub struct GarmentMesh {
+pub(crate) struct GarmentMesh {
     /// The piece's name ([`Piece::name`]).
     pub name: String,
     pub positions: Vec<Vec3>,
@@ -374,18 +374,6 @@ impl GarmentMesh {
         self.hides.extend(other.hides);
         self.hides.sort_unstable();
         self.hides.dedup();
-    }
-
-    /// The garment alone as a character with the body's skeleton (to pose it like the body).
-    pub fn to_character(&self, body: &Character) -> Character {
-        Character {
-            id: self.name.clone(),
-            skeleton: body.skeleton.clone(),
-            positions: self.positions.clone(),
-            indices: self.indices.clone(),
-            weights: to_skin_weights(&self.influences),
-            anchors: Vec::new(),
-        }
     }
 
     /// Drops degenerate triangles and unused vertices (each remaining vertex then has a
@@ -585,7 +573,7 @@ struct Joints {
 }
 
 /// Measures a built body once and generates garments for it.
-pub struct Tailor<'a> {
+pub(crate) struct Tailor<'a> {
     body: &'a Character,
     normals: Vec<Vec3>,
     part: Vec<Part>,

@@ -70,18 +70,6 @@ impl GlbOptions {
     }
 }
 
-/// Like [`write_glb_with_extras`], with the given attribute encoding.
-pub fn write_glb_with(
-    character: &Character,
-    extras: &Value,
-    options: &GlbOptions,
-    path: &Path,
-) -> Result<()> {
-    let bytes = to_glb_with(character, extras, options)
-        .with_context(|| format!("cannot encode character '{}' as glTF", character.id))?;
-    write_atomic(path, &bytes)
-}
-
 /// Weights quantized to `u16` units that sum to exactly 65535 (largest remainders round up).
 fn quantize_weights(w: &[f32]) -> Vec<u16> {
     const FULL: u32 = 65535;

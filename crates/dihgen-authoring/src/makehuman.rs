@@ -31,20 +31,18 @@ use dihgen_synth::character::{Anchor, Character, Joint, Skeleton, SkinWeights};
 /// Base mesh, relative to the mpfb2 folder.
 pub const BASE_OBJ: &str = "3dobjs/base.obj";
 /// Vertex groups of the base mesh, relative to the mpfb2 folder.
-pub const VERTEX_GROUPS: &str = "mesh_metadata/basemesh_vertex_groups.json";
+pub(crate) const VERTEX_GROUPS: &str = "mesh_metadata/basemesh_vertex_groups.json";
 /// The CMU-named rig, relative to the mpfb2 folder.
 pub const RIG: &str = "rigs/standard/rig.cmu_mb.json";
 /// Skin weights of the CMU-named rig, relative to the mpfb2 folder.
 pub const WEIGHTS: &str = "rigs/standard/weights.cmu_mb.json";
-/// Macro targets folder, relative to the mpfb2 folder.
-pub const MACRO_TARGETS: &str = "targets/macrodetails";
 
 /// The obj group (and vertex group) of the renderable body surface.
 const BODY_GROUP: &str = "body";
 /// Joint cubes whose midpoint defines the horizontal centre of the character.
 const HIP_CUBES: [&str; 2] = ["joint-l-upper-leg", "joint-r-upper-leg"];
 /// Base-mesh units (decimeters) to meters.
-pub const OBJ_TO_METERS: f64 = 0.1;
+pub(crate) const OBJ_TO_METERS: f64 = 0.1;
 /// Half-width (meters) of the slab around the head's mid-sagittal plane searched for `HeadTop`.
 const HEAD_TOP_SLAB: f64 = 0.01;
 
@@ -140,11 +138,6 @@ pub fn default_specs() -> Vec<CharacterSpec> {
     ]
 }
 
-/// Where `scripts/fetch-anny.sh` puts the mpfb2 data, for a repository root.
-pub fn default_mpfb2_dir(repo: &Path) -> PathBuf {
-    repo.join(".deps/mpfb2")
-}
-
 /// A built character with the facts needed to check it.
 #[derive(Debug, Clone)]
 pub struct Built {
@@ -168,11 +161,6 @@ pub struct Built {
 /// Builds one character.
 pub fn build(mpfb2: &Path, spec: &CharacterSpec) -> Result<Character> {
     Ok(build_detailed(mpfb2, spec)?.character)
-}
-
-/// Builds the characters of [`default_specs`].
-pub fn build_defaults(mpfb2: &Path) -> Result<Vec<Character>> {
-    default_specs().iter().map(|s| build(mpfb2, s)).collect()
 }
 
 /// Builds the characters of [`default_specs`] and writes them as `<out>/<id>.glb`, with their
@@ -201,7 +189,7 @@ pub fn build_detailed(mpfb2: &Path, spec: &CharacterSpec) -> Result<Built> {
 
 /// Per base-mesh vertex: its skin influences (joint, weight), normalized, largest first; empty
 /// for vertices the weights file does not cover.
-pub type Influences = Vec<Vec<(u16, f32)>>;
+pub(crate) type Influences = Vec<Vec<(u16, f32)>>;
 
 /// Parsed targets by file.
 type TargetCache = BTreeMap<PathBuf, Arc<Vec<(usize, DVec3)>>>;

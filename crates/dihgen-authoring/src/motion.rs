@@ -34,7 +34,7 @@ use dihgen_format::atomic::write_atomic;
 pub const CMU_UNIT_M: f64 = 0.056444;
 
 /// Frame time of the authored clips in seconds (30 fps).
-pub const FRAME_TIME: f64 = 1.0 / 30.0;
+pub(crate) const FRAME_TIME: f64 = 1.0 / 30.0;
 
 /// A motion clip in the CMU cgspeed skeleton.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,10 +49,10 @@ pub struct Clip {
 }
 
 /// Number of joints of the cgspeed skeleton (the root included).
-pub const JOINT_COUNT: usize = 31;
+pub(crate) const JOINT_COUNT: usize = 31;
 
 /// Joint names of the cgspeed skeleton in hierarchy (depth-first) order.
-pub const JOINT_NAMES: [&str; JOINT_COUNT] = [
+pub(crate) const JOINT_NAMES: [&str; JOINT_COUNT] = [
     "Hips",
     "LHipJoint",
     "LeftUpLeg",
@@ -87,7 +87,7 @@ pub const JOINT_NAMES: [&str; JOINT_COUNT] = [
 ];
 
 /// Channels per frame: 6 for the root, 3 for each other joint.
-pub const CHANNEL_COUNT: usize = 6 + 3 * (JOINT_COUNT - 1);
+pub(crate) const CHANNEL_COUNT: usize = 6 + 3 * (JOINT_COUNT - 1);
 
 // Anthropometry (metres), see the module documentation.
 const HEIGHT: f64 = 1.75;
@@ -818,7 +818,7 @@ fn pick_up() -> Clip {
 }
 
 /// The default clips shipped in `mocap/`: `stand_idle`, `walk`, `turn`, `pick_up`.
-pub fn default_clips() -> Vec<Clip> {
+pub(crate) fn default_clips() -> Vec<Clip> {
     vec![stand_idle(), walk(), turn(), pick_up()]
 }
 
@@ -845,7 +845,7 @@ fn fmt_vec(out: &mut String, m: DVec3) {
 }
 
 /// BVH text of a clip in the cgspeed layout (tabs, CMU units, 4 decimals in the motion).
-pub fn write_bvh(clip: &Clip) -> String {
+pub(crate) fn write_bvh(clip: &Clip) -> String {
     let sk = skeleton();
     let mut out = String::new();
     out.push_str("HIERARCHY\n");

@@ -86,7 +86,7 @@ pub struct BackgroundSet {
 }
 
 /// Name of the folder shown for the embedded default set.
-pub const EMBEDDED_DIR: &str = "<embedded backgrounds>";
+pub(crate) const EMBEDDED_DIR: &str = "<embedded backgrounds>";
 
 /// The bytes of a file of the embedded default set, by file name.
 fn embedded_file(name: &str) -> Option<&'static [u8]> {
@@ -97,7 +97,7 @@ fn embedded_file(name: &str) -> Option<&'static [u8]> {
 }
 
 /// Parses a 3×3 intrinsics matrix (whitespace-separated, row-major) into fx, fy, cx, cy.
-pub fn parse_intrinsics_matrix(text: &str, what: &str) -> Result<[f32; 4]> {
+pub(crate) fn parse_intrinsics_matrix(text: &str, what: &str) -> Result<[f32; 4]> {
     let mut v = Vec::with_capacity(9);
     for (line_no, line) in text.lines().enumerate() {
         for tok in line.split_whitespace() {
@@ -192,7 +192,7 @@ fn sorted_fold(index: usize, n: usize, folds: [f64; 3]) -> Fold {
 }
 
 /// Fold of a file name under the hash policy: the first 8 bytes of SHA-256(name) as a fraction.
-pub fn hash_fold(name: &str, folds: [f64; 3]) -> Fold {
+pub(crate) fn hash_fold(name: &str, folds: [f64; 3]) -> Fold {
     use sha2::{Digest, Sha256};
     let h = Sha256::digest(name.as_bytes());
     let x = u64::from_be_bytes(h[..8].try_into().expect("8 bytes")) as f64 / 2f64.powi(64);

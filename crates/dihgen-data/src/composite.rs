@@ -232,7 +232,7 @@ fn nearest_row_body(depth: &[f32], background: &[f32], out: &mut [f32], mask: &m
 
 /// Bounds `[x0, x1, y0, y1]` (half-open) of the nonzero pixels of a mask of width `w`, `None`
 /// when it is empty.
-pub fn mask_bounds(mask: &[u8], w: usize) -> Option<[usize; 4]> {
+pub(crate) fn mask_bounds(mask: &[u8], w: usize) -> Option<[usize; 4]> {
     MaskSpans::of(mask, w).bounds
 }
 
@@ -347,7 +347,7 @@ pub fn composite_into(
 /// is moved, so the feet stay on the floor, and where the floor is a few millimetres in front
 /// of the soles the floor wins and the pixel leaves the mask. `bounds` are the body's mask
 /// bounds ([`MaskSpans::bounds`]).
-pub fn composite_nearest_into(
+pub(crate) fn composite_nearest_into(
     body: &DepthSample,
     bounds: Option<[usize; 4]>,
     background: &[f32],

@@ -148,7 +148,7 @@ impl Inpainter {
 
     /// Fills the missing pixels of a meter depth image (see [`is_missing`]) in place; returns
     /// how many were filled.
-    pub fn inpaint_missing(
+    pub(crate) fn inpaint_missing(
         &mut self,
         depth: &mut [f32],
         width: u32,
@@ -854,7 +854,7 @@ pub fn is_missing(d: f32) -> bool {
 
 /// Fills missing depth (see [`is_missing`]) in a meter depth image, in place; returns how many
 /// pixels were filled.
-pub fn inpaint_depth(
+pub(crate) fn inpaint_depth(
     depth: &mut [f32],
     width: u32,
     height: u32,

@@ -290,7 +290,7 @@ impl LoaderWork {
 
 /// CPU time of the calling thread in seconds (`crate::timing::thread_cpu_time`), so that stage costs do
 /// not depend on what else the machine runs; elsewhere a monotonic wall clock.
-pub fn thread_cpu_seconds() -> f64 {
+pub(crate) fn thread_cpu_seconds() -> f64 {
     if let Some(t) = crate::timing::thread_cpu_time() {
         return t.as_secs_f64();
     }
@@ -331,7 +331,7 @@ fn resize_table(from: u32, to: u32) -> Vec<usize> {
 /// The network input of a depth image in meters (`w0 × h0`, 0 = no data): resized to
 /// `width × height` (nearest neighbour on pixel centres, as [`depth_input`]), clipped to
 /// `[0, max_depth_m]` and scaled to `[−0.5, 0.5]`.
-pub fn sample_input(
+pub(crate) fn sample_input(
     depth_m: &[f32],
     w0: u32,
     h0: u32,

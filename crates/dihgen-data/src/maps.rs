@@ -111,7 +111,7 @@ pub fn ground_truth(
 
 /// As [`ground_truth`], writing the maps into `heatmaps` (`HEATMAPS × h × w`) and `pafs`
 /// (`PAFS × h × w`), e.g. straight into a batch; only cells near the people are visited.
-pub fn ground_truth_into(
+pub(crate) fn ground_truth_into(
     people: &[Points],
     input_width: u32,
     input_height: u32,

@@ -520,7 +520,7 @@ impl Backgrounds {
 
     /// Loads every frame of a background folder, or of the embedded set for `default` (decoded
     /// in parallel, kept in memory: about 1.2 MB per 640×480 frame).
-    pub fn open_folder(dir: &Path, config: &BackgroundConfig) -> Result<Self> {
+    pub(crate) fn open_folder(dir: &Path, config: &BackgroundConfig) -> Result<Self> {
         let set = BackgroundSet::open_source(dir, config)?;
         let frames = (0..set.frames.len())
             .into_par_iter()
@@ -748,7 +748,7 @@ impl Pipeline {
     /// As [`Self::process`], turning `sample` (the clean body on entry) into the finished sample
     /// without copying it when nothing is composited (the loader's fast path).
     #[allow(clippy::too_many_arguments)]
-    pub fn process_in_place(
+    pub(crate) fn process_in_place(
         &self,
         ws: &mut Workspace,
         sample: &mut DepthSample,

@@ -35,7 +35,7 @@ impl Level {
 
 /// The environment variable that caps the level (`baseline`, `avx2` or `avx512`): for checking
 /// that results do not depend on the machine, or timing the narrower paths.
-pub const ENV: &str = "DIHGEN_SIMD";
+pub(crate) const ENV: &str = "DIHGEN_SIMD";
 
 /// The cap `DIHGEN_SIMD` sets, if any; an error naming the variable for an unknown value.
 pub fn env_cap() -> Result<Option<Level>, String> {

@@ -141,7 +141,8 @@ fn axis_weights(src: usize, dst: usize) -> Vec<(usize, usize, f32)> {
 }
 
 /// Bilinear upsampling of one channel (`sw × sh` → `dw × dh`), convention as in the module doc.
-pub fn upsample_bilinear(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Vec<f32> {
+#[cfg(test)]
+fn upsample_bilinear(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Vec<f32> {
     let (xw, yw) = (axis_weights(sw, dw), axis_weights(sh, dh));
     let mut out = Vec::with_capacity(dw * dh);
     for &(j0, j1, ty) in &yw {
@@ -170,7 +171,8 @@ fn bilerp(
 }
 
 /// Part candidates of one full-resolution map (`w × h`), strongest first.
-pub fn find_peaks(map: &[f32], w: usize, h: usize, config: &AssociationConfig) -> Vec<Peak> {
+#[cfg(test)]
+fn find_peaks(map: &[f32], w: usize, h: usize, config: &AssociationConfig) -> Vec<Peak> {
     let mut peaks = Vec::new();
     for y in 0..h {
         for x in 0..w {
@@ -184,6 +186,7 @@ pub fn find_peaks(map: &[f32], w: usize, h: usize, config: &AssociationConfig) -
 
 /// The pixel as a candidate if it is above τ and a 3×3 maximum.
 #[inline]
+#[cfg(test)]
 fn local_max(map: &[f32], w: usize, h: usize, x: usize, y: usize, tau: f32) -> Option<Peak> {
     let v = map[y * w + x];
     (v > tau && is_local_max(v, x, y, w, h, &|x, y| map[y * w + x])).then_some(Peak {

@@ -56,7 +56,7 @@ use crate::report::{self, ResultsTable, TableRow};
 const STRIDE: u32 = 8;
 
 /// Largest relative difference between the aspect ratios of the images and the network input.
-pub const MAX_ASPECT_MISMATCH: f64 = 0.05;
+pub(crate) const MAX_ASPECT_MISMATCH: f64 = 0.05;
 
 /// The network input an engine expects.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -603,7 +603,7 @@ pub struct EvalModelOptions {
 
 /// The samples `eval --model` scores: those of the test fold (`meta.fold == "test"`), and those
 /// without a fold (datasets rendered without folds are evaluated whole).
-pub fn is_evaluated(meta: &SampleMeta) -> bool {
+pub(crate) fn is_evaluated(meta: &SampleMeta) -> bool {
     meta.fold.is_none_or(|f| f == Fold::Test)
 }
 
@@ -611,7 +611,7 @@ pub fn is_evaluated(meta: &SampleMeta) -> bool {
 /// writing into `out`: predictions.json, results_coco.json (ids of `dihgen export coco`), the
 /// report files of `metrics::Report::write`, and `fps.json`; returns the report and the
 /// model's row of the results table.
-pub fn eval_model(
+pub(crate) fn eval_model(
     engine: &dyn Engine,
     options: &EvalModelOptions,
     out: &Path,

@@ -35,10 +35,10 @@ use crate::predictions::Predictions;
 pub const HEAD: [usize; 4] = [1, 2, 15, 16];
 
 /// Upper-body landmark types: the head (`HEAD`), neck, shoulders, elbows and wrists.
-pub const UPPER_BODY: [usize; 11] = [0, 1, 2, 6, 7, 8, 12, 13, 14, 15, 16];
+pub(crate) const UPPER_BODY: [usize; 11] = [0, 1, 2, 6, 7, 8, 12, 13, 14, 15, 16];
 
 /// κ values of the protocol: 0.05 to 0.15 in steps of 0.01.
-pub const KAPPAS: [f32; 11] = [
+pub(crate) const KAPPAS: [f32; 11] = [
     0.05, 0.06, 0.07, 0.08, 0.09, 0.10, 0.11, 0.12, 0.13, 0.14, 0.15,
 ];
 
@@ -575,7 +575,7 @@ impl Report {
     }
 
     /// Per-landmark table as CSV.
-    pub fn per_landmark_csv(&self) -> String {
+    pub(crate) fn per_landmark_csv(&self) -> String {
         let mut s = String::from("landmark,ground_truth,predictions,precision,recall\n");
         for r in &self.per_landmark {
             s += &format!(
@@ -591,7 +591,7 @@ impl Report {
     }
 
     /// Precision–recall curve as CSV (one row per τ).
-    pub fn pr_curve_csv(&self) -> String {
+    pub(crate) fn pr_curve_csv(&self) -> String {
         let mut s =
             String::from("tau,precision_complete,recall_complete,precision_upper,recall_upper\n");
         for p in &self.pr_curve {
@@ -608,7 +608,7 @@ impl Report {
     }
 
     /// Per-κ summary as CSV.
-    pub fn per_kappa_csv(&self) -> String {
+    pub(crate) fn per_kappa_csv(&self) -> String {
         let mut s =
             String::from("kappa,precision_complete,recall_complete,precision_upper,recall_upper\n");
         for r in &self.per_kappa {
@@ -644,7 +644,7 @@ impl Report {
     }
 
     /// The precision–recall curve (one point per τ) as SVG, with axes and legend.
-    pub fn pr_curve_svg(&self) -> String {
+    pub(crate) fn pr_curve_svg(&self) -> String {
         use crate::plot::{lines, Series, BLUE, ORANGE};
         let series = |name: &str, colour, upper: bool| Series {
             name: name.into(),
@@ -670,7 +670,7 @@ impl Report {
     }
 
     /// Precision and recall per landmark (averaged over κ) as SVG bars.
-    pub fn per_landmark_svg(&self) -> String {
+    pub(crate) fn per_landmark_svg(&self) -> String {
         use crate::plot::{bars, Series, BLUE, ORANGE};
         let names: Vec<String> = self
             .per_landmark

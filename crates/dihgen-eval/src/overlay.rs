@@ -15,7 +15,7 @@ use dihgen_types::label::LIMBS;
 use crate::predictions::PredictedPerson;
 
 /// Person colors, cycled in output order.
-pub const PALETTE: [[u8; 3]; 6] = [
+pub(crate) const PALETTE: [[u8; 3]; 6] = [
     [255, 255, 255],
     [255, 0, 255],
     [0, 255, 0],
@@ -33,7 +33,7 @@ fn valid(mm: u16) -> bool {
 }
 
 /// The RGB image (row-major, 3 bytes a pixel) of the colorized depth with skeletons.
-pub fn overlay_rgb(depth: &Plane<u16>, people: &[PredictedPerson]) -> Vec<u8> {
+pub(crate) fn overlay_rgb(depth: &Plane<u16>, people: &[PredictedPerson]) -> Vec<u8> {
     let (w, h) = (depth.width as i64, depth.height as i64);
     let (mut near, mut far) = (u16::MAX, 0u16);
     for &d in depth.data.iter().filter(|&&d| valid(d)) {
@@ -88,7 +88,7 @@ pub fn overlay_rgb(depth: &Plane<u16>, people: &[PredictedPerson]) -> Vec<u8> {
 }
 
 /// The overlay as PNG bytes.
-pub fn overlay_png(depth: &Plane<u16>, people: &[PredictedPerson]) -> Result<Vec<u8>> {
+pub(crate) fn overlay_png(depth: &Plane<u16>, people: &[PredictedPerson]) -> Result<Vec<u8>> {
     let rgb = overlay_rgb(depth, people);
     let img = image::RgbImage::from_raw(depth.width, depth.height, rgb)
         .context("overlay: image buffer size")?;

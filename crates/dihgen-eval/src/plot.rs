@@ -15,8 +15,8 @@ pub struct Series {
 }
 
 /// The colours of the first and second series (as the PNG plots).
-pub const BLUE: &str = "#1f77b4";
-pub const ORANGE: &str = "#ff7f0e";
+pub(crate) const BLUE: &str = "#1f77b4";
+pub(crate) const ORANGE: &str = "#ff7f0e";
 
 const W: f64 = 640.0;
 const H: f64 = 480.0;

@@ -146,7 +146,7 @@ fn sample_members(path: &Path, key: &str, group: &[Member]) -> Result<SampleMemb
 /// (structural damage, a member without a type suffix, an invalid key, a sample whose members
 /// are not consecutive, unknown, repeated or missing members) after the intact samples before
 /// it. A sample cut short by damage at the end is left out: the damage is reported instead.
-pub fn scan_shard(path: &Path, bytes: &[u8]) -> (Vec<SampleMembers>, Option<anyhow::Error>) {
+pub(crate) fn scan_shard(path: &Path, bytes: &[u8]) -> (Vec<SampleMembers>, Option<anyhow::Error>) {
     let (members, damage) = tar_members(path, bytes);
     let shown = path.display();
     let mut samples = Vec::new();
@@ -199,7 +199,11 @@ fn member(bytes: &[u8], span: Span) -> &[u8] {
 }
 
 /// Parses and checks a sample's JSON member (its key must be the members' key).
-pub fn decode_meta(path: &Path, bytes: &[u8], members: &SampleMembers) -> Result<SampleMeta> {
+pub(crate) fn decode_meta(
+    path: &Path,
+    bytes: &[u8],
+    members: &SampleMembers,
+) -> Result<SampleMeta> {
     let (shown, key) = (path.display(), &members.key);
     let meta: SampleMeta = serde_json::from_slice(member(bytes, members.json))
         .with_context(|| format!("{shown}: member {key}.{META_JSON}: invalid sample JSON"))?;
@@ -214,7 +218,11 @@ pub fn decode_meta(path: &Path, bytes: &[u8], members: &SampleMembers) -> Result
 
 /// Decodes one sample of a shard held in memory: labels and images, each image checked against
 /// the size of the intrinsics.
-pub fn decode_sample(path: &Path, bytes: &[u8], members: &SampleMembers) -> Result<SampleRecord> {
+pub(crate) fn decode_sample(
+    path: &Path,
+    bytes: &[u8],
+    members: &SampleMembers,
+) -> Result<SampleRecord> {
     let (shown, key) = (path.display(), &members.key);
     let meta = decode_meta(path, bytes, members)?;
     let (w, h) = (meta.intrinsics.width, meta.intrinsics.height);

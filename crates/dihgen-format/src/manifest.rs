@@ -21,7 +21,7 @@ use crate::shard::{
 pub const MANIFEST_FILE: &str = "manifest.json";
 
 /// Version of the manifest and sidecar layout.
-pub const MANIFEST_SCHEMA: u32 = 1;
+pub(crate) const MANIFEST_SCHEMA: u32 = 1;
 
 /// Dataset totals summed over the present shards.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]

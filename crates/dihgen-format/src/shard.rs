@@ -46,7 +46,7 @@ pub fn shard_file_name(name: &str, index: u64) -> String {
 }
 
 /// File name of the sidecar of shard `index` of dataset `name`: `<name>-000042.json`.
-pub fn sidecar_file_name(name: &str, index: u64) -> String {
+pub(crate) fn sidecar_file_name(name: &str, index: u64) -> String {
     format!("{name}-{index:06}.json")
 }
 
@@ -96,7 +96,7 @@ impl EncodedSample {
 }
 
 /// Checks that `key` can be a sample key: non-empty ASCII alphanumerics, `_` or `-`, no dots.
-pub fn validate_key(key: &str) -> Result<()> {
+pub(crate) fn validate_key(key: &str) -> Result<()> {
     ensure!(!key.is_empty(), "sample key is empty");
     ensure!(
         key.len() <= MAX_KEY_LEN,
@@ -570,7 +570,7 @@ impl ShardReader {
     }
 
     /// Makes the iterator fail at the end unless the shard held exactly `n` samples.
-    pub fn expect_samples(mut self, n: u64) -> Self {
+    pub(crate) fn expect_samples(mut self, n: u64) -> Self {
         self.expected_samples = Some(n);
         self
     }

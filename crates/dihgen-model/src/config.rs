@@ -184,7 +184,7 @@ impl TrainConfig {
     }
 
     /// The ground truth's settings at the network's stride, 8.
-    pub fn map_config(&self) -> MapConfig {
+    pub(crate) fn map_config(&self) -> MapConfig {
         MapConfig {
             stride: 8,
             sigma: self.maps.sigma,

@@ -241,7 +241,7 @@ fn padded_row(width: u32, texel: u32) -> u32 {
 /// OpenCV pixel u has its centre at framebuffer x = u + 0.5; NDC x = 2·x_fb/W − 1 and
 /// NDC y = 1 − 2·y_fb/H (wgpu's y points up). Multiplying by w = z gives the linear forms below.
 /// Depth is reversed: z = near maps to 1 and z = far to 0.
-pub fn clip_coefficients(k: &Intrinsics, near: f32, far: f32) -> [f64; 6] {
+pub(crate) fn clip_coefficients(k: &Intrinsics, near: f32, far: f32) -> [f64; 6] {
     let (w, h) = (f64::from(k.width), f64::from(k.height));
     let (n, f) = (f64::from(near), f64::from(far));
     [

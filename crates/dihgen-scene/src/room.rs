@@ -30,9 +30,9 @@ use dihgen_types::rng::Rng;
 /// neighbouring spaces, which share the plane y = 0).
 pub const LABEL_FLOOR: u8 = 1;
 /// Surface label of walls, including door and window reveals and recesses.
-pub const LABEL_WALL: u8 = 2;
+pub(crate) const LABEL_WALL: u8 = 2;
 /// Surface label of ceilings.
-pub const LABEL_CEILING: u8 = 3;
+pub(crate) const LABEL_CEILING: u8 = 3;
 /// Surface label of furniture.
 pub const LABEL_FURNITURE: u8 = 4;
 /// Surface label of small objects: books, things on tables and cabinets.
@@ -46,7 +46,7 @@ const LABELS: [u8; 5] = [
 ];
 
 /// Generator name written into sidecars.
-pub const GENERATOR: &str = "dihgen backgrounds build";
+pub(crate) const GENERATOR: &str = "dihgen backgrounds build";
 
 /// Settings of the room generator.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -14,7 +14,7 @@ pub mod embedded {
 }
 
 /// Expands files and folders into a sorted list of files with one of `exts`.
-pub fn expand(paths: &[PathBuf], exts: &[&str]) -> Result<Vec<PathBuf>> {
+pub(crate) fn expand(paths: &[PathBuf], exts: &[&str]) -> Result<Vec<PathBuf>> {
     let wanted = |p: &Path| {
         p.extension()
             .and_then(|e| e.to_str())

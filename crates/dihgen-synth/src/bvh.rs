@@ -24,7 +24,7 @@ pub enum Channel {
 
 impl Channel {
     /// Parses a channel name as written in BVH files (case-insensitive).
-    pub fn from_name(name: &str) -> Option<Channel> {
+    pub(crate) fn from_name(name: &str) -> Option<Channel> {
         const NAMES: [(&str, Channel); 6] = [
             ("Xposition", Channel::Xposition),
             ("Yposition", Channel::Yposition),
@@ -195,7 +195,7 @@ impl Bvh {
     }
 
     /// Local rotation and translation (offset plus position channels) of joint `j` in `frame`.
-    pub fn local_rt(&self, frame: usize, j: usize) -> (Quat, Vec3) {
+    pub(crate) fn local_rt(&self, frame: usize, j: usize) -> (Quat, Vec3) {
         let joint = &self.joints[j];
         let row =
             &self.frame(frame)[joint.channel_start..joint.channel_start + joint.channels.len()];

@@ -114,7 +114,7 @@ impl Character {
 
     /// As [`Character::load`], for the already read bytes of the file at `path` (its folder
     /// holds any external buffers).
-    pub fn from_file_bytes(bytes: &[u8], path: &Path) -> Result<Character> {
+    pub(crate) fn from_file_bytes(bytes: &[u8], path: &Path) -> Result<Character> {
         let id = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())

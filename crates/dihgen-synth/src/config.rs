@@ -159,7 +159,7 @@ impl BackgroundsConfig {
     }
 
     /// The conflict policy as the compositor takes it.
-    pub fn conflict_policy(&self) -> Conflict {
+    pub(crate) fn conflict_policy(&self) -> Conflict {
         match self.conflict {
             OnConflict::MoveCloser => Conflict::MoveCloser {
                 min_scale: self.min_scale,
@@ -349,7 +349,7 @@ impl RenderConfig {
     }
 
     /// Number of shards of the whole dataset.
-    pub fn shard_total(&self) -> u64 {
+    pub(crate) fn shard_total(&self) -> u64 {
         self.count.div_ceil(self.shard_size)
     }
 }

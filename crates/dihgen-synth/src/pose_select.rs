@@ -16,7 +16,7 @@ pub const DEFAULT_THRESHOLD_M: f32 = 0.03;
 
 /// Joint positions with the hips at the origin and the hips' heading turned to +X (the
 /// right-to-left hip vector's horizontal direction).
-pub fn root_aligned(
+pub(crate) fn root_aligned(
     positions: &[Vec3],
     hips: usize,
     left_hip: usize,
@@ -30,13 +30,13 @@ pub fn root_aligned(
 }
 
 /// Mean per-joint distance of two equally long pose vectors.
-pub fn pose_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
+pub(crate) fn pose_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x.distance(*y)).sum::<f32>() / a.len().max(1) as f32
 }
 
 /// Greedy selection: indices of the poses (in order) kept because each is at least `threshold`
 /// away from all poses kept before it. The first pose is always kept.
-pub fn select_distinct(poses: &[Vec<Vec3>], threshold: f32) -> Vec<usize> {
+pub(crate) fn select_distinct(poses: &[Vec<Vec3>], threshold: f32) -> Vec<usize> {
     let mut kept: Vec<usize> = Vec::new();
     for (i, p) in poses.iter().enumerate() {
         if kept

@@ -69,7 +69,7 @@ const NAMINGS: [Naming; 4] = [Naming::Cgspeed, Naming::Max3ds, Naming::Daz, Nami
 
 /// Name aliases: (naming, name in that naming, canonical cgspeed name). The canonical set is
 /// the 31 joints of the cgspeed CMU skeleton.
-pub const ALIASES: &[(Naming, &str, &str)] = &[
+pub(crate) const ALIASES: &[(Naming, &str, &str)] = &[
     (Naming::Cgspeed, "Hips", "Hips"),
     (Naming::Cgspeed, "LHipJoint", "LHipJoint"),
     (Naming::Cgspeed, "LeftUpLeg", "LeftUpLeg"),
@@ -200,7 +200,7 @@ pub struct JointMap {
 }
 
 /// Canonical joint names a mapping may target.
-pub fn canonical_joints() -> Vec<&'static str> {
+pub(crate) fn canonical_joints() -> Vec<&'static str> {
     let mut v: Vec<&'static str> = ALIASES
         .iter()
         .filter(|(n, ..)| *n == Naming::Cgspeed)
@@ -285,7 +285,7 @@ pub fn canonical_name(naming: Naming, name: &str) -> Option<&'static str> {
 
 /// The naming whose alias table knows the most of `names` (earlier in cgspeed, 3dsMax, Daz,
 /// Mixamo on a tie); a `mixamorig` namespace prefix selects Mixamo.
-pub fn detect_naming<'a>(names: impl Iterator<Item = &'a str> + Clone) -> Naming {
+pub(crate) fn detect_naming<'a>(names: impl Iterator<Item = &'a str> + Clone) -> Naming {
     if names
         .clone()
         .any(|n| n.to_ascii_lowercase().starts_with("mixamorig"))
@@ -370,7 +370,7 @@ fn arc(u: Vec3, v: Vec3) -> Quat {
 /// With fewer than two non-collinear `u` the problem leaves a twist free; then the shortest arc
 /// of the heaviest pair is returned. Otherwise Horn's closed form: the eigenvector of the largest
 /// eigenvalue of a symmetric 4×4 matrix built from the weighted correlation of the pairs.
-pub fn best_rotation(pairs: &[(Vec3, Vec3, f32)]) -> Quat {
+pub(crate) fn best_rotation(pairs: &[(Vec3, Vec3, f32)]) -> Quat {
     let Some(&(u0, v0, _)) = pairs.iter().max_by(|a, b| a.2.total_cmp(&b.2)) else {
         return Quat::IDENTITY;
     };

@@ -23,7 +23,7 @@ pub enum Site {
 /// (`LeftHand`): cgspeed's `LeftShoulder` is the clavicle. Head is the centre of the head, halfway
 /// between the skull base (the `Head` joint) and the top of the skull; HeadTop and the eyes are
 /// anchors that the character builder places on the mesh (top of the skull, eyeball centres).
-pub const SITES: [Site; 17] = [
+pub(crate) const SITES: [Site; 17] = [
     Site::Joint("Neck"),
     Site::Between("Head", "HeadTop"),
     Site::Anchor("HeadTop"),

@@ -462,7 +462,7 @@ fn needed_scale(
 }
 
 /// Sample key of a global sample index: stable under shard splitting, no dots.
-pub fn sample_key(index: u64) -> String {
+pub(crate) fn sample_key(index: u64) -> String {
     format!("s{index:09}")
 }
 
@@ -661,11 +661,6 @@ impl Generator {
         &self.frames[clip]
     }
 
-    /// The identity-disjoint folds, when enabled.
-    pub fn splits(&self) -> Option<&Splits> {
-        self.splits.as_ref()
-    }
-
     /// Fold index of sample `index` (its first draw), `None` in runs without folds.
     pub fn fold_of_sample(&self, index: u64) -> Option<usize> {
         let mut rng = Rng::for_item(self.config.seed, index);
@@ -674,7 +669,7 @@ impl Generator {
 
     /// What the manifest records about the run as a whole: folds with the fraction of the
     /// run's images in each, and the distinct poses of each clip.
-    pub fn manifest_details(&self) -> (Vec<FoldSummary>, Vec<ClipPoses>) {
+    pub(crate) fn manifest_details(&self) -> (Vec<FoldSummary>, Vec<ClipPoses>) {
         let poses = self
             .clips
             .iter()

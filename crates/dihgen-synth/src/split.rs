@@ -4,7 +4,7 @@
 //!
 //! The paper split its images 85/5/10; here each image first draws its fold with the target
 //! fractions ([`Splits::draw_fold`]) and then a character and a clip of that fold, so the image
-//! fractions follow the targets whatever the identity counts; [`image_fractions`] reports them.
+//! fractions follow the targets whatever the identity counts (the manifest reports them).
 
 use anyhow::{ensure, Result};
 use serde::{Deserialize, Serialize};
@@ -13,7 +13,7 @@ use dihgen_types::fold::Fold;
 use dihgen_types::rng::Rng;
 
 /// The paper's image fractions.
-pub const DEFAULT_FRACTIONS: [f64; 3] = [0.85, 0.05, 0.10];
+pub(crate) const DEFAULT_FRACTIONS: [f64; 3] = [0.85, 0.05, 0.10];
 
 /// One fold's identities (sorted).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -121,7 +121,7 @@ impl Splits {
     }
 
     /// Draws the fold of an image with the target fractions.
-    pub fn draw_fold(&self, rng: &mut Rng) -> usize {
+    pub(crate) fn draw_fold(&self, rng: &mut Rng) -> usize {
         let u = rng.f64();
         let mut acc = 0.0;
         for (k, f) in self.fractions.iter().enumerate() {
@@ -142,7 +142,8 @@ impl Splits {
     }
 
     /// Whether no character and no clip is in two folds.
-    pub fn is_disjoint(&self) -> bool {
+    #[cfg(test)]
+    fn is_disjoint(&self) -> bool {
         for (a, fa) in self.folds.iter().enumerate() {
             for fb in &self.folds[a + 1..] {
                 if fa.characters.iter().any(|c| fb.characters.contains(c))
@@ -157,7 +158,8 @@ impl Splits {
 }
 
 /// Fraction of images per fold from per-image fold indices.
-pub fn image_fractions(folds_of_images: &[usize]) -> [f64; 3] {
+#[cfg(test)]
+fn image_fractions(folds_of_images: &[usize]) -> [f64; 3] {
     let mut n = [0usize; 3];
     for &f in folds_of_images {
         if f < 3 {

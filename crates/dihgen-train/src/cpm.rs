@@ -64,7 +64,7 @@ impl Cpm {
     /// Copies VGG-19 weights from a local file (safetensors, or a libtorch tensor archive) into
     /// the first ten convolutions. Names may be this model's (`vgg.conv{i}.weight`/`.bias`) or
     /// torchvision's (`features.{0,2,5,…,21}.weight`/`.bias`).
-    pub fn load_vgg(&mut self, file: &Path) -> Result<()> {
+    pub(crate) fn load_vgg(&mut self, file: &Path) -> Result<()> {
         let tensors = if file.extension().is_some_and(|e| e == "safetensors") {
             Tensor::read_safetensors(file)
         } else {

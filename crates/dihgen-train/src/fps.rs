@@ -47,7 +47,7 @@ fn sync(device: Device) {
 }
 
 /// Times `net`'s forward pass on `device` (see the module doc).
-pub fn forward_fps(net: &Net, device: Device, config: &FpsConfig) -> Result<FpsReport> {
+pub(crate) fn forward_fps(net: &Net, device: Device, config: &FpsConfig) -> Result<FpsReport> {
     config.validate()?;
     let x = crate::net::with_torch_rng(|| {
         Tensor::rand(

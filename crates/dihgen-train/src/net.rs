@@ -63,7 +63,7 @@ impl Net {
 }
 
 /// Number of trainable scalars (weights, biases, batch-norm scales and shifts) of a var store.
-pub fn parameter_count(vs: &nn::VarStore) -> i64 {
+pub(crate) fn parameter_count(vs: &nn::VarStore) -> i64 {
     vs.trainable_variables()
         .iter()
         .map(|t| t.numel() as i64)

@@ -8,7 +8,7 @@ use dihgen_data::maps::{HEATMAPS, PAFS};
 
 /// Outputs of every stage, first to last: (part affinity fields, part confidence maps), each
 /// `[N, C, H/8, W/8]`.
-pub type StageOutputs = Vec<(Tensor, Tensor)>;
+pub(crate) type StageOutputs = Vec<(Tensor, Tensor)>;
 
 fn conv(p: nn::Path, cin: i64, cout: i64, k: i64) -> nn::Conv2D {
     let config = nn::ConvConfig {

@@ -38,7 +38,7 @@ pub fn device(choice: DeviceChoice) -> Result<Device> {
 }
 
 /// SGD with momentum and weight decay (PyTorch's update rule), momentum buffers owned here.
-pub struct Sgd {
+pub(crate) struct Sgd {
     names: Vec<String>,
     params: Vec<Tensor>,
     buffers: Vec<Tensor>,
@@ -70,7 +70,7 @@ impl Sgd {
     }
 
     /// Clears the gradients.
-    pub fn zero_grad(&mut self) {
+    pub(crate) fn zero_grad(&mut self) {
         for p in &mut self.params {
             p.zero_grad();
         }
@@ -94,7 +94,7 @@ impl Sgd {
 
 /// Per-stage losses of a batch: (PAF, heatmap) squared L2 errors summed over pixels and
 /// channels, averaged over the batch.
-pub fn stage_losses(
+pub(crate) fn stage_losses(
     outputs: &[(Tensor, Tensor)],
     pafs: &Tensor,
     heatmaps: &Tensor,
@@ -172,7 +172,7 @@ pub struct CheckpointState {
 const CHECKPOINT_FORMAT: u32 = 1;
 
 /// Writes model, momentum buffers and state to `path` atomically (temporary file + rename).
-pub fn save_checkpoint(
+pub(crate) fn save_checkpoint(
     path: &Path,
     vs: &nn::VarStore,
     sgd: &Sgd,
@@ -641,7 +641,7 @@ pub fn load_net(path: &Path, device: Device) -> Result<(nn::VarStore, Net, Check
 }
 
 /// Draws the training loss (log scale) against the iteration as a PNG: a quick look at a run.
-pub fn plot_losses(path: &Path, losses: &[f64]) -> Result<()> {
+pub(crate) fn plot_losses(path: &Path, losses: &[f64]) -> Result<()> {
     let (w, h, margin) = (640u32, 320u32, 20u32);
     let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
     let logs: Vec<f64> = losses

@@ -127,7 +127,7 @@ impl Torso {
     }
 
     /// Horizontal centre of the torso, on the floor.
-    pub fn ground_centre(&self) -> Vec3 {
+    pub(crate) fn ground_centre(&self) -> Vec3 {
         let c = (self.left_hip + self.right_hip) * 0.5;
         Vec3::new(c.x, 0.0, c.z)
     }

@@ -25,7 +25,7 @@ const FAR_T: f32 = 0.1;
 const NEAR_T: f32 = 0.93;
 
 /// Colour of `depth_m` on the viewer's scale `[lo, hi]` (near = red, far = blue).
-pub fn depth_color(depth_m: f32, lo: f32, hi: f32) -> [u8; 3] {
+pub(crate) fn depth_color(depth_m: f32, lo: f32, hi: f32) -> [u8; 3] {
     let span = (hi - lo).max(1e-3);
     let u = ((depth_m - lo) / span).clamp(0.0, 1.0);
     turbo(NEAR_T - u * (NEAR_T - FAR_T))
@@ -45,7 +45,7 @@ pub struct Layers {
 }
 
 /// Layer names, in the order of the query parameter `layers`.
-pub const LAYER_NAMES: [&str; 8] = [
+pub(crate) const LAYER_NAMES: [&str; 8] = [
     "depth",
     "mask",
     "outline",
@@ -58,7 +58,7 @@ pub const LAYER_NAMES: [&str; 8] = [
 
 impl Layers {
     /// The default: depth, outline, keypoints, limbs and boxes.
-    pub fn default_set() -> Layers {
+    pub(crate) fn default_set() -> Layers {
         Layers::parse("depth,outline,keypoints,limbs,bbox").expect("valid layer names")
     }
 

@@ -68,7 +68,7 @@ fn reason(status: u16) -> &'static str {
 }
 
 /// Parses the request line of an HTTP request head.
-pub fn parse_request_line(line: &str) -> Option<Request> {
+pub(crate) fn parse_request_line(line: &str) -> Option<Request> {
     let mut parts = line.trim_end().split(' ');
     let (method, target, version) = (parts.next()?, parts.next()?, parts.next()?);
     if parts.next().is_some() || !version.starts_with("HTTP/1.") || !target.starts_with('/') {
@@ -185,7 +185,7 @@ pub fn serve(
 /// Resolves the percent-encoded relative path `raw` inside `root`: the file it names if that is
 /// a regular file within `root` after resolving symlinks; `None` for `..`, `.`, empty or
 /// absolute components, backslashes, NUL bytes, bad escapes, and anything leaving `root`.
-pub fn resolve_within(root: &Path, raw: &str) -> Option<PathBuf> {
+pub(crate) fn resolve_within(root: &Path, raw: &str) -> Option<PathBuf> {
     let rel = percent_decode(raw, false).ok()?;
     if rel.is_empty() || rel.contains('\0') || rel.contains('\\') || rel.starts_with('/') {
         return None;
@@ -209,7 +209,7 @@ pub fn resolve_within(root: &Path, raw: &str) -> Option<PathBuf> {
 }
 
 /// Content type by file extension (unknown: octet stream).
-pub fn content_type(path: &Path) -> &'static str {
+pub(crate) fn content_type(path: &Path) -> &'static str {
     match path.extension().and_then(|e| e.to_str()).unwrap_or("") {
         "json" => "application/json",
         "csv" => "text/csv; charset=utf-8",

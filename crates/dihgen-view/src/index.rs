@@ -27,10 +27,10 @@ use dihgen_types::label::KEYPOINTS;
 use dihgen_types::sample::SampleMeta;
 
 /// Version of the cached index layout; a different version rebuilds the cache.
-pub const INDEX_SCHEMA: u32 = 1;
+pub(crate) const INDEX_SCHEMA: u32 = 1;
 
 /// Folder of the viewer's cache inside a dataset directory.
-pub const CACHE_DIR: &str = ".dihgen-view";
+pub(crate) const CACHE_DIR: &str = ".dihgen-view";
 
 /// Byte range `[offset, length]` of a tar member inside its shard.
 pub use dihgen_format::index::Span;
@@ -84,7 +84,7 @@ pub struct Entry {
 
 impl Entry {
     /// Fraction of the sample's keypoints (17 per person) that are visible; 0 without people.
-    pub fn visible_fraction(&self) -> f32 {
+    pub(crate) fn visible_fraction(&self) -> f32 {
         let total = self.people.len() * KEYPOINTS.len();
         if total == 0 {
             return 0.0;
@@ -183,7 +183,7 @@ struct Raw {
 }
 
 /// SHA-256 of the dataset's manifest file, hex.
-pub fn manifest_hash(dir: &Path) -> Result<String> {
+pub(crate) fn manifest_hash(dir: &Path) -> Result<String> {
     let path = dir.join(MANIFEST_FILE);
     let bytes = fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
     Ok(hex(&Sha256::digest(&bytes)))
@@ -194,7 +194,7 @@ fn hex(bytes: &[u8]) -> String {
 }
 
 /// Path of the cached index of dataset `dir`.
-pub fn cache_path(dir: &Path) -> PathBuf {
+pub(crate) fn cache_path(dir: &Path) -> PathBuf {
     dir.join(CACHE_DIR).join("index.bin")
 }
 

@@ -44,19 +44,19 @@ const APP_JS: &str = include_str!("../web/view/app.js");
 const STYLE_CSS: &str = include_str!("../web/view/style.css");
 
 /// Width of gallery thumbnails, pixels.
-pub const THUMB_WIDTH: u32 = 192;
+pub(crate) const THUMB_WIDTH: u32 = 192;
 
 /// Bytes of rendered PNGs kept in memory.
-pub const CACHE_BYTES: usize = 48 << 20;
+pub(crate) const CACHE_BYTES: usize = 48 << 20;
 
 /// Largest file served from `/files/...` (keeps memory bounded; shards are not downloads).
-pub const MAX_FILE_BYTES: u64 = 64 << 20;
+pub(crate) const MAX_FILE_BYTES: u64 = 64 << 20;
 
 /// Largest page of `/api/samples`.
-pub const MAX_LIMIT: u64 = 500;
+pub(crate) const MAX_LIMIT: u64 = 500;
 
 /// Reads `span` (offset, length) of `path`.
-pub fn read_span(path: &Path, span: Span) -> Result<Vec<u8>> {
+pub(crate) fn read_span(path: &Path, span: Span) -> Result<Vec<u8>> {
     let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     f.seek(SeekFrom::Start(span[0]))
         .with_context(|| format!("{}: seeking to {}", path.display(), span[0]))?;
@@ -129,7 +129,7 @@ impl From<anyhow::Error> for Fail {
 }
 
 /// The viewer: a dataset's index, optional results, and the rendering cache.
-pub struct Viewer {
+pub(crate) struct Viewer {
     dir: PathBuf,
     index: Index,
     results: Option<Results>,
@@ -158,7 +158,7 @@ impl Viewer {
     }
 
     /// A viewer over an index already in memory.
-    pub fn from_index(dir: &Path, index: Index, results: Option<Results>) -> Viewer {
+    pub(crate) fn from_index(dir: &Path, index: Index, results: Option<Results>) -> Viewer {
         let lo = percentile(
             index
                 .entries
@@ -187,11 +187,6 @@ impl Viewer {
                 tick: 0,
             }),
         }
-    }
-
-    /// The index.
-    pub fn index(&self) -> &Index {
-        &self.index
     }
 
     /// Answers one request; never panics on bad input (errors map to 400/404/500).

@@ -33,7 +33,7 @@ pub const VISIBLE_COLOR: [u8; 3] = [0, 255, 0];
 /// Colour of occluded keypoints (hollow rings).
 pub const OCCLUDED_COLOR: [u8; 3] = [255, 0, 0];
 /// Colour of mask pixels that have no depth.
-pub const NO_DEPTH_COLOR: [u8; 3] = [96, 96, 96];
+pub(crate) const NO_DEPTH_COLOR: [u8; 3] = [96, 96, 96];
 
 /// Contact sheet settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,7 +61,7 @@ pub struct SheetLayout {
 
 impl SheetLayout {
     /// Top-left sheet pixel of tile `i` (row-major).
-    pub fn tile_origin(&self, i: usize) -> (u32, u32) {
+    pub(crate) fn tile_origin(&self, i: usize) -> (u32, u32) {
         let (c, r) = ((i % self.columns) as u32, (i / self.columns) as u32);
         (
             GAP + c * (self.tile_width + GAP),

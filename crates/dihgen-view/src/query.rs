@@ -103,7 +103,13 @@ impl Query {
     }
 
     /// An unsigned integer in `lo..=hi`, or `default` when absent.
-    pub fn int(&self, name: &str, default: u64, lo: u64, hi: u64) -> Result<u64, BadRequest> {
+    pub(crate) fn int(
+        &self,
+        name: &str,
+        default: u64,
+        lo: u64,
+        hi: u64,
+    ) -> Result<u64, BadRequest> {
         match self.str(name) {
             None => Ok(default),
             Some(v) => match v.parse::<u64>() {
@@ -163,7 +169,7 @@ pub struct Filter {
 }
 
 /// Query parameter names of [`Filter`].
-pub const FILTER_PARAMS: [&str; 11] = [
+pub(crate) const FILTER_PARAMS: [&str; 11] = [
     "fold",
     "character",
     "clip",

@@ -13,7 +13,7 @@ use dihgen_types::sample::SampleMeta;
 use super::index::Index;
 
 /// κ of the per-image error counts (the middle of the protocol's range).
-pub const ERROR_KAPPA: f32 = 0.10;
+pub(crate) const ERROR_KAPPA: f32 = 0.10;
 
 /// The loaded results folder.
 pub struct Results {
@@ -104,7 +104,7 @@ impl Results {
 }
 
 /// Reads the sample JSON of sample `id` from its shard.
-pub fn read_meta(index: &Index, data_dir: &Path, id: usize) -> Result<SampleMeta> {
+pub(crate) fn read_meta(index: &Index, data_dir: &Path, id: usize) -> Result<SampleMeta> {
     let e = &index.entries[id];
     let path = data_dir.join(&index.shards[e.shard as usize]);
     let bytes = super::read_span(&path, e.json)?;
