@@ -1,18 +1,10 @@
-//! `train` feature: bakes libtorch's lib folder (`$LIBTORCH/lib`, set by .cargo/config.toml to
-//! the venv of scripts/setup-torch.sh) into the `dihgen` binary and its tests as an rpath, with
-//! symlinks resolved so that the wheel's own `$ORIGIN`-relative rpaths (CUDA libraries) resolve
-//! too. Without the feature nothing links libtorch and this does nothing.
+//! The `dihgen` binary and its tests, with the `train` feature: bakes the folder of the libtorch that torch-sys linked (its `links` metadata) in as
+//! an rpath, with symlinks resolved so that the wheel's own `$ORIGIN`-relative rpaths (CUDA
+//! libraries) resolve too. .cargo/config.toml points torch-sys at scripts/setup-torch.sh's venv.
 
 fn main() {
-    if std::env::var_os("CARGO_FEATURE_TRAIN").is_none() {
-        return;
+    if let Some(lib) = std::env::var_os("DEP_TCH_LIBTORCH_LIB") {
+        let lib = std::fs::canonicalize(&lib).unwrap_or_else(|_| lib.into());
+        println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
     }
-    println!("cargo:rerun-if-env-changed=LIBTORCH");
-    let Some(libtorch) = std::env::var_os("LIBTORCH") else {
-        return;
-    };
-    let lib = std::path::PathBuf::from(libtorch).join("lib");
-    println!("cargo:rerun-if-changed={}", lib.display());
-    let lib = std::fs::canonicalize(&lib).unwrap_or(lib);
-    println!("cargo:rustc-link-arg=-Wl,-rpath,{}", lib.display());
 }

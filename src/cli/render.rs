@@ -65,8 +65,9 @@ pub struct Settings {
     /// Images per GPU submission.
     #[arg(long)]
     batch: Option<usize>,
-    /// Rasteriser: wgpu (GPU, or lavapipe on the CPU) or cpu (dihgen's own rasteriser).
-    #[arg(long, value_name = "wgpu|cpu")]
+    /// Rasteriser: auto (wgpu on a hardware GPU, else cpu), wgpu (a GPU, or lavapipe on the
+    /// CPU) or cpu (dihgen's own rasteriser).
+    #[arg(long, value_name = "auto|wgpu|cpu")]
     renderer: Option<RendererKind>,
     /// People per image: a number, or a range MIN..MAX drawn uniformly (1 to 4).
     #[arg(long, value_parser = parse_people, value_name = "N|MIN..MAX")]
@@ -191,6 +192,8 @@ impl Settings {
 pub fn run(args: RenderArgs) -> Result<()> {
     let config = args.settings.resolve()?;
     let generator = Generator::new(config)?;
+    let (renderer, why) = generator.renderer();
+    eprintln!("renderer: {} ({why})", renderer.as_str());
     let options = RunOptions {
         out: args.out.clone(),
         shard_index: args.shard_index,

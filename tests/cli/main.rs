@@ -4,6 +4,7 @@
 mod backgrounds;
 mod bench;
 mod character;
+mod docs;
 #[cfg(feature = "train")]
 mod eval;
 mod inpaint;

@@ -121,6 +121,37 @@ fn resume_renders_only_missing_shards_and_refuses_to_overwrite_without_it() {
 }
 
 #[test]
+fn the_auto_renderer_is_resolved_printed_recorded_and_kept_on_resume() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    let run = render(&dir, &["--count", "4"]);
+    let (want, other) = match dihgen_render::hardware_adapter() {
+        Some(_) => ("wgpu", "cpu"),
+        None => ("cpu", "wgpu"),
+    };
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains(&format!("renderer: {want} (auto: ")),
+        "{stderr}"
+    );
+    let manifest = Dataset::open(&dir).unwrap().manifest().clone();
+    assert_eq!(
+        manifest.config["renderer"], want,
+        "the manifest records the resolved one"
+    );
+    // Resuming (or extending) the dataset with the other renderer is refused, naming the flag.
+    std::fs::remove_file(dir.join("dih-000000.tar")).unwrap();
+    let refused = try_render(&dir, &["--count", "4", "--resume", "--renderer", other]);
+    let msg = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        !refused.status.success() && msg.contains(&format!("resume with --renderer {want}")),
+        "{msg}"
+    );
+    render(&dir, &["--count", "4", "--resume", "--renderer", want]);
+    render(&dir, &["--count", "4", "--resume"]);
+}
+
+#[test]
 fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("d");

@@ -279,6 +279,19 @@ fn describe(info: &wgpu::AdapterInfo) -> String {
     format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
 }
 
+/// The graphics adapter wgpu renders on when it is a hardware GPU (discrete or integrated), as
+/// its description; `None` when the best usable adapter is a software rasteriser (lavapipe,
+/// llvmpipe) or there is none. The same choice as [`Renderer::new`], env overrides included.
+pub fn hardware_adapter() -> Option<String> {
+    let adapter = select_adapter().ok()?;
+    let info = adapter.get_info();
+    matches!(
+        info.device_type,
+        wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu
+    )
+    .then(|| describe(&info))
+}
+
 /// Picks an adapter: env overrides first, then hardware GPUs, then any adapter (lavapipe), then GL.
 fn select_adapter() -> Result<wgpu::Adapter> {
     let env_backends = wgpu::Backends::from_env();

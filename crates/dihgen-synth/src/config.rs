@@ -18,10 +18,13 @@ use dihgen_types::label::LabelConfig;
 /// agrees to well under a millimeter (see `tests/render.rs`), so a dataset records which one
 /// made it.
 ///
-/// Written `wgpu` or `cpu` in config files and on the command line.
+/// Written `auto`, `wgpu` or `cpu` in config files and on the command line; a dataset's
+/// manifest records the one that rendered it (never `auto`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RendererKind {
+    /// wgpu on a hardware GPU adapter, the CPU rasteriser otherwise (the default).
+    Auto,
     /// wgpu: a GPU when there is one, else Mesa's lavapipe (Vulkan on the CPU) or GL.
     Wgpu,
     /// dihgen's own multi-threaded CPU rasteriser: on machines without a GPU it renders
@@ -34,9 +37,41 @@ impl std::str::FromStr for RendererKind {
 
     fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
         match s {
+            "auto" => Ok(Self::Auto),
             "wgpu" => Ok(Self::Wgpu),
             "cpu" => Ok(Self::Cpu),
-            _ => Err(format!("unknown renderer {s:?} (expected wgpu or cpu)")),
+            _ => Err(format!(
+                "unknown renderer {s:?} (expected auto, wgpu or cpu)"
+            )),
+        }
+    }
+}
+
+impl RendererKind {
+    /// The renderer's name as config files write it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Wgpu => "wgpu",
+            Self::Cpu => "cpu",
+        }
+    }
+
+    /// The renderer a run uses, and why: `Auto` becomes wgpu when wgpu has a hardware GPU
+    /// adapter ([`dihgen_render::hardware_adapter`]) and the CPU rasteriser otherwise, which on
+    /// machines without a GPU needs 3–4× less CPU per image than wgpu on lavapipe.
+    pub fn resolve(self) -> (RendererKind, String) {
+        match self {
+            Self::Auto => match dihgen_render::hardware_adapter() {
+                Some(gpu) => (Self::Wgpu, format!("auto: hardware GPU {gpu}")),
+                None => (
+                    Self::Cpu,
+                    "auto: no hardware GPU adapter (--renderer wgpu would render through a \
+                     software Vulkan driver)"
+                        .to_string(),
+                ),
+            },
+            kind => (kind, "--renderer / config".to_string()),
         }
     }
 }
@@ -230,7 +265,7 @@ impl Default for RenderConfig {
             camera: ViewSampling::default(),
             labels: LabelConfig::default(),
             depth_exr: false,
-            renderer: RendererKind::Wgpu,
+            renderer: RendererKind::Auto,
             batch: 32,
             max_attempts: 1000,
             character_weights: BTreeMap::new(),

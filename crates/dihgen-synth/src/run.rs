@@ -93,9 +93,9 @@ enum Pending {
 impl Raster {
     fn new(kind: RendererKind, intrinsics: dihgen_types::camera::Intrinsics) -> Result<Self> {
         let options = dihgen_render::RenderOptions::default();
-        Ok(match kind {
+        Ok(match kind.resolve().0 {
             RendererKind::Wgpu => Raster::Wgpu(Box::new(Renderer::new(intrinsics, options)?)),
-            RendererKind::Cpu => Raster::Cpu(SoftRenderer::new(intrinsics, options)?),
+            _ => Raster::Cpu(SoftRenderer::new(intrinsics, options)?),
         })
     }
 
@@ -196,6 +196,8 @@ struct Identity {
 /// The loaded inputs and everything precomputed from them.
 pub struct Generator {
     config: RenderConfig,
+    /// Why `config.renderer` is the renderer it is (see [`RendererKind::resolve`]).
+    renderer_reason: String,
     characters: Vec<Character>,
     /// Build parameters of each character, recorded in the sample JSON.
     params: Vec<Option<serde_json::Value>>,
@@ -479,6 +481,8 @@ impl Generator {
     /// clip's distinct poses and splits characters and clips into folds.
     pub fn new(mut config: RenderConfig) -> Result<Self> {
         config.validate()?;
+        let (renderer, renderer_reason) = config.renderer.resolve();
+        config.renderer = renderer;
         let backgrounds = match &config.backgrounds {
             Some(b) => Some(
                 Backgrounds::open(
@@ -626,6 +630,7 @@ impl Generator {
         }
         Ok(Self {
             config,
+            renderer_reason,
             characters,
             params,
             clips,
@@ -642,6 +647,13 @@ impl Generator {
         })
     }
 
+    /// The renderer of the run (never `auto`: resolved when the generator is made) and why.
+    pub fn renderer(&self) -> (RendererKind, &str) {
+        (self.config.renderer, &self.renderer_reason)
+    }
+
+    /// The run's configuration, with the renderer resolved and, for background runs, the
+    /// backgrounds' intrinsics: what the manifest records.
     pub fn config(&self) -> &RenderConfig {
         &self.config
     }
@@ -1338,7 +1350,24 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     if options.out.join("manifest.json").exists() {
         let existing = dihgen_format::manifest::Manifest::read(&options.out)?;
         // Compared as parsed configs: JSON float text need not round-trip bit for bit.
-        let same = serde_json::from_value::<RenderConfig>(existing.config).is_ok_and(|c| c == *cfg);
+        let old = serde_json::from_value::<RenderConfig>(existing.config).ok();
+        if let Some(old) = old.as_ref().filter(|o| o.renderer != cfg.renderer) {
+            let other = RenderConfig {
+                renderer: cfg.renderer,
+                ..old.clone()
+            };
+            anyhow::ensure!(
+                other != *cfg,
+                "{} was rendered with --renderer {}, and this run would use {} ({}); the two \
+                 renderers' depth differs in the last bits, so resume with --renderer {}",
+                options.out.display(),
+                old.renderer.as_str(),
+                cfg.renderer.as_str(),
+                generator.renderer_reason,
+                old.renderer.as_str()
+            );
+        }
+        let same = old.is_some_and(|c| c == *cfg);
         anyhow::ensure!(
             same,
             "{} holds a dataset made with a different configuration (see its manifest.json); \
