@@ -42,7 +42,7 @@ pub fn run(command: BackgroundsCommand) -> Result<()> {
         ..Default::default()
     };
     let r = room::build_set(&out, count, seed, &options)?;
-    println!(
+    say!(
         "wrote {} backgrounds to {} ({:.1} KiB) in {:.2} s ({:.1} frames/s)",
         r.frames,
         out.display(),

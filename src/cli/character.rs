@@ -49,7 +49,7 @@ pub fn run(command: CharacterCommand) -> Result<()> {
     } = command;
     if default_cast {
         let cast = default_cast::build_default_cast(&mpfb2, &out)?;
-        println!(
+        say!(
             "wrote {} characters, cast.json and README.md to {}",
             cast.characters.len(),
             out.display()
@@ -58,7 +58,7 @@ pub fn run(command: CharacterCommand) -> Result<()> {
     }
     let Some(count) = count else {
         for p in makehuman::write_defaults(&mpfb2, &out)? {
-            println!("wrote {}", p.display());
+            say!("wrote {}", p.display());
         }
         return Ok(());
     };
@@ -69,7 +69,7 @@ pub fn run(command: CharacterCommand) -> Result<()> {
         clothes,
     };
     let cast = cast::build_cast_with(&mpfb2, &options, &out)?;
-    println!(
+    say!(
         "wrote {} characters and cast.json to {}",
         cast.characters.len(),
         out.display()

@@ -65,8 +65,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
     match &a.predictions {
         Some(predictions) => {
             let report = dihgen_eval::metrics::eval_predictions(&a.data, predictions, &a.out)?;
-            print!("{}", report.to_markdown());
-            println!("report written to {}", a.out.display());
+            say_raw!("{}", report.to_markdown());
+            say!("report written to {}", a.out.display());
             Ok(())
         }
         None => eval_models(a),
@@ -86,8 +86,8 @@ fn eval_models(a: EvalArgs) -> Result<()> {
     let mut load =
         |m: &std::path::Path| -> Result<Box<dyn Engine>> { Ok(Box::new(a.engine.load(m)?)) };
     let table = dihgen_eval::infer::eval_models(&models, &mut load, &options, &a.out)?;
-    print!("{}", table.to_markdown());
-    println!("results written to {}", a.out.display());
+    say_raw!("{}", table.to_markdown());
+    say!("results written to {}", a.out.display());
     Ok(())
 }
 

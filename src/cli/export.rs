@@ -18,7 +18,7 @@ pub enum ExportCommand {
 pub fn run(command: ExportCommand) -> Result<()> {
     let ExportCommand::Coco { dataset, out } = command;
     let summary = dihgen_eval::coco::export_coco(&dataset, &out)?;
-    println!(
+    say!(
         "wrote {}: {} images, {} people, {} labelled keypoints ({} people without mask pixels left out)",
         out.display(),
         summary.images,

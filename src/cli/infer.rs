@@ -77,7 +77,7 @@ pub fn run(a: InferArgs) -> Result<()> {
         ..InferOptions::new(a.input, a.out)
     };
     let s = infer::infer(&engine, &options)?;
-    println!(
+    say!(
         "{} frames, {} people on {}: {:.1} ms/frame (forward + association), {:.1} frames/s \
          end to end (median); wrote {} and {}",
         s.frames,

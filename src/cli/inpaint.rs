@@ -18,7 +18,7 @@ pub struct InpaintArgs {
 
 pub fn run(a: InpaintArgs) -> Result<()> {
     let report = inpaint_file(&a.input, &a.output, InpaintOptions { radius: a.radius })?;
-    println!(
+    say!(
         "wrote {} ({}×{}, {} pixels filled)",
         a.output.display(),
         report.width,

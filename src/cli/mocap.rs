@@ -17,7 +17,7 @@ pub enum MocapCommand {
 pub fn run(command: MocapCommand) -> Result<()> {
     let MocapCommand::Author { out } = command;
     for p in dihgen_authoring::motion::author_defaults(&out)? {
-        println!("wrote {}", p.display());
+        say!("wrote {}", p.display());
     }
     Ok(())
 }

@@ -21,6 +21,6 @@ pub struct PreviewArgs {
 pub fn run(a: PreviewArgs) -> Result<()> {
     dihgen_view::preview::preview(&a.dataset, &a.out, a.count, a.columns)
         .with_context(|| format!("preview of {}", a.dataset.display()))?;
-    println!("wrote {}", a.out.display());
+    say!("wrote {}", a.out.display());
     Ok(())
 }

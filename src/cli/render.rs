@@ -192,6 +192,9 @@ impl Settings {
 pub fn run(args: RenderArgs) -> Result<()> {
     let config = args.settings.resolve()?;
     let generator = Generator::new(config)?;
+    for w in generator.warnings() {
+        eprintln!("warning: {w}");
+    }
     let (renderer, why) = generator.renderer();
     eprintln!("renderer: {} ({why})", renderer.as_str());
     let options = RunOptions {
@@ -203,7 +206,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     };
     let s = run::run(&generator, &options)?;
     let secs = s.elapsed.as_secs_f64();
-    println!(
+    say!(
         "wrote {} samples in {} shards to {} ({} shards already complete) in {secs:.1} s: {:.1} images/s on {}",
         s.rendered,
         s.shards_written,
@@ -218,8 +221,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
             .iter()
             .map(|(k, v)| format!("{k}: {v}"))
             .collect();
-        println!("rejected draws: {}", list.join(", "));
+        say!("rejected draws: {}", list.join(", "));
     }
-    println!("manifest: {}", args.out.join("manifest.json").display());
+    say!("manifest: {}", args.out.join("manifest.json").display());
     Ok(())
 }

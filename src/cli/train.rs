@@ -104,7 +104,7 @@ pub enum ModelCommand {
 #[cfg(feature = "train")]
 pub fn run(a: TrainArgs) -> Result<()> {
     let s = dihgen_train::train::train(&a.config()?)?;
-    println!(
+    say!(
         "trained {} iterations, final loss {:.4}; checkpoint {}",
         s.iterations,
         s.final_loss,
@@ -120,7 +120,7 @@ pub fn model(command: ModelCommand) -> Result<()> {
         stages,
         width,
     } = command;
-    print!(
+    say_raw!(
         "{}",
         dihgen_train::train::model_summary(arch.parse()?, stages, width)
     );

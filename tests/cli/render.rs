@@ -93,9 +93,25 @@ fn resume_renders_only_missing_shards_and_refuses_to_overwrite_without_it() {
     let dir = tmp.path().join("d");
     render(&dir, &[]);
     let before = files(&dir);
-    // Simulate an interrupted run: shard 1 lost, a stale temporary file left behind.
+    // Simulate an interrupted run (kill -9 while writing shard 1): the shard lost, the dead
+    // writer's claim and temporary file left behind.
     std::fs::remove_file(dir.join("dih-000001.tar")).unwrap();
-    std::fs::write(dir.join("dih-000001.tar.tmp"), b"partial").unwrap();
+    let dead = dihgen_format::shard::Owner {
+        pid: 4_194_303,
+        ..dihgen_format::shard::Owner::me()
+    };
+    std::fs::write(
+        dir.join("dih-000001.claim"),
+        serde_json::to_vec(&dead).unwrap(),
+    )
+    .unwrap();
+    let host: String = dead
+        .host
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    let partial = format!("dih-000001.tar.tmp.{host}-4194303");
+    std::fs::write(dir.join(&partial), b"partial").unwrap();
 
     let refused = try_render(&dir, &[]);
     assert!(!refused.status.success());
@@ -113,7 +129,7 @@ fn resume_renders_only_missing_shards_and_refuses_to_overwrite_without_it() {
     let stdout = String::from_utf8_lossy(&resumed.stdout);
     assert!(stdout.contains("wrote 4 samples in 1 shards"), "{stdout}");
     let after = files(&dir);
-    assert!(!after.contains_key("dih-000001.tar.tmp"));
+    assert!(!after.contains_key(&partial) && !after.contains_key("dih-000001.claim"));
     assert!(
         before == after,
         "resumed output differs from the uninterrupted run"
@@ -476,4 +492,187 @@ fn characters_from_files_carry_their_build_parameters() {
         assert_eq!(params["params"]["sex"], "male");
         assert!(params["params"]["params"]["gender"].as_f64().unwrap() >= 0.9);
     }
+}
+
+/// A real CMU clip written with one frame line more than its `Frames:` line declares, and with
+/// two joints renamed: the first renders with a warning, the second is refused.
+#[test]
+fn real_bvh_quirks_warn_or_stop_the_run_with_the_file_named() {
+    let Some(assets) = dihgen_testkit::assets() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(assets.join("mocap/cmu/131_01.bvh")).unwrap();
+    let last = text.lines().rfind(|l| !l.trim().is_empty()).unwrap();
+    let long = tmp.path().join("long.bvh");
+    std::fs::write(&long, format!("{}\n{last}\n", text.trim_end())).unwrap();
+    let out = crate::dihgen()
+        .args(["render", "--no-progress", "--count", "2", "--no-folds"])
+        .args(["--renderer", "cpu", "--mocap"])
+        .arg(&long)
+        .arg("--out")
+        .arg(tmp.path().join("long"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("warning: ")
+            && stderr.contains("long.bvh")
+            && stderr.contains("Frames: 994")
+            && stderr.contains("995 frame lines"),
+        "{stderr}"
+    );
+    let renamed = tmp.path().join("renamed.bvh");
+    std::fs::write(
+        &renamed,
+        text.replace("JOINT LeftElbow\n", "JOINT L_Elbow\n")
+            .replace("JOINT LeftElbow\r\n", "JOINT L_Elbow\r\n"),
+    )
+    .unwrap();
+    let out = crate::dihgen()
+        .args([
+            "render",
+            "--no-progress",
+            "--count",
+            "2",
+            "--no-folds",
+            "--mocap",
+        ])
+        .arg(&renamed)
+        .arg("--out")
+        .arg(tmp.path().join("renamed"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && stderr.contains("renamed")
+            && stderr.contains("LeftForeArm")
+            && stderr.contains("L_Elbow"),
+        "{stderr}"
+    );
+}
+
+/// `dihgen render ... | true`: the reader is gone before the summary is printed. The data is
+/// written, and the run ends quietly with success instead of panicking on the closed pipe.
+#[test]
+fn a_closed_stdout_ends_the_run_quietly() {
+    use std::process::Stdio;
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    let mut child = crate::dihgen()
+        .args([
+            "render",
+            "--no-progress",
+            "--count",
+            "2",
+            "--renderer",
+            "cpu",
+            "--out",
+        ])
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(Dataset::open(&dir).unwrap().len(), 2);
+}
+
+/// Several processes on one folder at the same time: a split run (one shard subset each) gives
+/// the single process's files, and two processes rendering the same shards leave each shard to
+/// one writer, every final shard matching its sidecar.
+#[test]
+fn concurrent_writers_split_a_run_or_leave_each_shard_to_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let args = ["--count", "12", "--renderer", "cpu"];
+    let single = tmp.path().join("single");
+    render(&single, &args);
+    let spawn = |dir: &Path, extra: &[&str]| {
+        crate::dihgen()
+            .args([
+                "render",
+                "--no-progress",
+                "--shard-size",
+                "4",
+                "--seed",
+                "11",
+            ])
+            .args(args)
+            .args(extra)
+            .arg("--out")
+            .arg(dir)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let split = tmp.path().join("split");
+    let children = [
+        spawn(&split, &["--shard-index", "0", "--shard-count", "2"]),
+        spawn(&split, &["--shard-index", "1", "--shard-count", "2"]),
+    ];
+    for c in children {
+        let out = c.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert!(files(&single) == files(&split), "split run differs");
+
+    let same = tmp.path().join("same");
+    let children = [spawn(&same, &[]), spawn(&same, &[])];
+    let mut ok = 0;
+    for c in children {
+        let out = c.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        if out.status.success() {
+            ok += 1;
+        } else {
+            assert!(
+                stderr.contains("is being written by process") || stderr.contains("--resume"),
+                "{stderr}"
+            );
+        }
+    }
+    assert!(ok >= 1, "one of the two writers finishes");
+    for s in 0..3 {
+        assert!(
+            dihgen_format::shard::shard_is_complete(&same, "dih", s).unwrap(),
+            "shard {s}"
+        );
+    }
+    let names: Vec<String> = files(&same).into_keys().collect();
+    assert!(
+        names
+            .iter()
+            .all(|n| !n.contains(".tmp") && !n.ends_with(".claim")),
+        "{names:?}"
+    );
+    // Whatever the interleaving, the shards are those of the single process.
+    let (a, b) = (files(&single), files(&same));
+    for s in 0..3 {
+        let f = format!("dih-00000{s}.tar");
+        assert!(a[&f] == b[&f], "{f}");
+    }
+}
+
+/// A resumed run may submit images in other batch sizes (`--batch` changes no byte of output):
+/// the finished dataset, manifest included, is the uninterrupted run's.
+#[test]
+fn resume_accepts_another_batch_size_and_gives_the_same_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--renderer", "cpu"]);
+    let before = files(&dir);
+    std::fs::remove_file(dir.join("dih-000001.tar")).unwrap();
+    render(&dir, &["--renderer", "cpu", "--resume", "--batch", "3"]);
+    assert!(files(&dir) == before, "resumed output differs");
 }

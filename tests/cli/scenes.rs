@@ -507,13 +507,14 @@ fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() 
         ..BackgroundConfig::default()
     };
     let set = BackgroundSet::open(&frames, &folds).unwrap();
-    // The 7-Scenes cameras look down at desks from close by: bodies are often cut at the hips.
-    // Only 12 of the 50 frames show floor where someone can stand in view, some from a camera
-    // 0.2–0.5 m above it; folds of a half and two quarters give each fold one of them.
+    // The 7-Scenes cameras look down at desks from close by: bodies are often cut at the hips,
+    // and no head is ever in view, so the framing must allow cut heads. Only 12 of the 50 frames
+    // show floor where someone can stand in view, some from a camera 0.2–0.5 m above it; folds
+    // of a half and two quarters give each fold one of them.
     check_background_run(
         frames.to_str().unwrap(),
         "[labels]\nmin_keypoints_in_image = 4\n[camera]\nheight = [0.2, 2.0]\n\
-         [folds]\nfractions = [0.5, 0.25, 0.25]",
+         [folds]\nfractions = [0.5, 0.25, 0.25]\n[framing]\nhead_outside_fraction = 1.0",
         &set,
     );
 }
@@ -536,10 +537,12 @@ fn background_frames_where_nobody_can_stand_are_left_out_with_a_clear_error() {
     let err = String::from_utf8_lossy(&out.stderr);
     // Before any draw: which frames were left out and why, and what to relax.
     for want in [
-        "7scenes: 49 of 50 frames left out (0 without a floor, 12 whose camera is outside \
-         camera.height = [0.5, 2] m above its floor, 37 without a floor spot 1–8 m away",
-        "no frame of the val fold can take a standing person",
+        "7scenes: 50 of 50 frames left out (0 without a floor, 12 whose camera is outside \
+         camera.height = [0.5, 2] m above its floor, 38 without a floor spot 1–8 m away from \
+         which a point 1.85 m up (a standing person's head) is in the image)",
+        "no frame of the train fold can take a standing person",
         "relax camera.height",
+        "framing.head_outside_fraction = 1",
     ] {
         assert!(err.contains(want), "{want:?} not in {err}");
     }
@@ -703,4 +706,131 @@ fn composite_runs_give_the_same_bytes_at_every_vector_level() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("is not a vector level"), "{err}");
     assert!(!tmp.path().join("never").exists());
+}
+
+/// Composites rotated, flipped, scaled and cropped over the default rooms: back-projected with
+/// the sample's intrinsics, each person's lowest pixel lies on the floor plane the sample records
+/// (the floor turns with the camera), within 2 cm.
+#[test]
+fn composite_floors_follow_every_augmentation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        "count = 16\nseed = 22\n[pipeline.augment]\nrotation_probability = 1.0\n\
+         flip_probability = 0.5\nscale = [0.85, 1.15]\ncrop = [480, 400]\n",
+    )
+    .unwrap();
+    let out = tmp.path().join("comp");
+    let c = cfg.to_str().unwrap();
+    render(
+        &out,
+        &["--config", c, "--backgrounds", "default", "--composite"],
+    );
+    let mut checked = 0;
+    for s in samples(&out) {
+        let floor = s.meta.background.as_ref().expect("matched frame").floor;
+        let (n, d) = (Vec3::new(floor[0], floor[1], floor[2]), floor[3]);
+        let k = s.meta.intrinsics;
+        let p = &s.meta.people[0];
+        let in_image = |name: &str| {
+            p.keypoints
+                .iter()
+                .any(|kp| kp.name == name && kp.visibility > 0)
+        };
+        if !(in_image("LeftAnkle") && in_image("RightAnkle")) {
+            continue;
+        }
+        let lowest = s
+            .mask
+            .iter()
+            .zip(&s.depth_mm)
+            .enumerate()
+            .filter(|(_, (&m, &z))| m == p.mask_id && z != 0)
+            .map(|(i, (_, &z))| {
+                let (u, v) = ((i as u32 % k.width) as f32, (i as u32 / k.width) as f32);
+                let z = z as f32 / 1000.0;
+                let pt = Vec3::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z);
+                n.dot(pt) + d
+            })
+            .fold(f32::INFINITY, f32::min);
+        assert!(
+            lowest.abs() < 0.02,
+            "{}: the lowest body point is {lowest:.3} m off the recorded floor",
+            s.key
+        );
+        checked += 1;
+    }
+    assert!(
+        checked >= 8,
+        "only {checked} samples with both ankles in the image"
+    );
+}
+
+/// Bodies rendered for the default rooms stand close to low cameras: without the framing rule a
+/// third of them lose their head to the image border. By default at most 5 % of the people may
+/// (`framing.head_outside_fraction`); the manifest reports, per keypoint, the fraction outside
+/// the image and the draws redrawn for framing.
+#[test]
+fn framing_bounds_cut_off_heads_over_backgrounds_and_the_manifest_reports_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let headtop_out = |dir: &Path| -> (f64, f64) {
+        let m = Dataset::open(dir).unwrap().manifest().clone();
+        let recs = samples(dir);
+        let people: Vec<&Person> = recs.iter().flat_map(|s| &s.meta.people).collect();
+        let cut = people
+            .iter()
+            .filter(|p| p.keypoints[2].visibility == 0)
+            .count() as f64
+            / people.len() as f64;
+        assert_eq!(m.totals.people, people.len() as u64);
+        assert!(
+            (m.totals
+                .outside_image
+                .get("HeadTop")
+                .copied()
+                .unwrap_or(0.0)
+                - cut)
+                .abs()
+                < 1e-9
+        );
+        (
+            cut,
+            *m.totals.rejected.get("head_outside_image").unwrap_or(&0) as f64,
+        )
+    };
+    let framed = tmp.path().join("framed");
+    render(
+        &framed,
+        &["--count", "60", "--seed", "5", "--backgrounds", "default"],
+    );
+    let (cut, redrawn) = headtop_out(&framed);
+    assert!(
+        cut <= 0.05,
+        "HeadTop outside the image for {cut:.3} of the people"
+    );
+    assert!(redrawn > 0.0, "the framing redraws are counted");
+
+    let cfg = tmp.path().join("loose.toml");
+    std::fs::write(&cfg, "[framing]\nhead_outside_fraction = 1.0\n").unwrap();
+    let loose = tmp.path().join("loose");
+    render(
+        &loose,
+        &[
+            "--count",
+            "60",
+            "--seed",
+            "5",
+            "--backgrounds",
+            "default",
+            "--config",
+            cfg.to_str().unwrap(),
+        ],
+    );
+    let (cut_loose, redrawn_loose) = headtop_out(&loose);
+    assert!(
+        cut_loose > 0.15 && cut_loose > 3.0 * cut,
+        "{cut_loose:.3} vs {cut:.3}"
+    );
+    assert_eq!(redrawn_loose, 0.0);
 }

@@ -1149,10 +1149,10 @@ pub fn decode_body_into(
 }
 
 /// The label record of a finished sample: `meta` with the intrinsics, keypoints, visibility,
-/// boxes and mask areas of `sample`, and the camera rolled/mirrored as the augmentation did
-/// (`world` coordinates and `world_to_camera` otherwise describe the clean render; a depth
-/// scale from compositing is in [`Outcome::scale`]). `background` is kept only when the
-/// composite used that matched frame.
+/// boxes and mask areas of `sample`, and the camera and the background's floor plane rolled and
+/// mirrored as the augmentation did (`world` coordinates and `world_to_camera` otherwise
+/// describe the clean render; a depth scale from compositing is in [`Outcome::scale`]).
+/// `background` is kept only when the composite used that matched frame.
 pub fn finished_meta(meta: &SampleMeta, sample: &DepthSample, outcome: &Outcome) -> SampleMeta {
     let mut m = meta.clone();
     let k = sample.intrinsics;
@@ -1178,6 +1178,13 @@ pub fn finished_meta(meta: &SampleMeta, sample: &DepthSample, outcome: &Outcome)
             }
         }
         m.world_to_camera = out;
+        // The floor plane n·p + d = 0 moves with the camera frame: n' = R·F·n (orthonormal).
+        if let Some(bg) = &mut m.background {
+            let n = [bg.floor[0], bg.floor[1], bg.floor[2]];
+            for (r, row) in rf.iter().enumerate() {
+                bg.floor[r] = (0..3).map(|j| row[j] * n[j]).sum();
+            }
+        }
     }
     if !outcome.matched {
         m.background = None;

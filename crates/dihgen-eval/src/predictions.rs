@@ -73,7 +73,41 @@ pub struct Predictions {
 #[derive(Serialize, Deserialize)]
 struct RawFile {
     schema: u32,
+    #[serde(deserialize_with = "unique_keys")]
     images: BTreeMap<String, Vec<RawPerson>>,
+}
+
+/// Reads a JSON object into a map, refusing a key that appears twice (serde's maps keep the
+/// last value silently): two prediction lists for one image are a mistake, not a choice.
+fn unique_keys<'de, D, V>(deserializer: D) -> std::result::Result<BTreeMap<String, V>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    V: Deserialize<'de>,
+{
+    struct Unique<V>(std::marker::PhantomData<V>);
+    impl<'de, V: Deserialize<'de>> serde::de::Visitor<'de> for Unique<V> {
+        type Value = BTreeMap<String, V>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an object of image keys")
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(
+            self,
+            mut map: A,
+        ) -> std::result::Result<Self::Value, A::Error> {
+            let mut out = BTreeMap::new();
+            while let Some(key) = map.next_key::<String>()? {
+                if out.contains_key(&key) {
+                    return Err(serde::de::Error::custom(format!(
+                        "image key {key:?} appears twice in images"
+                    )));
+                }
+                let value = map.next_value()?;
+                out.insert(key, value);
+            }
+            Ok(out)
+        }
+    }
+    deserializer.deserialize_map(Unique(std::marker::PhantomData))
 }
 
 #[derive(Serialize, Deserialize)]
@@ -265,5 +299,20 @@ mod tests {
         assert_eq!(k.len(), 51);
         assert_eq!(&k[..6], &[1.5, 2.25, 0.5, 0.0, 0.0, 0.0]);
         assert_eq!(&k[48..], &[0.0, -3.0, 0.0]);
+    }
+
+    #[test]
+    fn an_image_key_given_twice_is_refused_naming_the_key() {
+        let text = br#"{"schema": 1, "images": {"s0": [], "s1": [], "s0": []}}"#;
+        let err = format!("{:#}", Predictions::from_json(text, "p.json").unwrap_err());
+        assert!(
+            err.contains("p.json") && err.contains("\"s0\" appears twice"),
+            "{err}"
+        );
+        let once = br#"{"schema": 1, "images": {"s0": [], "s1": []}}"#;
+        assert_eq!(
+            Predictions::from_json(once, "p.json").unwrap().images.len(),
+            2
+        );
     }
 }

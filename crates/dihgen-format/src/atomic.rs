@@ -7,13 +7,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-/// `<path>.tmp`: where a shard is written before it is complete.
-pub(crate) fn tmp_path(path: &Path) -> PathBuf {
-    let mut s = path.as_os_str().to_owned();
-    s.push(".tmp");
-    PathBuf::from(s)
-}
-
 /// Makes the renames in `dir` durable (directories can be opened read-only and fsynced on
 /// Unix).
 pub(crate) fn sync_dir(dir: &Path) -> Result<()> {
@@ -62,4 +55,25 @@ pub fn write_atomic_with(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -
         sync_dir(dir)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_write_leaves_neither_the_file_nor_a_temporary_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.json");
+        let err = write_atomic_with(&path, |tmp| {
+            fs::write(tmp, b"half")?;
+            anyhow::bail!("No space left on device")
+        })
+        .unwrap_err();
+        assert!(format!("{err:#}").contains("No space"));
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
+        write_atomic(&path, b"{}").unwrap();
+        assert_eq!(fs::read(&path).unwrap(), b"{}");
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
 }

@@ -24,7 +24,7 @@ pub const MANIFEST_FILE: &str = "manifest.json";
 pub(crate) const MANIFEST_SCHEMA: u32 = 1;
 
 /// Dataset totals summed over the present shards.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Totals {
     /// Samples stored in the shards.
     pub samples: u64,
@@ -32,6 +32,13 @@ pub struct Totals {
     pub rendered: u64,
     /// Rejected images by reason.
     pub rejected: BTreeMap<String, u64>,
+    /// People in the stored samples.
+    #[serde(default)]
+    pub people: u64,
+    /// Fraction of the people whose keypoint lies outside the image, by keypoint name (for
+    /// framing: with the default `framing.head_outside_fraction`, HeadTop is cut for at most 5 %).
+    #[serde(default)]
+    pub outside_image: BTreeMap<String, f64>,
 }
 
 /// `manifest.json`: what a dataset is, how it was made, and which shards it has.
@@ -203,6 +210,12 @@ impl Manifest {
         }
         totals.rendered = counts.rendered;
         totals.rejected = counts.rejected;
+        totals.people = counts.people;
+        totals.outside_image = counts
+            .outside_image
+            .iter()
+            .map(|(k, &n)| (k.clone(), n as f64 / counts.people.max(1) as f64))
+            .collect();
         Ok(Manifest {
             schema: MANIFEST_SCHEMA,
             dihgen_version: env!("CARGO_PKG_VERSION").to_string(),

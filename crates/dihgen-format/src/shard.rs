@@ -12,9 +12,10 @@
 //! 4. optionally `<key>.depth.exr`: single channel `Z`, float32 meters, 0 = no data.
 //!
 //! Tar headers are deterministic (ustar, mtime 0, uid/gid 0, mode 0644, no user or group
-//! names), so the same samples always give byte-identical shards. Shards and sidecars are written
-//! under a `.tmp` name, fsynced and renamed, so an interrupted run never leaves a partial file
-//! under a final name.
+//! names), so the same samples always give byte-identical shards. A shard is written by the one
+//! process that claims it (`<name>-000000.claim`, see [`Takeover`]) into a temporary file of that
+//! process, fsynced and renamed, then its sidecar is written atomically; so an interrupted run
+//! never leaves a partial file under a final name, and two writers never mix their bytes.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::{self, File};
@@ -28,7 +29,7 @@ use sha2::{Digest, Sha256};
 use dihgen_types::label::KEYPOINTS;
 use dihgen_types::sample::SampleMeta;
 
-use crate::atomic::{sync_dir, tmp_path, write_atomic};
+use crate::atomic::{sync_dir, write_atomic};
 use crate::codec::{
     check_len, depth_image_m_to_mm, encode_depth_exr, encode_depth_mm_png, encode_mask_png,
 };
@@ -292,6 +293,12 @@ pub struct ShardCounts {
     pub rendered: u64,
     /// Draws rejected before rendering (and drawn again), by rejection reason.
     pub rejected: BTreeMap<String, u64>,
+    /// People in the stored samples.
+    #[serde(default)]
+    pub people: u64,
+    /// People whose keypoint lies outside the image (visibility 0), by keypoint name.
+    #[serde(default)]
+    pub outside_image: BTreeMap<String, u64>,
 }
 
 impl ShardCounts {
@@ -300,6 +307,10 @@ impl ShardCounts {
         self.rendered += other.rendered;
         for (reason, n) in &other.rejected {
             *self.rejected.entry(reason.clone()).or_default() += n;
+        }
+        self.people += other.people;
+        for (name, n) in &other.outside_image {
+            *self.outside_image.entry(name.clone()).or_default() += n;
         }
     }
 }
@@ -347,8 +358,141 @@ pub(crate) fn validate_name(name: &str) -> Result<()> {
     Ok(())
 }
 
-/// Writes one shard: members go to `<name>-NNNNNN.tar.tmp`; [`finish`](Self::finish) renames it
-/// to its final name and writes the sidecar. Dropping an unfinished writer deletes the temp file.
+/// File name of the claim of shard `index` of dataset `name`: `<name>-000042.claim`.
+pub fn claim_file_name(name: &str, index: u64) -> String {
+    format!("{name}-{index:06}.claim")
+}
+
+/// Who writes a shard: the host name and process id, as a claim file records them.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Owner {
+    pub host: String,
+    pub pid: u32,
+}
+
+impl Owner {
+    /// This process.
+    pub fn me() -> Self {
+        let host = fs::read_to_string("/proc/sys/kernel/hostname")
+            .or_else(|_| fs::read_to_string("/etc/hostname"))
+            .map(|h| h.trim().to_string())
+            .ok()
+            .filter(|h| !h.is_empty())
+            .unwrap_or_else(|| "unknown-host".into());
+        Self {
+            host,
+            pid: std::process::id(),
+        }
+    }
+
+    /// Whether the owner still runs: known only for processes of this host (`None` elsewhere).
+    fn alive(&self) -> Option<bool> {
+        (self.host == Owner::me().host).then(|| Path::new(&format!("/proc/{}", self.pid)).exists())
+    }
+
+    /// The writer's temporary file of shard `file`: unique per host and process, so that two
+    /// writers never share one.
+    fn tmp_path(&self, dir: &Path, file: &str) -> PathBuf {
+        let safe: String = self
+            .host
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+            .collect();
+        dir.join(format!("{file}.tmp.{safe}-{}", self.pid))
+    }
+}
+
+impl std::fmt::Display for Owner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "process {} on {}", self.pid, self.host)
+    }
+}
+
+/// Which earlier claims on a shard a new writer may take over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Takeover {
+    /// None: any claim stops the new writer (a fresh render).
+    Never,
+    /// Claims whose owner is not seen running: a process of this host that has exited, or any
+    /// process of another host (`render --resume`: the user restarts an interrupted run).
+    Stale,
+}
+
+/// The exclusive right to write one shard: the claim file `<name>-NNNNNN.claim`, created with
+/// `O_EXCL` (atomic also on network file systems where `flock` is unreliable) and removed when
+/// the writer finishes or is dropped.
+struct Claim {
+    path: PathBuf,
+    owner: Owner,
+}
+
+impl Claim {
+    fn acquire(dir: &Path, name: &str, index: u64, takeover: Takeover) -> Result<Claim> {
+        let path = dir.join(claim_file_name(name, index));
+        let owner = Owner::me();
+        let body = serde_json::to_vec(&owner)?;
+        for attempt in 0..2 {
+            match fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(mut f) => {
+                    f.write_all(&body)
+                        .and_then(|()| f.sync_all())
+                        .with_context(|| format!("writing claim {}", path.display()))?;
+                    return Ok(Claim { path, owner });
+                }
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists && attempt == 0 => {
+                    let held: Option<Owner> = fs::read(&path)
+                        .ok()
+                        .and_then(|b| serde_json::from_slice(&b).ok());
+                    let who = held
+                        .as_ref()
+                        .map_or("an unknown writer".to_string(), |o| o.to_string());
+                    let shard = shard_file_name(name, index);
+                    let live = held.as_ref().and_then(Owner::alive);
+                    ensure!(
+                        live != Some(true),
+                        "{shard} is being written by {who} (claim {}); run one writer per shard \
+                         (--shard-index/--shard-count split a run over processes)",
+                        path.display()
+                    );
+                    ensure!(
+                        takeover == Takeover::Stale,
+                        "{shard} was claimed by {who} (claim {}), a writer that is not running \
+                         or runs elsewhere; if no process writes this folder any more, run again \
+                         with --resume to take the claim over",
+                        path.display()
+                    );
+                    if let Some(old) = &held {
+                        let _ = fs::remove_file(old.tmp_path(dir, &shard));
+                    }
+                    fs::remove_file(&path)
+                        .with_context(|| format!("taking over stale claim {}", path.display()))?;
+                }
+                Err(e) => {
+                    return Err(e).with_context(|| format!("claiming {}", path.display()));
+                }
+            }
+        }
+        bail!(
+            "{}: another writer claimed the shard while this one took over its stale claim",
+            path.display()
+        )
+    }
+}
+
+impl Drop for Claim {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.path);
+    }
+}
+
+/// Writes one shard: [`create`](Self::create) claims it (see [`Takeover`]) and members go to a
+/// temporary file of this process (`<name>-NNNNNN.tar.tmp.<host>-<pid>`); [`finish`](Self::finish)
+/// renames it to its final name, writes the sidecar and releases the claim, so a final-named
+/// shard always matches its sidecar. Dropping an unfinished writer deletes the temporary file.
 pub struct ShardWriter {
     dir: PathBuf,
     name: String,
@@ -356,14 +500,23 @@ pub struct ShardWriter {
     tmp: PathBuf,
     builder: Option<tar::Builder<HashWriter<BufWriter<File>>>>,
     keys: BTreeSet<String>,
+    /// Held until the writer is finished or dropped.
+    _claim: Claim,
 }
 
 impl ShardWriter {
-    /// Starts shard `index` of dataset `name` in `dir` (created if missing). An existing sidecar
-    /// of this shard is removed first, so a stale one can never vouch for the new tar.
+    /// Starts shard `index` of dataset `name` in `dir` (created if missing), refusing a shard
+    /// another writer has claimed ([`Takeover::Never`]).
     pub fn create(dir: &Path, name: &str, index: u64) -> Result<Self> {
+        Self::create_with(dir, name, index, Takeover::Never)
+    }
+
+    /// As [`create`](Self::create), taking over the claims `takeover` allows. An existing
+    /// sidecar of this shard is removed first, so a stale one can never vouch for the new tar.
+    pub fn create_with(dir: &Path, name: &str, index: u64, takeover: Takeover) -> Result<Self> {
         validate_name(name)?;
         fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let claim = Claim::acquire(dir, name, index, takeover)?;
         let sidecar = dir.join(sidecar_file_name(name, index));
         match fs::remove_file(&sidecar) {
             Ok(()) => {}
@@ -372,7 +525,7 @@ impl ShardWriter {
                 return Err(e).with_context(|| format!("removing stale {}", sidecar.display()))
             }
         }
-        let tmp = tmp_path(&dir.join(shard_file_name(name, index)));
+        let tmp = claim.owner.tmp_path(dir, &shard_file_name(name, index));
         let file = File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
         let sink = HashWriter {
             inner: BufWriter::with_capacity(1 << 20, file),
@@ -386,6 +539,7 @@ impl ShardWriter {
             tmp,
             builder: Some(tar::Builder::new(sink)),
             keys: BTreeSet::new(),
+            _claim: claim,
         })
     }
 
@@ -482,7 +636,8 @@ impl ShardWriter {
 impl Drop for ShardWriter {
     fn drop(&mut self) {
         if let Some(builder) = self.builder.take() {
-            // Unfinished shard: discard it (best effort; a leftover .tmp is never read anyway).
+            // Unfinished shard: discard it (best effort; a leftover temporary file is never read,
+            // and a run taking over the claim removes it).
             drop(builder);
             let _ = fs::remove_file(&self.tmp);
         }

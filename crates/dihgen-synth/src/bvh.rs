@@ -68,6 +68,9 @@ pub struct Bvh {
     pub num_channels: usize,
     /// Motion data, row-major: `num_frames` rows of `num_channels` values.
     pub motion: Vec<f32>,
+    /// What was read but is not quite right (one frame line more than `Frames:` declares),
+    /// for the caller to show.
+    pub warnings: Vec<String>,
 }
 
 /// A whitespace-separated word of the hierarchy section with its 1-based line number.
@@ -173,7 +176,7 @@ impl Bvh {
             );
         };
         let num_channels = joints.iter().map(|j| j.channels.len()).sum();
-        let (num_frames, frame_time, motion) =
+        let (num_frames, frame_time, motion, warnings) =
             parse_motion(&lines, motion_at + 1, num_channels, source)?;
         Ok(Bvh {
             joints,
@@ -181,6 +184,7 @@ impl Bvh {
             num_frames,
             num_channels,
             motion,
+            warnings,
         })
     }
 
@@ -439,13 +443,16 @@ fn open_joint(
     Ok(())
 }
 
-/// Parses `Frames:`, `Frame Time:` and the frame lines starting at line index `start`.
+/// Parses `Frames:`, `Frame Time:` and the frame lines starting at line index `start`: the
+/// frame count, frame time, motion and warnings. One frame line more than `Frames:` declares is
+/// read, with a warning (some exporters write one; Blender and other readers accept it); more,
+/// or fewer lines than declared, are errors.
 fn parse_motion(
     lines: &[&str],
     start: usize,
     num_channels: usize,
     src: &str,
-) -> Result<(usize, f64, Vec<f32>)> {
+) -> Result<(usize, f64, Vec<f32>, Vec<String>)> {
     let mut rest = lines
         .iter()
         .enumerate()
@@ -495,10 +502,17 @@ fn parse_motion(
 
     let mut motion = Vec::with_capacity(num_frames.min(1 << 20) * num_channels);
     let mut count = 0usize;
+    let mut extra_line = None;
     for (i, l) in rest {
         let line = i + 1;
-        if count == num_frames {
-            bail!("{src}:{line}: more frame lines than 'Frames: {num_frames}' (line {frames_line}) declares");
+        if count >= num_frames {
+            match extra_line {
+                None => extra_line = Some(line),
+                Some(first) => bail!(
+                    "{src}:{line}: more frame lines than 'Frames: {num_frames}' (line \
+                     {frames_line}) declares: line {first} was one too many already"
+                ),
+            }
         }
         let mut n = 0usize;
         for w in l.split_whitespace() {
@@ -520,12 +534,21 @@ fn parse_motion(
         }
         count += 1;
     }
-    if count != num_frames {
+    if count < num_frames {
         bail!(
             "{src}:{eof}: 'Frames: {num_frames}' (line {frames_line}) but the file has {count} frame lines (truncated?)"
         );
     }
-    Ok((num_frames, frame_time, motion))
+    let warnings = extra_line
+        .map(|line| {
+            format!(
+                "{src}:{line}: 'Frames: {num_frames}' (line {frames_line}) but the file has \
+                 {count} frame lines; all {count} are read"
+            )
+        })
+        .into_iter()
+        .collect();
+    Ok((count, frame_time, motion, warnings))
 }
 
 #[cfg(test)]
@@ -582,7 +605,7 @@ mod tests {
             ),
             (SMALL.replace("Frames: 2", "Frames: 3"), ":22:", "Frames: 3"),
             (
-                SMALL.replace("Frames: 2", "Frames: 1"),
+                SMALL.replace("Frames: 2", "Frames: 0"),
                 ":21:",
                 "more frame lines",
             ),
@@ -598,6 +621,17 @@ mod tests {
             ),
             (SMALL[..50].to_string(), ":5:", "unexpected end"),
         ];
+        // One frame line more than declared is read, with a warning naming both counts.
+        let one_more = Bvh::parse(&SMALL.replace("Frames: 2", "Frames: 1"), "x.bvh").unwrap();
+        assert_eq!(one_more.num_frames, 2);
+        assert_eq!(one_more.motion.len(), 16);
+        assert_eq!(one_more.warnings.len(), 1);
+        let w = &one_more.warnings[0];
+        assert!(
+            w.starts_with("x.bvh:21:") && w.contains("Frames: 1") && w.contains("2 frame lines"),
+            "{w}"
+        );
+        assert!(Bvh::parse(SMALL, "x.bvh").unwrap().warnings.is_empty());
         for (text, line, what) in cases {
             let err = format!("{:#}", Bvh::parse(&text, "x.bvh").unwrap_err());
             assert!(

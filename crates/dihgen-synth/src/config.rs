@@ -100,6 +100,8 @@ pub struct RenderConfig {
     pub camera: ViewSampling,
     /// Visibility test and sample rejection.
     pub labels: LabelConfig,
+    /// How much of a person may be cut off by the image border.
+    pub framing: FramingConfig,
     /// Also write float32 depth in OpenEXR (`<key>.depth.exr`, meters).
     pub depth_exr: bool,
     /// Which rasteriser renders depth and masks.
@@ -204,6 +206,25 @@ impl BackgroundsConfig {
     }
 }
 
+/// Framing: people may stand partly outside the image, as on a real robot, but their head is
+/// cut off only for a bounded share of them (a person is drawn again when it is not its turn).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FramingConfig {
+    /// Fraction of people whose HeadTop may lie outside the image: each person draw may cut
+    /// the head with this probability, else a draw with the head cut is rejected
+    /// (`head_outside_image`). 1 allows any framing.
+    pub head_outside_fraction: f64,
+}
+
+impl Default for FramingConfig {
+    fn default() -> Self {
+        Self {
+            head_outside_fraction: 0.05,
+        }
+    }
+}
+
 /// Which frames of each clip are drawn, and mirroring.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -264,6 +285,7 @@ impl Default for RenderConfig {
             intrinsics: Intrinsics::kinect_v2(),
             camera: ViewSampling::default(),
             labels: LabelConfig::default(),
+            framing: FramingConfig::default(),
             depth_exr: false,
             renderer: RendererKind::Auto,
             batch: 32,
@@ -336,6 +358,11 @@ impl RenderConfig {
             p.threshold
         );
         anyhow::ensure!(p.stride >= 1, "poses.stride must be at least 1");
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&self.framing.head_outside_fraction),
+            "framing.head_outside_fraction must be in [0, 1], got {}",
+            self.framing.head_outside_fraction
+        );
         anyhow::ensure!(
             (0.0..=1.0).contains(&p.mirror_probability),
             "poses.mirror_probability must be in [0, 1], got {}",

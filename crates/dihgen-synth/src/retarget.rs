@@ -60,8 +60,6 @@ pub enum Naming {
     Daz,
     /// Mixamo rigs (`mixamorig:Hips`, `Spine`, `Spine1`, `Spine2`, ...; the prefix is optional).
     Mixamo,
-    /// A user joint mapping file ([`JointMap`]).
-    Custom,
 }
 
 /// Detection order: on equal scores the earlier naming wins.
@@ -256,8 +254,11 @@ impl JointMap {
     }
 }
 
-/// Canonical joints both skeletons must have (hips and both legs).
-const ESSENTIAL: [&str; 7] = [
+/// Canonical joints both skeletons must have: every joint that drives one of the 17 keypoints
+/// (the hips and legs, the spine up to the neck and head, the clavicles and arms). Every known
+/// naming has them all; a joint left out would silently keep its bind pose and bend the limbs
+/// below it.
+const ESSENTIAL: [&str; 19] = [
     "Hips",
     "LeftUpLeg",
     "LeftLeg",
@@ -265,6 +266,18 @@ const ESSENTIAL: [&str; 7] = [
     "RightUpLeg",
     "RightLeg",
     "RightFoot",
+    "Spine",
+    "Spine1",
+    "Neck",
+    "Head",
+    "LeftShoulder",
+    "LeftArm",
+    "LeftForeArm",
+    "LeftHand",
+    "RightShoulder",
+    "RightArm",
+    "RightForeArm",
+    "RightHand",
 ];
 
 /// Canonical joints used for grounding.
@@ -308,18 +321,14 @@ pub(crate) fn detect_naming<'a>(names: impl Iterator<Item = &'a str> + Clone) ->
 }
 
 /// Canonical name per joint (the first joint wins if two map to the same canonical name), by
-/// the detected naming or by a user mapping.
+/// the detected naming, with a user mapping's entries added to it and overriding it.
 fn canonical_names(names: &[&str], map: Option<&JointMap>) -> (Naming, Vec<Option<&'static str>>) {
-    let naming = match map {
-        Some(_) => Naming::Custom,
-        None => detect_naming(names.iter().copied()),
-    };
+    let naming = detect_naming(names.iter().copied());
     let mut out: Vec<Option<&'static str>> = Vec::with_capacity(names.len());
     for n in names {
-        let c = match map {
-            Some(m) => m.canonical(n),
-            None => canonical_name(naming, n),
-        };
+        let c = map
+            .and_then(|m| m.canonical(n))
+            .or_else(|| canonical_name(naming, n));
         out.push(c.filter(|c| !out.contains(&Some(*c))));
     }
     (naming, out)
@@ -484,8 +493,9 @@ pub struct Retarget {
 }
 
 impl Retarget {
-    /// Prepares `clip` for `skeleton`. Fails, naming them, when the hips or leg joints are
-    /// missing on either side, or when the clip has no frames.
+    /// Prepares `clip` for `skeleton`. Fails, naming them, when a joint that drives a keypoint
+    /// (hips, legs, spine, neck, head, clavicles, arms) is missing on either side, or when the
+    /// clip has no frames.
     pub fn new(clip: &Bvh, skeleton: &Skeleton) -> Result<Retarget> {
         Retarget::new_shared(Arc::new(clip.clone()), skeleton)
     }
@@ -496,8 +506,8 @@ impl Retarget {
         Retarget::new_mapped(clip, skeleton, None)
     }
 
-    /// As [`Retarget::new_shared`], naming the BVH joints by a user mapping instead of the
-    /// built-in namings.
+    /// As [`Retarget::new_shared`], with a user mapping whose entries add to (and override) the
+    /// built-in naming of the BVH joints.
     pub fn new_mapped(
         clip: Arc<Bvh>,
         skeleton: &Skeleton,
@@ -528,14 +538,19 @@ impl Retarget {
                 String::new()
             } else {
                 format!(
-                    "; BVH joints not mapped ({src_naming:?} naming): [{}]; map them to dihgen \
-                     joints with a joint mapping file (TOML `[joints]` or JSON `\"joints\"`: \
-                     source name = dihgen name, see retarget::JointMap)",
+                    "; BVH joints not mapped ({}): [{}]; map them to dihgen joints with a joint \
+                     mapping file (--mocap-mapping: TOML `[joints]` or JSON `\"joints\"`, \
+                     source name = dihgen name; its entries add to the built-in names)",
+                    match map {
+                        Some(_) => format!("{src_naming:?} naming and the mapping file"),
+                        None => format!("{src_naming:?} naming"),
+                    },
                     unmapped.join(", ")
                 )
             };
             bail!(
-                "cannot retarget: essential joints missing (canonical cgspeed names) in the BVH: [{}], in the character: [{}]{hint}",
+                "cannot retarget: joints that drive keypoints are missing (canonical cgspeed names) \
+                 in the BVH: [{}], in the character: [{}]{hint}",
                 ms.join(", "),
                 mc.join(", ")
             );

@@ -19,14 +19,14 @@ use dihgen_data::pipeline::{
 };
 use dihgen_format::background::StandArea;
 use dihgen_format::manifest::{ClipPoses, FoldSummary};
-use dihgen_format::shard::{self, EncodedSample, SampleRecord, ShardCounts, ShardWriter};
+use dihgen_format::shard::{self, EncodedSample, SampleRecord, ShardCounts, ShardWriter, Takeover};
 use dihgen_render::{Renderer, SoftRenderer};
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::camera::{Camera, Torso, ViewSampling};
 use dihgen_types::floor::FloorPlane;
 use dihgen_types::fold::Fold as BgFold;
 use dihgen_types::fold::Fold;
-use dihgen_types::label;
+use dihgen_types::label::{self, KEYPOINTS};
 use dihgen_types::rng::Rng;
 use dihgen_types::sample::{BackgroundRef, Keypoint, Person, SampleMeta, SCHEMA};
 
@@ -165,6 +165,8 @@ struct Drawn {
 struct Encoded {
     sample: EncodedSample,
     rejections: Vec<&'static str>,
+    /// Per person, which keypoints lie outside the image.
+    outside: Vec<[bool; 17]>,
 }
 
 /// A person placed explicitly in a scene (see [`Generator::render_scene`]).
@@ -198,6 +200,8 @@ pub struct Generator {
     config: RenderConfig,
     /// Why `config.renderer` is the renderer it is (see [`RendererKind::resolve`]).
     renderer_reason: String,
+    /// What the inputs' readers accepted with a warning.
+    warnings: Vec<String>,
     characters: Vec<Character>,
     /// Build parameters of each character, recorded in the sample JSON.
     params: Vec<Option<serde_json::Value>>,
@@ -240,9 +244,14 @@ struct Backgrounds {
 impl Backgrounds {
     /// Opens the set, fits every frame's floor and builds the per-fold pools of the frames whose
     /// camera stands within `view.height` above the floor and that show floor within the view's
-    /// distances where a standing person fits in the image ([`standing_spots`]). The others
+    /// distances from which `probe` meters up is in the image ([`standing_spots`]). The others
     /// could never be drawn: close-ups of a desk, floor seen only at the camera's feet.
-    fn open(cfg: &BackgroundsConfig, folds: Option<[f64; 3]>, view: &ViewSampling) -> Result<Self> {
+    fn open(
+        cfg: &BackgroundsConfig,
+        folds: Option<[f64; 3]>,
+        view: &ViewSampling,
+        probe: f32,
+    ) -> Result<Self> {
         let fractions = folds.map(|f| {
             let t: f64 = f.iter().sum();
             f.map(|x| x / t)
@@ -274,7 +283,7 @@ impl Backgrounds {
                         if let Some(meta) = &b.meta {
                             spots.extend(stand_points(&meta.stand, &f));
                         }
-                        if standing_spots(&spots, &k, &f).is_empty() {
+                        if standing_spots(&spots, &k, &f, probe).is_empty() {
                             FrameUse::NoStandingSpot
                         } else {
                             FrameUse::Usable
@@ -288,14 +297,20 @@ impl Backgrounds {
         let count = |u: FrameUse| viewed.iter().filter(|v| v.1 == u).count();
         let left_out = format!(
             "{} without a floor, {} whose camera is outside camera.height = [{}, {}] m above \
-             its floor, {} without a floor spot {}–{} m away where a standing person fits in the image",
+             its floor, {} without a floor spot {}–{} m away from which a point {probe} m up (a \
+             standing person's {}) is in the image",
             count(FrameUse::NoFloor),
             count(FrameUse::CameraHeight),
             view.height[0],
             view.height[1],
             count(FrameUse::NoStandingSpot),
             view.min_distance,
-            view.zone_radius
+            view.zone_radius,
+            if probe > STANDING_PROBE {
+                "head"
+            } else {
+                "shoulders"
+            }
         );
         let usable = count(FrameUse::Usable);
         if usable < set.frames.len() {
@@ -325,8 +340,9 @@ impl Backgrounds {
             anyhow::ensure!(
                 !pool.is_empty(),
                 "backgrounds {}: no frame of the {} fold can take a standing person (of {} frames: \
-                 {left_out}); relax camera.height, camera.min_distance or camera.zone_radius, or \
-                 use these frames for `train` compositing, which needs no floor",
+                 {left_out}); relax camera.height, camera.min_distance or camera.zone_radius, \
+                 let heads be cut (framing.head_outside_fraction = 1), or use these frames for \
+                 `train` compositing, which needs no floor",
                 cfg.source.display(),
                 if fractions.is_some() {
                     Fold::ALL[k].as_str()
@@ -378,7 +394,7 @@ enum FrameUse {
     NoFloor,
     /// The frame's camera height above its floor is outside `camera.height`.
     CameraHeight,
-    /// No floor spot in range where a standing person fits in the image.
+    /// No floor spot in range from which the probe height is in the image.
     NoStandingSpot,
 }
 
@@ -386,9 +402,26 @@ enum FrameUse {
 /// about the shoulders of a short adult, meters.
 const STANDING_PROBE: f32 = 1.4;
 
-/// The floor points (camera frame) where a person standing upright has feet and
-/// [`STANDING_PROBE`] in the image.
-fn standing_spots(spots: &[Vec3], k: &Intrinsics, floor: &FloorPlane) -> Vec<Vec3> {
+/// Height above the floor that must be in the image for a standing person's head to fit: the
+/// top of the head of a tall adult of the default cast, meters. Frames and spots are held to it
+/// unless the framing lets every head be cut (`framing.head_outside_fraction = 1`).
+const HEAD_PROBE: f32 = 1.85;
+
+/// The probe height of the framing (see [`HEAD_PROBE`]).
+fn probe_height(framing: &crate::config::FramingConfig) -> f32 {
+    if framing.head_outside_fraction >= 1.0 {
+        STANDING_PROBE
+    } else {
+        HEAD_PROBE
+    }
+}
+
+/// Index of HeadTop in `dihgen_types::label::KEYPOINTS`.
+const HEAD_TOP: usize = 2;
+
+/// The floor points (camera frame) where a person standing upright has feet and the point
+/// `probe` meters up in the image ([`probe_height`]).
+fn standing_spots(spots: &[Vec3], k: &Intrinsics, floor: &FloorPlane, probe: f32) -> Vec<Vec3> {
     let seen = |p: Vec3| {
         let [u, v] = k.project(p);
         p.z > 0.0 && u >= 0.0 && v >= 0.0 && u < k.width as f32 && v < k.height as f32
@@ -398,7 +431,7 @@ fn standing_spots(spots: &[Vec3], k: &Intrinsics, floor: &FloorPlane) -> Vec<Vec
     spots
         .iter()
         .copied()
-        .filter(|&p| seen(p) && seen(p + up * STANDING_PROBE))
+        .filter(|&p| seen(p) && seen(p + up * probe))
         .collect()
 }
 
@@ -489,6 +522,7 @@ impl Generator {
                     b,
                     config.folds.enabled.then_some(config.folds.fractions),
                     &config.camera,
+                    probe_height(&config.framing),
                 )
                 .context("loading the backgrounds")?,
             ),
@@ -503,6 +537,10 @@ impl Generator {
             .map(|m| (m.character, m.params))
             .unzip();
         let clips = assets::clips(&config.mocap)?;
+        let warnings = clips
+            .iter()
+            .flat_map(|c| c.bvh.warnings.iter().cloned())
+            .collect();
         let mapping = config
             .mocap_mapping
             .as_deref()
@@ -631,6 +669,7 @@ impl Generator {
         Ok(Self {
             config,
             renderer_reason,
+            warnings,
             characters,
             params,
             clips,
@@ -645,6 +684,12 @@ impl Generator {
             backgrounds,
             pipeline,
         })
+    }
+
+    /// What reading the inputs accepted with a warning (a BVH file with one frame line more than
+    /// it declares), for the caller to show.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     /// The renderer of the run (never `auto`: resolved when the generator is made) and why.
@@ -796,20 +841,30 @@ impl Generator {
         (pose, world)
     }
 
-    /// Projects, skins and tests one posed person against the rejection rules; `Err` names the
-    /// rule it failed.
+    /// Whether the next person draw may have its head cut off by the image border
+    /// (`framing.head_outside_fraction` of the draws may).
+    fn may_cut_head(&self, rng: &mut Rng) -> bool {
+        rng.f64() < self.config.framing.head_outside_fraction
+    }
+
+    /// Projects, skins and tests one posed person against the rejection rules (framing with
+    /// `may_cut_head`, see [`Generator::may_cut_head`]); `Err` names the rule it failed.
     fn view_person(
         &self,
         id: Identity,
         pose: &Pose,
         world: &[Vec3; 17],
         camera: &Camera,
+        may_cut_head: bool,
     ) -> std::result::Result<DrawnPerson, &'static str> {
         let cfg = &self.config;
         let keypoints = label::project(camera, world);
         let inside = keypoints.iter().filter(|kp| kp.visibility > 0).count();
         if inside < cfg.labels.min_keypoints_in_image {
             return Err("too_few_keypoints_in_image");
+        }
+        if !may_cut_head && keypoints[HEAD_TOP].visibility == 0 {
+            return Err("head_outside_image");
         }
         let ch = &self.characters[id.character];
         let matrices = skin::skinning_matrices(&ch.skeleton, pose);
@@ -863,6 +918,7 @@ impl Generator {
         for _ in 0..20 {
             let id = self.draw_identity(rng, fold, &ids);
             let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
+            let may_cut_head = self.may_cut_head(rng);
             let u = rng.uniform(-0.5, k.width as f64 - 0.5) as f32;
             let r = rng.uniform(
                 cfg.camera.min_distance.max(0.5) as f64,
@@ -880,7 +936,7 @@ impl Generator {
             if !self.separated(&footprint, placed) {
                 continue;
             }
-            if let Ok(p) = self.view_person(id, &pose, &world, camera) {
+            if let Ok(p) = self.view_person(id, &pose, &world, camera, may_cut_head) {
                 return Some(p);
             }
         }
@@ -912,7 +968,8 @@ impl Generator {
                 right_shoulder: world[12],
             };
             let camera = cfg.camera.sample(&mut rng, k, &torso);
-            let first = match self.view_person(id, &pose, &world, &camera) {
+            let may_cut_head = self.may_cut_head(&mut rng);
+            let first = match self.view_person(id, &pose, &world, &camera, may_cut_head) {
                 Ok(p) => p,
                 Err(reason) => {
                     rejections.push(reason);
@@ -941,11 +998,13 @@ impl Generator {
         let n = |r: &str| rejections.iter().filter(|x| **x == r).count();
         anyhow::bail!(
             "sample {index}: no acceptable scene in {} draws ({} with too few keypoints in the image, {} too small, \
-             {} without room for another person); relax labels.min_keypoints_in_image / \
-             labels.min_person_height_px / people_separation or the camera ranges",
+             {} with the head cut off, {} without room for another person); relax \
+             labels.min_keypoints_in_image / labels.min_person_height_px / \
+             framing.head_outside_fraction / people_separation or the camera ranges",
             cfg.max_attempts,
             n("too_few_keypoints_in_image"),
             n("person_too_small"),
+            n("head_outside_image"),
             n("no_room_for_another_person")
         )
     }
@@ -984,12 +1043,13 @@ impl Generator {
                 &floor,
                 [cfg.camera.min_distance, cfg.camera.zone_radius],
             );
+            let probe = probe_height(&cfg.framing);
             let stand = match &loaded.meta {
-                Some(meta) => stand_points(&meta.stand, &floor),
+                Some(meta) => standing_spots(&stand_points(&meta.stand, &floor), &k, &floor, probe),
                 None => Vec::new(),
             };
             let standing = if stand.is_empty() {
-                standing_spots(&floor_spots, &k, &floor)
+                standing_spots(&floor_spots, &k, &floor, probe)
             } else {
                 Vec::new()
             };
@@ -1068,6 +1128,7 @@ impl Generator {
         for _ in 0..bg.attempts {
             let id = self.draw_identity(rng, fold, &ids);
             let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
+            let may_cut_head = self.may_cut_head(rng);
             let spot = cam_to_world.transform_point3(spots[rng.below(spots.len() as u64) as usize]);
             let mut at = Vec2::new(spot.x, spot.z);
             // At most two placements: where drawn, then (move_closer) nearer the camera.
@@ -1081,7 +1142,7 @@ impl Generator {
                     reason = "no_room_for_another_person";
                     break;
                 }
-                let person = match self.view_person(id, &pose, &world, camera) {
+                let person = match self.view_person(id, &pose, &world, camera, may_cut_head) {
                     Ok(p) => p,
                     Err(r) => {
                         reason = r;
@@ -1202,9 +1263,16 @@ impl Generator {
             Some(p) => self.finish(p, drawn, frame)?,
             None => self.label(drawn, frame)?,
         };
+        let outside = record
+            .meta
+            .people
+            .iter()
+            .map(|p| std::array::from_fn(|k| p.keypoints[k].visibility == 0))
+            .collect();
         Ok(Encoded {
             sample: record.encode()?,
             rejections,
+            outside,
         })
     }
 
@@ -1346,18 +1414,24 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     );
     std::fs::create_dir_all(&options.out)
         .with_context(|| format!("cannot create output folder {}", options.out.display()))?;
-    let config_json = serde_json::to_value(cfg)?;
+    let mut config_json = serde_json::to_value(cfg)?;
     if options.out.join("manifest.json").exists() {
         let existing = dihgen_format::manifest::Manifest::read(&options.out)?;
-        // Compared as parsed configs: JSON float text need not round-trip bit for bit.
+        // Compared as parsed configs: JSON float text need not round-trip bit for bit. Only
+        // settings that change a sample's bytes must agree: the images per GPU submission
+        // (`batch`) may differ, and the manifest keeps the configuration it records.
         let old = serde_json::from_value::<RenderConfig>(existing.config).ok();
+        let output_of = |c: &RenderConfig| RenderConfig {
+            batch: 0,
+            ..c.clone()
+        };
         if let Some(old) = old.as_ref().filter(|o| o.renderer != cfg.renderer) {
             let other = RenderConfig {
                 renderer: cfg.renderer,
                 ..old.clone()
             };
             anyhow::ensure!(
-                other != *cfg,
+                output_of(&other) != output_of(cfg),
                 "{} was rendered with --renderer {}, and this run would use {} ({}); the two \
                  renderers' depth differs in the last bits, so resume with --renderer {}",
                 options.out.display(),
@@ -1367,13 +1441,17 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
                 old.renderer.as_str()
             );
         }
-        let same = old.is_some_and(|c| c == *cfg);
-        anyhow::ensure!(
-            same,
-            "{} holds a dataset made with a different configuration (see its manifest.json); \
-             choose another --out, or render with the same settings to resume or extend it",
-            options.out.display()
-        );
+        let Some(old) = old.filter(|c| output_of(c) == output_of(cfg)) else {
+            anyhow::bail!(
+                "{} holds a dataset made with a different configuration (see its manifest.json); \
+                 choose another --out, or render with the same settings to resume or extend it",
+                options.out.display()
+            );
+        };
+        config_json = serde_json::to_value(RenderConfig {
+            batch: old.batch,
+            ..cfg.clone()
+        })?;
     }
     let start = Instant::now();
     let mine: Vec<u64> = (0..cfg.shard_total())
@@ -1404,7 +1482,12 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
     let mut stages = StageTimes::default();
     let mut rejected = BTreeMap::new();
     for &s in &todo {
-        let (shard_rejected, t) = write_shard(generator, &mut renderer, &options.out, s, &bar)?;
+        let takeover = match options.resume {
+            true => Takeover::Stale,
+            false => Takeover::Never,
+        };
+        let (shard_rejected, t) =
+            write_shard(generator, &mut renderer, &options.out, s, takeover, &bar)?;
         for (reason, n) in shard_rejected {
             *rejected.entry(reason).or_insert(0) += n;
         }
@@ -1470,16 +1553,20 @@ fn write_shard(
     renderer: &mut Raster,
     out: &Path,
     shard: u64,
+    takeover: Takeover,
     bar: &indicatif::ProgressBar,
 ) -> Result<(BTreeMap<String, u64>, StageTimes)> {
     let cfg = generator.config();
     let indices: Vec<u64> = shard_range(cfg, shard).collect();
-    let mut writer = ShardWriter::create(out, &cfg.name, shard)?;
+    let mut writer = ShardWriter::create_with(out, &cfg.name, shard, takeover)?;
     let mut times = StageTimes::default();
     let (tx, rx) = std::sync::mpsc::sync_channel::<(Vec<Drawn>, Vec<dihgen_render::Frame>)>(1);
-    let consumer = |rx: std::sync::mpsc::Receiver<(Vec<Drawn>, Vec<dihgen_render::Frame>)>| -> Result<(ShardWriter, Duration, Duration, BTreeMap<String, u64>)> {
+    let consumer = |rx: std::sync::mpsc::Receiver<(Vec<Drawn>, Vec<dihgen_render::Frame>)>| -> Result<(ShardWriter, Duration, Duration, ShardCounts)> {
         let (mut enc_t, mut write_t) = (Duration::ZERO, Duration::ZERO);
-        let mut rejected = BTreeMap::new();
+        let mut counts = ShardCounts {
+            rendered: indices.len() as u64,
+            ..Default::default()
+        };
         for (drawn, frames) in rx {
             let t0 = Instant::now();
             let encoded: Vec<Encoded> = drawn
@@ -1490,7 +1577,13 @@ fn write_shard(
             let t1 = Instant::now();
             for e in encoded {
                 for r in &e.rejections {
-                    *rejected.entry(r.to_string()).or_insert(0) += 1;
+                    *counts.rejected.entry(r.to_string()).or_insert(0) += 1;
+                }
+                counts.people += e.outside.len() as u64;
+                for person in &e.outside {
+                    for (name, _) in KEYPOINTS.iter().zip(person).filter(|(_, out)| **out) {
+                        *counts.outside_image.entry(name.to_string()).or_insert(0) += 1;
+                    }
                 }
                 writer.add_encoded(&e.sample)?;
                 bar.inc(1);
@@ -1498,9 +1591,9 @@ fn write_shard(
             enc_t += t1 - t0;
             write_t += t1.elapsed();
         }
-        Ok((writer, enc_t, write_t, rejected))
+        Ok((writer, enc_t, write_t, counts))
     };
-    let (writer, rejected) = std::thread::scope(|scope| -> Result<_> {
+    let (writer, counts) = std::thread::scope(|scope| -> Result<_> {
         let handle = scope.spawn(move || consumer(rx));
         // One batch stays in flight on the GPU while the CPU draws and skins the next one.
         let mut produce = || -> Result<()> {
@@ -1543,19 +1636,15 @@ fn write_shard(
             .join()
             .map_err(|_| anyhow::anyhow!("the shard writer thread panicked"))?;
         produced?;
-        let (writer, enc_t, write_t, rejected) = consumed?;
+        let (writer, enc_t, write_t, counts) = consumed?;
         times.label_encode += enc_t;
         times.write += write_t;
-        Ok((writer, rejected))
+        Ok((writer, counts))
     })?;
     let t = Instant::now();
-    let counts = ShardCounts {
-        rendered: indices.len() as u64,
-        rejected: rejected.clone(),
-    };
     writer.finish(&counts)?;
     times.write += t.elapsed();
-    Ok((rejected, times))
+    Ok((counts.rejected, times))
 }
 
 /// Drops the labels of people hidden entirely behind others (no pixel in the image) and
@@ -1613,7 +1702,10 @@ mod tests {
             spot(5.0),
             Vec3::new(9.0, 0.2, 2.5),
         ];
-        assert_eq!(standing_spots(&spots, &k, &floor), [spot(2.2), spot(5.0)]);
+        assert_eq!(
+            standing_spots(&spots, &k, &floor, STANDING_PROBE),
+            [spot(2.2), spot(5.0)]
+        );
     }
 
     #[test]

@@ -19,6 +19,7 @@ fn write_shard(dir: &Path, name: &str, index: u64, samples: std::ops::Range<u64>
     let counts = ShardCounts {
         rendered: samples.end - samples.start + 2,
         rejected: [("too_small".to_string(), 2)].into_iter().collect(),
+        ..Default::default()
     };
     w.finish(&counts).unwrap()
 }
@@ -151,18 +152,95 @@ fn unfinished_writer_leaves_no_final_file() {
         let mut w = ShardWriter::create(dir.path(), "x", 0).unwrap();
         w.add(&dihgen_testkit::synthetic::record(SEED, 0, false))
             .unwrap();
+        let names = names_in(dir.path());
         assert!(
-            dir.path().join("x-000000.tar.tmp").exists(),
-            "writes go to the temp name"
+            names.iter().any(|n| n.starts_with("x-000000.tar.tmp.")),
+            "writes go to this process's temporary name: {names:?}"
         );
+        assert!(names.contains(&"x-000000.claim".to_string()), "{names:?}");
         assert!(!dir.path().join("x-000000.tar").exists());
     }
-    let left: Vec<_> = fs::read_dir(dir.path())
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
+    let left = names_in(dir.path());
     assert!(left.is_empty(), "dropped writer left {left:?}");
     assert!(!shard_is_complete(dir.path(), "x", 0).unwrap());
+}
+
+fn names_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_second_writer_of_a_claimed_shard_is_refused_and_the_first_writes_a_matching_shard() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut first = ShardWriter::create(dir.path(), "x", 0).unwrap();
+    first
+        .add(&dihgen_testkit::synthetic::record(SEED, 0, false))
+        .unwrap();
+    for takeover in [Takeover::Never, Takeover::Stale] {
+        let err = format!(
+            "{:#}",
+            ShardWriter::create_with(dir.path(), "x", 0, takeover)
+                .err()
+                .expect("the shard is claimed")
+        );
+        assert!(
+            err.contains("x-000000.tar is being written by process")
+                && err.contains(&std::process::id().to_string())
+                && err.contains("x-000000.claim"),
+            "{err}"
+        );
+    }
+    // Other shards of the folder are free.
+    drop(ShardWriter::create(dir.path(), "x", 1).unwrap());
+    first.finish(&ShardCounts::default()).unwrap();
+    assert!(shard_is_complete(dir.path(), "x", 0).unwrap());
+    assert_eq!(names_in(dir.path()), ["x-000000.json", "x-000000.tar"]);
+    // Finished, the shard can be written again.
+    drop(ShardWriter::create(dir.path(), "x", 0).unwrap());
+}
+
+#[test]
+fn a_stale_claim_is_taken_over_only_when_resuming() {
+    let dir = tempfile::tempdir().unwrap();
+    let gone = Owner {
+        pid: 4_194_303,
+        ..Owner::me()
+    };
+    assert!(!Path::new("/proc/4194303").exists());
+    fs::write(
+        dir.path().join("x-000000.claim"),
+        serde_json::to_vec(&gone).unwrap(),
+    )
+    .unwrap();
+    let leftover = format!(
+        "x-000000.tar.tmp.{}-4194303",
+        Owner::me()
+            .host
+            .replace(|c: char| !c.is_ascii_alphanumeric(), "_")
+    );
+    fs::write(dir.path().join(&leftover), b"partial").unwrap();
+    let err = format!(
+        "{:#}",
+        ShardWriter::create(dir.path(), "x", 0)
+            .err()
+            .expect("a stale claim stops a fresh writer")
+    );
+    assert!(
+        err.contains("process 4194303") && err.contains("--resume"),
+        "{err}"
+    );
+    let w = ShardWriter::create_with(dir.path(), "x", 0, Takeover::Stale).unwrap();
+    assert!(
+        !dir.path().join(&leftover).exists(),
+        "the old writer's file is removed"
+    );
+    drop(w);
+    assert!(names_in(dir.path()).is_empty());
 }
 
 #[test]
@@ -454,6 +532,7 @@ fn dataset_and_manifest() {
         let counts = ShardCounts {
             rendered: range.end - range.start + 1,
             rejected: [("too_small".to_string(), 1)].into_iter().collect(),
+            ..Default::default()
         };
         w.finish(&counts).unwrap();
     }

@@ -304,7 +304,6 @@ fn unknown_skeleton_error_lists_unmapped_joints_and_mapping_files_fix_it() {
     let from_toml = JointMap::load(&tp).unwrap();
     assert_eq!(from_toml, JointMap::load(&jp).unwrap());
     let rt = Retarget::new_mapped(Arc::new(bvh.clone()), &c.skeleton, Some(&from_toml)).unwrap();
-    assert_eq!(rt.namings().0, Naming::Custom);
     assert_eq!(matched_names(&rt, &c).len(), 22);
 
     // A mapping to a joint dihgen does not have is named with its file.
@@ -317,6 +316,86 @@ fn unknown_skeleton_error_lists_unmapped_joints_and_mapping_files_fix_it() {
     let bad = dir.path().join("map.yaml");
     std::fs::write(&bad, "").unwrap();
     assert!(format!("{:#}", JointMap::load(&bad).unwrap_err()).contains(".toml or .json"));
+}
+
+/// The shared CMU clip 01_01 (cgspeed naming) with the upper arms, forearms and upper spine
+/// renamed: what a partly unknown real skeleton looks like.
+fn renamed_01_01(assets: &std::path::Path) -> (Bvh, Bvh) {
+    let text = std::fs::read_to_string(assets.join("mocap/cmu/01_01.bvh")).unwrap();
+    let mut renamed = text.clone();
+    for (from, to) in RENAMED {
+        let (a, b) = (format!("JOINT {from}\n"), format!("JOINT {to}\n"));
+        assert!(renamed.contains(&a), "{from} not in 01_01.bvh");
+        renamed = renamed.replace(&a, &b);
+    }
+    (
+        Bvh::parse(&text, "01_01.bvh").unwrap(),
+        Bvh::parse(&renamed, "renamed.bvh").unwrap(),
+    )
+}
+
+const RENAMED: [(&str, &str); 5] = [
+    ("LeftArm", "L_UpperArm"),
+    ("LeftForeArm", "L_LowerArm"),
+    ("RightArm", "R_UpperArm"),
+    ("RightForeArm", "R_LowerArm"),
+    ("Spine1", "Chest_Upper"),
+];
+
+#[test]
+fn a_partly_unknown_skeleton_is_refused_naming_its_unmapped_joints() {
+    let Some(assets) = dihgen_testkit::assets() else {
+        return;
+    };
+    let c = character();
+    let (_, renamed) = renamed_01_01(&assets);
+    let err = format!("{:#}", Retarget::new(&renamed, &c.skeleton).unwrap_err());
+    for (canonical, name) in RENAMED {
+        assert!(
+            err.contains(canonical) && err.contains(name),
+            "{canonical} / {name} not named: {err}"
+        );
+    }
+    assert!(err.contains("--mocap-mapping"), "{err}");
+}
+
+#[test]
+fn a_mapping_file_adds_to_the_built_in_names() {
+    let Some(assets) = dihgen_testkit::assets() else {
+        return;
+    };
+    let c = character();
+    let (original, renamed) = renamed_01_01(&assets);
+    // Only the five renamed joints are listed; the other 26 keep their cgspeed names.
+    let map = JointMap {
+        joints: RENAMED
+            .iter()
+            .map(|(canonical, name)| (name.to_string(), canonical.to_string()))
+            .collect(),
+    };
+    let mapped = Retarget::new_mapped(Arc::new(renamed), &c.skeleton, Some(&map)).unwrap();
+    let plain = Retarget::new(&original, &c.skeleton).unwrap();
+    assert_eq!(mapped.matched(), plain.matched());
+    for frame in [0, 400, 2000] {
+        let a = dihgen_synth::skin::joint_positions(&mapped.pose(frame));
+        let b = dihgen_synth::skin::joint_positions(&plain.pose(frame));
+        for (p, q) in a.iter().zip(&b) {
+            assert!(p.distance(*q) < 1e-5, "frame {frame}: {p} vs {q}");
+        }
+    }
+    // An entry also overrides a built-in name: swapping the hands' names swaps them back.
+    let swapped = Retarget::new_mapped(
+        Arc::new(original.clone()),
+        &c.skeleton,
+        Some(&JointMap {
+            joints: [("LeftHand", "RightHand"), ("RightHand", "LeftHand")]
+                .iter()
+                .map(|(a, b)| (a.to_string(), b.to_string()))
+                .collect(),
+        }),
+    )
+    .unwrap();
+    assert_ne!(swapped.matched(), plain.matched());
 }
 
 #[test]
