@@ -25,11 +25,18 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 3)]
         runs: usize,
     },
-    /// Start-up time of `dihgen view` on a synthetic index: load + first gallery page.
+    /// Start-up time of `dihgen view` on a synthetic index: load + first gallery page; with
+    /// --slow-clients, the latency of normal requests while slow clients hold connections.
     View {
         /// Samples in the synthetic index.
         #[arg(long, default_value_t = 200_000)]
         samples: usize,
+        /// Clients that send a byte every 4 s and never finish their request head.
+        #[arg(long)]
+        slow_clients: Option<usize>,
+        /// Sequential normal requests timed with --slow-clients.
+        #[arg(long, default_value_t = 300, requires = "slow_clients")]
+        requests: usize,
     },
     /// Milliseconds per sample of compositing + sensor noise + augmentation (no PNG decode) on
     /// one thread, on rendered bodies over real depth backgrounds.
@@ -128,9 +135,16 @@ pub fn run(command: BenchCommand) -> Result<()> {
             if config.count == RenderConfig::default().count {
                 config.count = 500;
             }
-            print!("{}", bench::render(config, runs)?);
+            say_raw!("{}", bench::render(config, runs)?);
         }
-        BenchCommand::View { samples } => print!("{}", dihgen_view::bench(samples)?),
+        BenchCommand::View {
+            samples,
+            slow_clients,
+            requests,
+        } => match slow_clients {
+            Some(n) => say_raw!("{}", dihgen_view::bench_slow_clients(samples, n, requests)?),
+            None => say_raw!("{}", dihgen_view::bench(samples)?),
+        },
         BenchCommand::Composite {
             backgrounds,
             data,
@@ -167,7 +181,7 @@ pub fn run(command: BenchCommand) -> Result<()> {
                 },
                 seed,
             };
-            print!("{}", bench::composite(&options)?);
+            say_raw!("{}", bench::composite(&options)?);
         }
         BenchCommand::Inpaint {
             backgrounds,
@@ -183,7 +197,7 @@ pub fn run(command: BenchCommand) -> Result<()> {
                 fraction,
                 runs,
             )?;
-            print!("{report}");
+            say_raw!("{report}");
         }
         BenchCommand::Train { settings, timed } => train(settings, timed)?,
         BenchCommand::Loader {
@@ -216,7 +230,7 @@ fn loader(a: TrainArgs, backgrounds: Option<PathBuf>, batches: u64) -> Result<()
         c.validate()?;
         let r = dihgen_data::loader::bench(&c.data, &c.pipeline, &c.loader(), batches)?;
         let per = |t: f64| 1e3 * t / r.stages.samples as f64;
-        println!(
+        say!(
             "{what}: {:.0} samples/s with {} threads ({:.0} % composited; batch {}, {}×{}); \
              one thread per sample: read {:.3} ms, decode {:.3} ms, data path {:.3} ms, \
              input {:.3} ms, maps {:.3} ms",
@@ -241,7 +255,7 @@ fn train(a: TrainArgs, timed: u64) -> Result<()> {
     let with_loader = a.data.is_some();
     let c = a.config()?;
     let r = dihgen_train::train::bench_train(&c, timed, with_loader)?;
-    println!(
+    say!(
         "{:?}-{}S w={} batch {} at {}×{} on {}: {:.3} s/iteration, {:.3} iterations/s",
         c.arch,
         c.stages,
@@ -254,7 +268,7 @@ fn train(a: TrainArgs, timed: u64) -> Result<()> {
         r.iterations_per_s
     );
     if let Some(s) = r.loader_samples_per_s {
-        println!("loader: {s:.1} samples/s with {} threads", c.loader_threads);
+        say!("loader: {s:.1} samples/s with {} threads", c.loader_threads);
     }
     Ok(())
 }
@@ -271,7 +285,7 @@ fn fps(arch: &str, stages: usize, width: i64, device: &str, a: &FpsArgs) -> Resu
         Arch::Rpm => format!(" w={width}"),
         Arch::Cpm => String::new(),
     };
-    println!(
+    say!(
         "{name}{w} ({params} parameters) at {}×{}, batch 1, {} frames after {} warm-up: \
          median {:.2} ms ({:.3} FPS), mean {:.2} ms, min {:.2} ms, max {:.2} ms on {}",
         r.width,

@@ -18,8 +18,8 @@ pub struct ViewArgs {
     /// Port; 0 picks a free one.
     #[arg(long, default_value_t = 8080)]
     port: u16,
-    /// HTTP worker threads.
-    #[arg(long, default_value_t = 4)]
+    /// Requests handled at once, 1..=64 (slow clients wait on their own threads, not these).
+    #[arg(long, default_value_t = dihgen_view::DEFAULT_WORKERS)]
     workers: usize,
 }
 

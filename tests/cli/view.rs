@@ -5,7 +5,9 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
-use std::time::Duration;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
@@ -60,15 +62,21 @@ impl Server {
 
     /// Sends a raw request target (not normalised in any way) and returns status and body.
     fn get(&self, target: &str) -> (u16, Vec<u8>) {
+        self.get_within(target, Duration::from_secs(60))
+    }
+
+    /// As [`get`](Self::get), failing when no answer comes within `timeout`.
+    fn get_within(&self, target: &str, timeout: Duration) -> (u16, Vec<u8>) {
         let mut s = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
-        s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+        s.set_read_timeout(Some(timeout)).unwrap();
         write!(
             s,
             "GET {target} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
         )
         .unwrap();
         let mut raw = Vec::new();
-        s.read_to_end(&mut raw).unwrap();
+        s.read_to_end(&mut raw)
+            .unwrap_or_else(|e| panic!("{target}: no answer within {timeout:?}: {e}"));
         let split = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
         let head = String::from_utf8_lossy(&raw[..split]).to_string();
         let status = head.split(' ').nth(1).unwrap().parse().unwrap();
@@ -302,6 +310,254 @@ fn server_answers_the_api_and_confines_files() {
     assert!(log.contains("loaded the index of 6 samples"), "{log}");
 }
 
+/// Connections that each sent part of a request head and add one byte every 4 s (never ending
+/// it) until dropped.
+struct SlowClients {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl SlowClients {
+    fn connect(port: u16, n: usize) -> SlowClients {
+        let mut conns: Vec<TcpStream> = (0..n)
+            .map(|_| {
+                let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+                s.write_all(b"GET /api/info HTTP/1.1\r\nX-Slow: ").unwrap();
+                s
+            })
+            .collect();
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            while !flag.load(Ordering::SeqCst) {
+                for s in &mut conns {
+                    let _ = s.write_all(b"a");
+                }
+                let t = Instant::now();
+                while t.elapsed() < Duration::from_secs(4) && !flag.load(Ordering::SeqCst) {
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            }
+        });
+        SlowClients {
+            stop,
+            thread: Some(thread),
+        }
+    }
+}
+
+impl Drop for SlowClients {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        let _ = self.thread.take().unwrap().join();
+    }
+}
+
+#[test]
+fn slow_and_oversized_requests_do_not_stall_the_viewer() {
+    let data = crate::render_dataset(2, 77);
+    let tmp = tempfile::tempdir().unwrap();
+    let server = Server::start(data.path(), None, tmp.path());
+    let slow = SlowClients::connect(server.port, 16);
+    std::thread::sleep(Duration::from_millis(200));
+    // With 16 connections slower than the 4 workers, normal requests are still answered
+    // (generous bound: a loaded machine must not make this flaky).
+    for i in 0..20 {
+        let target = ["/api/info", "/api/samples?offset=0&limit=48"][i % 2];
+        let t = Instant::now();
+        let (status, body) = server.get_within(target, Duration::from_secs(10));
+        assert_eq!(status, 200, "{target}: {}", String::from_utf8_lossy(&body));
+        assert!(
+            t.elapsed() < Duration::from_secs(2),
+            "{target}: {:?}",
+            t.elapsed()
+        );
+    }
+    // A 1 MiB request line without a newline is refused as soon as it passes the head limit,
+    // not read whole nor waited on.
+    let mut s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut writer = s.try_clone().unwrap();
+    let t = Instant::now();
+    let feed = std::thread::spawn(move || {
+        let _ = writer.write_all(b"GET /");
+        let _ = writer.write_all(&vec![b'a'; 1 << 20]);
+    });
+    let mut reply = Vec::new();
+    let _ = s.read_to_end(&mut reply);
+    let took = t.elapsed();
+    let reply = String::from_utf8_lossy(&reply);
+    assert!(reply.starts_with("HTTP/1.1 431 "), "{reply}");
+    assert!(took < Duration::from_secs(3), "431 after {took:?}");
+    feed.join().unwrap();
+    drop(slow);
+    assert_eq!(server.json("/api/info")["samples"], 2);
+}
+
+#[test]
+fn too_many_workers_are_refused_before_serving() {
+    let data = tempfile::tempdir().unwrap();
+    for workers in ["0", "65", "100000"] {
+        let out = crate::dihgen()
+            .arg("view")
+            .arg(data.path())
+            .args(["--port", "0", "--workers", workers])
+            .output()
+            .unwrap();
+        let (stdout, stderr) = (
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr),
+        );
+        assert!(!out.status.success(), "{stdout}");
+        assert!(!stdout.contains("serving on"), "{stdout}");
+        assert!(
+            stderr.contains(&format!("--workers {workers} is out of range"))
+                && stderr.contains("1..=64"),
+            "{stderr}"
+        );
+    }
+}
+
+/// Overwrites the start of the depth PNG of sample `key` in the dataset's shards (in place:
+/// the shard keeps its size and tar structure, the PNG no longer decodes).
+fn corrupt_depth_png(data: &Path, key: &str) {
+    let name = format!("{key}.depth.png");
+    for entry in std::fs::read_dir(data).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "tar") {
+            continue;
+        }
+        let mut bytes = std::fs::read(&path).unwrap();
+        // A tar header block starts with the member name; its data follows in the next block.
+        let Some(header) = (0..bytes.len())
+            .step_by(512)
+            .find(|&at| bytes[at..].starts_with(name.as_bytes()) && bytes[at + name.len()] == 0)
+        else {
+            continue;
+        };
+        let png = header + 512;
+        assert_eq!(&bytes[png..png + 4], b"\x89PNG");
+        bytes[png + 8..png + 33].fill(0xab);
+        std::fs::write(&path, bytes).unwrap();
+        return;
+    }
+    panic!("no member {name} in {}", data.display());
+}
+
+#[test]
+fn a_corrupt_png_is_served_as_a_broken_sample() {
+    let data = crate::render_dataset(3, 79);
+    let metas = metas(data.path());
+    corrupt_depth_png(data.path(), &metas[1].key);
+    let tmp = tempfile::tempdir().unwrap();
+    let server = Server::start(data.path(), None, tmp.path());
+    let log = std::fs::read_to_string(&server.stderr).unwrap();
+    assert!(log.contains("1 of 3 samples are broken"), "{log}");
+    assert!(
+        log.contains(&format!("{}.depth.png", metas[1].key)),
+        "{log}"
+    );
+    let page = server.json("/api/samples");
+    let broken: Vec<&Value> = page["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| &i["broken"])
+        .collect();
+    assert_eq!(broken, [false, true, false]);
+    let (status, body) = server.get("/img/1.png");
+    let body = String::from_utf8_lossy(&body);
+    assert_eq!(status, 500, "{body}");
+    assert!(
+        body.contains(&format!(
+            "sample 1 ({}) was indexed as broken",
+            metas[1].key
+        )),
+        "{body}"
+    );
+    assert_eq!(server.get("/img/2.png").0, 200);
+    assert_eq!(server.json("/api/sample/1")["summary"]["broken"], true);
+    // The cached index keeps the flag.
+    drop(server);
+    let again = Server::start(data.path(), None, tmp.path());
+    assert_eq!(
+        again.json("/api/samples?limit=2")["items"][1]["broken"],
+        true
+    );
+    let log = std::fs::read_to_string(&again.stderr).unwrap();
+    assert!(log.contains("loaded the index of 3 samples"), "{log}");
+    assert!(log.contains("1 of 3 samples are broken"), "{log}");
+}
+
+#[test]
+fn browser_marks_broken_samples() {
+    let (chrome, driver) = match crate::webdriver::browser() {
+        Ok(b) => b,
+        Err(why) if dihgen_testkit::required() => {
+            panic!("{why} (DIHGEN_REQUIRE_TEST_ASSETS=1; scripts/setup.sh --test installs it)")
+        }
+        Err(why) => {
+            eprintln!("skipped: {why}");
+            return;
+        }
+    };
+    let data = crate::render_dataset(3, 81);
+    let metas = metas(data.path());
+    corrupt_depth_png(data.path(), &metas[1].key);
+    let tmp = tempfile::tempdir().unwrap();
+    let server = Server::start(data.path(), None, tmp.path());
+    let d = crate::webdriver::Driver::start(&chrome, &driver);
+    let long = Duration::from_secs(60);
+    let ready = |hash: &str| format!("return document.body.dataset.ready === {hash:?};");
+
+    // The gallery marks the broken sample with a badge and requests no image for it.
+    d.goto(&server.url());
+    d.wait("the gallery", &ready("#/gallery"), long);
+    assert_eq!(d.find_all(".thumb").len(), 3);
+    let broken = d.find_all(".thumb.broken");
+    assert_eq!(broken.len(), 1);
+    assert_eq!(d.attr(&broken[0], "data-id").as_deref(), Some("1"));
+    assert_eq!(d.find_all(".thumb.broken img").len(), 0);
+    assert_eq!(d.text(&d.find(".thumb.broken .badge")), "broken");
+    d.wait(
+        "the other thumbnails",
+        "const i = [...document.querySelectorAll('#grid img')]; \
+         return i.length === 2 && i.every(i => i.complete && i.naturalWidth > 0);",
+        long,
+    );
+    std::fs::write(artifacts().join("view-broken.png"), d.screenshot()).unwrap();
+
+    // Its sample page shows the server's reason instead of an image.
+    d.click(&broken[0]);
+    d.wait("sample 1", &ready("#/sample/1"), long);
+    let note = format!("sample 1 ({}) was indexed as broken", metas[1].key);
+    d.wait(
+        "the reason",
+        &format!(
+            "const n = document.getElementById('sample-broken'); \
+             return !n.hidden && n.textContent.includes({note:?});"
+        ),
+        long,
+    );
+    assert_eq!(
+        d.script(
+            "return document.getElementById('sample-img').hidden;",
+            json!([])
+        ),
+        json!(true)
+    );
+    // The next sample renders again.
+    d.click(&d.find("#next"));
+    d.wait("sample 2", &ready("#/sample/2"), long);
+    d.wait(
+        "its image",
+        "const i = document.getElementById('sample-img'); \
+         return !i.hidden && i.complete && i.naturalWidth > 0 && \
+         document.getElementById('sample-broken').hidden;",
+        long,
+    );
+}
+
 #[test]
 fn bench_view_prints_the_open_time() {
     let out = crate::dihgen()
@@ -316,6 +572,23 @@ fn bench_view_prints_the_open_time() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.starts_with("view: 3000 samples, index ") && text.contains(" = open "),
+        "{text}"
+    );
+    let out = crate::dihgen()
+        .args(["bench", "view", "--samples", "3000"])
+        .args(["--slow-clients", "8", "--requests", "20"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.starts_with("view: 3000 samples, 4 workers, 8 slow clients: 20 requests, p50 ")
+            && text.contains(" ms, p99 ")
+            && !text.contains("timed out"),
         "{text}"
     );
 }

@@ -1,9 +1,10 @@
 //! dihgen's on-disk formats: image [`codec`]s, [`atomic`] writes, the WebDataset [`shard`]s with
 //! their sidecars, the dataset [`manifest`], the one reader of shard files and
-//! dataset [`index`], and the sidecars of [`background`] frames.
+//! dataset [`index`], and the sidecars of [`background`] frames and motion [`clip`]s.
 
 pub mod atomic;
 pub mod background;
+pub mod clip;
 pub mod codec;
 pub mod index;
 pub mod manifest;

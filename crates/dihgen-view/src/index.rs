@@ -6,6 +6,10 @@
 //! its entries, then the entries in a fixed binary layout (see [`Index::encode`]), so that
 //! 200,000 entries load in a fraction of a second.
 //!
+//! A sample whose depth or mask PNG does not decode, or whose two sizes differ, is indexed as
+//! broken: its labels are kept (filters and the dashboard count it), it has no depth figures,
+//! and it is not rendered.
+//!
 //! Per-person figures: `height_px` is the height of the person's mask bounding box; `distance`
 //! is the distance in meters from the camera centre to the mid-hip point; `azimuth` is the
 //! horizontal angle in degrees of the camera as seen from the body (0 = in front, +90 = on the
@@ -27,7 +31,8 @@ use dihgen_types::label::KEYPOINTS;
 use dihgen_types::sample::SampleMeta;
 
 /// Version of the cached index layout; a different version rebuilds the cache.
-pub(crate) const INDEX_SCHEMA: u32 = 1;
+/// 2: the per-entry depth byte became flags (has depth, broken).
+pub(crate) const INDEX_SCHEMA: u32 = 2;
 
 /// Folder of the viewer's cache inside a dataset directory.
 pub(crate) const CACHE_DIR: &str = ".dihgen-view";
@@ -80,6 +85,9 @@ pub struct Entry {
     /// Minimum, median and maximum depth of the person pixels, meters; absent without any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depth_m: Option<[f32; 3]>,
+    /// Whether the depth or mask PNG does not decode or their sizes differ.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub broken: bool,
 }
 
 impl Entry {
@@ -124,6 +132,10 @@ pub struct Index {
 }
 
 const MAGIC: &[u8; 8] = b"DIHVIDX1";
+
+/// Bits of an entry's flags byte in the cache file.
+const FLAG_DEPTH: u8 = 1;
+const FLAG_BROKEN: u8 = 2;
 
 /// Bounds-checked little-endian reader over the cache bytes.
 struct Reader<'a> {
@@ -180,6 +192,8 @@ struct Raw {
     fold: Option<String>,
     /// Character and clip of each person.
     names: Vec<(String, String)>,
+    /// Why the sample is broken (see [`Entry::broken`]).
+    broken: Option<String>,
 }
 
 /// SHA-256 of the dataset's manifest file, hex.
@@ -211,14 +225,13 @@ fn median_range(mut values: Vec<u16>) -> Option<[f32; 3]> {
     ])
 }
 
-/// One sample's compact entry and the body poses of its people (for the clip statistics), from
-/// its labels and its decoded depth and mask.
-fn read_sample(s: Scanned) -> Result<(Raw, Vec<BodyPose>)> {
-    let (path, key, meta) = (s.path, &s.members.key, &s.meta);
-    let (depth, mask) = (s.members.depth_png, s.members.mask_png);
-    let d = decode_depth_png(s.member(depth))
+/// Depths in millimetres of the pixels that are both valid and on a person, from a sample's
+/// depth and mask PNGs; the error names the shard and member that does not decode.
+fn person_depths(s: &Scanned) -> Result<Vec<u16>> {
+    let (path, key) = (s.path, &s.members.key);
+    let d = decode_depth_png(s.member(s.members.depth_png))
         .with_context(|| format!("{}: member {key}.depth.png", path.display()))?;
-    let m = decode_mask_png(s.member(mask))
+    let m = decode_mask_png(s.member(s.members.mask_png))
         .with_context(|| format!("{}: member {key}.mask.png", path.display()))?;
     ensure!(
         (d.width, d.height) == (m.width, m.height),
@@ -229,13 +242,23 @@ fn read_sample(s: Scanned) -> Result<(Raw, Vec<BodyPose>)> {
         m.width,
         m.height
     );
-    let person_depth: Vec<u16> = d
-        .data
+    Ok(d.data
         .iter()
         .zip(&m.data)
         .filter(|(&z, &id)| z != 0 && id != 0)
         .map(|(&z, _)| z)
-        .collect();
+        .collect())
+}
+
+/// One sample's compact entry and the body poses of its people (for the clip statistics), from
+/// its labels and its decoded depth and mask (broken when those do not decode).
+fn read_sample(s: Scanned) -> Result<(Raw, Vec<BodyPose>)> {
+    let (depth, mask) = (s.members.depth_png, s.members.mask_png);
+    let (person_depth, broken) = match person_depths(&s) {
+        Ok(d) => (d, None),
+        Err(e) => (Vec::new(), Some(format!("{e:#}"))),
+    };
+    let meta = &s.meta;
     let raw = Raw {
         entry: Entry {
             key: meta.key.clone(),
@@ -249,6 +272,7 @@ fn read_sample(s: Scanned) -> Result<(Raw, Vec<BodyPose>)> {
             people: meta.people.iter().map(|p| person_entry(meta, p)).collect(),
             camera_height: meta.camera_position[1],
             depth_m: median_range(person_depth),
+            broken: broken.is_some(),
         },
         fold: meta.fold.map(|f| f.to_string()),
         names: meta
@@ -256,6 +280,7 @@ fn read_sample(s: Scanned) -> Result<(Raw, Vec<BodyPose>)> {
             .iter()
             .map(|p| (p.character.clone(), p.clip.clone()))
             .collect(),
+        broken,
     };
     let poses = meta.people.iter().map(BodyPose::of).collect();
     Ok((raw, poses))
@@ -394,6 +419,11 @@ impl PoseAcc {
 impl Index {
     /// Builds the index of an opened dataset by reading every shard once.
     pub fn build(dataset: &Dataset) -> Result<Index> {
+        Ok(Index::build_reporting(dataset)?.0)
+    }
+
+    /// As [`build`](Self::build), with why each broken sample is broken, in dataset order.
+    fn build_reporting(dataset: &Dataset) -> Result<(Index, Vec<String>)> {
         let dir = dataset.dir();
         let shards: Vec<String> = dataset.shards().iter().map(|s| s.file.clone()).collect();
         let scanned = SampleIndex::build(dataset, |s| read_sample(s).map(Some))?;
@@ -419,8 +449,10 @@ impl Index {
             .map(|c| poses.remove(c).unwrap_or_default())
             .collect();
         let mut entries = Vec::with_capacity(scanned.len());
+        let mut broken = Vec::new();
         for sample in scanned.samples() {
             let r = &sample.value.0;
+            broken.extend(r.broken.clone());
             let mut e = r.entry.clone();
             e.fold = r.fold.as_ref().map(|f| fold_ids[f]);
             for (p, (c, k)) in e.people.iter_mut().zip(&r.names) {
@@ -429,7 +461,7 @@ impl Index {
             }
             entries.push(e);
         }
-        Ok(Index {
+        let index = Index {
             schema: INDEX_SCHEMA,
             manifest_sha256: manifest_hash(dir)?,
             name: dataset.manifest().name.clone(),
@@ -439,7 +471,13 @@ impl Index {
             clips,
             clip_stats: acc.iter().map(PoseAcc::stats).collect(),
             entries,
-        })
+        };
+        Ok((index, broken))
+    }
+
+    /// Number of broken samples (see [`Entry::broken`]).
+    pub fn broken(&self) -> usize {
+        self.entries.iter().filter(|e| e.broken).count()
     }
 
     /// Loads the cached index of `dir` when it matches the manifest, else builds and caches it
@@ -464,7 +502,17 @@ impl Index {
             dir.display(),
             path.display()
         );
-        let index = Index::build(&dataset)?;
+        let (index, broken) = Index::build_reporting(&dataset)?;
+        const SHOWN: usize = 5;
+        for why in broken.iter().take(SHOWN) {
+            eprintln!("warning: indexed as broken: {why}");
+        }
+        if broken.len() > SHOWN {
+            eprintln!(
+                "warning: {} more samples indexed as broken",
+                broken.len() - SHOWN
+            );
+        }
         if let Err(e) = index.save(&path) {
             // A read-only dataset still opens; it is just indexed again next time.
             eprintln!("warning: could not cache the index: {e:#}");
@@ -534,7 +582,8 @@ impl Index {
 
     /// The cache file bytes: magic, header JSON (everything but the entries), then per entry:
     /// key (u16 length + bytes), shard u32, json/depth/mask spans 6×u64, width u32, height u32,
-    /// fold i32 (−1: none), camera height f32, depth flag u8 + 3×f32, people u16, and per person
+    /// fold i32 (−1: none), camera height f32, flags u8 (bit 0: has depth figures, bit 1:
+    /// broken) + 3×f32 depth figures, people u16, and per person
     /// character u32, clip u32, frame u32, 17 visibility bytes, height, distance, azimuth f32.
     pub fn encode(&self) -> Result<Vec<u8>> {
         let header = Index {
@@ -572,7 +621,9 @@ impl Index {
             u32s(&mut out, e.height);
             out.extend_from_slice(&e.fold.map_or(-1i32, |f| f as i32).to_le_bytes());
             f32s(&mut out, e.camera_height);
-            out.push(e.depth_m.is_some() as u8);
+            let flags = if e.depth_m.is_some() { FLAG_DEPTH } else { 0 }
+                | if e.broken { FLAG_BROKEN } else { 0 };
+            out.push(flags);
             for v in e.depth_m.unwrap_or([0.0; 3]) {
                 f32s(&mut out, v);
             }
@@ -639,7 +690,12 @@ impl Index {
             let (width, height) = (r.u32()?, r.u32()?);
             let fold = r.u32()? as i32;
             let camera_height = r.f32()?;
-            let has_depth = r.take(1)?[0] != 0;
+            let flags = r.take(1)?[0];
+            ensure!(
+                flags & !(FLAG_DEPTH | FLAG_BROKEN) == 0,
+                "sample {key}: unknown entry flags {flags:#04x} at byte {}",
+                r.at - 1
+            );
             let d = [r.f32()?, r.f32()?, r.f32()?];
             let np = r.u16()? as usize;
             let mut people = Vec::with_capacity(np);
@@ -669,7 +725,8 @@ impl Index {
                 fold: (fold >= 0).then_some(fold as u32),
                 people,
                 camera_height,
-                depth_m: has_depth.then_some(d),
+                depth_m: (flags & FLAG_DEPTH != 0).then_some(d),
+                broken: flags & FLAG_BROKEN != 0,
             });
         }
         ensure!(
@@ -720,6 +777,7 @@ impl Index {
                     people,
                     camera_height: 0.5 + 1.5 * rng.f64() as f32,
                     depth_m: Some([2.0, 3.0, 4.0]),
+                    broken: false,
                 }
             })
             .collect();
@@ -956,6 +1014,64 @@ pub(crate) mod tests {
         assert!(format!("{err:#}").contains("truncated at byte"), "{err:#}");
     }
 
+    /// Overwrites the IHDR chunk of sample `id`'s depth (or mask) PNG with garbage, in place, so
+    /// that the shard keeps its size and tar structure but the PNG no longer decodes.
+    pub(crate) fn corrupt_png(dir: &Path, id: usize, depth: bool) {
+        let index = Index::build(&Dataset::open(dir).unwrap()).unwrap();
+        let e = &index.entries[id];
+        let span = if depth { e.depth } else { e.mask };
+        let path = dir.join(&index.shards[e.shard as usize]);
+        let mut bytes = fs::read(&path).unwrap();
+        let at = span[0] as usize + 8;
+        bytes[at..at + 25].fill(0xab);
+        fs::write(&path, bytes).unwrap();
+    }
+
+    #[test]
+    fn a_sample_whose_png_does_not_decode_is_indexed_as_broken() {
+        let dir = tempfile::tempdir().unwrap();
+        tiny_dataset(dir.path());
+        let healthy = Index::build(&Dataset::open(dir.path()).unwrap()).unwrap();
+        corrupt_png(dir.path(), 1, true);
+        corrupt_png(dir.path(), 2, false);
+        let (index, built) = Index::open(dir.path()).unwrap();
+        assert!(built);
+        assert_eq!(index.broken(), 2);
+        let [a, b, c] = &index.entries[..] else {
+            panic!()
+        };
+        assert_eq!(a, &healthy.entries[0]);
+        assert!(!a.broken && b.broken && c.broken);
+        // Labels are kept, depth figures are not.
+        assert_eq!((b.depth_m, c.depth_m), (None, None));
+        assert_eq!(b.people, healthy.entries[1].people);
+        assert_eq!(
+            (b.key.as_str(), b.width, b.depth),
+            ("s000000001", 8, healthy.entries[1].depth)
+        );
+        assert_eq!(index.characters, healthy.characters);
+        assert_eq!(index.clip_stats, healthy.clip_stats);
+        // The broken flags survive the cache.
+        let (again, built) = Index::open(dir.path()).unwrap();
+        assert!(!built);
+        assert_eq!(again, index);
+        // A cache of the previous schema is rebuilt.
+        let mut old = index.clone();
+        old.schema = 1;
+        fs::write(cache_path(dir.path()), old.encode().unwrap()).unwrap();
+        assert!(Index::open(dir.path()).unwrap().1);
+        // Unknown flag bits are refused with the sample and the byte.
+        let mut bytes = index.encode().unwrap();
+        let flags_at = bytes.len() - 2 - 12 - 1;
+        assert_eq!(bytes[flags_at], FLAG_BROKEN);
+        bytes[flags_at] |= 0x80;
+        let err = Index::decode(&bytes).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("sample s000000002: unknown entry flags 0x82"),
+            "{err:#}"
+        );
+    }
+
     #[test]
     fn synthetic_index_round_trips() {
         let dir = tempfile::tempdir().unwrap();
@@ -963,5 +1079,11 @@ pub(crate) mod tests {
         assert_eq!(index.shards.len(), 3);
         index.save(&cache_path(dir.path())).unwrap();
         assert_eq!(Index::load(&cache_path(dir.path())).unwrap(), index);
+        // Saved atomically into the folder it created: nothing but the index is left there.
+        let names: Vec<_> = fs::read_dir(dir.path().join(CACHE_DIR))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["index.bin"]);
     }
 }

@@ -6,7 +6,8 @@
 //! ([`draw`]) made on demand from byte ranges of the tar shards and kept in a bounded cache.
 //! With a results folder ([`results`]) it adds predictions, per-image errors and the report.
 //!
-//! API (all GET; malformed or unknown parameters give 400, unknown ids or paths 404):
+//! API (all GET; malformed or unknown parameters give 400, unknown ids or paths 404; a broken
+//! sample, see [`index`], is listed with `"broken": true` and its image is a 500 naming it):
 //! - `/api/info`: dataset name, sample count, fold/character/clip names, the gallery's depth
 //!   range, what results are loaded;
 //! - `/api/samples?<filters>&sort=index|error|visible&offset=N&limit=N`: `{total, items}`;
@@ -25,11 +26,12 @@ pub mod results;
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
-use std::net::TcpListener;
+use std::io::{ErrorKind, Read, Seek, SeekFrom, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, ensure, Context, Result};
 use draw::{Layers, Planes, Scene};
@@ -51,6 +53,9 @@ pub(crate) const CACHE_BYTES: usize = 48 << 20;
 
 /// Largest file served from `/files/...` (keeps memory bounded; shards are not downloads).
 pub(crate) const MAX_FILE_BYTES: u64 = 64 << 20;
+
+/// HTTP handler threads of `dihgen view` unless `--workers` says otherwise.
+pub const DEFAULT_WORKERS: usize = 4;
 
 /// Largest page of `/api/samples`.
 pub(crate) const MAX_LIMIT: u64 = 500;
@@ -344,6 +349,7 @@ impl Viewer {
             "characters": names(&|p| ix.characters[p.character as usize].clone()),
             "clips": names(&|p| ix.clips[p.clip as usize].clone()),
             "height_px": e.people.iter().map(|p| p.height_px).collect::<Vec<_>>(),
+            "broken": e.broken,
             "error": self.error_of(id).map(|(m, s)| json!({"missed": m, "spurious": s})),
         })
     }
@@ -402,6 +408,19 @@ impl Viewer {
             s => return Err(Fail::Bad(format!("size={s:?} (expected thumb or full)"))),
         };
         let scale = q.int("scale", 1, 1, 3)? as u32;
+        let e = &self.index.entries[id];
+        if e.broken {
+            let why = match self.render(id, layers, thumb, scale) {
+                Err(err) => format!("{err:#}"),
+                Ok(_) => "it renders now, so the shard changed since indexing (delete the \
+                          .dihgen-view folder to reindex)"
+                    .into(),
+            };
+            return Err(Fail::Internal(anyhow!(
+                "sample {id} ({}) was indexed as broken: {why}",
+                e.key
+            )));
+        }
         let key = format!("{id}/{thumb}/{scale}/{}", layers.key());
         if let Some(png) = self
             .cache
@@ -491,11 +510,26 @@ pub struct ViewOptions {
     pub host: String,
     /// 0 picks a free port.
     pub port: u16,
+    /// Handler threads, 1..=[`http::MAX_WORKERS`].
     pub workers: usize,
+}
+
+impl ViewOptions {
+    /// Checks the settings that need no dataset (done before anything is opened or bound).
+    pub fn check(&self) -> Result<()> {
+        ensure!(
+            (1..=http::MAX_WORKERS).contains(&self.workers),
+            "--workers {} is out of range: expected 1..={} handler threads",
+            self.workers,
+            http::MAX_WORKERS
+        );
+        Ok(())
+    }
 }
 
 /// Opens the dataset, binds the server, prints the URL and serves until killed.
 pub fn serve(opts: &ViewOptions) -> Result<()> {
+    opts.check()?;
     let t0 = Instant::now();
     let (viewer, built) = Viewer::open(&opts.dataset, opts.results.as_deref())?;
     let listener = TcpListener::bind((opts.host.as_str(), opts.port))
@@ -512,21 +546,42 @@ pub fn serve(opts: &ViewOptions) -> Result<()> {
         opts.dataset.display(),
         t0.elapsed().as_secs_f64()
     );
+    let broken = viewer.index.broken();
+    if broken > 0 {
+        eprintln!(
+            "warning: {broken} of {} samples are broken (a depth or mask PNG that does not \
+             decode, or sizes that differ); the gallery marks them and does not render them",
+            viewer.index.entries.len()
+        );
+    }
     let host = if addr.ip().is_unspecified() {
         "127.0.0.1".to_string()
     } else {
         addr.ip().to_string()
     };
-    println!("dihgen view: serving on http://{host}:{}/", addr.port());
-    use std::io::Write;
-    std::io::stdout().flush()?;
+    // Announced on stdout for whoever started the viewer; a reader that has gone away is no
+    // reason to stop serving.
+    let mut out = std::io::stdout().lock();
+    let announced = writeln!(
+        out,
+        "dihgen view: serving on http://{host}:{}/",
+        addr.port()
+    )
+    .and_then(|()| out.flush());
+    drop(out);
+    match announced {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            return Err(e).context("writing to stdout")
+        }
+        _ => {}
+    }
     let viewer = Arc::new(viewer);
     http::serve(
         listener,
-        opts.workers,
+        http::Limits::with_workers(opts.workers),
         Arc::new(move |req: &Request| viewer.handle(req)),
-    )?;
-    Ok(())
+    )
+    .with_context(|| format!("serving on {addr}"))
 }
 
 /// Timings of `dihgen bench view`, seconds.
@@ -584,6 +639,183 @@ pub fn bench(samples: usize) -> Result<BenchView> {
         index_bytes,
         load_s,
         first_page_s: t1.elapsed().as_secs_f64(),
+    })
+}
+
+/// How long a normal request of [`bench_slow_clients`] may wait for its answer.
+const BENCH_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Latencies of `dihgen bench view --slow-clients`: normal requests answered over TCP while
+/// slow clients hold connections open.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchSlowClients {
+    pub samples: usize,
+    pub slow_clients: usize,
+    pub workers: usize,
+    pub requests: usize,
+    /// Requests not answered within [`BENCH_TIMEOUT`] (counted at that latency).
+    pub timed_out: usize,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+}
+
+impl std::fmt::Display for BenchSlowClients {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "view: {} samples, {} workers, {} slow clients: {} requests, p50 {:.1} ms, \
+             p99 {:.1} ms, max {:.1} ms",
+            self.samples,
+            self.workers,
+            self.slow_clients,
+            self.requests,
+            self.p50_ms,
+            self.p99_ms,
+            self.max_ms
+        )?;
+        if self.timed_out > 0 {
+            write!(
+                f,
+                " ({} timed out after {} s)",
+                self.timed_out,
+                BENCH_TIMEOUT.as_secs()
+            )?;
+        }
+        writeln!(f)
+    }
+}
+
+/// A client that keeps one connection busy: it sends one byte of a request head that never
+/// ends every `every`, and reconnects when the server answers or closes, until `stop` is set.
+fn slow_client(addr: SocketAddr, every: Duration, stop: &AtomicBool) {
+    const PREFIX: &[u8] = b"GET /api/info HTTP/1.1\r\nX-Slow: ";
+    let mut conn: Option<(TcpStream, usize)> = None;
+    while !stop.load(Ordering::SeqCst) {
+        let (stream, sent) = match &mut conn {
+            Some(c) => c,
+            None => match TcpStream::connect(addr) {
+                Ok(s) if s.set_nonblocking(true).is_ok() => conn.insert((s, 0)),
+                _ => {
+                    std::thread::sleep(Duration::from_millis(50));
+                    continue;
+                }
+            },
+        };
+        // Anything read (an answer, end of stream, an error) means the server gave up on us.
+        let mut probe = [0u8; 512];
+        let open = matches!(stream.read(&mut probe), Err(e) if e.kind() == ErrorKind::WouldBlock);
+        let byte = PREFIX.get(*sent).copied().unwrap_or(b'a');
+        if !open || stream.write(&[byte]).is_err() {
+            conn = None;
+            continue;
+        }
+        *sent += 1;
+        let t = Instant::now();
+        while t.elapsed() < every && !stop.load(Ordering::SeqCst) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Latency of one GET of `target`, or `None` when no answer came within [`BENCH_TIMEOUT`].
+fn timed_get(addr: SocketAddr, target: &str) -> Result<Option<Duration>> {
+    let t = Instant::now();
+    let mut s = TcpStream::connect(addr).with_context(|| format!("connecting to {addr}"))?;
+    s.set_read_timeout(Some(BENCH_TIMEOUT))?;
+    write!(
+        s,
+        "GET {target} HTTP/1.1\r\nHost: bench\r\nConnection: close\r\n\r\n"
+    )
+    .with_context(|| format!("{target}: sending the request"))?;
+    let mut raw = Vec::new();
+    match s.read_to_end(&mut raw) {
+        Ok(_) => {}
+        Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
+            return Ok(None)
+        }
+        Err(e) => return Err(e).with_context(|| format!("{target}: reading the answer")),
+    }
+    let elapsed = t.elapsed();
+    ensure!(
+        raw.starts_with(b"HTTP/1.1 200 "),
+        "{target}: answered {:?}",
+        String::from_utf8_lossy(&raw[..raw.len().min(200)])
+    );
+    Ok(Some(elapsed))
+}
+
+/// Serves a synthetic index of `samples` entries on 127.0.0.1 with the default worker count,
+/// connects `slow_clients` clients that send a byte every 4 s and never finish their request
+/// head, then times `requests` sequential normal requests (`/api/info` and the first gallery
+/// page in turn).
+pub fn bench_slow_clients(
+    samples: usize,
+    slow_clients: usize,
+    requests: usize,
+) -> Result<BenchSlowClients> {
+    ensure!(requests > 0, "--requests must be at least 1");
+    let dir = tempfile::tempdir()?;
+    let viewer = Arc::new(Viewer::from_index(
+        dir.path(),
+        Index::synthetic(samples),
+        None,
+    ));
+    let listener = TcpListener::bind("127.0.0.1:0").context("binding 127.0.0.1:0")?;
+    let addr = listener.local_addr()?;
+    let workers = DEFAULT_WORKERS;
+    let stop = Arc::new(AtomicBool::new(false));
+    let server = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            http::serve_until(
+                listener,
+                http::Limits::with_workers(workers),
+                Arc::new(move |req: &Request| viewer.handle(req)),
+                &stop,
+            )
+        })
+    };
+    let clients: Vec<_> = (0..slow_clients)
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || slow_client(addr, Duration::from_secs(4), &stop))
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(200));
+    let mut times = Vec::with_capacity(requests);
+    let mut timed_out = 0;
+    let result = (0..requests).try_for_each(|i| {
+        let target = ["/api/info", "/api/samples?offset=0&limit=48"][i % 2];
+        let t = timed_get(addr, target)?.unwrap_or_else(|| {
+            timed_out += 1;
+            BENCH_TIMEOUT
+        });
+        times.push(t.as_secs_f64() * 1e3);
+        anyhow::Ok(())
+    });
+    stop.store(true, Ordering::SeqCst);
+    for c in clients {
+        let _ = c.join();
+    }
+    // Wakes the acceptor so that it sees `stop`.
+    drop(TcpStream::connect(addr));
+    server
+        .join()
+        .map_err(|_| anyhow!("the bench server panicked"))?
+        .context("the bench server")?;
+    result?;
+    times.sort_by(f64::total_cmp);
+    let rank = |q: f64| times[((q * times.len() as f64).ceil() as usize).clamp(1, times.len()) - 1];
+    Ok(BenchSlowClients {
+        samples,
+        slow_clients,
+        workers,
+        requests,
+        timed_out,
+        p50_ms: rank(0.5),
+        p99_ms: rank(0.99),
+        max_ms: times[times.len() - 1],
     })
 }
 
@@ -652,5 +884,61 @@ mod tests {
         assert_eq!(a, get(&v, "/img/0.png?size=full&scale=2").body);
         let img = image::load_from_memory(&a).unwrap();
         assert_eq!((img.width(), img.height()), (16, 12));
+    }
+
+    #[test]
+    fn broken_samples_are_listed_and_their_images_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        index::tests::tiny_dataset(dir.path());
+        index::tests::corrupt_png(dir.path(), 1, true);
+        let (v, _) = Viewer::open(dir.path(), None).unwrap();
+        let page: serde_json::Value =
+            serde_json::from_slice(&get(&v, "/api/samples").body).unwrap();
+        let broken: Vec<bool> = page["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["broken"].as_bool().unwrap())
+            .collect();
+        assert_eq!(broken, [false, true, false]);
+        for target in ["/img/1.png", "/img/1.png?size=full&layers=depth"] {
+            let r = get(&v, target);
+            let body = String::from_utf8_lossy(&r.body);
+            assert_eq!(r.status, 500, "{body}");
+            assert!(
+                body.contains("sample 1 (s000000001) was indexed as broken")
+                    && body.contains("member s000000001.depth.png"),
+                "{body}"
+            );
+        }
+        for target in ["/img/0.png", "/img/2.png", "/api/sample/1", "/api/stats"] {
+            assert_eq!(get(&v, target).status, 200, "{target}");
+        }
+        let sample: serde_json::Value =
+            serde_json::from_slice(&get(&v, "/api/sample/1").body).unwrap();
+        assert_eq!(sample["summary"]["broken"], true);
+        assert_eq!(sample["person_depth_m"], serde_json::Value::Null);
+    }
+
+    #[test]
+    fn worker_count_is_checked_before_anything_is_opened() {
+        let opts = |workers| ViewOptions {
+            dataset: PathBuf::from("/nonexistent/dataset"),
+            results: None,
+            host: "127.0.0.1".into(),
+            port: 0,
+            workers,
+        };
+        for workers in [1, http::MAX_WORKERS] {
+            opts(workers).check().unwrap();
+        }
+        for workers in [0, http::MAX_WORKERS + 1, 100_000] {
+            let err = format!("{:#}", serve(&opts(workers)).unwrap_err());
+            assert!(
+                err.contains(&format!("--workers {workers} is out of range"))
+                    && err.contains("1..=64"),
+                "{err}"
+            );
+        }
     }
 }

@@ -113,8 +113,13 @@ async function showGallery() {
   data.items.forEach((s, i) => {
     const cap = el("div", { class: "cap" }, `${s.key} · ${s.fold || "–"} · ${s.people}p · ` +
       `${Math.round(100 * s.visible)}% vis · ${s.characters.join(",")} · ${s.clips.join(",")}`);
-    const card = el("div", { class: "thumb", "data-id": s.id, "data-key": s.key, title: s.key },
-      el("img", { src: imgUrl(s.id, "thumb"), alt: s.key, loading: "lazy" }), cap);
+    // A broken sample (its depth or mask PNG does not decode) gets a marked placeholder, not
+    // an image request that would fail.
+    const pic = s.broken
+      ? el("div", { class: "broken-img" }, el("span", { class: "badge" }, "broken"), "depth/mask PNG does not decode")
+      : el("img", { src: imgUrl(s.id, "thumb"), alt: s.key, loading: "lazy" });
+    const card = el("div", { class: s.broken ? "thumb broken" : "thumb", "data-id": s.id, "data-key": s.key,
+      title: s.broken ? `${s.key} (broken)` : s.key }, pic, cap);
     if (s.error) card.append(el("div", { class: "cap err" }, `missed ${s.error.missed} · spurious ${s.error.spurious}`));
     card.addEventListener("click", () => {
       state.pos = state.page * PER_PAGE + i;
@@ -127,8 +132,20 @@ async function showGallery() {
 let current = null;
 function showSampleImage() {
   if (current === null) return;
-  $("sample-img").src = imgUrl(current.summary.id, "full");
-  const pred = $("sample-pred-img");
+  const img = $("sample-img"), note = $("sample-broken"), pred = $("sample-pred-img");
+  note.hidden = !current.summary.broken;
+  img.hidden = current.summary.broken;
+  if (current.summary.broken) {
+    // The server's answer for the image says why the sample does not render.
+    img.removeAttribute("src"); pred.hidden = true;
+    note.textContent = `${current.summary.key} is broken: its depth or mask PNG does not decode.`;
+    const shown = current;
+    fetch(imgUrl(current.summary.id, "full")).then((r) => r.text()).then((t) => {
+      if (current === shown) note.textContent = t.trim();
+    }).catch(() => {});
+    return;
+  }
+  img.src = imgUrl(current.summary.id, "full");
   if (state.info.results.predictions && state.layers.has("pred")) {
     pred.hidden = false;
     pred.src = `/img/${current.summary.id}.png?size=full&layers=depth,outline,pred`;
