@@ -76,7 +76,7 @@ pub struct Settings {
     #[arg(long, value_name = "P")]
     mirror: Option<f64>,
     /// Pose-diversity threshold: mean per-joint distance (meters) a frame must keep from the
-    /// frames already selected of its clip; 0 uses every frame.
+    /// frames already selected, in any clip of the library; 0 uses every frame.
     #[arg(long, value_name = "METERS")]
     pose_threshold: Option<f32>,
     /// Render without identity-disjoint train/val/test folds.

@@ -8,6 +8,7 @@ mod docs;
 #[cfg(feature = "train")]
 mod eval;
 mod inpaint;
+mod mocap;
 mod render;
 mod scenes;
 mod view;

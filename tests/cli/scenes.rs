@@ -234,7 +234,7 @@ fn mirrored_poses_keep_left_keypoints_on_the_body_left() {
     let walk = generator
         .clip_ids()
         .iter()
-        .position(|c| *c == "walk")
+        .position(|c| *c == "walk_000")
         .unwrap();
     let k = generator.config().intrinsics;
     let camera = Camera::look_at(k, Vec3::new(0.0, 1.3, 3.5), Vec3::new(0.0, 1.0, 0.0));
@@ -329,7 +329,7 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
     let stand = generator
         .clip_ids()
         .iter()
-        .position(|c| *c == "stand_idle")
+        .position(|c| *c == "idle_000")
         .unwrap();
     let k = generator.config().intrinsics;
     // Camera at 1.2 m looking along +z; the front person at 2.5 m, the other 2 m behind it and

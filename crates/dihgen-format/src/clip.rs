@@ -12,7 +12,7 @@
 //!   "supports": [
 //!     { "kind": "seat", "height_m": 0.46, "position": [0.0, 0.46, -0.12], "frames": [0, 149] }
 //!   ],
-//!   "distinct": { "reference": "f01", "threshold_m": 0.03, "frames": [0, 7, 12, 30] }
+//!   "distinct": { "reference": "m05", "threshold_m": 0.03, "frames": [0, 7, 12, 30] }
 //! }
 //! ```
 //!
@@ -160,7 +160,7 @@ mod tests {
             "params": {"seat_height_m": 0.46, "hand": "left"},
             "supports": [{"kind": "seat", "height_m": 0.46, "position": [0.0, 0.46, -0.12],
                           "frames": [0, 149]}],
-            "distinct": {"reference": "f01", "threshold_m": 0.03, "frames": [0, 7, 12]}}"#;
+            "distinct": {"reference": "m05", "threshold_m": 0.03, "frames": [0, 7, 12]}}"#;
         let meta = ClipMeta::parse(doc.as_bytes(), "a.json").unwrap();
         assert!(meta.needs_support());
         let back = serde_json::to_vec(&meta).unwrap();

@@ -68,6 +68,54 @@ pub struct Manifest {
     /// Pose-diversity selection: how many distinct poses each clip contributed.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub poses: Vec<ClipPoses>,
+    /// The motion library as the run used it: its distinct poses by action class.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub library: Option<LibrarySummary>,
+}
+
+/// The motion library of a run: how its distinct poses were counted and how many it has and
+/// the run drew, by action class.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LibrarySummary {
+    /// Character whose skeleton the poses were compared on.
+    pub reference: String,
+    /// Mean per-joint distance between distinct poses, meters.
+    pub threshold_m: f32,
+    /// Clips in the library, drawn or skipped.
+    pub clips: u64,
+    /// Distinct poses over the whole library (near-copies in different clips count once).
+    pub distinct_poses: u64,
+    /// Those of the clips the run draws (all but the `skipped` ones).
+    pub drawable_poses: u64,
+    /// Distinct poses drawn by the stored samples.
+    pub poses_drawn: u64,
+    /// Clips not drawn, with the reason (`needs_support`: a seat or kneeling surface the
+    /// renderer cannot show yet).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<SkippedClip>,
+    pub classes: Vec<ClassPoses>,
+}
+
+/// A clip a run does not draw.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SkippedClip {
+    pub clip: String,
+    pub reason: String,
+}
+
+/// The distinct poses of one action class.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClassPoses {
+    /// Action class (the clip sidecars' `class`; `user` for clips without one).
+    pub class: String,
+    /// Family of the class (the sidecars' `family`, such as `standing` or `locomotion`).
+    pub family: String,
+    /// Clips of the class.
+    pub clips: u64,
+    /// Distinct poses of those clips (skipped ones included), counted library-wide.
+    pub distinct_poses: u64,
+    /// How many of them the stored samples drew.
+    pub poses_drawn: u64,
 }
 
 /// One fold of a run, as the manifest records it.
@@ -82,12 +130,23 @@ pub struct FoldSummary {
     pub images: u64,
     /// `images` over the run's sample count.
     pub image_fraction: f64,
+    /// Action classes of the fold's clips (sorted).
+    #[serde(default)]
+    pub classes: Vec<String>,
+    /// Distinct poses of the fold's clips, and how many of them the stored samples drew.
+    #[serde(default)]
+    pub distinct_poses: u64,
+    #[serde(default)]
+    pub poses_drawn: u64,
 }
 
 /// The frames a clip contributes after pose-diversity selection.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ClipPoses {
     pub clip: String,
+    /// Action class of the clip (`user` without a sidecar).
+    #[serde(default)]
+    pub class: String,
     /// Frames looked at (every `stride`-th frame of the clip).
     pub candidates: u64,
     /// Distinct poses kept; images draw their frame among these.
@@ -228,7 +287,20 @@ impl Manifest {
             totals,
             folds: Vec::new(),
             poses: Vec::new(),
+            library: None,
         })
+    }
+
+    /// The distinct pose ids drawn by the samples of the shards in `dir` (the union of their
+    /// sidecars' `counts.poses`), sorted.
+    pub fn drawn_poses(dir: &Path, name: &str) -> Result<Vec<u32>> {
+        let mut counts = ShardCounts::default();
+        for index in sidecar_indices(dir, name)? {
+            if let Some(sidecar) = read_sidecar(dir, name, index)? {
+                counts.add(&sidecar.counts);
+            }
+        }
+        Ok(counts.poses)
     }
 
     /// Whether all expected shards `0..shards_expected` are present.

@@ -299,6 +299,9 @@ pub struct ShardCounts {
     /// People whose keypoint lies outside the image (visibility 0), by keypoint name.
     #[serde(default)]
     pub outside_image: BTreeMap<String, u64>,
+    /// Ids of the library's distinct poses the stored samples drew (sorted, each once).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub poses: Vec<u32>,
 }
 
 impl ShardCounts {
@@ -312,6 +315,9 @@ impl ShardCounts {
         for (name, n) in &other.outside_image {
             *self.outside_image.entry(name.clone()).or_default() += n;
         }
+        self.poses.extend(&other.poses);
+        self.poses.sort_unstable();
+        self.poses.dedup();
     }
 }
 

@@ -5,6 +5,8 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 
+use dihgen_format::clip::ClipMeta;
+
 use crate::bvh::Bvh;
 use crate::character::Character;
 
@@ -106,13 +108,16 @@ pub fn characters(paths: &[PathBuf]) -> Result<Vec<Character>> {
     Ok(cast(paths)?.into_iter().map(|m| m.character).collect())
 }
 
-/// A motion clip with its identifier (the file stem).
+/// A motion clip with its identifier (the file stem) and its sidecar (class, supports, distinct
+/// frames; [`ClipMeta::user`] for a BVH file without one).
 pub struct Clip {
     pub id: String,
     pub bvh: Arc<Bvh>,
+    pub meta: ClipMeta,
 }
 
-/// Loads motion clips from paths, or the embedded defaults when `paths` is empty.
+/// Loads motion clips from paths, or the embedded defaults when `paths` is empty. A file
+/// `<stem>.json` next to `<stem>.bvh` is its sidecar.
 pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
     if paths.is_empty() {
         anyhow::ensure!(
@@ -121,12 +126,17 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
         );
         return embedded::MOTIONS
             .iter()
-            .map(|(id, bytes)| {
+            .map(|(id, bytes, side)| {
                 let text = std::str::from_utf8(bytes)
                     .with_context(|| format!("embedded clip {id} is not UTF-8"))?;
+                let meta = match side {
+                    Some(b) => ClipMeta::parse(b, &format!("{id}.json (embedded)"))?,
+                    None => ClipMeta::user(),
+                };
                 Ok(Clip {
                     id: id.to_string(),
                     bvh: Arc::new(Bvh::parse(text, &format!("{id}.bvh (embedded)"))?),
+                    meta,
                 })
             })
             .collect();
@@ -138,9 +148,18 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default();
+            let side = p.with_extension("json");
+            let meta = match std::fs::read(&side) {
+                Ok(bytes) => ClipMeta::parse(&bytes, &side.display().to_string())?,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => ClipMeta::user(),
+                Err(e) => {
+                    return Err(e).with_context(|| format!("reading {}", side.display()));
+                }
+            };
             Ok(Clip {
                 id,
                 bvh: Arc::new(Bvh::load(p)?),
+                meta,
             })
         })
         .collect()

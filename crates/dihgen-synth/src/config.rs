@@ -229,12 +229,14 @@ impl Default for FramingConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PoseConfig {
-    /// A frame is kept only when its root-aligned pose differs from every kept frame of its clip
-    /// by at least this mean per-joint distance, meters (0 keeps every frame looked at).
+    /// A frame is kept only when its root-aligned pose differs from every frame kept before it,
+    /// in any clip of the library, by at least this mean per-joint distance, meters (0 keeps
+    /// every frame looked at).
     pub threshold: f32,
     /// Look at every `stride`-th frame of each clip.
     pub stride: usize,
-    /// Probability that a person's pose is mirrored left/right (joints swapped and reflected).
+    /// Probability that a person's pose is mirrored left/right (joints swapped and reflected);
+    /// one half by default, so that a left-handed wave is as likely as a right-handed one.
     pub mirror_probability: f64,
 }
 
@@ -243,7 +245,7 @@ impl Default for PoseConfig {
         Self {
             threshold: crate::pose_select::DEFAULT_THRESHOLD_M,
             stride: 1,
-            mirror_probability: 0.0,
+            mirror_probability: 0.5,
         }
     }
 }

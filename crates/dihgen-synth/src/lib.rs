@@ -11,6 +11,7 @@ pub mod bench;
 pub mod bvh;
 pub mod character;
 pub mod config;
+pub mod coverage;
 pub mod pose_select;
 pub mod retarget;
 pub mod rig;

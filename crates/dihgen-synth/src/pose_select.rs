@@ -5,11 +5,15 @@
 //! Root alignment removes the hips' position and heading (the yaw of the right-to-left hip
 //! vector), so a walk that covers ground or turns in place still repeats its poses.
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use glam::{Mat3, Mat4, Quat, Vec3};
 
-use crate::character::{Pose, Skeleton};
-use crate::retarget::Retarget;
+use rayon::prelude::*;
+
+use crate::assets::Clip;
+use crate::character::{Character, Pose, Skeleton};
+use crate::config::PoseConfig;
+use crate::retarget::{Matching, Retarget};
 
 /// Default selection threshold: 3 cm mean per-joint distance.
 pub const DEFAULT_THRESHOLD_M: f32 = 0.03;
@@ -47,6 +51,146 @@ pub(crate) fn select_distinct(poses: &[Vec<Vec3>], threshold: f32) -> Vec<usize>
         }
     }
     kept
+}
+
+/// Root-aligned joint positions of frame `frame` of a retargeted clip, flattened `[x, y, z]`
+/// per joint.
+fn aligned_frame(rt: &Retarget, frame: usize, hips: [usize; 3]) -> Vec<f32> {
+    let p = crate::skin::joint_positions(&rt.pose(frame));
+    root_aligned(&p, hips[0], hips[1], hips[2])
+        .into_iter()
+        .flat_map(|v| v.to_array())
+        .collect()
+}
+
+/// Whether the mean per-joint distance of two flattened poses is below `threshold`, stopping
+/// as soon as the sum passes it.
+fn closer_than(a: &[f32], b: &[f32], threshold: f32) -> bool {
+    let limit = threshold * (a.len() / 3) as f32;
+    let mut sum = 0.0f32;
+    for (x, y) in a.chunks_exact(3).zip(b.chunks_exact(3)) {
+        let d = [x[0] - y[0], x[1] - y[1], x[2] - y[2]];
+        sum += (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if sum >= limit {
+            return false;
+        }
+    }
+    true
+}
+
+/// The hips and hip joints of a skeleton, for root alignment.
+fn hip_joints(skeleton: &Skeleton) -> Result<[usize; 3]> {
+    let find = |n: &str| {
+        skeleton
+            .joints
+            .iter()
+            .position(|j| j.name == n)
+            .ok_or_else(|| anyhow::anyhow!("pose selection needs joint '{n}' in the skeleton"))
+    };
+    Ok([find("Hips")?, find("LeftUpLeg")?, find("RightUpLeg")?])
+}
+
+/// Distinct frames of a whole library, counted once: one greedy pass over every `stride`-th
+/// frame of every clip in order (clips as given, each retargeted onto the same reference
+/// `skeleton`), keeping a frame only when its root-aligned pose is at least `threshold` (mean
+/// per-joint distance, meters) from every frame kept before it in any clip. Near-copies in
+/// different clips therefore count once. Returns the kept frames of each clip, increasing.
+pub fn select_library(
+    clips: &[&Retarget],
+    skeleton: &Skeleton,
+    threshold: f32,
+    stride: usize,
+) -> Result<Vec<Vec<u32>>> {
+    if stride == 0 {
+        bail!("pose selection stride must be at least 1");
+    }
+    let hips = hip_joints(skeleton)?;
+    let mut kept: Vec<Vec<f32>> = Vec::new();
+    let mut out = Vec::with_capacity(clips.len());
+    for rt in clips {
+        let mut frames = Vec::new();
+        let poses: Vec<Vec<f32>> = (0..rt.num_frames())
+            .into_par_iter()
+            .step_by(stride)
+            .map(|f| aligned_frame(rt, f, hips))
+            .collect();
+        for (i, pose) in poses.into_iter().enumerate() {
+            if !kept.par_iter().any(|k| closer_than(k, &pose, threshold)) {
+                kept.push(pose);
+                frames.push((i * stride) as u32);
+            }
+        }
+        out.push(frames);
+    }
+    Ok(out)
+}
+
+/// Distinct frames of every clip, selected library-wide on the reference character's skeleton
+/// ([`select_library`] over the clips in id order), and the frames looked at per
+/// clip. Taken from the clips' sidecars when every clip carries a selection made on the same
+/// reference with the same threshold and stride 1 (the embedded library does), else computed
+/// here; `threshold = 0` keeps every `stride`-th frame.
+pub fn library_frames(
+    clips: &[Clip],
+    reference: &Character,
+    matchings: &[Matching],
+    cfg: &PoseConfig,
+) -> Result<(Vec<Vec<u32>>, Vec<u64>)> {
+    let stride = cfg.stride.max(1);
+    let candidates = clips
+        .iter()
+        .map(|c| c.bvh.num_frames.div_ceil(stride) as u64)
+        .collect();
+    if cfg.threshold <= 0.0 {
+        let all = clips
+            .iter()
+            .map(|c| {
+                (0..c.bvh.num_frames)
+                    .step_by(stride)
+                    .map(|f| f as u32)
+                    .collect()
+            })
+            .collect();
+        return Ok((all, candidates));
+    }
+    let stored: Option<Vec<Vec<u32>>> = clips
+        .iter()
+        .map(|c| {
+            c.meta
+                .distinct
+                .as_ref()
+                .filter(|d| {
+                    d.reference == reference.id && d.threshold_m == cfg.threshold && stride == 1
+                })
+                .map(|d| d.frames.clone())
+        })
+        .collect();
+    if let Some(frames) = stored {
+        for (c, f) in clips.iter().zip(&frames) {
+            anyhow::ensure!(
+                f.iter().all(|&f| (f as usize) < c.bvh.num_frames),
+                "clip {}: its sidecar names distinct frames beyond its {} frames",
+                c.id,
+                c.bvh.num_frames
+            );
+        }
+        return Ok((frames, candidates));
+    }
+    let retargets: Vec<Retarget> = clips
+        .par_iter()
+        .zip(matchings)
+        .map(|(c, m)| Retarget::from_matching(c.bvh.clone(), &reference.skeleton, m))
+        .collect();
+    let mut order: Vec<usize> = (0..clips.len()).collect();
+    order.sort_by(|&a, &b| clips[a].id.cmp(&clips[b].id));
+    let ordered: Vec<&Retarget> = order.iter().map(|&i| &retargets[i]).collect();
+    let selected = select_library(&ordered, &reference.skeleton, cfg.threshold, stride)
+        .context("selecting the distinct poses of the clips")?;
+    let mut frames = vec![Vec::new(); clips.len()];
+    for (i, f) in order.into_iter().zip(selected) {
+        frames[i] = f;
+    }
+    Ok((frames, candidates))
 }
 
 /// How many distinct poses a clip contributed.

@@ -474,45 +474,22 @@ enum Plan {
     Unmatched,
 }
 
-/// A BVH clip prepared for one character skeleton; [`Retarget::pose`] gives the posed skeleton
-/// of any frame.
+/// The joint matching of a clip and a character skeleton, checked: every joint that drives a
+/// keypoint is matched on both sides, the clip has frames, the skeleton lists parents before
+/// children and both legs have a length. [`Retarget::from_matching`] builds on it.
 #[derive(Debug, Clone)]
-pub struct Retarget {
-    clip: Arc<Bvh>,
-    plans: Vec<Plan>,
-    parents: Vec<Option<usize>>,
-    bind_pos: Vec<Vec3>,
-    /// Bind joint-to-world without translation.
-    bind_linear: Vec<Mat4>,
-    hips: usize,
-    hips_src: usize,
-    scale: f32,
-    ground: f32,
-    matched: Vec<(usize, usize)>,
+pub struct Matching {
     naming: (Naming, Naming),
+    src_canon: Vec<Option<&'static str>>,
+    chr_canon: Vec<Option<&'static str>>,
+    /// Leg length (hip to knee to ankle, mean of both legs) of the character and the clip.
+    legs: (f32, f32),
 }
 
-impl Retarget {
-    /// Prepares `clip` for `skeleton`. Fails, naming them, when a joint that drives a keypoint
-    /// (hips, legs, spine, neck, head, clavicles, arms) is missing on either side, or when the
-    /// clip has no frames.
-    pub fn new(clip: &Bvh, skeleton: &Skeleton) -> Result<Retarget> {
-        Retarget::new_shared(Arc::new(clip.clone()), skeleton)
-    }
-
-    /// As [`Retarget::new`], sharing the clip's motion data instead of copying it (for many
-    /// characters per clip).
-    pub fn new_shared(clip: Arc<Bvh>, skeleton: &Skeleton) -> Result<Retarget> {
-        Retarget::new_mapped(clip, skeleton, None)
-    }
-
-    /// As [`Retarget::new_shared`], with a user mapping whose entries add to (and override) the
-    /// built-in naming of the BVH joints.
-    pub fn new_mapped(
-        clip: Arc<Bvh>,
-        skeleton: &Skeleton,
-        map: Option<&JointMap>,
-    ) -> Result<Retarget> {
+impl Matching {
+    /// Matches the joints of `clip` (by its naming with `map`'s entries added) and `skeleton`;
+    /// the error names what is missing and, for the BVH, the joints it could not name.
+    pub fn new(clip: &Bvh, skeleton: &Skeleton, map: Option<&JointMap>) -> Result<Matching> {
         let src_names: Vec<&str> = clip.joints.iter().map(|j| j.name.as_str()).collect();
         let chr_names: Vec<&str> = skeleton.joints.iter().map(|j| j.name.as_str()).collect();
         let (src_naming, src_canon) = canonical_names(&src_names, map);
@@ -564,10 +541,88 @@ impl Retarget {
             }
         }
 
+        let bind_pos: Vec<Vec3> = skeleton
+            .joints
+            .iter()
+            .map(|j| j.bind_world.w_axis.truncate())
+            .collect();
+        let src_rest = clip.rest_positions();
+
+        // Leg lengths for the root scale.
+        let leg = |pos: &dyn Fn(&str) -> Vec3| -> f32 {
+            let side =
+                |a: &str, b: &str, c: &str| (pos(b) - pos(a)).length() + (pos(c) - pos(b)).length();
+            0.5 * (side("LeftUpLeg", "LeftLeg", "LeftFoot")
+                + side("RightUpLeg", "RightLeg", "RightFoot"))
+        };
+        let chr_leg = leg(&|c| bind_pos[find(&chr_canon, c).expect("essential joint")]);
+        let src_leg = leg(&|c| src_rest[find(&src_canon, c).expect("essential joint")]);
+        if !(chr_leg > 0.0 && src_leg > 0.0 && chr_leg.is_finite()) {
+            bail!("cannot retarget: zero leg length (character {chr_leg}, BVH {src_leg})");
+        }
+        Ok(Matching {
+            naming: (src_naming, chr_naming),
+            src_canon,
+            chr_canon,
+            legs: (chr_leg, src_leg),
+        })
+    }
+}
+
+/// A BVH clip prepared for one character skeleton; [`Retarget::pose`] gives the posed skeleton
+/// of any frame.
+#[derive(Debug, Clone)]
+pub struct Retarget {
+    clip: Arc<Bvh>,
+    plans: Vec<Plan>,
+    parents: Vec<Option<usize>>,
+    bind_pos: Vec<Vec3>,
+    /// Bind joint-to-world without translation.
+    bind_linear: Vec<Mat4>,
+    hips: usize,
+    hips_src: usize,
+    scale: f32,
+    ground: f32,
+    matched: Vec<(usize, usize)>,
+    naming: (Naming, Naming),
+}
+
+impl Retarget {
+    /// Prepares `clip` for `skeleton`. Fails, naming them, when a joint that drives a keypoint
+    /// (hips, legs, spine, neck, head, clavicles, arms) is missing on either side, or when the
+    /// clip has no frames.
+    pub fn new(clip: &Bvh, skeleton: &Skeleton) -> Result<Retarget> {
+        Retarget::new_shared(Arc::new(clip.clone()), skeleton)
+    }
+
+    /// As [`Retarget::new`], sharing the clip's motion data instead of copying it (for many
+    /// characters per clip).
+    pub fn new_shared(clip: Arc<Bvh>, skeleton: &Skeleton) -> Result<Retarget> {
+        Retarget::new_mapped(clip, skeleton, None)
+    }
+
+    /// As [`Retarget::new_shared`], with a user mapping whose entries add to (and override) the
+    /// built-in naming of the BVH joints.
+    pub fn new_mapped(
+        clip: Arc<Bvh>,
+        skeleton: &Skeleton,
+        map: Option<&JointMap>,
+    ) -> Result<Retarget> {
+        let matching = Matching::new(&clip, skeleton, map)?;
+        Ok(Retarget::from_matching(clip, skeleton, &matching))
+    }
+
+    /// Prepares `clip` for `skeleton` with a joint matching that [`Matching::new`] checked on
+    /// this clip and skeleton; cannot fail. It solves every frame once (for the grounding), so a
+    /// run builds these when first used.
+    pub fn from_matching(clip: Arc<Bvh>, skeleton: &Skeleton, matching: &Matching) -> Retarget {
+        let (src_canon, chr_canon) = (&matching.src_canon, &matching.chr_canon);
+        let (src_naming, chr_naming) = matching.naming;
+        let find = |canon: &[Option<&str>], c: &str| canon.iter().position(|&x| x == Some(c));
         let n = skeleton.joints.len();
         let src_of: Vec<Option<usize>> = chr_canon
             .iter()
-            .map(|c| c.and_then(|c| find(&src_canon, c)))
+            .map(|c| c.and_then(|c| find(src_canon, c)))
             .collect();
         let matched: Vec<(usize, usize)> = src_of
             .iter()
@@ -590,19 +645,7 @@ impl Retarget {
             })
             .collect();
         let src_rest = clip.rest_positions();
-
-        // Leg lengths for the root scale.
-        let leg = |pos: &dyn Fn(&str) -> Vec3| -> f32 {
-            let side =
-                |a: &str, b: &str, c: &str| (pos(b) - pos(a)).length() + (pos(c) - pos(b)).length();
-            0.5 * (side("LeftUpLeg", "LeftLeg", "LeftFoot")
-                + side("RightUpLeg", "RightLeg", "RightFoot"))
-        };
-        let chr_leg = leg(&|c| bind_pos[find(&chr_canon, c).expect("essential joint")]);
-        let src_leg = leg(&|c| src_rest[find(&src_canon, c).expect("essential joint")]);
-        if !(chr_leg > 0.0 && src_leg > 0.0 && chr_leg.is_finite()) {
-            bail!("cannot retarget: zero leg length (character {chr_leg}, BVH {src_leg})");
-        }
+        let (chr_leg, src_leg) = matching.legs;
         let (eps_c, eps_s) = (1e-4 * chr_leg, 1e-4 * src_leg);
 
         // Nearest matched ancestor and matched children.
@@ -663,8 +706,8 @@ impl Retarget {
             };
         }
 
-        let hips = find(&chr_canon, "Hips").expect("essential joint");
-        let hips_src = find(&src_canon, "Hips").expect("essential joint");
+        let hips = find(chr_canon, "Hips").expect("essential joint");
+        let hips_src = find(src_canon, "Hips").expect("essential joint");
         let mut rt = Retarget {
             clip: Arc::clone(&clip),
             plans,
@@ -680,7 +723,7 @@ impl Retarget {
         };
 
         // Grounding: lowest foot joint (relative to its bind height) over the clip.
-        let feet: Vec<usize> = FEET.iter().filter_map(|c| find(&chr_canon, c)).collect();
+        let feet: Vec<usize> = FEET.iter().filter_map(|c| find(chr_canon, c)).collect();
         let mut lowest = f32::INFINITY;
         let (mut q, mut p) = (Vec::new(), Vec::new());
         for f in 0..clip.num_frames {
@@ -690,7 +733,7 @@ impl Retarget {
             }
         }
         rt.ground = -lowest;
-        Ok(rt)
+        rt
     }
 
     /// Number of frames of the clip.

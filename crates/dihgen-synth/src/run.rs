@@ -5,6 +5,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -18,7 +19,7 @@ use dihgen_data::pipeline::{
     Workspace,
 };
 use dihgen_format::background::StandArea;
-use dihgen_format::manifest::{ClipPoses, FoldSummary};
+use dihgen_format::manifest::{ClassPoses, ClipPoses, FoldSummary, LibrarySummary, SkippedClip};
 use dihgen_format::shard::{self, EncodedSample, SampleRecord, ShardCounts, ShardWriter, Takeover};
 use dihgen_render::{Renderer, SoftRenderer};
 use dihgen_types::camera::Intrinsics;
@@ -35,7 +36,7 @@ use crate::character::{Character, Pose};
 use crate::config::RendererKind;
 use crate::config::{BackgroundsConfig, RenderConfig};
 use crate::pose_select;
-use crate::retarget::Retarget;
+use crate::retarget::{Matching, Retarget};
 use crate::rig::KeypointRig;
 use crate::skin;
 use crate::split::Splits;
@@ -126,28 +127,14 @@ impl Raster {
 
 /// One person of a drawn scene, posed, placed and skinned.
 struct DrawnPerson {
-    character: usize,
-    clip: usize,
-    frame: u32,
-    mirrored: bool,
+    /// Who it is.
+    id: Identity,
     /// Skinned vertices in the camera frame.
     vertices: Vec<Vec3>,
     /// Projected keypoints (visibility provisional until the depth test).
     keypoints: Vec<Keypoint>,
     /// Horizontal (x, z) world positions of the skeleton's joints, for the separation test.
     footprint: Vec<Vec2>,
-}
-
-impl DrawnPerson {
-    /// Who this person is, to keep the others in a scene distinct from them.
-    fn identity(&self) -> Identity {
-        Identity {
-            character: self.character,
-            clip: self.clip,
-            frame: self.frame,
-            mirrored: self.mirrored,
-        }
-    }
 }
 
 /// A drawn, accepted sample before rendering.
@@ -167,6 +154,8 @@ struct Encoded {
     rejections: Vec<&'static str>,
     /// Per person, which keypoints lie outside the image.
     outside: Vec<[bool; 17]>,
+    /// Library pose ids of the people.
+    poses: Vec<u32>,
 }
 
 /// A person placed explicitly in a scene (see [`Generator::render_scene`]).
@@ -186,13 +175,37 @@ pub struct PersonSpec {
     pub placement: Option<(f32, [f32; 2])>,
 }
 
-/// Which character, clip, frame and mirroring a person uses.
+/// A sample as [`Generator::plan`] draws it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedSample {
+    /// `None` in runs without folds.
+    pub fold: Option<Fold>,
+    pub people: Vec<PlannedPerson>,
+}
+
+/// A person of a [`PlannedSample`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannedPerson {
+    /// Index into [`Generator::character_ids`].
+    pub character: usize,
+    /// Index into [`Generator::clip_ids`].
+    pub clip: usize,
+    pub frame: u32,
+    pub mirrored: bool,
+    /// The library's distinct pose (the run's pose ids number the drawn clips' distinct frames
+    /// in clip order).
+    pub pose: u32,
+}
+
+/// Which character, clip, frame and mirroring a person uses; `pose` is the id of the
+/// library's distinct pose (`None` for explicitly composed scenes).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Identity {
     character: usize,
     clip: usize,
     frame: u32,
     mirrored: bool,
+    pose: Option<u32>,
 }
 
 /// The loaded inputs and everything precomputed from them.
@@ -206,20 +219,30 @@ pub struct Generator {
     /// Build parameters of each character, recorded in the sample JSON.
     params: Vec<Option<serde_json::Value>>,
     clips: Vec<Clip>,
-    /// `retargets[character][clip]`.
-    retargets: Vec<Vec<Retarget>>,
+    /// The checked joint matching of each `[character][clip]` pair, and its retarget, built
+    /// when first used (a library of hundreds of clips on two dozen characters would otherwise
+    /// take seconds before the first sample).
+    matchings: Vec<Vec<Matching>>,
+    retargets: Vec<Vec<OnceLock<Retarget>>>,
     rigs: Vec<KeypointRig>,
     /// Drawing weight of each character.
     weights: Vec<f64>,
-    /// Distinct frames of each clip (pose-diversity selection); images draw among these.
+    /// Distinct frames of each clip (library-wide pose-diversity selection, empty for clips
+    /// that are skipped); images draw among these.
     frames: Vec<Vec<u32>>,
     /// Frames looked at per clip by the selection.
     candidates: Vec<u64>,
+    /// Id of the character whose skeleton the poses were compared on.
+    reference: String,
+    /// Why clips are not drawn (they need a support the renderer cannot show yet), by clip.
+    skipped: Vec<Option<&'static str>>,
+    /// The distinct poses, as (clip, frame); a pose id indexes this.
+    poses: Vec<(u32, u32)>,
     /// Identity-disjoint folds, when enabled.
     splits: Option<Splits>,
-    /// Character and clip indices of each fold (all of them in runs without folds).
+    /// Character indices and pose ids of each fold (all of them in runs without folds).
     fold_characters: Vec<Vec<usize>>,
-    fold_clips: Vec<Vec<usize>>,
+    fold_poses: Vec<Vec<u32>>,
     /// Background frames the bodies are rendered for, when configured.
     backgrounds: Option<Backgrounds>,
     /// The trainer's data path, for runs that write finished composites.
@@ -416,6 +439,11 @@ fn probe_height(framing: &crate::config::FramingConfig) -> f32 {
     }
 }
 
+/// The character of the default cast whose skeleton poses are compared on (1.74 m, close to the
+/// adult mean and to the 1.75 m skeleton the default clips are authored on); the first character
+/// of other casts.
+pub const REFERENCE_CHARACTER: &str = "m05";
+
 /// Index of HeadTop in `dihgen_types::label::KEYPOINTS`.
 const HEAD_TOP: usize = 2;
 
@@ -546,20 +574,24 @@ impl Generator {
             .as_deref()
             .map(crate::retarget::JointMap::load)
             .transpose()?;
-        let retargets = characters
+        // Every pair is checked now (cheap: joint names); retargets are built when first used.
+        let matchings = characters
             .iter()
             .map(|c| {
                 clips
                     .iter()
                     .map(|k| {
-                        Retarget::new_mapped(k.bvh.clone(), &c.skeleton, mapping.as_ref())
-                            .with_context(|| {
-                                format!("retargeting clip '{}' onto character '{}'", k.id, c.id)
-                            })
+                        Matching::new(&k.bvh, &c.skeleton, mapping.as_ref()).with_context(|| {
+                            format!("retargeting clip '{}' onto character '{}'", k.id, c.id)
+                        })
                     })
                     .collect::<Result<Vec<_>>>()
             })
             .collect::<Result<Vec<_>>>()?;
+        let retargets = characters
+            .iter()
+            .map(|_| clips.iter().map(|_| OnceLock::new()).collect())
+            .collect();
         let rigs = characters
             .iter()
             .map(KeypointRig::new)
@@ -581,35 +613,52 @@ impl Generator {
             .map(|c| config.character_weights.get(&c.id).copied().unwrap_or(1.0))
             .collect();
 
-        // Pose-diversity selection on the first character (frames are shared by all
-        // characters: every clip is retargeted frame by frame).
-        let mut frames = Vec::new();
-        let mut candidates = Vec::new();
-        for (m, clip) in clips.iter().enumerate() {
-            let rt = &retargets[0][m];
-            let stride = config.poses.stride;
-            let all: Vec<usize> = (0..rt.num_frames()).step_by(stride).collect();
-            let kept = if config.poses.threshold > 0.0 {
-                pose_select::select_clip(
-                    &clip.id,
-                    rt,
-                    &characters[0].skeleton,
-                    config.poses.threshold,
-                    stride,
-                )
-                .with_context(|| format!("selecting the distinct poses of clip '{}'", clip.id))?
-                .frames
-            } else {
-                all.clone()
-            };
-            anyhow::ensure!(!kept.is_empty(), "clip '{}' has no frames", clip.id);
-            candidates.push(all.len() as u64);
-            frames.push(kept.into_iter().map(|f| f as u32).collect());
+        let reference = characters
+            .iter()
+            .position(|c| c.id == REFERENCE_CHARACTER)
+            .unwrap_or(0);
+        let skipped: Vec<Option<&'static str>> = clips
+            .iter()
+            .map(|c| c.meta.needs_support().then_some("needs_support"))
+            .collect();
+        let (frames, candidates) = pose_select::library_frames(
+            &clips,
+            &characters[reference],
+            &matchings[reference],
+            &config.poses,
+        )?;
+        let reference = characters[reference].id.clone();
+        let mut poses = Vec::new();
+        for (m, f) in frames.iter().enumerate() {
+            if skipped[m].is_none() {
+                poses.extend(f.iter().map(|&f| (m as u32, f)));
+            }
         }
-
+        anyhow::ensure!(
+            !poses.is_empty(),
+            "every clip needs a support (a seat or kneeling surface) that dihgen cannot render \
+             yet: add clips of standing, walking or bending people"
+        );
+        let drawn_clips: Vec<usize> = (0..clips.len()).filter(|&m| skipped[m].is_none()).collect();
         let (splits, fold_characters, fold_clips) = if config.folds.enabled {
-            let cids: Vec<String> = characters.iter().map(|c| c.id.clone()).collect();
-            let mids: Vec<String> = clips.iter().map(|c| c.id.clone()).collect();
+            let cids: Vec<(String, String, f64)> = characters
+                .iter()
+                .zip(&params)
+                .map(|(c, p)| {
+                    let field = |k: &str| p.as_ref().and_then(|p| p.get("params")?.get(k).cloned());
+                    let sex = field("sex").and_then(|v| v.as_str().map(str::to_string));
+                    let height = field("height_m").and_then(|v| v.as_f64());
+                    (
+                        c.id.clone(),
+                        sex.unwrap_or_else(|| "unknown".into()),
+                        height.unwrap_or(0.0),
+                    )
+                })
+                .collect();
+            let mids: Vec<(String, String)> = drawn_clips
+                .iter()
+                .map(|&m| (clips[m].id.clone(), clips[m].meta.class.clone()))
+                .collect();
             let splits = Splits::new(&cids, &mids, config.folds.fractions, config.folds.seed)
                 .context(
                     "splitting the cast and clips into folds (pass --no-folds or set \
@@ -620,20 +669,37 @@ impl Generator {
                     .filter(|&i| names.contains(&ids[i]))
                     .collect()
             };
+            let all_c: Vec<String> = characters.iter().map(|c| c.id.clone()).collect();
+            let all_m: Vec<String> = clips.iter().map(|c| c.id.clone()).collect();
             let fc: Vec<Vec<usize>> = splits
                 .folds
                 .iter()
-                .map(|f| of(&cids, &f.characters))
+                .map(|f| of(&all_c, &f.characters))
                 .collect();
-            let fm: Vec<Vec<usize>> = splits.folds.iter().map(|f| of(&mids, &f.clips)).collect();
+            let fm: Vec<Vec<usize>> = splits.folds.iter().map(|f| of(&all_m, &f.clips)).collect();
             (Some(splits), fc, fm)
         } else {
             (
                 None,
                 vec![(0..characters.len()).collect()],
-                vec![(0..clips.len()).collect()],
+                vec![drawn_clips],
             )
         };
+        let fold_poses: Vec<Vec<u32>> = fold_clips
+            .iter()
+            .map(|clips_of_fold| {
+                (0..poses.len() as u32)
+                    .filter(|&id| clips_of_fold.contains(&(poses[id as usize].0 as usize)))
+                    .collect()
+            })
+            .collect();
+        for (k, pool) in fold_poses.iter().enumerate() {
+            anyhow::ensure!(
+                !pool.is_empty(),
+                "the {} fold has no pose to draw (its clips all need supports)",
+                splits.as_ref().map_or("all", |_| Fold::ALL[k].as_str())
+            );
+        }
         let pipeline = if config.composite {
             Some(match &backgrounds {
                 // The frames the bodies were rendered for, under the ids the samples record.
@@ -673,14 +739,18 @@ impl Generator {
             characters,
             params,
             clips,
+            matchings,
             retargets,
             rigs,
             weights,
             frames,
             candidates,
+            reference,
+            skipped,
+            poses,
             splits,
             fold_characters,
-            fold_clips,
+            fold_poses,
             backgrounds,
             pipeline,
         })
@@ -724,9 +794,45 @@ impl Generator {
         self.splits.as_ref().map(|s| s.draw_fold(&mut rng))
     }
 
+    /// What sample `index` shows, drawn exactly as [`run`] draws it but without rendering: its
+    /// fold and, per person, the character, clip, frame and library pose. For planning a
+    /// dataset (how many distinct poses a run draws) and for tests.
+    pub fn plan(&self, index: u64) -> Result<PlannedSample> {
+        let drawn = self.draw(index)?;
+        Ok(PlannedSample {
+            fold: drawn.fold.map(|k| Fold::ALL[k]),
+            people: drawn
+                .people
+                .iter()
+                .map(|p| PlannedPerson {
+                    character: p.id.character,
+                    clip: p.id.clip,
+                    frame: p.id.frame,
+                    mirrored: p.id.mirrored,
+                    pose: p.id.pose.expect("drawn people have a library pose"),
+                })
+                .collect(),
+        })
+    }
+
+    /// The run's identity-disjoint folds (`None` without folds): the characters and the drawn
+    /// clips of each.
+    pub fn splits(&self) -> Option<&Splits> {
+        self.splits.as_ref()
+    }
+
+    /// The action class of clip `clip` (its sidecar's, `user` without one).
+    pub fn clip_class(&self, clip: usize) -> &str {
+        &self.clips[clip].meta.class
+    }
+
     /// What the manifest records about the run as a whole: folds with the fraction of the
-    /// run's images in each, and the distinct poses of each clip.
-    pub(crate) fn manifest_details(&self) -> (Vec<FoldSummary>, Vec<ClipPoses>) {
+    /// run's images in each, the distinct poses of each clip, and the library by class with
+    /// the poses the stored samples drew (`drawn`, sorted pose ids).
+    pub(crate) fn manifest_details(
+        &self,
+        drawn: &[u32],
+    ) -> (Vec<FoldSummary>, Vec<ClipPoses>, LibrarySummary) {
         let poses = self
             .clips
             .iter()
@@ -734,12 +840,52 @@ impl Generator {
             .zip(&self.candidates)
             .map(|((c, f), &n)| ClipPoses {
                 clip: c.id.clone(),
+                class: c.meta.class.clone(),
                 candidates: n,
                 distinct: f.len() as u64,
             })
             .collect();
+        let clip_of = |id: u32| self.poses[id as usize].0 as usize;
+        let mut classes: BTreeMap<&str, ClassPoses> = BTreeMap::new();
+        for (m, c) in self.clips.iter().enumerate() {
+            let e = classes.entry(&c.meta.class).or_insert_with(|| ClassPoses {
+                class: c.meta.class.clone(),
+                family: c.meta.family.clone(),
+                clips: 0,
+                distinct_poses: 0,
+                poses_drawn: 0,
+            });
+            e.clips += 1;
+            e.distinct_poses += self.frames[m].len() as u64;
+        }
+        for &id in drawn {
+            let class = &self.clips[clip_of(id)].meta.class;
+            if let Some(e) = classes.get_mut(class.as_str()) {
+                e.poses_drawn += 1;
+            }
+        }
+        let library = LibrarySummary {
+            reference: self.reference.clone(),
+            threshold_m: self.config.poses.threshold,
+            clips: self.clips.len() as u64,
+            distinct_poses: self.frames.iter().map(|f| f.len() as u64).sum(),
+            drawable_poses: self.poses.len() as u64,
+            poses_drawn: drawn.len() as u64,
+            skipped: self
+                .clips
+                .iter()
+                .zip(&self.skipped)
+                .filter_map(|(c, r)| {
+                    r.map(|r| SkippedClip {
+                        clip: c.id.clone(),
+                        reason: r.to_string(),
+                    })
+                })
+                .collect(),
+            classes: classes.into_values().collect(),
+        };
         let Some(splits) = &self.splits else {
-            return (Vec::new(), poses);
+            return (Vec::new(), poses, library);
         };
         let mut images = [0u64; 3];
         for i in 0..self.config.count {
@@ -751,15 +897,33 @@ impl Generator {
             .folds
             .iter()
             .zip(images)
-            .map(|(f, n)| FoldSummary {
-                name: f.name,
-                characters: f.characters.clone(),
-                clips: f.clips.clone(),
-                images: n,
-                image_fraction: n as f64 / self.config.count as f64,
+            .enumerate()
+            .map(|(k, (f, n))| {
+                let pool = &self.fold_poses[k];
+                let mut classes: Vec<String> = self
+                    .clips
+                    .iter()
+                    .filter(|c| f.clips.contains(&c.id))
+                    .map(|c| c.meta.class.clone())
+                    .collect();
+                classes.sort();
+                classes.dedup();
+                FoldSummary {
+                    name: f.name,
+                    characters: f.characters.clone(),
+                    clips: f.clips.clone(),
+                    images: n,
+                    image_fraction: n as f64 / self.config.count as f64,
+                    classes,
+                    distinct_poses: pool.len() as u64,
+                    poses_drawn: pool
+                        .iter()
+                        .filter(|id| drawn.binary_search(id).is_ok())
+                        .count() as u64,
+                }
             })
             .collect();
-        (folds, poses)
+        (folds, poses, library)
     }
 
     /// Draws the identity of a person of fold `fold`: a character (by weight) and a clip not
@@ -793,38 +957,46 @@ impl Generator {
             }
             u -= self.weights[c];
         }
-        let clips = pick_unused(&self.fold_clips[fold], &|m| {
-            placed.iter().any(|p| p.clip == m)
-        });
-        let clip = clips[rng.below(clips.len() as u64) as usize];
-        // Same character and clip as someone placed: a frame none of them uses, if any is left.
-        let taken = |f: u32| {
-            placed
-                .iter()
-                .any(|p| (p.character, p.clip, p.frame) == (character, clip, f))
+        // Every distinct pose of the fold is equally likely; a further person takes a pose of
+        // a clip nobody placed uses, when the fold has one.
+        let pool = &self.fold_poses[fold];
+        let free = |id: u32| {
+            let clip = self.poses[id as usize].0 as usize;
+            !placed.iter().any(|p| p.clip == clip)
         };
-        let mut frames: Vec<u32> = self.frames[clip]
-            .iter()
-            .copied()
-            .filter(|&f| !taken(f))
-            .collect();
-        if frames.is_empty() {
-            frames = self.frames[clip].clone();
+        let mut pose = pool[rng.below(pool.len() as u64) as usize];
+        if !free(pose) {
+            let others: Vec<u32> = pool.iter().copied().filter(|&id| free(id)).collect();
+            if !others.is_empty() {
+                pose = others[rng.below(others.len() as u64) as usize];
+            }
         }
-        let frame = frames[rng.below(frames.len() as u64) as usize];
+        let (clip, frame) = self.poses[pose as usize];
         let mirrored = rng.f64() < self.config.poses.mirror_probability;
         Identity {
             character,
-            clip,
+            clip: clip as usize,
             frame,
             mirrored,
+            pose: Some(pose),
         }
+    }
+
+    /// The retarget of clip `clip` onto character `character`, built on first use.
+    fn retarget(&self, character: usize, clip: usize) -> &Retarget {
+        self.retargets[character][clip].get_or_init(|| {
+            Retarget::from_matching(
+                self.clips[clip].bvh.clone(),
+                &self.characters[character].skeleton,
+                &self.matchings[character][clip],
+            )
+        })
     }
 
     /// The pose of a person (mirrored and placed as asked) and its 17 keypoints in the world.
     fn pose_person(&self, id: &Identity, placement: Option<(f32, Vec2)>) -> (Pose, [Vec3; 17]) {
         let skeleton = &self.characters[id.character].skeleton;
-        let mut pose = self.retargets[id.character][id.clip].pose(id.frame as usize);
+        let mut pose = self.retarget(id.character, id.clip).pose(id.frame as usize);
         if id.mirrored {
             pose = pose_select::mirror_pose(skeleton, &pose);
         }
@@ -878,10 +1050,7 @@ impl Generator {
             .map(|p| Vec2::new(p.x, p.z))
             .collect();
         Ok(DrawnPerson {
-            character: id.character,
-            clip: id.clip,
-            frame: id.frame,
-            mirrored: id.mirrored,
+            id,
             vertices,
             keypoints,
             footprint,
@@ -914,7 +1083,7 @@ impl Generator {
         let k = &camera.intrinsics;
         let cam_to_world = camera.world_to_camera.inverse();
         let eye = camera.position();
-        let ids: Vec<Identity> = placed.iter().map(DrawnPerson::identity).collect();
+        let ids: Vec<Identity> = placed.iter().map(|p| p.id).collect();
         for _ in 0..20 {
             let id = self.draw_identity(rng, fold, &ids);
             let yaw = rng.uniform(0.0, std::f64::consts::TAU) as f32;
@@ -1123,7 +1292,7 @@ impl Generator {
         let cam_to_world = camera.world_to_camera.inverse();
         let eye = camera.position();
         let eye = Vec2::new(eye.x, eye.z);
-        let ids: Vec<Identity> = placed.iter().map(DrawnPerson::identity).collect();
+        let ids: Vec<Identity> = placed.iter().map(|p| p.id).collect();
         let mut reason = "behind_background";
         for _ in 0..bg.attempts {
             let id = self.draw_identity(rng, fold, &ids);
@@ -1154,7 +1323,7 @@ impl Generator {
                     .render(&[dihgen_render::Scene {
                         meshes: vec![dihgen_render::MeshRef {
                             positions: &person.vertices,
-                            indices: &self.characters[person.character].indices,
+                            indices: &self.characters[person.id.character].indices,
                             mask_id: 1,
                         }],
                     }])
@@ -1187,7 +1356,7 @@ impl Generator {
                     .enumerate()
                     .map(|(i, p)| dihgen_render::MeshRef {
                         positions: &p.vertices,
-                        indices: &self.characters[p.character].indices,
+                        indices: &self.characters[p.id.character].indices,
                         mask_id: i as u8 + 1,
                     })
                     .collect(),
@@ -1220,11 +1389,11 @@ impl Generator {
                 let (bbox_mask, mask_area) = label::mask_bbox(&frame.mask, k.width, mask_id);
                 Person {
                     mask_id,
-                    character: self.characters[p.character].id.clone(),
-                    character_params: self.params[p.character].clone(),
-                    clip: self.clips[p.clip].id.clone(),
-                    frame: p.frame,
-                    mirrored: p.mirrored,
+                    character: self.characters[p.id.character].id.clone(),
+                    character_params: self.params[p.id.character].clone(),
+                    clip: self.clips[p.id.clip].id.clone(),
+                    frame: p.id.frame,
+                    mirrored: p.id.mirrored,
                     bbox_keypoints: label::keypoint_bbox(&keypoints),
                     keypoints,
                     bbox_mask,
@@ -1259,6 +1428,7 @@ impl Generator {
 
     /// Labels a rendered sample and encodes its shard members.
     fn encode(&self, drawn: Drawn, frame: dihgen_render::Frame) -> Result<Encoded> {
+        let poses = drawn.people.iter().filter_map(|p| p.id.pose).collect();
         let (record, rejections) = match &self.pipeline {
             Some(p) => self.finish(p, drawn, frame)?,
             None => self.label(drawn, frame)?,
@@ -1273,6 +1443,7 @@ impl Generator {
             sample: record.encode()?,
             rejections,
             outside,
+            poses,
         })
     }
 
@@ -1342,7 +1513,7 @@ impl Generator {
                 self.characters.len(),
                 self.clips.len()
             );
-            let frames = self.retargets[spec.character][spec.clip].num_frames();
+            let frames = self.retarget(spec.character, spec.clip).num_frames();
             anyhow::ensure!(
                 (spec.frame as usize) < frames,
                 "person {i}: frame {} beyond clip '{}' ({frames} frames)",
@@ -1354,6 +1525,7 @@ impl Generator {
                 clip: spec.clip,
                 frame: spec.frame,
                 mirrored: spec.mirrored,
+                pose: None,
             };
             let (pose, world) =
                 self.pose_person(&id, spec.placement.map(|(y, p)| (y, Vec2::from(p))));
@@ -1362,10 +1534,7 @@ impl Generator {
             let mut vertices = Vec::new();
             skin::skin(ch, &matrices, camera.world_to_camera, &mut vertices);
             placed.push(DrawnPerson {
-                character: id.character,
-                clip: id.clip,
-                frame: id.frame,
-                mirrored: id.mirrored,
+                id,
                 vertices,
                 keypoints: label::project(camera, &world),
                 footprint: Vec::new(),
@@ -1514,7 +1683,9 @@ pub fn run(generator: &Generator, options: &RunOptions) -> Result<RunSummary> {
         verify,
     )?;
     let mut manifest = manifest;
-    (manifest.folds, manifest.poses) = generator.manifest_details();
+    let drawn = dihgen_format::manifest::Manifest::drawn_poses(&options.out, &cfg.name)?;
+    let (folds, poses, library) = generator.manifest_details(&drawn);
+    (manifest.folds, manifest.poses, manifest.library) = (folds, poses, Some(library));
     dihgen_format::manifest::write_manifest(&options.out, &manifest)?;
     Ok(RunSummary {
         rendered: samples,
@@ -1580,6 +1751,7 @@ fn write_shard(
                     *counts.rejected.entry(r.to_string()).or_insert(0) += 1;
                 }
                 counts.people += e.outside.len() as u64;
+                counts.poses.extend(&e.poses);
                 for person in &e.outside {
                     for (name, _) in KEYPOINTS.iter().zip(person).filter(|(_, out)| **out) {
                         *counts.outside_image.entry(name.to_string()).or_insert(0) += 1;
@@ -1642,6 +1814,9 @@ fn write_shard(
         Ok((writer, counts))
     })?;
     let t = Instant::now();
+    let mut counts = counts;
+    counts.poses.sort_unstable();
+    counts.poses.dedup();
     writer.finish(&counts)?;
     times.write += t.elapsed();
     Ok((counts.rejected, times))

@@ -10,7 +10,9 @@ use anyhow::{ensure, Result};
 use serde::{Deserialize, Serialize};
 
 use dihgen_types::fold::Fold;
-use dihgen_types::rng::Rng;
+use std::collections::BTreeMap;
+
+use dihgen_types::rng::{Fnv, Rng};
 
 /// The paper's image fractions.
 pub(crate) const DEFAULT_FRACTIONS: [f64; 3] = [0.85, 0.05, 0.10];
@@ -61,42 +63,100 @@ fn part_sizes(n: usize, fractions: [f64; 3]) -> [usize; 3] {
     sizes
 }
 
-fn split_ids(
+/// A Fisher–Yates shuffle of `items`, deterministic in `seed`.
+fn shuffle<T>(items: &mut [T], seed: u64) {
+    let mut rng = Rng::new(seed);
+    for i in (1..items.len()).rev() {
+        let j = rng.below(i as u64 + 1) as usize;
+        items.swap(i, j);
+    }
+}
+
+/// Splits the items of one stratum (sorted by the key that should be spread over the folds,
+/// e.g. height) into the folds: a stratum of `n ≥ 3` items gives each fold
+/// [`part_sizes`]`(n)` of them, the val and test items taken at evenly spaced ranks from a
+/// seeded offset, so that each fold spans the stratum; smaller strata go to train, then test.
+fn split_stratum(items: &[String], fractions: [f64; 3], seed: u64) -> [Vec<String>; 3] {
+    let n = items.len();
+    let mut out: [Vec<String>; 3] = Default::default();
+    if n < 3 {
+        for (i, item) in items.iter().enumerate() {
+            out[[0, 2][i]].push(item.clone());
+        }
+        return out;
+    }
+    let sizes = part_sizes(n, fractions);
+    let mut fold = vec![0usize; n];
+    let mut rng = Rng::new(seed);
+    let mut free: Vec<usize> = (0..n).collect();
+    for k in [2, 1] {
+        // Evenly spaced ranks among the items still in train, from a seeded offset.
+        let m = sizes[k];
+        let offset = rng.f64();
+        let picks: Vec<usize> = (0..m)
+            .map(|i| free[(((i as f64 + offset) / m as f64) * free.len() as f64) as usize])
+            .collect();
+        for &i in &picks {
+            fold[i] = k;
+        }
+        free.retain(|i| !picks.contains(i));
+    }
+    for (i, item) in items.iter().enumerate() {
+        out[fold[i]].push(item.clone());
+    }
+    for f in &mut out {
+        f.sort();
+    }
+    out
+}
+
+/// Splits `(id, stratum, order)` items over the folds, stratum by stratum (each sorted by
+/// `order`, then id), and checks that every fold got some.
+fn split_strata(
     what: &str,
-    ids: &[String],
+    items: &[(String, String, f64)],
     fractions: [f64; 3],
     seed: u64,
 ) -> Result<[Vec<String>; 3]> {
-    let mut ids: Vec<String> = ids.to_vec();
-    ids.sort();
-    ids.dedup();
-    ensure!(
-        ids.len() >= 3,
-        "identity-disjoint folds need at least 3 distinct {what} (one per fold), got {}",
-        ids.len()
-    );
-    // Deterministic Fisher–Yates shuffle of the sorted ids.
-    let mut rng = Rng::new(seed);
-    for i in (1..ids.len()).rev() {
-        let j = rng.below(i as u64 + 1) as usize;
-        ids.swap(i, j);
+    let mut strata: BTreeMap<&str, Vec<(f64, &str)>> = BTreeMap::new();
+    for (id, stratum, order) in items {
+        strata.entry(stratum).or_default().push((*order, id));
     }
-    let sizes = part_sizes(ids.len(), fractions);
     let mut out: [Vec<String>; 3] = Default::default();
-    let mut it = ids.into_iter();
-    for k in 0..3 {
-        out[k] = it.by_ref().take(sizes[k]).collect();
-        out[k].sort();
+    for (s, (name, mut members)) in strata.into_iter().enumerate() {
+        members.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(b.1)));
+        members.dedup_by(|a, b| a.1 == b.1);
+        let mut ids: Vec<String> = members.iter().map(|m| m.1.to_string()).collect();
+        if members.iter().all(|m| m.0 == members[0].0) {
+            // No order to spread: shuffle so folds do not take the first names.
+            shuffle(&mut ids, seed ^ Fnv::of(name.as_bytes()));
+        }
+        let parts = split_stratum(&ids, fractions, seed.wrapping_add(s as u64));
+        for (o, p) in out.iter_mut().zip(parts) {
+            o.extend(p);
+        }
+    }
+    for (k, o) in out.iter_mut().enumerate() {
+        o.sort();
+        ensure!(
+            !o.is_empty(),
+            "identity-disjoint folds need at least 3 distinct {what} (one per fold, or 3 of one \
+             kind); the {} fold got none",
+            Fold::ALL[k]
+        );
     }
     Ok(out)
 }
 
 impl Splits {
     /// Splits characters and clips into train/val/test in proportion to `fractions`
-    /// (deterministic in `seed`).
+    /// (deterministic in `seed`), stratified: characters by group (sex), spread over their
+    /// heights, so that each fold holds short and tall people of each sex; clips by action
+    /// class, so that each fold holds every class that has at least three clips.
+    /// `characters` are `(id, group, height)`, `clips` `(id, class)`.
     pub fn new(
-        characters: &[String],
-        clips: &[String],
+        characters: &[(String, String, f64)],
+        clips: &[(String, String)],
         fractions: [f64; 3],
         seed: u64,
     ) -> Result<Splits> {
@@ -104,8 +164,12 @@ impl Splits {
             fractions.iter().all(|f| *f > 0.0 && f.is_finite()),
             "fold fractions {fractions:?} must all be positive"
         );
-        let c = split_ids("characters", characters, fractions, seed)?;
-        let m = split_ids("clips", clips, fractions, seed ^ 0x9e37_79b9_7f4a_7c15)?;
+        let c = split_strata("characters", characters, fractions, seed)?;
+        let clips: Vec<(String, String, f64)> = clips
+            .iter()
+            .map(|(id, class)| (id.clone(), class.clone(), 0.0))
+            .collect();
+        let m = split_strata("clips", &clips, fractions, seed ^ 0x9e37_79b9_7f4a_7c15)?;
         let folds = (0..3)
             .map(|k| FoldIdentities {
                 name: Fold::ALL[k],
@@ -190,13 +254,30 @@ mod tests {
         (0..n).map(|i| format!("{prefix}{i:02}")).collect()
     }
 
+    /// `n` characters of one group with increasing heights.
+    fn people(prefix: &str, n: usize) -> Vec<(String, String, f64)> {
+        names(prefix, n)
+            .into_iter()
+            .enumerate()
+            .map(|(i, id)| (id, "all".to_string(), 1.5 + 0.01 * i as f64))
+            .collect()
+    }
+
+    /// `n` clips of one class.
+    fn clips(prefix: &str, n: usize) -> Vec<(String, String)> {
+        names(prefix, n)
+            .into_iter()
+            .map(|id| (id, "user".to_string()))
+            .collect()
+    }
+
     #[test]
     fn folds_are_identity_disjoint_and_images_follow_the_targets() {
-        let s = Splits::new(&names("c", 24), &names("clip", 7), DEFAULT_FRACTIONS, 3).unwrap();
+        let s = Splits::new(&people("c", 24), &clips("clip", 7), DEFAULT_FRACTIONS, 3).unwrap();
         assert!(s.is_disjoint());
         assert_eq!(
             s,
-            Splits::new(&names("c", 24), &names("clip", 7), DEFAULT_FRACTIONS, 3).unwrap()
+            Splits::new(&people("c", 24), &clips("clip", 7), DEFAULT_FRACTIONS, 3).unwrap()
         );
         let all_c: usize = s.folds.iter().map(|f| f.characters.len()).sum();
         let all_m: usize = s.folds.iter().map(|f| f.clips.len()).sum();
@@ -226,10 +307,72 @@ mod tests {
         // Cross-fold pairs have no fold.
         let (c0, m1) = (&s.folds[0].characters[0], &s.folds[1].clips[0]);
         assert_eq!(s.fold_of(c0, m1), None);
-        let err = Splits::new(&names("c", 2), &names("m", 5), DEFAULT_FRACTIONS, 1).unwrap_err();
+        let err = Splits::new(&people("c", 2), &clips("m", 5), DEFAULT_FRACTIONS, 1).unwrap_err();
         assert!(
             err.to_string().contains("at least 3 distinct characters"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn every_fold_holds_every_class_and_both_sexes_across_heights() {
+        let mut cast = Vec::new();
+        for (sex, h0) in [("female", 1.50), ("male", 1.62)] {
+            for i in 0..12 {
+                cast.push((
+                    format!("{sex}{i:02}"),
+                    sex.to_string(),
+                    h0 + 0.027 * i as f64,
+                ));
+            }
+        }
+        let mut lib = Vec::new();
+        for (class, n) in [("wave", 10), ("walk", 25), ("sit", 3), ("jump", 2)] {
+            for i in 0..n {
+                lib.push((format!("{class}_{i:03}"), class.to_string()));
+            }
+        }
+        let s = Splits::new(&cast, &lib, DEFAULT_FRACTIONS, 5).unwrap();
+        assert!(s.is_disjoint());
+        for f in &s.folds {
+            for class in ["wave", "walk", "sit"] {
+                assert!(
+                    f.clips.iter().any(|c| c.starts_with(class)),
+                    "{}: no {class}",
+                    f.name
+                );
+            }
+            for sex in ["female", "male"] {
+                assert!(
+                    f.characters.iter().any(|c| c.starts_with(sex)),
+                    "{}: no {sex}",
+                    f.name
+                );
+            }
+        }
+        // Two jump clips: train and test, none in val.
+        let jumps = |k: usize| {
+            s.folds[k]
+                .clips
+                .iter()
+                .filter(|c| c.starts_with("jump"))
+                .count()
+        };
+        assert_eq!([jumps(0), jumps(1), jumps(2)], [1, 0, 1]);
+        // Held-out people are not all of one height: over seeds, tall and short ones are taken.
+        let heights: Vec<f64> = (0..20)
+            .flat_map(|seed| {
+                let s = Splits::new(&cast, &lib, DEFAULT_FRACTIONS, seed).unwrap();
+                s.folds[2]
+                    .characters
+                    .iter()
+                    .map(|id| cast.iter().find(|c| &c.0 == id).unwrap().2)
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let (lo, hi) = heights
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &h| (a.min(h), b.max(h)));
+        assert!(lo < 1.6 && hi > 1.85, "{lo} {hi}");
     }
 }

@@ -53,14 +53,27 @@ fn render(r: &SoftRenderer, c: &Character, pose: &Pose, cam: &Camera) -> dihgen_
     r.render(&[scene]).unwrap().remove(0)
 }
 
-/// Poses: the bind pose and frames of a walk and of the shared CMU clips.
+/// Embedded clips the decimation is checked in: standing, walking, turning, bending down,
+/// crouching and reaching up.
+const CLIPS: [&str; 6] = [
+    "idle_000",
+    "walk_000",
+    "turn_000",
+    "pick_up_000",
+    "crouch_000",
+    "reach_up_000",
+];
+
+/// Poses: the bind pose and frames of embedded clips and of the shared CMU clips.
 fn poses(c: &Character) -> Vec<(String, Pose)> {
     let mut out = vec![("bind".to_string(), Pose::bind(&c.skeleton))];
-    for clip in dihgen_synth::assets::clips(&[]).unwrap() {
+    let clips = dihgen_synth::assets::clips(&[]).unwrap();
+    for clip in clips.iter().filter(|c| CLIPS.contains(&c.id.as_str())) {
         let rt = Retarget::new_shared(clip.bvh.clone(), &c.skeleton).unwrap();
         let f = rt.num_frames() / 2;
         out.push((format!("{}#{f}", clip.id), rt.pose(f)));
     }
+    assert_eq!(out.len(), 1 + CLIPS.len(), "embedded clips {CLIPS:?}");
     if let Some(a) = dihgen_testkit::assets() {
         for name in ["01_01.bvh", "131_02.bvh"] {
             let bvh = Bvh::load(a.join("mocap/cmu").join(name)).unwrap();

@@ -261,7 +261,7 @@ fn tallest_and_shortest_walk_with_feet_on_the_floor() {
     let mut clips: Vec<(String, Bvh)> = dihgen_synth::assets::clips(&[])
         .unwrap()
         .into_iter()
-        .filter(|c| c.id == "walk")
+        .filter(|c| c.id == "walk_000")
         .map(|c| (c.id, (*c.bvh).clone()))
         .collect();
     assert_eq!(clips.len(), 1, "embedded walk clip");
@@ -295,7 +295,7 @@ fn tallest_and_shortest_walk_with_feet_on_the_floor() {
             // Only the default walk is held to the floor: on CMU 131_01 the retargeter's
             // grounding (lowest foot joint over the whole clip) leaves the contact frames about
             // 5 cm above it, or up to 5 cm below for the tallest (printed above; reported).
-            if name == "walk" {
+            if name == "walk_000" {
                 assert!(lo > -0.02, "{} on {name}: lowest point {lo} m", entry.id);
                 assert!(
                     hi < 0.02,

@@ -4,6 +4,7 @@ mod bvh;
 mod bvh_conventions;
 mod character;
 mod label;
+mod library;
 mod pose_select;
 mod retarget;
 mod skin;

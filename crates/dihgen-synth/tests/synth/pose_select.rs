@@ -13,7 +13,13 @@ fn a_clip_that_repeats_itself_loses_its_duplicates() {
     let skel = &character.skeleton;
     let mut report = Vec::new();
     let mut most = 0;
-    for clip in dihgen_synth::assets::clips(&[]).unwrap() {
+    let (mut kept, mut frames) = (0, 0);
+    // Every 25th clip of the library: all its families, in a few seconds.
+    for clip in dihgen_synth::assets::clips(&[])
+        .unwrap()
+        .into_iter()
+        .step_by(25)
+    {
         let once = Retarget::new_shared(Arc::clone(&clip.bvh), skel).unwrap();
         let single =
             pose_select::select_clip(&clip.id, &once, skel, DEFAULT_THRESHOLD_M, 1).unwrap();
@@ -32,8 +38,8 @@ fn a_clip_that_repeats_itself_loses_its_duplicates() {
             sel.frames
         );
         assert_eq!(sel.frames, single.frames, "{}: once {:?}", clip.id, single);
-        // 120 fps mocap is redundant: far fewer poses than frames.
-        assert!(sel.frames.len() * 3 < b.num_frames, "{}", clip.id);
+        assert!(sel.frames.len() < b.num_frames, "{}", clip.id);
+        (kept, frames) = (kept + sel.frames.len(), frames + b.num_frames);
         most = most.max(sel.frames.len());
         report.push(format!(
             "{}: {} of {} frames",
@@ -43,6 +49,11 @@ fn a_clip_that_repeats_itself_loses_its_duplicates() {
         ));
     }
     eprintln!("distinct poses per clip: {}", report.join("; "));
+    // Motion at 30 fps is redundant: far fewer poses than frames.
+    assert!(
+        kept * 2 < frames,
+        "{kept} distinct poses in {frames} frames"
+    );
     assert!(most > 5, "no clip has varied poses: {report:?}");
 }
 
