@@ -516,11 +516,7 @@ impl Associator {
                 for (k, slot) in parts.iter().enumerate() {
                     if let Some(c) = slot {
                         let p = peaks[k][*c];
-                        keypoints[k] = Some(PredictedKeypoint {
-                            x: p.x,
-                            y: p.y,
-                            score: p.score,
-                        });
+                        keypoints[k] = Some(PredictedKeypoint::new(p.x, p.y, p.score));
                     }
                 }
                 PredictedPerson { keypoints, score }

@@ -522,6 +522,50 @@ fn csv_num(v: Option<f64>) -> String {
     v.map_or_else(String::new, |v| format!("{v:.6}"))
 }
 
+/// The complete-body then the upper-body precision and recall of a table row, each written by
+/// `cell`.
+pub(crate) fn pr_cells(
+    complete: &PrecisionRecall,
+    upper: &PrecisionRecall,
+    cell: fn(Option<f64>) -> String,
+) -> [String; 4] {
+    [
+        cell(complete.precision),
+        cell(complete.recall),
+        cell(upper.precision),
+        cell(upper.recall),
+    ]
+}
+
+/// `cells` as one row of a Markdown table.
+pub(crate) fn md_row(cells: impl IntoIterator<Item = String>) -> String {
+    format!(
+        "| {} |\n",
+        cells.into_iter().collect::<Vec<_>>().join(" | ")
+    )
+}
+
+/// `cells` as one CSV line.
+fn csv_row(cells: impl IntoIterator<Item = String>) -> String {
+    cells.into_iter().collect::<Vec<_>>().join(",") + "\n"
+}
+
+/// The header columns after the first of [`pr_cells`] rows in CSV.
+const PR_CSV_COLUMNS: &str = "precision_complete,recall_complete,precision_upper,recall_upper";
+
+impl LandmarkRow {
+    /// Landmark, ground truth and predictions, then precision and recall written by `cell`.
+    fn cells(&self, cell: fn(Option<f64>) -> String) -> [String; 5] {
+        [
+            self.landmark.clone(),
+            self.ground_truth.to_string(),
+            self.predictions.to_string(),
+            cell(self.precision),
+            cell(self.recall),
+        ]
+    }
+}
+
 impl Report {
     /// Pretty JSON of the whole report.
     pub fn to_json(&self) -> Result<String> {
@@ -547,25 +591,16 @@ impl Report {
         }
         s += "\n| κ | AP complete | AR complete | AP upper | AR upper |\n|---|---|---|---|---|\n";
         for r in &self.per_kappa {
-            s += &format!(
-                "| {:.2} | {} | {} | {} | {} |\n",
-                r.kappa,
-                num(r.complete.precision),
-                num(r.complete.recall),
-                num(r.upper.precision),
-                num(r.upper.recall)
+            let kappa = format!("{:.2}", r.kappa);
+            s += &md_row(
+                [kappa]
+                    .into_iter()
+                    .chain(pr_cells(&r.complete, &r.upper, num)),
             );
         }
         s += "\n| landmark | ground truth | predictions | precision | recall |\n|---|---|---|---|---|\n";
         for r in &self.per_landmark {
-            s += &format!(
-                "| {} | {} | {} | {} | {} |\n",
-                r.landmark,
-                r.ground_truth,
-                r.predictions,
-                num(r.precision),
-                num(r.recall)
-            );
+            s += &md_row(r.cells(num));
         }
         s += "\nPlots: `pr_curve.svg` and `.png` (x recall, y precision, both 0–1; blue complete \
               body, orange upper body; one point per τ), `per_landmark.svg` and `.png` (one pair \
@@ -578,30 +613,20 @@ impl Report {
     pub(crate) fn per_landmark_csv(&self) -> String {
         let mut s = String::from("landmark,ground_truth,predictions,precision,recall\n");
         for r in &self.per_landmark {
-            s += &format!(
-                "{},{},{},{},{}\n",
-                r.landmark,
-                r.ground_truth,
-                r.predictions,
-                csv_num(r.precision),
-                csv_num(r.recall)
-            );
+            s += &csv_row(r.cells(csv_num));
         }
         s
     }
 
     /// Precision–recall curve as CSV (one row per τ).
     pub(crate) fn pr_curve_csv(&self) -> String {
-        let mut s =
-            String::from("tau,precision_complete,recall_complete,precision_upper,recall_upper\n");
+        let mut s = format!("tau,{PR_CSV_COLUMNS}\n");
         for p in &self.pr_curve {
-            s += &format!(
-                "{:.4},{},{},{},{}\n",
-                p.tau,
-                csv_num(p.complete.precision),
-                csv_num(p.complete.recall),
-                csv_num(p.upper.precision),
-                csv_num(p.upper.recall)
+            let tau = format!("{:.4}", p.tau);
+            s += &csv_row(
+                [tau]
+                    .into_iter()
+                    .chain(pr_cells(&p.complete, &p.upper, csv_num)),
             );
         }
         s
@@ -609,16 +634,13 @@ impl Report {
 
     /// Per-κ summary as CSV.
     pub(crate) fn per_kappa_csv(&self) -> String {
-        let mut s =
-            String::from("kappa,precision_complete,recall_complete,precision_upper,recall_upper\n");
+        let mut s = format!("kappa,{PR_CSV_COLUMNS}\n");
         for r in &self.per_kappa {
-            s += &format!(
-                "{:.2},{},{},{},{}\n",
-                r.kappa,
-                csv_num(r.complete.precision),
-                csv_num(r.complete.recall),
-                csv_num(r.upper.precision),
-                csv_num(r.upper.recall)
+            let kappa = format!("{:.2}", r.kappa);
+            s += &csv_row(
+                [kappa]
+                    .into_iter()
+                    .chain(pr_cells(&r.complete, &r.upper, csv_num)),
             );
         }
         s

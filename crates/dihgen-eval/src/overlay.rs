@@ -118,16 +118,8 @@ mod tests {
             data,
         };
         let mut keypoints = [None; 17];
-        keypoints[0] = Some(PredictedKeypoint {
-            x: 5.0,
-            y: 5.0,
-            score: 1.0,
-        });
-        keypoints[1] = Some(PredictedKeypoint {
-            x: 5.0,
-            y: 25.0,
-            score: 1.0,
-        });
+        keypoints[0] = Some(PredictedKeypoint::new(5.0, 5.0, 1.0));
+        keypoints[1] = Some(PredictedKeypoint::new(5.0, 25.0, 1.0));
         let people = [PredictedPerson {
             keypoints,
             score: 2.0,

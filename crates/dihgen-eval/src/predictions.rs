@@ -48,6 +48,13 @@ pub struct PredictedKeypoint {
     pub score: f32,
 }
 
+impl PredictedKeypoint {
+    /// The keypoint at pixel (x, y) with confidence `score`.
+    pub const fn new(x: f32, y: f32, score: f32) -> Self {
+        Self { x, y, score }
+    }
+}
+
 /// One predicted person: up to 17 keypoints in `label::KEYPOINTS` order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PredictedPerson {
@@ -190,11 +197,11 @@ impl Predictions {
                     {
                         bail!("{place}.keypoints[{j}] ({name}) is not finite: {v:?}");
                     }
-                    keypoints[j] = Some(PredictedKeypoint {
-                        x: v[0] as f32,
-                        y: v[1] as f32,
-                        score: v[2] as f32,
-                    });
+                    keypoints[j] = Some(PredictedKeypoint::new(
+                        v[0] as f32,
+                        v[1] as f32,
+                        v[2] as f32,
+                    ));
                 }
                 out.push(PredictedPerson {
                     keypoints,
@@ -259,16 +266,8 @@ mod tests {
     #[test]
     fn round_trip_is_exact() {
         let mut kp = [None; 17];
-        kp[0] = Some(PredictedKeypoint {
-            x: 1.5,
-            y: 2.25,
-            score: 0.5,
-        });
-        kp[16] = Some(PredictedKeypoint {
-            x: 0.0,
-            y: -3.0,
-            score: 0.0,
-        });
+        kp[0] = Some(PredictedKeypoint::new(1.5, 2.25, 0.5));
+        kp[16] = Some(PredictedKeypoint::new(0.0, -3.0, 0.0));
         let mut p = Predictions::default();
         p.images.insert(
             "s1".into(),

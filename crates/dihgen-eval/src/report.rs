@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use dihgen_format::atomic::write_atomic;
 
-use crate::metrics::PrecisionRecall;
+use crate::metrics::{md_row, pr_cells, PrecisionRecall};
 
 /// How the FPS column was measured.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -117,21 +117,22 @@ impl ResultsTable {
             self.dataset
         );
         for r in &self.rows {
-            s += &format!(
-                "| {} | {} | {} | {} | {} | {:.2} M | {} | {} | {} | {} | {} | {} | {} |\n",
-                r.model,
-                r.architecture,
-                r.stages,
+            let model = [
+                r.model.clone(),
+                r.architecture.clone(),
+                r.stages.to_string(),
                 r.width.map_or_else(|| "--".to_string(), |w| w.to_string()),
-                r.initialisation,
-                r.parameters as f64 / 1e6,
+                r.initialisation.clone(),
+                format!("{:.2} M", r.parameters as f64 / 1e6),
                 rate(r.fps),
                 rate(r.end_to_end_fps),
-                pct(r.complete.precision),
-                pct(r.complete.recall),
-                pct(r.upper.precision),
-                pct(r.upper.recall),
-                r.images
+            ];
+            let scores = pr_cells(&r.complete, &r.upper, pct);
+            s += &md_row(
+                model
+                    .into_iter()
+                    .chain(scores)
+                    .chain([r.images.to_string()]),
             );
         }
         s += &format!(

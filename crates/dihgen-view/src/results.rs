@@ -125,7 +125,7 @@ mod tests {
     use dihgen_eval::predictions::PredictedKeypoint;
 
     fn kp(x: f32, y: f32) -> Option<PredictedKeypoint> {
-        Some(PredictedKeypoint { x, y, score: 1.0 })
+        Some(PredictedKeypoint::new(x, y, 1.0))
     }
 
     #[test]
