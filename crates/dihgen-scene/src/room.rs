@@ -78,24 +78,11 @@ impl Default for RoomOptions {
     }
 }
 
-/// A Kinect v1-like depth camera as in Microsoft's 7-Scenes: 640×480, fx = fy = 585,
-/// principal point (320, 240).
-pub fn kinect_v1() -> Intrinsics {
-    Intrinsics {
-        width: 640,
-        height: 480,
-        fx: 585.0,
-        fy: 585.0,
-        cx: 320.0,
-        cy: 240.0,
-    }
-}
-
 /// Parses `kinect_v2`, `kinect_v1` or `fx,fy,cx,cy,w,h`.
 pub fn parse_intrinsics(s: &str) -> Result<Intrinsics> {
     match s {
         "kinect_v2" | "kinect-v2" => return Ok(Intrinsics::kinect_v2()),
-        "kinect_v1" | "kinect-v1" => return Ok(kinect_v1()),
+        "kinect_v1" | "kinect-v1" => return Ok(Intrinsics::kinect_v1()),
         _ => {}
     }
     let v: Vec<&str> = s.split(',').map(str::trim).collect();
@@ -1726,7 +1713,7 @@ mod tests {
         };
         for (k, n) in [
             (Intrinsics::kinect_v2(), 1000),
-            (kinect_v1(), 300),
+            (Intrinsics::kinect_v1(), 300),
             (narrow, 300),
         ] {
             let o = RoomOptions {

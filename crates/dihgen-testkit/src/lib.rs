@@ -1,7 +1,10 @@
 //! Helpers of dihgen's test suites (one per crate, plus the CLI suite): where the shared
 //! third-party assets and the MakeHuman data are, the Python of the test set-up, and small
-//! datasets, rendered ([`render_dataset`]) or made of analytic stick figures ([`synthetic`]).
+//! datasets, rendered ([`render_dataset`]) or made of analytic stick figures ([`synthetic`]), and
+//! hand-made labels ([`labels`]) and what a folder holds ([`dir`]).
 
+pub mod dir;
+pub mod labels;
 pub mod synthetic;
 
 use std::path::PathBuf;
@@ -45,6 +48,12 @@ pub fn assets() -> Option<PathBuf> {
     None
 }
 
+/// The real Kinect v1 depth frames of Microsoft's 7-Scenes among the shared assets
+/// (`depth-backgrounds/7scenes`, with its `camera-intrinsics.txt`); `None` as for [`assets`].
+pub fn seven_scenes() -> Option<PathBuf> {
+    Some(assets()?.join("depth-backgrounds/7scenes"))
+}
+
 /// The MakeHuman data of the `anny` wheel (`.deps/mpfb2`, fetched by `scripts/fetch-anny.sh`);
 /// `None` (and a printed skip) when absent, a panic when [`required`].
 pub fn mpfb2() -> Option<PathBuf> {
@@ -71,6 +80,22 @@ pub fn python() -> std::process::Command {
     } else {
         PathBuf::from("python3")
     })
+}
+
+/// Whether [`python`] imports pycocotools, for the checks of COCO files; `false` (and a printed
+/// skip) when it does not, a panic instead when [`required`].
+pub fn pycocotools() -> bool {
+    let found = python()
+        .args(["-c", "import pycocotools.coco, pycocotools.cocoeval"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        if required() {
+            panic!("pycocotools is not importable (DIHGEN_REQUIRE_TEST_ASSETS=1; run scripts/setup.sh --test)");
+        }
+        eprintln!("skipped: pycocotools check (run scripts/setup.sh --test)");
+    }
+    found
 }
 
 /// Renders `count` samples with `seed` from the embedded defaults, without folds, into a fresh

@@ -30,6 +30,19 @@ impl Intrinsics {
         }
     }
 
+    /// A Kinect v1-like depth camera as in Microsoft's 7-Scenes: 640×480, fx = fy = 585,
+    /// principal point (320, 240).
+    pub fn kinect_v1() -> Self {
+        Self {
+            width: 640,
+            height: 480,
+            fx: 585.0,
+            fy: 585.0,
+            cx: 320.0,
+            cy: 240.0,
+        }
+    }
+
     /// Pixel coordinates of a camera-frame point (z > 0).
     pub fn project(&self, p: Vec3) -> [f32; 2] {
         [self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy]

@@ -1,20 +1,16 @@
 //! Background folders on the real 7-Scenes Kinect v1 frames.
 
 use dihgen_data::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit, FoldPolicy};
+use dihgen_types::camera::Intrinsics;
 use dihgen_types::fold::Fold;
 
 #[test]
 fn seven_scenes_folder_loads_with_intrinsics_folds_and_invalid_pixels() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(dir) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let dir = assets.join("depth-backgrounds/7scenes");
     let set = BackgroundSet::open(&dir, &BackgroundConfig::default()).unwrap();
-    let k = set.intrinsics;
-    assert_eq!(
-        (k.width, k.height, k.fx, k.fy, k.cx, k.cy),
-        (640, 480, 585.0, 585.0, 320.0, 240.0)
-    );
+    assert_eq!(set.intrinsics, Intrinsics::kinect_v1());
     assert_eq!(set.frames.len(), 50);
     for policy in [FoldPolicy::Sorted, FoldPolicy::Hash] {
         let cfg = BackgroundConfig {
@@ -69,23 +65,16 @@ fn seven_scenes_folder_loads_with_intrinsics_folds_and_invalid_pixels() {
 
 #[test]
 fn missing_intrinsics_is_a_clear_error() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let src = assets.join("depth-backgrounds/7scenes/frame-000000.depth.png");
+    let src = frames.join("frame-000000.depth.png");
     let dir = tempfile::tempdir().unwrap();
     std::fs::copy(&src, dir.path().join("a.png")).unwrap();
     let e = BackgroundSet::open(dir.path(), &BackgroundConfig::default()).unwrap_err();
     assert!(format!("{e:#}").contains("camera-intrinsics.txt"), "{e:#}");
     let cfg = BackgroundConfig {
-        intrinsics: Some(dihgen_types::camera::Intrinsics {
-            width: 640,
-            height: 480,
-            fx: 585.0,
-            fy: 585.0,
-            cx: 320.0,
-            cy: 240.0,
-        }),
+        intrinsics: Some(Intrinsics::kinect_v1()),
         ..Default::default()
     };
     assert_eq!(
@@ -96,14 +85,10 @@ fn missing_intrinsics_is_a_clear_error() {
 
 #[test]
 fn real_frames_have_a_floor_with_many_inliers() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let set = BackgroundSet::open(
-        &assets.join("depth-backgrounds/7scenes"),
-        &BackgroundConfig::default(),
-    )
-    .unwrap();
+    let set = BackgroundSet::open(&frames, &BackgroundConfig::default()).unwrap();
     let mut found = 0;
     let mut heights = Vec::new();
     for i in (0..set.frames.len()).step_by(5) {

@@ -6,7 +6,7 @@ use dihgen_data::inpaint::{inpaint_depth_mm, inpaint_file, InpaintOptions, Inpai
 use dihgen_types::rng::Rng;
 
 fn frames() -> Option<Vec<PathBuf>> {
-    let dir = dihgen_testkit::assets()?.join("depth-backgrounds/7scenes");
+    let dir = dihgen_testkit::seven_scenes()?;
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())

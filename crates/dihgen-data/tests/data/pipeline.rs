@@ -54,9 +54,8 @@ fn bodies(count: u64, seed: u64) -> Vec<(SampleMeta, DepthSample)> {
 }
 
 fn seven_scenes(config: &PipelineConfig) -> Option<PipelineConfig> {
-    let dir = dihgen_testkit::assets()?.join("depth-backgrounds/7scenes");
     Some(PipelineConfig {
-        backgrounds: Some(dir),
+        backgrounds: Some(dihgen_testkit::seven_scenes()?),
         ..config.clone()
     })
 }

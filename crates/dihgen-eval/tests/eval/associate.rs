@@ -90,14 +90,30 @@ fn paint(people: &[[[f32; 2]; 17]], iw: usize, ih: usize, w: usize, h: usize) ->
     Painted { w, h, parts, pafs }
 }
 
+impl Painted {
+    fn maps(&self) -> Maps<'_> {
+        Maps {
+            width: self.w,
+            height: self.h,
+            parts: &self.parts,
+            pafs: &self.pafs,
+        }
+    }
+}
+
+/// Four people side by side in a 444×368 input, of heights 240 to 300 px.
+fn four_apart() -> [[[f32; 2]; 17]; 4] {
+    [
+        person(60.0, 60.0, 260.0),
+        person(170.0, 40.0, 300.0),
+        person(280.0, 70.0, 240.0),
+        person(385.0, 50.0, 280.0),
+    ]
+}
+
 fn run(people: &[[[f32; 2]; 17]], iw: usize, ih: usize, stride: usize) -> Vec<PredictedPerson> {
     let m = paint(people, iw, ih, iw.div_ceil(stride), ih.div_ceil(stride));
-    let maps = Maps {
-        width: m.w,
-        height: m.h,
-        parts: &m.parts,
-        pafs: &m.pafs,
-    };
+    let maps = m.maps();
     Associator::new(AssociationConfig::default())
         .run(&maps, iw, ih)
         .unwrap()
@@ -159,12 +175,7 @@ fn two_people_with_crossing_arms() {
 
 #[test]
 fn four_people_side_by_side() {
-    let truth = [
-        person(60.0, 60.0, 260.0),
-        person(170.0, 40.0, 300.0),
-        person(280.0, 70.0, 240.0),
-        person(385.0, 50.0, 280.0),
-    ];
+    let truth = four_apart();
     assert_recovers(&truth, &run(&truth, 444, 368, 8), 2.5);
 }
 
@@ -214,19 +225,8 @@ fn thread_cpu_ns() -> Option<u64> {
 #[test]
 #[ignore]
 fn bench_four_people() {
-    let truth = [
-        person(60.0, 60.0, 260.0),
-        person(170.0, 40.0, 300.0),
-        person(280.0, 70.0, 240.0),
-        person(385.0, 50.0, 280.0),
-    ];
-    let m = paint(&truth, 444, 368, 56, 46);
-    let maps = Maps {
-        width: m.w,
-        height: m.h,
-        parts: &m.parts,
-        pafs: &m.pafs,
-    };
+    let m = paint(&four_apart(), 444, 368, 56, 46);
+    let maps = m.maps();
     let a = Associator::new(AssociationConfig::default());
     let n = 1000;
     let (wall, cpu) = (Instant::now(), thread_cpu_ns());
@@ -257,54 +257,14 @@ fn bench_four_people() {
 fn associated_people_score_perfectly() {
     use dihgen_eval::metrics::{evaluate, EvalConfig};
     use dihgen_eval::predictions::Predictions;
-    use dihgen_types::sample::{Keypoint, Person, SampleMeta, SCHEMA};
-    let truth = [
-        person(60.0, 60.0, 260.0),
-        person(170.0, 40.0, 300.0),
-        person(280.0, 70.0, 240.0),
-    ];
-    let people = truth
-        .iter()
-        .map(|t| {
-            let keypoints: Vec<Keypoint> = (0..17)
-                .map(|k| Keypoint {
-                    name: KEYPOINTS[k].into(),
-                    world: [0.0; 3],
-                    camera: [0.0, 0.0, 3.0],
-                    pixel: t[k],
-                    visibility: 2,
-                })
-                .collect();
-            Person {
-                mask_id: 1,
-                character: "c".into(),
-                character_params: None,
-                mirrored: false,
-                clip: "k".into(),
-                frame: 0,
-                bbox_keypoints: dihgen_types::label::keypoint_bbox(&keypoints),
-                keypoints,
-                bbox_mask: [0.0; 4],
-                mask_area: 0,
-            }
-        })
-        .collect();
-    let meta = SampleMeta {
-        schema: SCHEMA,
-        key: "s000000000".into(),
-        index: 0,
-        seed: 0,
-        intrinsics: dihgen_types::camera::Intrinsics::kinect_v2(),
-        world_to_camera: [[0.0; 4]; 4],
-        camera_position: [0.0; 3],
-        people,
-        fold: None,
-        background: None,
-    };
+    use dihgen_testkit::labels;
+    let truth = &four_apart()[..3];
+    let people = truth.iter().map(|t| labels::person(t, &[2; 17])).collect();
+    let meta = labels::meta("s000000000", people);
     let mut preds = Predictions::default();
     preds
         .images
-        .insert(meta.key.clone(), run(&truth, 444, 368, 8));
+        .insert(meta.key.clone(), run(truth, 444, 368, 8));
     let json = preds.to_json().unwrap();
     let preds = Predictions::from_json(&json, "mem").unwrap();
     let r = evaluate([&meta], &preds, &EvalConfig::default()).unwrap();

@@ -6,12 +6,13 @@ use dihgen_eval::coco::export_coco;
 use dihgen_format::manifest::Dataset;
 use dihgen_types::label::{KEYPOINTS, LIMBS};
 
-fn pycocotools_available() -> bool {
-    dihgen_testkit::python()
-        .args(["-c", "import pycocotools.coco, pycocotools.cocoeval"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false)
+/// A JSON array of numbers as f32.
+fn floats(v: &Value) -> Vec<f32> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect()
 }
 
 #[test]
@@ -69,12 +70,7 @@ fn export_matches_dataset_and_passes_pycocotools() {
             assert_eq!(a["image_id"].as_u64(), Some(i as u64 + 1));
             assert_eq!(a["category_id"], 1);
             assert_eq!(a["iscrowd"], 0);
-            let kps: Vec<f32> = a["keypoints"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_f64().unwrap() as f32)
-                .collect();
+            let kps = floats(&a["keypoints"]);
             assert_eq!(kps.len(), 51);
             let mut labelled = 0;
             for (j, kp) in person.keypoints.iter().enumerate() {
@@ -89,13 +85,7 @@ fn export_matches_dataset_and_passes_pycocotools() {
                 }
             }
             assert_eq!(a["num_keypoints"].as_u64(), Some(labelled));
-            let bbox: Vec<f32> = a["bbox"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_f64().unwrap() as f32)
-                .collect();
-            assert_eq!(bbox, person.bbox_mask);
+            assert_eq!(floats(&a["bbox"]), person.bbox_mask);
             assert_eq!(a["area"].as_f64(), Some(person.mask_area as f64));
         }
     }
@@ -105,11 +95,7 @@ fn export_matches_dataset_and_passes_pycocotools() {
         "the test data covers all visibilities: {seen_v:?}"
     );
 
-    if !pycocotools_available() {
-        if dihgen_testkit::required() {
-            panic!("pycocotools is not importable by python3 (DIHGEN_REQUIRE_TEST_ASSETS=1)");
-        }
-        eprintln!("skipped: pycocotools check (pip install pycocotools)");
+    if !dihgen_testkit::pycocotools() {
         return;
     }
     let output = dihgen_testkit::python()

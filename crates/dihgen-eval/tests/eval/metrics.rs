@@ -4,49 +4,8 @@ use std::time::Instant;
 
 use dihgen_eval::metrics::{eval_predictions, evaluate, EvalConfig, Report};
 use dihgen_eval::predictions::{PredictedKeypoint, PredictedPerson, Predictions};
-use dihgen_types::camera::Intrinsics;
-use dihgen_types::label::KEYPOINTS;
-use dihgen_types::sample::{Keypoint, Person, SampleMeta, SCHEMA};
-
-/// A ground-truth person: 17 pixels (all visible unless `vis` says otherwise).
-fn gt_person(pixels: &[[f32; 2]; 17], vis: &[u8; 17]) -> Person {
-    let keypoints: Vec<Keypoint> = (0..17)
-        .map(|k| Keypoint {
-            name: KEYPOINTS[k].into(),
-            world: [0.0; 3],
-            camera: [0.0, 0.0, 3.0],
-            pixel: pixels[k],
-            visibility: vis[k],
-        })
-        .collect();
-    Person {
-        mask_id: 1,
-        character: "c".into(),
-        character_params: None,
-        mirrored: false,
-        clip: "k".into(),
-        frame: 0,
-        bbox_keypoints: dihgen_types::label::keypoint_bbox(&keypoints),
-        keypoints,
-        bbox_mask: [0.0; 4],
-        mask_area: 0,
-    }
-}
-
-fn meta(key: &str, people: Vec<Person>) -> SampleMeta {
-    SampleMeta {
-        schema: SCHEMA,
-        key: key.into(),
-        index: 0,
-        seed: 0,
-        intrinsics: Intrinsics::kinect_v2(),
-        world_to_camera: [[0.0; 4]; 4],
-        camera_position: [0.0; 3],
-        people,
-        fold: None,
-        background: None,
-    }
-}
+use dihgen_testkit::labels::{meta, person as gt_person};
+use dihgen_types::sample::SampleMeta;
 
 /// A body 100 px tall (HeadTop y = top, ankles y = top + 100) centred at x.
 fn body(x: f32, top: f32) -> [[f32; 2]; 17] {
@@ -64,7 +23,7 @@ fn body(x: f32, top: f32) -> [[f32; 2]; 17] {
 
 fn predicted(pixels: &[[f32; 2]; 17], score: f32) -> PredictedPerson {
     PredictedPerson {
-        keypoints: pixels.map(|[x, y]| Some(PredictedKeypoint { x, y, score })),
+        keypoints: pixels.map(|[x, y]| Some(PredictedKeypoint::new(x, y, score))),
         score,
     }
 }
@@ -197,11 +156,7 @@ fn matching_is_one_to_one_and_closest_first() {
     let data = [meta("s0", vec![gt_person(&a, &ALL), gt_person(&b, &ALL)])];
     let mut only_neck = predicted(&a, 1.0);
     only_neck.keypoints = [None; 17];
-    only_neck.keypoints[0] = Some(PredictedKeypoint {
-        x: b[0][0] - 1.0,
-        y: b[0][1],
-        score: 1.0,
-    });
+    only_neck.keypoints[0] = Some(PredictedKeypoint::new(b[0][0] - 1.0, b[0][1], 1.0));
     let r = evaluate(
         &data,
         &preds(vec![("s0", vec![only_neck])]),
@@ -254,11 +209,11 @@ fn gt_predictions(metas: &[SampleMeta], jitter: f32) -> Predictions {
                 for (k, q) in p.keypoints.iter().enumerate() {
                     if q.visibility > 0 {
                         let a = rng.uniform(0.0, std::f64::consts::TAU) as f32;
-                        kp[k] = Some(PredictedKeypoint {
-                            x: q.pixel[0] + jitter * a.cos(),
-                            y: q.pixel[1] + jitter * a.sin(),
-                            score: 1.0,
-                        });
+                        kp[k] = Some(PredictedKeypoint::new(
+                            q.pixel[0] + jitter * a.cos(),
+                            q.pixel[1] + jitter * a.sin(),
+                            1.0,
+                        ));
                     }
                 }
                 PredictedPerson {

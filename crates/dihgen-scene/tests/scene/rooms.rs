@@ -1,7 +1,5 @@
 //! Procedural room backgrounds: floors, determinism, stand areas, the embedded set and the CLI.
 
-use std::path::Path;
-
 use glam::Vec3;
 
 use dihgen_data::background::{fit_floor, BackgroundConfig, BackgroundSet, FloorFit};
@@ -161,7 +159,7 @@ fn every_frame_shows_floor_low_and_a_free_stand_area() {
 #[test]
 fn other_intrinsics_and_ranges_are_honoured() {
     let o = RoomOptions {
-        intrinsics: dihgen_scene::room::kinect_v1(),
+        intrinsics: Intrinsics::kinect_v1(),
         max_range_m: 4.0,
         ..RoomOptions::default()
     };
@@ -169,15 +167,6 @@ fn other_intrinsics_and_ranges_are_honoured() {
     assert_eq!(f.depth.len(), 640 * 480);
     assert!(f.depth.iter().all(|&z| z <= 4.0));
     assert_eq!(f.meta.intrinsics, o.intrinsics);
-}
-
-fn files(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]
@@ -208,8 +197,8 @@ fn embedded_default_set_loads_with_floors_and_is_the_documented_build() {
     let dir = tempfile::tempdir().unwrap();
     build_set(dir.path(), DEFAULT_COUNT, DEFAULT_SEED, &opts()).unwrap();
     let repo = dihgen_testkit::repo().join("backgrounds");
-    let written = files(dir.path());
-    let committed: Vec<String> = files(&repo)
+    let written = dihgen_testkit::dir::names(dir.path());
+    let committed: Vec<String> = dihgen_testkit::dir::names(&repo)
         .into_iter()
         .filter(|n| n != "README.md")
         .collect();
@@ -224,14 +213,10 @@ fn embedded_default_set_loads_with_floors_and_is_the_documented_build() {
 
 #[test]
 fn real_frames_without_sidecars_get_a_fitted_floor() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let set = BackgroundSet::open(
-        &assets.join("depth-backgrounds/7scenes"),
-        &BackgroundConfig::default(),
-    )
-    .unwrap();
+    let set = BackgroundSet::open(&frames, &BackgroundConfig::default()).unwrap();
     let b = set.load(0).unwrap();
     assert!(b.meta.is_none());
     let want = fit_floor(&b.depth, &set.intrinsics, &FloorFit::default());

@@ -352,7 +352,7 @@ fn progressive_training_starts_a_two_stage_net_from_a_one_stage_checkpoint() {
 
 #[test]
 fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
     let data = dihgen_testkit::render_dataset(4, 26);
@@ -361,7 +361,7 @@ fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
         iterations: 40,
         checkpoint_every: 1000,
         pipeline: PipelineConfig {
-            backgrounds: Some(assets.join("depth-backgrounds/7scenes")),
+            backgrounds: Some(frames),
             // The office frames are close: let bodies move far toward the camera.
             min_scale: 0.1,
             noise: dihgen_data::pipeline::NoisePreset::KinectV1,
