@@ -21,6 +21,33 @@ pub struct DepthSample {
     pub people: Vec<Vec<Keypoint>>,
 }
 
+impl DepthSample {
+    /// One person of `depth` and `mask` whose only keypoint, the neck, is visible at `pixel`
+    /// (camera point `camera`): the body of the compositing and pipeline tests.
+    #[cfg(test)]
+    pub(crate) fn neck_only(
+        intrinsics: Intrinsics,
+        depth: Vec<f32>,
+        mask: Vec<u8>,
+        camera: [f32; 3],
+        pixel: [f32; 2],
+    ) -> Self {
+        let neck = Keypoint {
+            name: "Neck".into(),
+            world: [0.0; 3],
+            camera,
+            pixel,
+            visibility: 2,
+        };
+        Self {
+            intrinsics,
+            depth,
+            mask,
+            people: vec![vec![neck]],
+        }
+    }
+}
+
 /// What to do when the background is in front of the body somewhere.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Conflict {
@@ -446,19 +473,7 @@ mod tests {
                 mask[y * k.width as usize + x] = 1;
             }
         }
-        let kp = Keypoint {
-            name: "Neck".into(),
-            world: [0.0; 3],
-            camera: [0.0, 0.0, z + 0.2],
-            pixel: [15.0, 12.0],
-            visibility: 2,
-        };
-        DepthSample {
-            intrinsics: k,
-            depth,
-            mask,
-            people: vec![vec![kp]],
-        }
+        DepthSample::neck_only(k, depth, mask, [0.0, 0.0, z + 0.2], [15.0, 12.0])
     }
 
     fn k() -> Intrinsics {
@@ -472,15 +487,20 @@ mod tests {
         }
     }
 
+    /// `b` composited over `bg` with the default configuration, which must not reject it:
+    /// the sample and the body's scale.
+    fn done(b: &DepthSample, bg: &[f32]) -> (DepthSample, f32) {
+        match composite(b, bg, &CompositeConfig::default()).unwrap() {
+            Composited::Done { sample, scale } => (sample, scale),
+            Composited::Rejected { .. } => panic!("rejected"),
+        }
+    }
+
     #[test]
     fn body_in_front_is_pasted_unchanged() {
         let b = body(k(), 2.0);
         let bg = vec![4.0; 32 * 40];
-        let Composited::Done { sample, scale } =
-            composite(&b, &bg, &CompositeConfig::default()).unwrap()
-        else {
-            panic!("rejected")
-        };
+        let (sample, scale) = done(&b, &bg);
         assert_eq!(scale, 1.0);
         for i in 0..bg.len() {
             let want = if b.mask[i] != 0 { b.depth[i] } else { 4.0 };
@@ -493,11 +513,7 @@ mod tests {
     fn body_behind_a_wall_moves_closer_or_is_rejected() {
         let b = body(k(), 3.0);
         let bg = vec![2.5; 32 * 40];
-        let Composited::Done { sample, scale } =
-            composite(&b, &bg, &CompositeConfig::default()).unwrap()
-        else {
-            panic!("rejected")
-        };
+        let (sample, scale) = done(&b, &bg);
         assert!(scale < 0.82 && scale > 0.7, "{scale}");
         for ((m, d), g) in b.mask.iter().zip(&sample.depth).zip(&bg) {
             if *m != 0 {
@@ -523,11 +539,6 @@ mod tests {
         b.people[0][0].pixel = [25.0, 12.0];
         let mut bg = vec![4.0; 32 * 40];
         bg[12 * 32 + 25] = 1.0;
-        let Composited::Done { sample, .. } =
-            composite(&b, &bg, &CompositeConfig::default()).unwrap()
-        else {
-            panic!("rejected")
-        };
-        assert_eq!(sample.people[0][0].visibility, 1);
+        assert_eq!(done(&b, &bg).0.people[0][0].visibility, 1);
     }
 }

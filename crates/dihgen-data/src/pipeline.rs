@@ -1029,6 +1029,20 @@ fn reproject_into(
     }
 }
 
+/// Person `i` of `meta` must have mask id `i + 1` (the mask's numbering of the people).
+fn check_mask_ids(meta: &SampleMeta) -> Result<()> {
+    for (i, p) in meta.people.iter().enumerate() {
+        ensure!(
+            p.mask_id as usize == i + 1,
+            "sample {}: person {i} has mask id {}, expected {}",
+            meta.key,
+            p.mask_id,
+            i + 1
+        );
+    }
+    Ok(())
+}
+
 /// The clean body sample of a decoded shard entry: depth in meters, mask, and the keypoints of
 /// `meta` (person `i` must have mask id `i + 1`).
 pub fn body_sample(
@@ -1049,15 +1063,7 @@ pub fn body_sample(
         k.width,
         k.height
     );
-    for (i, p) in meta.people.iter().enumerate() {
-        ensure!(
-            p.mask_id as usize == i + 1,
-            "sample {}: person {i} has mask id {}, expected {}",
-            meta.key,
-            p.mask_id,
-            i + 1
-        );
-    }
+    check_mask_ids(meta)?;
     Ok(DepthSample {
         intrinsics: k,
         depth: depth_mm.data.iter().map(|&mm| mm as f32 * 1e-3).collect(),
@@ -1132,15 +1138,7 @@ pub fn decode_body_into(
         &mut out.mask,
     )?;
     out.mask.truncate(n);
-    for (i, p) in meta.people.iter().enumerate() {
-        ensure!(
-            p.mask_id as usize == i + 1,
-            "sample {}: person {i} has mask id {}, expected {}",
-            meta.key,
-            p.mask_id,
-            i + 1
-        );
-    }
+    check_mask_ids(meta)?;
     out.intrinsics = k;
     out.people.clear();
     out.people
@@ -1195,7 +1193,6 @@ pub fn finished_meta(meta: &SampleMeta, sample: &DepthSample, outcome: &Outcome)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dihgen_types::sample::Keypoint;
 
     fn k(w: u32, h: u32, f: f32) -> Intrinsics {
         Intrinsics {
@@ -1220,19 +1217,8 @@ mod tests {
             }
         }
         let (u, v) = ((w / 2) as f32, (h / 2) as f32);
-        let kp = Keypoint {
-            name: "Neck".into(),
-            world: [0.0; 3],
-            camera: k.unproject(u, v, z).to_array(),
-            pixel: [u, v],
-            visibility: 2,
-        };
-        DepthSample {
-            intrinsics: k,
-            depth,
-            mask,
-            people: vec![vec![kp]],
-        }
+        let camera = k.unproject(u, v, z).to_array();
+        DepthSample::neck_only(k, depth, mask, camera, [u, v])
     }
 
     #[test]
@@ -1507,45 +1493,20 @@ mod tests {
             ..Default::default()
         };
         let p = Pipeline::new(&config, Some(bgs)).unwrap();
-        let b = body(kk, 2.0);
+        let (b, m) = (body(kk, 2.0), meta(kk, None, None));
         let mut ws = Workspace::new();
-        let o = p
-            .process(
-                &mut ws,
-                &b,
-                &meta(kk, None, None),
-                Fold::Train,
-                5,
-                3,
-                Mode::Train,
-            )
-            .unwrap();
-        assert_eq!((o.background.clone(), o.draws), (None, 3));
-        let first = ws.sample().clone();
+        let mut train_item = |item| {
+            let o = p
+                .process(&mut ws, &b, &m, Fold::Train, 5, item, Mode::Train)
+                .unwrap();
+            (o, ws.sample().clone())
+        };
+        let (o, first) = train_item(3);
+        assert_eq!((o.background, o.draws), (None, 3));
         assert_eq!(first.mask, b.mask);
         // Same (seed, item) → same bytes; another item → other draws.
-        p.process(
-            &mut ws,
-            &b,
-            &meta(kk, None, None),
-            Fold::Train,
-            5,
-            3,
-            Mode::Train,
-        )
-        .unwrap();
-        assert_eq!(ws.sample(), &first);
-        p.process(
-            &mut ws,
-            &b,
-            &meta(kk, None, None),
-            Fold::Train,
-            5,
-            4,
-            Mode::Train,
-        )
-        .unwrap();
-        assert_ne!(ws.sample().depth, first.depth);
+        assert_eq!(train_item(3).1, first);
+        assert_ne!(train_item(4).1.depth, first.depth);
     }
 
     #[test]
