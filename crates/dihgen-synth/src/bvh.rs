@@ -587,40 +587,25 @@ mod tests {
 
     #[test]
     fn errors_name_the_line() {
-        let cases = [
+        // (text replaced in SMALL, its replacement, the error's line, what the error says)
+        let edits = [
+            ("Xposition \r\n", "Wrotation\r\n", ":9:", "unknown channel"),
+            ("0 0 0 0 0\r\n", "0 0 0 0\r\n", ":20:", "has 7 values"),
+            ("90 0.5", "90 x", ":21:", "not a finite number"),
+            ("Frames: 2", "Frames: 3", ":22:", "Frames: 3"),
+            ("Frames: 2", "Frames: 0", ":21:", "more frame lines"),
+            ("\t}\r\n}\r\n", "\t}\r\n", ":14:", "missing '}'"),
             (
-                SMALL.replace("Xposition \r\n", "Wrotation\r\n"),
-                ":9:",
-                "unknown channel",
-            ),
-            (
-                SMALL.replace("0 0 0 0 0\r\n", "0 0 0 0\r\n"),
-                ":20:",
-                "has 7 values",
-            ),
-            (
-                SMALL.replace("90 0.5", "90 x"),
-                ":21:",
-                "not a finite number",
-            ),
-            (SMALL.replace("Frames: 2", "Frames: 3"), ":22:", "Frames: 3"),
-            (
-                SMALL.replace("Frames: 2", "Frames: 0"),
-                ":21:",
-                "more frame lines",
-            ),
-            (
-                SMALL.replace("\t}\r\n}\r\n", "\t}\r\n"),
-                ":14:",
-                "missing '}'",
-            ),
-            (
-                SMALL.replace("\t}\r\n}\r\n", "\t}\r\n}\r\n}\r\n"),
+                "\t}\r\n}\r\n",
+                "\t}\r\n}\r\n}\r\n",
                 ":16:",
                 "expected 'ROOT'",
             ),
-            (SMALL[..50].to_string(), ":5:", "unexpected end"),
         ];
+        let cases = edits
+            .map(|(from, to, line, what)| (SMALL.replace(from, to), line, what))
+            .into_iter()
+            .chain([(SMALL[..50].to_string(), ":5:", "unexpected end")]);
         // One frame line more than declared is read, with a warning naming both counts.
         let one_more = Bvh::parse(&SMALL.replace("Frames: 2", "Frames: 1"), "x.bvh").unwrap();
         assert_eq!(one_more.num_frames, 2);

@@ -319,8 +319,10 @@ fn unknown_skeleton_error_lists_unmapped_joints_and_mapping_files_fix_it() {
 }
 
 /// The shared CMU clip 01_01 (cgspeed naming) with the upper arms, forearms and upper spine
-/// renamed: what a partly unknown real skeleton looks like.
-fn renamed_01_01(assets: &std::path::Path) -> (Bvh, Bvh) {
+/// renamed: what a partly unknown real skeleton looks like. The original and the renamed clip;
+/// `None` without the shared assets.
+fn renamed_01_01() -> Option<(Bvh, Bvh)> {
+    let assets = dihgen_testkit::assets()?;
     let text = std::fs::read_to_string(assets.join("mocap/cmu/01_01.bvh")).unwrap();
     let mut renamed = text.clone();
     for (from, to) in RENAMED {
@@ -328,10 +330,10 @@ fn renamed_01_01(assets: &std::path::Path) -> (Bvh, Bvh) {
         assert!(renamed.contains(&a), "{from} not in 01_01.bvh");
         renamed = renamed.replace(&a, &b);
     }
-    (
+    Some((
         Bvh::parse(&text, "01_01.bvh").unwrap(),
         Bvh::parse(&renamed, "renamed.bvh").unwrap(),
-    )
+    ))
 }
 
 const RENAMED: [(&str, &str); 5] = [
@@ -344,11 +346,10 @@ const RENAMED: [(&str, &str); 5] = [
 
 #[test]
 fn a_partly_unknown_skeleton_is_refused_naming_its_unmapped_joints() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some((_, renamed)) = renamed_01_01() else {
         return;
     };
     let c = character();
-    let (_, renamed) = renamed_01_01(&assets);
     let err = format!("{:#}", Retarget::new(&renamed, &c.skeleton).unwrap_err());
     for (canonical, name) in RENAMED {
         assert!(
@@ -361,11 +362,10 @@ fn a_partly_unknown_skeleton_is_refused_naming_its_unmapped_joints() {
 
 #[test]
 fn a_mapping_file_adds_to_the_built_in_names() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some((original, renamed)) = renamed_01_01() else {
         return;
     };
     let c = character();
-    let (original, renamed) = renamed_01_01(&assets);
     // Only the five renamed joints are listed; the other 26 keep their cgspeed names.
     let map = JointMap {
         joints: RENAMED

@@ -21,15 +21,24 @@ fn assert_mentions(message: &str, parts: &[&str]) {
     }
 }
 
+/// The glTF sample `name` of the shared assets, loaded; `None` without them.
+fn shared_sample(name: &str) -> Option<Character> {
+    let path = dihgen_testkit::assets()?.join("gltf").join(name);
+    Some(Character::load(&path).unwrap())
+}
+
+fn joint_names(c: &Character) -> Vec<&str> {
+    c.skeleton.joints.iter().map(|j| j.name.as_str()).collect()
+}
+
 #[test]
 fn simple_skin_sample() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(c) = shared_sample("simple_skin.gltf") else {
         return;
     };
-    let c = Character::load(&assets.join("gltf/simple_skin.gltf")).unwrap();
     assert_eq!(c.id, "simple_skin");
     // Nodes 1 and 2 are the joints; node 2 is a child of node 1.
-    let names: Vec<&str> = c.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
+    let names = joint_names(&c);
     assert_eq!(names, ["node_1", "node_2"]);
     let parents: Vec<_> = c.skeleton.joints.iter().map(|j| j.parent).collect();
     assert_eq!(parents, [None, Some(0)]);
@@ -71,12 +80,11 @@ fn simple_skin_sample() {
 
 #[test]
 fn quad_skin_sample_reads_three_weight_sets() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(c) = shared_sample("quad_skin.glb") else {
         return;
     };
-    let c = Character::load(&assets.join("gltf/quad_skin.glb")).unwrap();
     assert_eq!(c.id, "quad_skin");
-    let names: Vec<&str> = c.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
+    let names = joint_names(&c);
     let expected = [
         "000", "001", "002", "003", "009", "004", "005", "006", "007", "008",
     ];
@@ -368,7 +376,7 @@ fn rig_joints_anchors_and_primitives() {
     let dir = tempfile::tempdir().unwrap();
     let c = Character::load(&Rig::new().write(dir.path(), "rig")).unwrap();
     assert_eq!(c.id, "rig");
-    let names: Vec<&str> = c.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
+    let names = joint_names(&c);
     assert_eq!(names, ["Hips", "Spine", "Head"]);
     let parents: Vec<_> = c.skeleton.joints.iter().map(|j| j.parent).collect();
     assert_eq!(parents, [None, Some(0), Some(1)]);

@@ -18,6 +18,11 @@ fn load(name: &str) -> Option<Bvh> {
     dihgen_testkit::assets().map(|a| Bvh::load(a.join("mocap/cmu").join(name)).unwrap())
 }
 
+/// Skeleton (1) of 01_01 ([`a_pose_character`]); `None` without the shared assets.
+fn a_pose_01_01() -> Option<TestChar> {
+    load("01_01.bvh").map(|base| a_pose_character(&base))
+}
+
 /// A test character: skeleton plus the bind direction of leaf end sites (by joint).
 struct TestChar {
     skeleton: Skeleton,
@@ -224,10 +229,9 @@ fn max_bone_error(rt: &Retarget, s: &Skeleton, src: &Bvh) -> (f32, usize) {
 
 #[test]
 fn bone_directions_follow_the_source_on_every_frame() {
-    let Some(base) = load("01_01.bvh") else {
+    let Some(c) = a_pose_01_01() else {
         return;
     };
-    let c = a_pose_character(&base);
     let rotated = rotated_bind(&c);
     let small = reduced(&c);
     for clip in CLIPS {
@@ -252,10 +256,9 @@ fn bone_directions_follow_the_source_on_every_frame() {
 
 #[test]
 fn joints_are_matched_through_the_detected_naming() {
-    let Some(base) = load("01_01.bvh") else {
+    let Some(c) = a_pose_01_01() else {
         return;
     };
-    let c = a_pose_character(&base);
     let s = &c.skeleton;
     let name_of = |j: usize| s.joints[j].name.as_str();
     for (clip, naming, pairs) in [
@@ -308,10 +311,9 @@ fn joints_are_matched_through_the_detected_naming() {
 
 #[test]
 fn leaves_follow_the_source_rotation() {
-    let Some(base) = load("01_01.bvh") else {
+    let Some(c) = a_pose_01_01() else {
         return;
     };
-    let c = a_pose_character(&base);
     let s = &c.skeleton;
     for (clip, leaves) in [
         (
@@ -400,66 +402,40 @@ fn unmatched_joints_inherit_their_parents_rotation() {
     }
 }
 
+/// The hip, knee and ankle joints of the left and the right leg.
+type Legs = [[&'static str; 3]; 2];
+
+/// [`Legs`] in the cgspeed naming (01_01 and the test characters).
+const CGSPEED_LEGS: Legs = [
+    ["LeftUpLeg", "LeftLeg", "LeftFoot"],
+    ["RightUpLeg", "RightLeg", "RightFoot"],
+];
+
+/// [`Legs`] in the 3dsMax-friendly naming (131_01).
+const MAX3DS_LEGS: Legs = [
+    ["LeftHip", "LeftKnee", "LeftAnkle"],
+    ["RightHip", "RightKnee", "RightAnkle"],
+];
+
 /// Hip-to-ankle length (thigh + shin, mean of both legs) from joint positions.
-fn leg_length(pos: impl Fn(&str) -> Vec3, names: [&str; 6]) -> f32 {
-    let [lu, ll, lf, ru, rl, rf] = names.map(&pos);
+fn leg_length(pos: impl Fn(&str) -> Vec3, legs: Legs) -> f32 {
+    let [[lu, ll, lf], [ru, rl, rf]] = legs.map(|leg| leg.map(&pos));
     0.5 * ((ll - lu).length() + (lf - ll).length() + (rl - ru).length() + (rf - rl).length())
 }
 
 #[test]
 fn root_translation_is_scaled_by_leg_length_and_feet_touch_the_floor() {
-    let Some(base) = load("01_01.bvh") else {
+    let Some(c) = a_pose_01_01() else {
         return;
     };
-    let c = a_pose_character(&base);
     let s = &c.skeleton;
     let bind = |n: &str| position(&s.joints.iter().find(|j| j.name == n).unwrap().bind_world);
-    let char_leg = leg_length(
-        bind,
-        [
-            "LeftUpLeg",
-            "LeftLeg",
-            "LeftFoot",
-            "RightUpLeg",
-            "RightLeg",
-            "RightFoot",
-        ],
-    );
+    let char_leg = leg_length(bind, CGSPEED_LEGS);
     let mut scales = Vec::new();
     for (clip, names) in [
-        (
-            "01_01.bvh",
-            [
-                "LeftUpLeg",
-                "LeftLeg",
-                "LeftFoot",
-                "RightUpLeg",
-                "RightLeg",
-                "RightFoot",
-            ],
-        ),
-        (
-            "131_01.bvh",
-            [
-                "LeftHip",
-                "LeftKnee",
-                "LeftAnkle",
-                "RightHip",
-                "RightKnee",
-                "RightAnkle",
-            ],
-        ),
-        (
-            "scaled_131_01.bvh",
-            [
-                "LeftHip",
-                "LeftKnee",
-                "LeftAnkle",
-                "RightHip",
-                "RightKnee",
-                "RightAnkle",
-            ],
-        ),
+        ("01_01.bvh", CGSPEED_LEGS),
+        ("131_01.bvh", MAX3DS_LEGS),
+        ("scaled_131_01.bvh", MAX3DS_LEGS),
     ] {
         let src = load(clip).unwrap();
         let rest = src.rest_positions();
