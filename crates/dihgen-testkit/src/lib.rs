@@ -82,6 +82,15 @@ pub fn python() -> std::process::Command {
     })
 }
 
+/// Asserts that `message` (an error, a log, a report) contains every one of `parts`, naming the
+/// first one it lacks.
+#[track_caller]
+pub fn assert_mentions(message: &str, parts: &[&str]) {
+    for part in parts {
+        assert!(message.contains(part), "message lacks {part:?}:\n{message}");
+    }
+}
+
 /// Whether [`python`] imports pycocotools, for the checks of COCO files; `false` (and a printed
 /// skip) when it does not, a panic instead when [`required`].
 pub fn pycocotools() -> bool {

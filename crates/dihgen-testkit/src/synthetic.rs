@@ -4,12 +4,13 @@
 //! Kinect v2-like camera and ray-cast analytically, so depth, mask, keypoints and visibility are
 //! mutually consistent like the renderer's output.
 
+use std::ops::Range;
 use std::path::Path;
 
 use glam::{Mat4, Vec3, Vec4};
 
 use dihgen_format::manifest::{write_manifest, Manifest};
-use dihgen_format::shard::{SampleRecord, ShardCounts, ShardWriter};
+use dihgen_format::shard::{SampleRecord, ShardCounts, ShardInfo, ShardWriter};
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::label::KEYPOINTS;
 use dihgen_types::rng::Rng;
@@ -268,19 +269,34 @@ pub fn record(seed: u64, index: u64, exr: bool) -> SampleRecord {
     SampleRecord::from_render(meta, &depth, mask, exr).expect("valid synthetic sample")
 }
 
+/// Writes shard `index` of dataset `name`: the samples `samples` (every other one with an EXR),
+/// and counts that record `rejected` more draws, rejected as too small.
+pub fn write_shard(
+    dir: &Path,
+    name: &str,
+    seed: u64,
+    index: u64,
+    samples: Range<u64>,
+    rejected: u64,
+) -> ShardInfo {
+    let mut writer = ShardWriter::create(dir, name, index).unwrap();
+    for i in samples.clone() {
+        writer.add(&record(seed, i, i % 2 == 0)).unwrap();
+    }
+    let counts = ShardCounts {
+        rendered: samples.end - samples.start + rejected,
+        rejected: [("too_small".to_string(), rejected)].into_iter().collect(),
+        ..Default::default()
+    };
+    writer.finish(&counts).unwrap()
+}
+
 /// Writes a complete dataset `name` of `total` samples, `per_shard` per shard, plus manifest.
 pub fn write_dataset(dir: &Path, name: &str, seed: u64, total: u64, per_shard: u64) -> Manifest {
     let shards = total.div_ceil(per_shard);
     for s in 0..shards {
-        let mut writer = ShardWriter::create(dir, name, s).unwrap();
-        let mut counts = ShardCounts::default();
-        for i in s * per_shard..((s + 1) * per_shard).min(total) {
-            writer.add(&record(seed, i, i % 2 == 0)).unwrap();
-            counts.rendered += 1;
-        }
-        counts.rendered += 1;
-        counts.rejected.insert("too_small".to_string(), 1);
-        writer.finish(&counts).unwrap();
+        let samples = s * per_shard..((s + 1) * per_shard).min(total);
+        write_shard(dir, name, seed, s, samples, 1);
     }
     let config = serde_json::json!({ "synthetic": true, "total": total });
     let manifest = Manifest::collect(dir, name, config, seed, per_shard, shards).unwrap();
