@@ -15,6 +15,8 @@
 //! Pixel noise then zeroes the depth of a fraction of the silhouette's pixels (mask untouched:
 //! it remains the label).
 
+use serde::{Deserialize, Serialize};
+
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::rng::Rng;
 
@@ -60,27 +62,53 @@ fn warp_row_body(map: &RowMap, col: &[(f32, f32)], src: &mut [u32]) {
     }
 }
 
-/// Augmentation settings (defaults: the paper's pixel noise and rotation only).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Augmentation settings, also the `augment` table of `[pipeline]` (defaults: the paper's
+/// pixel noise and rotation only).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct AugmentConfig {
-    /// Fraction of the silhouette's pixels whose depth is set to 0 (paper: 0.2).
-    pub pixel_noise: f32,
-    /// Probability of a rotation (paper: 0.1).
+    /// Pixel noise: the fraction of the silhouette's pixels whose depth is set to "no data"
+    /// (paper: 0.2).
+    pub pixel_dropout: f32,
+    /// Probability of rotating a sample (paper: 0.1).
     pub rotation_probability: f32,
     /// Rotation angle is uniform in [−max, max], degrees (paper: 30).
     pub rotation_max_deg: f32,
-    /// Scale factor uniform in [min, max]; [1, 1] disables.
+    /// Scale factor uniform in `[min, max]`; `[1, 1]` disables.
     pub scale: [f32; 2],
-    /// Probability of a horizontal flip.
+    /// Probability of a horizontal flip (left/right keypoints swapped).
     pub flip_probability: f32,
-    /// Output size `[w, h]` of a random crop; `None` keeps the full image.
+    /// Output size `[w, h]` of a random crop; absent keeps the full image.
     pub crop: Option<[u32; 2]>,
+}
+
+impl AugmentConfig {
+    /// No augmentation at all.
+    pub fn none() -> Self {
+        Self {
+            pixel_dropout: 0.0,
+            rotation_probability: 0.0,
+            rotation_max_deg: 0.0,
+            scale: [1.0, 1.0],
+            flip_probability: 0.0,
+            crop: None,
+        }
+    }
+
+    /// Whether any step draws or changes anything.
+    pub fn is_none(&self) -> bool {
+        self.pixel_dropout <= 0.0
+            && self.rotation_probability <= 0.0
+            && self.scale == [1.0, 1.0]
+            && self.flip_probability <= 0.0
+            && self.crop.is_none()
+    }
 }
 
 impl Default for AugmentConfig {
     fn default() -> Self {
         Self {
-            pixel_noise: 0.2,
+            pixel_dropout: 0.2,
             rotation_probability: 0.1,
             rotation_max_deg: 30.0,
             scale: [1.0, 1.0],
@@ -171,7 +199,7 @@ impl Augmenter {
         }
         // A warp moves the mask, and with it its spans.
         let spans = if geometric { None } else { spans };
-        let zeroed = self.pixel_noise(s, spans, config.pixel_noise, rng);
+        let zeroed = self.pixel_noise(s, spans, config.pixel_dropout, rng);
         Applied {
             rotation_deg,
             scale,
@@ -307,11 +335,7 @@ impl Augmenter {
                 let [x, y, z] = kp.camera;
                 let x = f * x;
                 kp.camera = [c * x - sn * y, sn * x + c * y, z];
-                let inside = kp.pixel[0] >= -0.5
-                    && kp.pixel[1] >= -0.5
-                    && kp.pixel[0] < nk.width as f32 - 0.5
-                    && kp.pixel[1] < nk.height as f32 - 0.5;
-                if !inside {
+                if !nk.contains(kp.pixel) {
                     kp.visibility = 0;
                 }
             }
@@ -454,7 +478,7 @@ mod tests {
     #[test]
     fn rotation_keeps_keypoints_on_the_body_and_consistent_with_the_camera() {
         let cfg = AugmentConfig {
-            pixel_noise: 0.0,
+            pixel_dropout: 0.0,
             rotation_probability: 1.0,
             ..Default::default()
         };
@@ -481,7 +505,7 @@ mod tests {
     #[test]
     fn flip_swaps_sides_and_scale_keeps_the_projection() {
         let cfg = AugmentConfig {
-            pixel_noise: 0.0,
+            pixel_dropout: 0.0,
             rotation_probability: 0.0,
             flip_probability: 1.0,
             scale: [1.2, 1.2],
@@ -507,7 +531,7 @@ mod tests {
     #[test]
     fn a_flip_alone_mirrors_every_row_about_the_principal_point() {
         let cfg = AugmentConfig {
-            pixel_noise: 0.0,
+            pixel_dropout: 0.0,
             rotation_probability: 0.0,
             flip_probability: 1.0,
             ..Default::default()

@@ -109,6 +109,17 @@ pub fn composite(
     }
 }
 
+/// The pixel index ranges, row by row, of `bounds` ([`MaskSpans::bounds`]) in a row-major
+/// image `width` pixels wide; none for `None`.
+fn bounded_rows(
+    bounds: Option<[usize; 4]>,
+    width: u32,
+) -> impl Iterator<Item = std::ops::Range<usize>> {
+    let w = width as usize;
+    let [x0, x1, y0, y1] = bounds.unwrap_or([0; 4]);
+    (y0..y1).map(move |y| y * w + x0..y * w + x1)
+}
+
 /// The smallest depth scale of the body's masked pixels within `bounds` (its mask bounds),
 /// or some value below `stop_below` as soon as a row needs one (0 never stops).
 fn needed_scale(
@@ -118,16 +129,11 @@ fn needed_scale(
     bounds: Option<[usize; 4]>,
     stop_below: f32,
 ) -> f32 {
-    let w = body.intrinsics.width as usize;
-    let Some([x0, x1, y0, y1]) = bounds else {
-        return 1.0;
-    };
     let mut scale = 1.0f32;
-    for y in y0..y1 {
+    for r in bounded_rows(bounds, body.intrinsics.width) {
         if scale < stop_below {
             break;
         }
-        let r = y * w + x0..y * w + x1;
         scale = scale.min(row_scale(
             &body.mask[r.clone()],
             &body.depth[r.clone()],
@@ -337,17 +343,13 @@ pub fn composite_into(
     // The background, then the body's pixels over it, within the body's bounds.
     out.depth.clear();
     out.depth.extend_from_slice(background);
-    let w = k.width as usize;
-    if let Some([x0, x1, y0, y1]) = bounds {
-        for y in y0..y1 {
-            let r = y * w + x0..y * w + x1;
-            paste_row(
-                &body.mask[r.clone()],
-                &body.depth[r.clone()],
-                scale,
-                &mut out.depth[r],
-            );
-        }
+    for r in bounded_rows(bounds, k.width) {
+        paste_row(
+            &body.mask[r.clone()],
+            &body.depth[r.clone()],
+            scale,
+            &mut out.depth[r],
+        );
     }
     out.mask.clear();
     out.mask.extend_from_slice(&body.mask);
@@ -397,17 +399,13 @@ pub(crate) fn composite_nearest_into(
     out.depth.extend_from_slice(background);
     out.mask.clear();
     out.mask.extend_from_slice(&body.mask);
-    let w = k.width as usize;
-    if let Some([x0, x1, y0, y1]) = bounds {
-        for y in y0..y1 {
-            let r = y * w + x0..y * w + x1;
-            nearest_row(
-                &body.depth[r.clone()],
-                &background[r.clone()],
-                &mut out.depth[r.clone()],
-                &mut out.mask[r],
-            );
-        }
+    for r in bounded_rows(bounds, k.width) {
+        nearest_row(
+            &body.depth[r.clone()],
+            &background[r.clone()],
+            &mut out.depth[r.clone()],
+            &mut out.mask[r],
+        );
     }
     out.people.clear();
     out.people.extend(body.people.iter().cloned());

@@ -955,6 +955,11 @@ pub fn inpaint_file(input: &Path, output: &Path, options: InpaintOptions) -> Res
 mod tests {
     use super::*;
 
+    /// The `w × h` image whose pixel (x, y) is `f(x, y)`, row-major.
+    fn image_of<T>(w: u32, h: u32, mut f: impl FnMut(u32, u32) -> T) -> Vec<T> {
+        (0..w * h).map(|i| f(i % w, i / w)).collect()
+    }
+
     #[test]
     fn every_vector_level_and_the_baseline_march_and_gradients_agree_bit_for_bit() {
         crate::simd::at_every_wide_level(march_and_gradients_agree_with_the_baseline);
@@ -964,23 +969,17 @@ mod tests {
         // A real-looking frame: a slanted floor and a box, 25 % missing in blobs and specks.
         let (w, h) = (64u32, 48u32);
         let mut rng = dihgen_types::rng::Rng::new(5);
-        let truth: Vec<f32> = (0..w * h)
-            .map(|i| {
-                let (x, y) = (i % w, i / w);
-                let boxed = (20..40).contains(&x) && (10..30).contains(&y);
-                if boxed {
-                    1.2
-                } else {
-                    2.0 + 0.02 * y as f32 + 0.004 * x as f32
-                }
-            })
-            .collect();
-        let holes: Vec<bool> = (0..w * h)
-            .map(|i| {
-                let (x, y) = ((i % w) as i32, (i / w) as i32);
-                (x - 38).pow(2) + (y - 20).pow(2) < 30 || rng.f64() < 0.18
-            })
-            .collect();
+        let truth = image_of(w, h, |x, y| {
+            let boxed = (20..40).contains(&x) && (10..30).contains(&y);
+            if boxed {
+                1.2
+            } else {
+                2.0 + 0.02 * y as f32 + 0.004 * x as f32
+            }
+        });
+        let holes = image_of(w, h, |x, y| {
+            (x as i32 - 38).pow(2) + (y as i32 - 20).pow(2) < 30 || rng.f64() < 0.18
+        });
         let run = |march: fn(&mut Inpainter, &mut [f32], usize, usize) -> usize| {
             let mut d = truth.clone();
             Inpainter::new()
@@ -1142,23 +1141,20 @@ mod tests {
         // one touching its right border.
         let (w, h) = (120u32, 90u32);
         let mut rng = dihgen_types::rng::Rng::new(11);
-        let image: Vec<f32> = (0..w * h)
-            .map(|i| {
-                let (x, y) = (i % w, i / w);
-                let v = if x + y / 3 < 60 {
-                    1.5 + 0.01 * y as f32
-                } else {
-                    3.0 - 0.004 * x as f32
-                };
-                let boxed = (50..64).contains(&x) && (30..41).contains(&y);
-                let edge = x >= 112 && (5..12).contains(&y);
-                if (boxed || edge) && rng.f64() < 0.6 {
-                    0.0
-                } else {
-                    v
-                }
-            })
-            .collect();
+        let image = image_of(w, h, |x, y| {
+            let v = if x + y / 3 < 60 {
+                1.5 + 0.01 * y as f32
+            } else {
+                3.0 - 0.004 * x as f32
+            };
+            let boxed = (50..64).contains(&x) && (30..41).contains(&y);
+            let edge = x >= 112 && (5..12).contains(&y);
+            if (boxed || edge) && rng.f64() < 0.6 {
+                0.0
+            } else {
+                v
+            }
+        });
         for (radius, holes_in) in [(3, 0..w * h), (5, 0..w * 60)] {
             let options = InpaintOptions { radius };
             let holes = |i: usize, v: f32| holes_in.contains(&(i as u32)) && is_missing(v);

@@ -7,6 +7,7 @@
 //! (pixel convention: the centre of the top-left pixel is (0, 0)). Distances are measured in
 //! output cells.
 
+use dihgen_types::camera::in_image;
 use dihgen_types::label::{KEYPOINTS, LIMBS};
 use dihgen_types::sample::Person;
 
@@ -127,12 +128,7 @@ pub(crate) fn ground_truth_into(
     heatmaps.fill(0.0);
     pafs.fill(0.0);
     let s = config.stride as f32;
-    let inside = |p: [f32; 2]| {
-        p[0] >= -0.5
-            && p[1] >= -0.5
-            && p[0] < input_width as f32 - 0.5
-            && p[1] < input_height as f32 - 0.5
-    };
+    let inside = |p: [f32; 2]| in_image(p, input_width, input_height);
     // Keypoints in output-cell coordinates.
     let cells: Vec<[Option<[f32; 2]>; HEATMAPS]> = people
         .iter()

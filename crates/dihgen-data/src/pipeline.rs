@@ -175,72 +175,6 @@ fn noised_variants(
         .collect()
 }
 
-/// Augmentation settings (the `augment` table of `[pipeline]`); defaults are the paper's.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Augment {
-    /// Fraction of the silhouette's pixels whose depth is set to "no data" (paper: 0.2).
-    pub pixel_dropout: f32,
-    /// Probability of rotating a sample (paper: 0.1).
-    pub rotation_probability: f32,
-    /// Rotation angle range ±degrees (paper: 30).
-    pub rotation_max_deg: f32,
-    /// Scale factor uniform in `[min, max]`; `[1, 1]` disables.
-    pub scale: [f32; 2],
-    /// Probability of a horizontal flip (left/right keypoints swapped).
-    pub flip_probability: f32,
-    /// Output size `[w, h]` of a random crop; absent keeps the full frame.
-    pub crop: Option<[u32; 2]>,
-}
-
-impl Default for Augment {
-    fn default() -> Self {
-        let a = AugmentConfig::default();
-        Self {
-            pixel_dropout: a.pixel_noise,
-            rotation_probability: a.rotation_probability,
-            rotation_max_deg: a.rotation_max_deg,
-            scale: a.scale,
-            flip_probability: a.flip_probability,
-            crop: a.crop,
-        }
-    }
-}
-
-impl Augment {
-    /// No augmentation at all.
-    pub fn none() -> Self {
-        Self {
-            pixel_dropout: 0.0,
-            rotation_probability: 0.0,
-            rotation_max_deg: 0.0,
-            scale: [1.0, 1.0],
-            flip_probability: 0.0,
-            crop: None,
-        }
-    }
-
-    /// Whether any step draws or changes anything.
-    pub fn is_none(&self) -> bool {
-        self.pixel_dropout <= 0.0
-            && self.rotation_probability <= 0.0
-            && self.scale == [1.0, 1.0]
-            && self.flip_probability <= 0.0
-            && self.crop.is_none()
-    }
-
-    fn config(&self) -> AugmentConfig {
-        AugmentConfig {
-            pixel_noise: self.pixel_dropout,
-            rotation_probability: self.rotation_probability,
-            rotation_max_deg: self.rotation_max_deg,
-            scale: self.scale,
-            flip_probability: self.flip_probability,
-            crop: self.crop,
-        }
-    }
-}
-
 /// Sensor noise preset: `none`, `kinect_v1` or `kinect_v2` in config files and on the command
 /// line (`kinect-v1` and `kinect-v2` are accepted too).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -334,7 +268,7 @@ pub struct PipelineConfig {
     pub inpaint: bool,
     /// Inpainting neighbourhood radius, pixels.
     pub inpaint_radius: u32,
-    pub augment: Augment,
+    pub augment: AugmentConfig,
 }
 
 impl Default for PipelineConfig {
@@ -360,7 +294,7 @@ impl Default for PipelineConfig {
             synthetic_noise_variants: 4,
             inpaint: false,
             inpaint_radius: InpaintOptions::default().radius,
-            augment: Augment::default(),
+            augment: AugmentConfig::default(),
         }
     }
 }
@@ -369,7 +303,7 @@ impl PipelineConfig {
     /// Clean bodies, no noise, no augmentation: the data exactly as rendered.
     pub fn clean() -> Self {
         Self {
-            augment: Augment::none(),
+            augment: AugmentConfig::none(),
             ..Default::default()
         }
     }
@@ -668,7 +602,7 @@ impl Pipeline {
             fills: std::sync::Arc::new(fills),
             composite: config.composite_config(),
             noise,
-            augment: config.augment.config(),
+            augment: config.augment,
         })
     }
 
@@ -1019,11 +953,7 @@ fn reproject_into(
             continue;
         }
         kp.pixel = to.project(glam::Vec3::from_array(kp.camera));
-        let inside = kp.pixel[0] >= -0.5
-            && kp.pixel[1] >= -0.5
-            && kp.pixel[0] < to.width as f32 - 0.5
-            && kp.pixel[1] < to.height as f32 - 0.5;
-        if !inside {
+        if !to.contains(kp.pixel) {
             kp.visibility = 0;
         }
     }
@@ -1193,6 +1123,7 @@ pub fn finished_meta(meta: &SampleMeta, sample: &DepthSample, outcome: &Outcome)
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dihgen_testkit::assert_mentions;
 
     fn k(w: u32, h: u32, f: f32) -> Intrinsics {
         Intrinsics {
@@ -1363,31 +1294,22 @@ mod tests {
             }
         };
         let e = err("noise = \"kinect_v3\"");
-        assert!(e.contains("kinect_v3") && e.contains("kinect_v1"), "{e}");
+        assert_mentions(&e, &["kinect_v3", "kinect_v1"]);
         let e = err("synthetic_noise_variants = 65");
-        assert!(
-            e.contains("pipeline.synthetic_noise_variants") && e.contains("65"),
-            "{e}"
-        );
+        assert_mentions(&e, &["pipeline.synthetic_noise_variants", "65"]);
         let e = err("synthetic_noise_variants = \"four\"");
         assert!(e.contains("synthetic_noise_variants"), "{e}");
         let e = err("[augment]\npixel_dropout = 1.5");
-        assert!(
-            e.contains("pipeline.augment.pixel_dropout") && e.contains("1.5"),
-            "{e}"
-        );
+        assert_mentions(&e, &["pipeline.augment.pixel_dropout", "1.5"]);
         let e = err("backgrounds = \"/nonexistent/frames\"");
-        assert!(
-            e.contains("pipeline.backgrounds = /nonexistent/frames") && e.contains("listing"),
-            "{e}"
+        assert_mentions(
+            &e,
+            &["pipeline.backgrounds = /nonexistent/frames", "listing"],
         );
         let e = err("draw = 3");
-        assert!(e.contains("unknown field") && e.contains("draw"), "{e}");
+        assert_mentions(&e, &["unknown field", "draw"]);
         let e = err("inpaint = true\ninpaint_radius = 0");
-        assert!(
-            e.contains("pipeline.inpaint_radius") && e.contains("got 0"),
-            "{e}"
-        );
+        assert_mentions(&e, &["pipeline.inpaint_radius", "got 0"]);
         // The embedded rooms open by name.
         let p = Pipeline::open(&PipelineConfig {
             backgrounds: Some("default".into()),
@@ -1411,7 +1333,7 @@ mod tests {
         }
         let config = PipelineConfig {
             noise: NoisePreset::KinectV2,
-            augment: Augment::none(),
+            augment: AugmentConfig::none(),
             synthetic_noise_variants: 2,
             ..Default::default()
         };
@@ -1471,9 +1393,9 @@ mod tests {
             ..PipelineConfig::clean()
         };
         let e = format!("{:#}", Pipeline::new(&config, Some(bgs)).unwrap_err());
-        assert!(
-            e.contains("backgrounds walls: inpainting frame f1") && e.contains("no valid pixel"),
-            "{e}"
+        assert_mentions(
+            &e,
+            &["backgrounds walls: inpainting frame f1", "no valid pixel"],
         );
     }
 
@@ -1536,11 +1458,11 @@ mod tests {
         let config = PipelineConfig {
             noise: NoisePreset::KinectV1,
             inpaint: true,
-            augment: Augment {
+            augment: AugmentConfig {
                 rotation_probability: 0.6,
                 scale: [0.9, 1.1],
                 flip_probability: 0.5,
-                ..Augment::default()
+                ..AugmentConfig::default()
             },
             ..Default::default()
         };
@@ -1591,10 +1513,10 @@ mod tests {
             mask_area: 0,
         });
         let config = PipelineConfig {
-            augment: Augment {
+            augment: AugmentConfig {
                 rotation_probability: 1.0,
                 pixel_dropout: 0.0,
-                ..Augment::none()
+                ..AugmentConfig::none()
             },
             ..PipelineConfig::clean()
         };

@@ -6,6 +6,12 @@
 use glam::{Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 
+/// Whether pixel position `p` lies in an image of `width × height` pixels: pixel centres are at
+/// integer coordinates, so the image spans [−0.5, width − 0.5) × [−0.5, height − 0.5).
+pub fn in_image(p: [f32; 2], width: u32, height: u32) -> bool {
+    p[0] >= -0.5 && p[1] >= -0.5 && p[0] < width as f32 - 0.5 && p[1] < height as f32 - 0.5
+}
+
 /// Pinhole intrinsics of a depth camera.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
@@ -41,6 +47,11 @@ impl Intrinsics {
             cx: 320.0,
             cy: 240.0,
         }
+    }
+
+    /// Whether pixel position `p` lies in the image (see [`in_image`]).
+    pub fn contains(&self, p: [f32; 2]) -> bool {
+        in_image(p, self.width, self.height)
     }
 
     /// Pixel coordinates of a camera-frame point (z > 0).

@@ -91,15 +91,6 @@ impl Default for LabelConfig {
     }
 }
 
-/// Whether a pixel position lies inside the image (pixel centres at integer coordinates).
-fn in_image(camera: &Camera, pixel: [f32; 2]) -> bool {
-    let k = &camera.intrinsics;
-    pixel[0] >= -0.5
-        && pixel[0] < k.width as f32 - 0.5
-        && pixel[1] >= -0.5
-        && pixel[1] < k.height as f32 - 0.5
-}
-
 /// Projects the keypoints into the camera; visibility is 0 outside the image (or behind the
 /// camera) and provisionally 2 inside, until `apply_depth_test` runs on the rendered depth.
 pub fn project(camera: &Camera, world: &[Vec3; 17]) -> Vec<Keypoint> {
@@ -113,7 +104,7 @@ pub fn project(camera: &Camera, world: &[Vec3; 17]) -> Vec<Keypoint> {
             } else {
                 [f32::NAN, f32::NAN]
             };
-            let inside = c.z > 1e-6 && in_image(camera, pixel);
+            let inside = c.z > 1e-6 && camera.intrinsics.contains(pixel);
             Keypoint {
                 name: name.to_string(),
                 world: w.to_array(),

@@ -53,10 +53,19 @@ fn bodies(count: u64, seed: u64) -> Vec<(SampleMeta, DepthSample)> {
         .collect()
 }
 
+/// `config` over the shared 7-Scenes frames; `None` without them.
 fn seven_scenes(config: &PipelineConfig) -> Option<PipelineConfig> {
     Some(PipelineConfig {
         backgrounds: Some(dihgen_testkit::seven_scenes()?),
         ..config.clone()
+    })
+}
+
+/// The default data path with Kinect v1 noise over the shared 7-Scenes frames.
+fn kinect_v1_over_seven_scenes() -> Option<PipelineConfig> {
+    seven_scenes(&PipelineConfig {
+        noise: NoisePreset::KinectV1,
+        ..PipelineConfig::default()
     })
 }
 
@@ -134,11 +143,7 @@ fn bodies_over_real_frames_stay_in_front_with_consistent_labels() {
 
 #[test]
 fn training_mode_is_reproducible_and_uses_the_fold_pools_and_matched_frames() {
-    let base = PipelineConfig {
-        noise: NoisePreset::KinectV1,
-        ..PipelineConfig::default()
-    };
-    let Some(config) = seven_scenes(&base) else {
+    let Some(config) = kinect_v1_over_seven_scenes() else {
         return;
     };
     let p = Pipeline::open(&config).unwrap();
@@ -212,11 +217,7 @@ fn training_mode_is_reproducible_and_uses_the_fold_pools_and_matched_frames() {
 
 #[test]
 fn inpainting_fills_every_hole_of_noised_composites_and_keeps_the_rest() {
-    let base = PipelineConfig {
-        noise: NoisePreset::KinectV1,
-        ..PipelineConfig::default()
-    };
-    let Some(holes_kept) = seven_scenes(&base) else {
+    let Some(holes_kept) = kinect_v1_over_seven_scenes() else {
         return;
     };
     let filled = PipelineConfig {

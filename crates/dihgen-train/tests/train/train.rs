@@ -365,7 +365,7 @@ fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
             // The office frames are close: let bodies move far toward the camera.
             min_scale: 0.1,
             noise: dihgen_data::pipeline::NoisePreset::KinectV1,
-            augment: dihgen_data::pipeline::Augment::none(),
+            augment: dihgen_data::augment::AugmentConfig::none(),
             ..PipelineConfig::default()
         },
         ..small_config(data.path(), out.path().to_path_buf())
