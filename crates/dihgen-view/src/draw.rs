@@ -24,6 +24,25 @@ use super::query::BadRequest;
 const FAR_T: f32 = 0.1;
 const NEAR_T: f32 = 0.93;
 
+/// Whether pixel (x, y) of a `size[0] × size[1]` mask (`mask(x, y)` its value) lies on the
+/// outline of its region: at the image border, or next to a pixel of another value.
+pub(crate) fn on_outline(
+    size: [usize; 2],
+    x: usize,
+    y: usize,
+    mask: impl Fn(usize, usize) -> u8,
+) -> bool {
+    let m = mask(x, y);
+    x == 0
+        || y == 0
+        || x + 1 == size[0]
+        || y + 1 == size[1]
+        || mask(x - 1, y) != m
+        || mask(x + 1, y) != m
+        || mask(x, y - 1) != m
+        || mask(x, y + 1) != m
+}
+
 /// Colour of `depth_m` on the viewer's scale `[lo, hi]` (near = red, far = blue).
 pub(crate) fn depth_color(depth_m: f32, lo: f32, hi: f32) -> [u8; 3] {
     let span = (hi - lo).max(1e-3);
@@ -282,21 +301,11 @@ pub fn draw(scene: &Scene, layers: Layers, out_w: u32, out_h: u32) -> Canvas {
         }
     }
     if layers.outline {
-        for y in 0..out_h {
-            for x in 0..out_w {
-                let m = p.mask[src(x, y)];
-                if m == 0 {
-                    continue;
-                }
-                let edge = x == 0
-                    || y == 0
-                    || x + 1 == out_w
-                    || y + 1 == out_h
-                    || p.mask[src(x - 1, y)] != m
-                    || p.mask[src(x + 1, y)] != m
-                    || p.mask[src(x, y - 1)] != m
-                    || p.mask[src(x, y + 1)] != m;
-                if edge {
+        let mask = |x: usize, y: usize| p.mask[src(x as u32, y as u32)];
+        let size = [out_w as usize, out_h as usize];
+        for y in 0..size[1] {
+            for x in 0..size[0] {
+                if mask(x, y) != 0 && on_outline(size, x, y, mask) {
                     c.put(x as i64, y as i64, OUTLINE);
                 }
             }

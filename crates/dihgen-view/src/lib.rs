@@ -164,22 +164,13 @@ impl Viewer {
 
     /// A viewer over an index already in memory.
     pub(crate) fn from_index(dir: &Path, index: Index, results: Option<Results>) -> Viewer {
-        let lo = percentile(
-            index
-                .entries
-                .iter()
-                .filter_map(|e| e.depth_m.map(|d| d[0]))
-                .collect(),
-            0.05,
-        );
-        let hi = percentile(
-            index
-                .entries
-                .iter()
-                .filter_map(|e| e.depth_m.map(|d| d[2]))
-                .collect(),
-            0.95,
-        );
+        // Figure `i` of the samples' depths (`depth_m`: min, median, max), where known.
+        let depths = |i: usize| {
+            let known = index.entries.iter().filter_map(|e| e.depth_m);
+            known.map(|d| d[i]).collect()
+        };
+        let lo = percentile(depths(0), 0.05);
+        let hi = percentile(depths(2), 0.95);
         let (lo, hi) = (lo.unwrap_or(0.5), hi.unwrap_or(8.0));
         Viewer {
             dir: dir.to_path_buf(),
@@ -822,6 +813,7 @@ pub fn bench_slow_clients(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dihgen_testkit::assert_mentions;
 
     fn get(v: &Viewer, target: &str) -> Response {
         let (path, query) = target.split_once('?').unwrap_or((target, ""));
@@ -830,6 +822,17 @@ mod tests {
             path: path.into(),
             query: query.into(),
         })
+    }
+
+    /// The field `field` of every item of the sample page at `target`.
+    fn items(v: &Viewer, target: &str, field: &str) -> Vec<serde_json::Value> {
+        let page: serde_json::Value = serde_json::from_slice(&get(v, target).body).unwrap();
+        page["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i[field].clone())
+            .collect()
     }
 
     #[test]
@@ -870,15 +873,7 @@ mod tests {
                 String::from_utf8_lossy(&r.body)
             );
         }
-        let page: serde_json::Value =
-            serde_json::from_slice(&get(&v, "/api/samples?sort=visible").body).unwrap();
-        let ids: Vec<u64> = page["items"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|i| i["id"].as_u64().unwrap())
-            .collect();
-        assert_eq!(ids, [2, 1, 0]);
+        assert_eq!(items(&v, "/api/samples?sort=visible", "id"), [2, 1, 0]);
         // Rendering is cached: the same request gives the same bytes.
         let a = get(&v, "/img/0.png?size=full&scale=2").body;
         assert_eq!(a, get(&v, "/img/0.png?size=full&scale=2").body);
@@ -892,23 +887,17 @@ mod tests {
         index::tests::tiny_dataset(dir.path());
         index::tests::corrupt_png(dir.path(), 1, true);
         let (v, _) = Viewer::open(dir.path(), None).unwrap();
-        let page: serde_json::Value =
-            serde_json::from_slice(&get(&v, "/api/samples").body).unwrap();
-        let broken: Vec<bool> = page["items"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|i| i["broken"].as_bool().unwrap())
-            .collect();
-        assert_eq!(broken, [false, true, false]);
+        assert_eq!(items(&v, "/api/samples", "broken"), [false, true, false]);
         for target in ["/img/1.png", "/img/1.png?size=full&layers=depth"] {
             let r = get(&v, target);
             let body = String::from_utf8_lossy(&r.body);
             assert_eq!(r.status, 500, "{body}");
-            assert!(
-                body.contains("sample 1 (s000000001) was indexed as broken")
-                    && body.contains("member s000000001.depth.png"),
-                "{body}"
+            assert_mentions(
+                &body,
+                &[
+                    "sample 1 (s000000001) was indexed as broken",
+                    "member s000000001.depth.png",
+                ],
             );
         }
         for target in ["/img/0.png", "/img/2.png", "/api/sample/1", "/api/stats"] {
@@ -934,10 +923,9 @@ mod tests {
         }
         for workers in [0, http::MAX_WORKERS + 1, 100_000] {
             let err = format!("{:#}", serve(&opts(workers)).unwrap_err());
-            assert!(
-                err.contains(&format!("--workers {workers} is out of range"))
-                    && err.contains("1..=64"),
-                "{err}"
+            assert_mentions(
+                &err,
+                &[&format!("--workers {workers} is out of range"), "1..=64"],
             );
         }
     }

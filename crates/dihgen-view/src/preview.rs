@@ -20,6 +20,8 @@ use dihgen_format::shard::SampleRecord;
 use dihgen_types::draw::turbo;
 use dihgen_types::label::LIMBS;
 
+use crate::draw::on_outline;
+
 /// Width in pixels of the grey frame between and around tiles.
 pub const GAP: u32 = 2;
 /// Colour of the frame between tiles.
@@ -236,15 +238,7 @@ fn render_tile(rec: &SampleRecord, tw: u32, th: u32) -> Canvas {
             if m == 0 {
                 continue;
             }
-            let boundary = x == 0
-                || y == 0
-                || x + 1 == twu
-                || y + 1 == thu
-                || mask[y * twu + x - 1] != m
-                || mask[y * twu + x + 1] != m
-                || mask[(y - 1) * twu + x] != m
-                || mask[(y + 1) * twu + x] != m;
-            let colour = if boundary {
+            let colour = if on_outline([twu, thu], x, y, |x, y| mask[y * twu + x]) {
                 OUTLINE_COLOR
             } else {
                 match rec.depth_mm[src_index(x as u32, y as u32)] {
