@@ -304,10 +304,7 @@ mod tests {
     fn an_image_key_given_twice_is_refused_naming_the_key() {
         let text = br#"{"schema": 1, "images": {"s0": [], "s1": [], "s0": []}}"#;
         let err = format!("{:#}", Predictions::from_json(text, "p.json").unwrap_err());
-        assert!(
-            err.contains("p.json") && err.contains("\"s0\" appears twice"),
-            "{err}"
-        );
+        dihgen_testkit::assert_mentions(&err, &["p.json", "\"s0\" appears twice"]);
         let once = br#"{"schema": 1, "images": {"s0": [], "s1": []}}"#;
         assert_eq!(
             Predictions::from_json(once, "p.json").unwrap().images.len(),

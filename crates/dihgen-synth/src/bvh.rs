@@ -619,10 +619,7 @@ mod tests {
         assert!(Bvh::parse(SMALL, "x.bvh").unwrap().warnings.is_empty());
         for (text, line, what) in cases {
             let err = format!("{:#}", Bvh::parse(&text, "x.bvh").unwrap_err());
-            assert!(
-                err.contains(&format!("x.bvh{line}")) && err.contains(what),
-                "{err}"
-            );
+            dihgen_testkit::assert_mentions(&err, &[&format!("x.bvh{line}"), what]);
         }
     }
 }

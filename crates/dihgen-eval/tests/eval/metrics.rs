@@ -4,6 +4,7 @@ use std::time::Instant;
 
 use dihgen_eval::metrics::{eval_predictions, evaluate, EvalConfig, Report};
 use dihgen_eval::predictions::{PredictedKeypoint, PredictedPerson, Predictions};
+use dihgen_testkit::assert_mentions;
 use dihgen_testkit::labels::{meta, person as gt_person};
 use dihgen_types::sample::SampleMeta;
 
@@ -330,14 +331,14 @@ fn rendered_dataset_end_to_end_and_file_errors() {
     };
     let bad = write("bad.json", "{\"schema\": 1,\n \"images\": {\"s0\": [}\n");
     let e = err(&bad);
-    assert!(e.contains("bad.json") && e.contains("line 2"), "{e}");
+    assert_mentions(&e, &["bad.json", "line 2"]);
 
     let mut p = gt_predictions(&metas, 0.0);
     p.images.insert("nosuchkey".into(), vec![]);
     let unknown = tmp.path().join("unknown.json");
     p.write(&unknown).unwrap();
     let e = err(&unknown);
-    assert!(e.contains("unknown.json") && e.contains("nosuchkey"), "{e}");
+    assert_mentions(&e, &["unknown.json", "nosuchkey"]);
 
     let mut p = gt_predictions(&metas, 0.0);
     let first = p.images.keys().next().unwrap().clone();
@@ -345,7 +346,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
     let missing = tmp.path().join("missing.json");
     p.write(&missing).unwrap();
     let e = err(&missing);
-    assert!(e.contains("missing.json") && e.contains(&first), "{e}");
+    assert_mentions(&e, &["missing.json", &first]);
 
     let key = &metas[0].key;
     let short = write(
@@ -353,9 +354,12 @@ fn rendered_dataset_end_to_end_and_file_errors() {
         &format!("{{\"schema\": 1, \"images\": {{\"{key}\": [{{\"keypoints\": [[1, 2, 0.5], null]}}]}}}}"),
     );
     let e = err(&short);
-    assert!(
-        e.contains("short.json") && e.contains(&format!("images.{key}[0].keypoints has 2 entries")),
-        "{e}"
+    assert_mentions(
+        &e,
+        &[
+            "short.json",
+            &format!("images.{key}[0].keypoints has 2 entries"),
+        ],
     );
     let mut kps = vec!["null".to_string(); 17];
     kps[4] = "[1, 2]".into();
@@ -367,10 +371,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
         ),
     );
     let e = err(&two);
-    assert!(
-        e.contains("two.json") && e.contains("keypoints[4] (LeftKnee) has 2 numbers"),
-        "{e}"
-    );
+    assert_mentions(&e, &["two.json", "keypoints[4] (LeftKnee) has 2 numbers"]);
 }
 
 /// `cargo test --release --test metrics -- --ignored --nocapture`

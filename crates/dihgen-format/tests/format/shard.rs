@@ -7,21 +7,13 @@ use std::time::Instant;
 use dihgen_format::codec::*;
 use dihgen_format::manifest::*;
 use dihgen_format::shard::*;
+use dihgen_testkit::assert_mentions;
 
 const SEED: u64 = 7;
 
+/// Shard `index` of `name` holding the synthetic samples `samples`, two draws rejected.
 fn write_shard(dir: &Path, name: &str, index: u64, samples: std::ops::Range<u64>) -> ShardInfo {
-    let mut w = ShardWriter::create(dir, name, index).unwrap();
-    for i in samples.clone() {
-        w.add(&dihgen_testkit::synthetic::record(SEED, i, i % 2 == 0))
-            .unwrap();
-    }
-    let counts = ShardCounts {
-        rendered: samples.end - samples.start + 2,
-        rejected: [("too_small".to_string(), 2)].into_iter().collect(),
-        ..Default::default()
-    };
-    w.finish(&counts).unwrap()
+    dihgen_testkit::synthetic::write_shard(dir, name, SEED, index, samples, 2)
 }
 
 fn errors_of(path: &Path) -> Vec<String> {
@@ -188,11 +180,13 @@ fn a_second_writer_of_a_claimed_shard_is_refused_and_the_first_writes_a_matching
                 .err()
                 .expect("the shard is claimed")
         );
-        assert!(
-            err.contains("x-000000.tar is being written by process")
-                && err.contains(&std::process::id().to_string())
-                && err.contains("x-000000.claim"),
-            "{err}"
+        assert_mentions(
+            &err,
+            &[
+                "x-000000.tar is being written by process",
+                &std::process::id().to_string(),
+                "x-000000.claim",
+            ],
         );
     }
     // Other shards of the folder are free.
@@ -230,10 +224,7 @@ fn a_stale_claim_is_taken_over_only_when_resuming() {
             .err()
             .expect("a stale claim stops a fresh writer")
     );
-    assert!(
-        err.contains("process 4194303") && err.contains("--resume"),
-        "{err}"
-    );
+    assert_mentions(&err, &["process 4194303", "--resume"]);
     let w = ShardWriter::create_with(dir.path(), "x", 0, Takeover::Stale).unwrap();
     assert!(
         !dir.path().join(&leftover).exists(),
@@ -322,10 +313,7 @@ fn truncated_tar_is_reported_with_file_and_member() {
     assert_eq!(items.len(), 2, "first sample intact, then the error");
     assert!(items[0].is_ok());
     let err = format!("{:#}", items[1].as_ref().unwrap_err());
-    assert!(
-        err.contains("t-000000.tar") && err.contains(&name) && err.contains("truncated"),
-        "{err}"
-    );
+    assert_mentions(&err, &["t-000000.tar", &name, "truncated"]);
 
     // Cut exactly at a header boundary (after a whole member): the end marker is missing.
     let (name, start, size) = spans
@@ -337,22 +325,13 @@ fn truncated_tar_is_reported_with_file_and_member() {
     fs::write(&path, &good[..cut]).unwrap();
     let errs = errors_of(&path);
     assert_eq!(errs.len(), 1);
-    assert!(
-        errs[0].contains("t-000000.tar") && errs[0].contains(&name),
-        "{}",
-        errs[0]
-    );
-    assert!(errs[0].contains("end-of-archive"), "{}", errs[0]);
+    assert_mentions(&errs[0], &["t-000000.tar", &name, "end-of-archive"]);
 
     // Cut inside a header block.
     fs::write(&path, &good[..(spans[3].1 - 300) as usize]).unwrap();
     let errs = errors_of(&path);
     assert_eq!(errs.len(), 1);
-    assert!(
-        errs[0].contains("t-000000.tar") && errs[0].contains(&spans[2].0),
-        "{}",
-        errs[0]
-    );
+    assert_mentions(&errs[0], &["t-000000.tar", &spans[2].0]);
 }
 
 #[test]
@@ -363,79 +342,58 @@ fn corrupt_members_are_reported_with_file_and_member() {
         .unwrap();
     let path = dir.path().join("bad.tar");
 
-    // Corrupt depth PNG data.
-    let mut m = members_of(&good);
-    let n = m[0].1.len();
-    m[0].1[n / 2] ^= 0xff;
-    m[0].1[n / 2 + 1] ^= 0xff;
-    raw_tar(&path, &m);
-    let errs = errors_of(&path);
-    assert!(
-        errs[0].contains("bad.tar") && errs[0].contains("s000000001.depth.png"),
-        "{}",
-        errs[0]
-    );
-
-    // Mask stored as 16-bit.
-    let mut m = members_of(&good);
-    m[1].1 = good.depth_png.clone();
-    raw_tar(&path, &m);
-    let errs = errors_of(&path);
-    assert!(
-        errs[0].contains("s000000001.mask.png") && errs[0].contains("L16"),
-        "{}",
-        errs[0]
-    );
-
-    // Invalid JSON: serde's line and column are included.
-    let mut m = members_of(&good);
-    m[2].1 = b"{\n  \"schema\": 1,\n  \"key\": oops\n}".to_vec();
-    raw_tar(&path, &m);
-    let errs = errors_of(&path);
-    assert!(
-        errs[0].contains("s000000001.json") && errs[0].contains("line 3 column"),
-        "{}",
-        errs[0]
-    );
-
-    // Valid JSON of the wrong shape.
-    let mut m = members_of(&good);
-    m[2].1 = br#"{"schema": 1, "key": "s000000001"}"#.to_vec();
-    raw_tar(&path, &m);
-    let errs = errors_of(&path);
-    assert!(
-        errs[0].contains("s000000001.json") && errs[0].contains("missing field"),
-        "{}",
-        errs[0]
-    );
-
-    // Missing member.
-    let mut m = members_of(&good);
-    m.remove(1);
-    raw_tar(&path, &m);
-    let errs = errors_of(&path);
-    assert!(
-        errs[0].contains("bad.tar") && errs[0].contains("missing member s000000001.mask.png"),
-        "{}",
-        errs[0]
-    );
-
-    // Image size disagreeing with the intrinsics.
-    let mut m = members_of(&good);
-    m[1].1 = encode_mask_png(&[0u8; 12], 4, 3).unwrap();
-    raw_tar(&path, &m);
-    let errs = errors_of(&path);
-    assert!(
-        errs[0].contains("s000000001.mask.png") && errs[0].contains("4×3"),
-        "{}",
-        errs[0]
-    );
-
-    // Unknown member type and a member without a suffix.
-    let mut m = members_of(&good);
-    m.push(("s000000001.rgb.png".to_string(), vec![1, 2, 3]));
-    raw_tar(&path, &m);
-    assert!(errors_of(&path)[0].contains("s000000001.rgb.png"));
+    // Each edit of the sample's members, and what the first error names.
+    type Edit = fn(&mut Vec<(String, Vec<u8>)>, &EncodedSample);
+    let cases: [(Edit, &[&str]); 7] = [
+        // Corrupt depth PNG data.
+        (
+            |m, _| {
+                let n = m[0].1.len();
+                m[0].1[n / 2] ^= 0xff;
+                m[0].1[n / 2 + 1] ^= 0xff;
+            },
+            &["bad.tar", "s000000001.depth.png"],
+        ),
+        // Mask stored as 16-bit.
+        (
+            |m, good| m[1].1 = good.depth_png.clone(),
+            &["s000000001.mask.png", "L16"],
+        ),
+        // Invalid JSON: serde's line and column are included.
+        (
+            |m, _| m[2].1 = b"{\n  \"schema\": 1,\n  \"key\": oops\n}".to_vec(),
+            &["s000000001.json", "line 3 column"],
+        ),
+        // Valid JSON of the wrong shape.
+        (
+            |m, _| m[2].1 = br#"{"schema": 1, "key": "s000000001"}"#.to_vec(),
+            &["s000000001.json", "missing field"],
+        ),
+        // Missing member.
+        (
+            |m, _| {
+                m.remove(1);
+            },
+            &["bad.tar", "missing member s000000001.mask.png"],
+        ),
+        // Image size disagreeing with the intrinsics.
+        (
+            |m, _| m[1].1 = encode_mask_png(&[0u8; 12], 4, 3).unwrap(),
+            &["s000000001.mask.png", "4×3"],
+        ),
+        // Unknown member type.
+        (
+            |m, _| m.push(("s000000001.rgb.png".to_string(), vec![1, 2, 3])),
+            &["s000000001.rgb.png"],
+        ),
+    ];
+    for (edit, names) in cases {
+        let mut m = members_of(&good);
+        edit(&mut m, &good);
+        raw_tar(&path, &m);
+        assert_mentions(&errors_of(&path)[0], names);
+    }
+    // A member without a suffix.
     raw_tar(&path, &[("README".to_string(), b"hi".to_vec())]);
     assert!(errors_of(&path)[0].contains("member README"));
 }
@@ -451,10 +409,7 @@ fn invalid_records_are_refused_when_writing() {
     let mut rec = dihgen_testkit::synthetic::record(SEED, 0, false);
     rec.meta.people[0].keypoints[4].pixel[0] = f32::NAN;
     let err = format!("{:#}", w.add(&rec).unwrap_err());
-    assert!(
-        err.contains("LeftKnee") && err.contains("non-finite"),
-        "{err}"
-    );
+    assert_mentions(&err, &["LeftKnee", "non-finite"]);
     let mut rec = dihgen_testkit::synthetic::record(SEED, 0, false);
     rec.key = "s0.1".to_string();
     rec.meta.key = rec.key.clone();
@@ -524,17 +479,7 @@ fn dataset_and_manifest() {
     // directory) yields the same manifest bytes.
     let other = tempfile::tempdir().unwrap();
     for (s, range) in [(2u64, 6..7), (0, 0..3), (1, 3..6)] {
-        let mut w = ShardWriter::create(other.path(), "train", s).unwrap();
-        for i in range.clone() {
-            w.add(&dihgen_testkit::synthetic::record(SEED, i, i % 2 == 0))
-                .unwrap();
-        }
-        let counts = ShardCounts {
-            rendered: range.end - range.start + 1,
-            rejected: [("too_small".to_string(), 1)].into_iter().collect(),
-            ..Default::default()
-        };
-        w.finish(&counts).unwrap();
+        dihgen_testkit::synthetic::write_shard(other.path(), "train", SEED, s, range, 1);
     }
     let config = serde_json::json!({ "synthetic": true, "total": 7 });
     let m2 = Manifest::collect(other.path(), "train", config, SEED, 3, 3).unwrap();
@@ -557,10 +502,7 @@ fn dataset_and_manifest() {
         "{:#}",
         Manifest::collect(other.path(), "train", serde_json::json!({}), SEED, 3, 3).unwrap_err()
     );
-    assert!(
-        err.contains("train-000000.json") && err.contains("train-000000.tar"),
-        "{err}"
-    );
+    assert_mentions(&err, &["train-000000.json", "train-000000.tar"]);
 }
 
 #[test]
@@ -581,28 +523,18 @@ fn dataset_reports_sample_count_mismatch_and_missing_shard() {
         .map(|e| format!("{e:#}"))
         .collect();
     assert_eq!(errs.len(), 1);
-    assert!(
-        errs[0].contains("d-000001.tar") && errs[0].contains("holds 1 samples"),
-        "{}",
-        errs[0]
-    );
+    assert_mentions(&errs[0], &["d-000001.tar", "holds 1 samples"]);
 
     fs::remove_file(dir.path().join("d-000000.tar")).unwrap();
     let err = format!("{:#}", Dataset::open(dir.path()).unwrap_err());
-    assert!(
-        err.contains("d-000000.tar") && err.contains("missing"),
-        "{err}"
-    );
+    assert_mentions(&err, &["d-000000.tar", "missing"]);
     fs::write(
         dir.path().join("manifest.json"),
         "{\"schema\": 1,\n  \"name\": 3}",
     )
     .unwrap();
     let err = format!("{:#}", Dataset::open(dir.path()).unwrap_err());
-    assert!(
-        err.contains("manifest.json") && err.contains("line 2"),
-        "{err}"
-    );
+    assert_mentions(&err, &["manifest.json", "line 2"]);
 }
 
 /// 2× nearest-neighbour zoom about the image centre: a closer person, ~4× the coverage.
@@ -704,7 +636,7 @@ fn size_only_collection_trusts_sidecars_but_catches_truncation() {
     fs::write(&tar, &bytes).unwrap();
     assert!(collect(Verify::Size).is_ok());
     let e = format!("{:#}", collect(Verify::Hash).unwrap_err());
-    assert!(e.contains("d-000001.json") && e.contains("--resume"), "{e}");
+    assert_mentions(&e, &["d-000001.json", "--resume"]);
     // Truncated: both notice.
     fs::write(&tar, &bytes[..bytes.len() - 512]).unwrap();
     let e = format!("{:#}", collect(Verify::Size).unwrap_err());

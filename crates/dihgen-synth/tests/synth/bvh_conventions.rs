@@ -309,10 +309,7 @@ fn unknown_skeleton_error_lists_unmapped_joints_and_mapping_files_fix_it() {
     // A mapping to a joint dihgen does not have is named with its file.
     std::fs::write(&tp, "[joints]\npelvis = \"Pelvis\"\n").unwrap();
     let err = format!("{:#}", JointMap::load(&tp).unwrap_err());
-    assert!(
-        err.contains("map.toml") && err.contains("'pelvis' maps to 'Pelvis'"),
-        "{err}"
-    );
+    dihgen_testkit::assert_mentions(&err, &["map.toml", "'pelvis' maps to 'Pelvis'"]);
     let bad = dir.path().join("map.yaml");
     std::fs::write(&bad, "").unwrap();
     assert!(format!("{:#}", JointMap::load(&bad).unwrap_err()).contains(".toml or .json"));

@@ -7,6 +7,7 @@ use glam::{Mat4, Quat, Vec3};
 use serde_json::{json, Value};
 
 use dihgen_synth::character::{Character, Pose};
+use dihgen_testkit::assert_mentions;
 
 fn load_err(path: &Path) -> String {
     match Character::load(path) {
@@ -15,16 +16,16 @@ fn load_err(path: &Path) -> String {
     }
 }
 
-fn assert_mentions(message: &str, parts: &[&str]) {
-    for part in parts {
-        assert!(message.contains(part), "message lacks {part:?}:\n{message}");
-    }
-}
-
-/// The glTF sample `name` of the shared assets, loaded; `None` without them.
+/// The glTF sample `name` of the shared assets, loaded (its id is the file stem); `None`
+/// without them.
 fn shared_sample(name: &str) -> Option<Character> {
     let path = dihgen_testkit::assets()?.join("gltf").join(name);
-    Some(Character::load(&path).unwrap())
+    let c = Character::load(&path).unwrap();
+    assert_eq!(
+        Some(c.id.as_str()),
+        path.file_stem().and_then(|s| s.to_str())
+    );
+    Some(c)
 }
 
 fn joint_names(c: &Character) -> Vec<&str> {
@@ -36,7 +37,6 @@ fn simple_skin_sample() {
     let Some(c) = shared_sample("simple_skin.gltf") else {
         return;
     };
-    assert_eq!(c.id, "simple_skin");
     // Nodes 1 and 2 are the joints; node 2 is a child of node 1.
     let names = joint_names(&c);
     assert_eq!(names, ["node_1", "node_2"]);
@@ -83,7 +83,6 @@ fn quad_skin_sample_reads_three_weight_sets() {
     let Some(c) = shared_sample("quad_skin.glb") else {
         return;
     };
-    assert_eq!(c.id, "quad_skin");
     let names = joint_names(&c);
     let expected = [
         "000", "001", "002", "003", "009", "004", "005", "006", "007", "008",
