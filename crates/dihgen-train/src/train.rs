@@ -69,15 +69,24 @@ impl Sgd {
         }
     }
 
-    /// Clears the gradients.
-    pub(crate) fn zero_grad(&mut self) {
+    /// One descent step on the sum of the `per_stage` losses: clears the gradients,
+    /// back-propagates the sum and updates; returns the sum.
+    pub(crate) fn minimise(&mut self, per_stage: &[(Tensor, Tensor)]) -> Tensor {
+        let total = per_stage
+            .iter()
+            .map(|(a, b)| a + b)
+            .reduce(|a, b| a + b)
+            .expect("at least one stage");
         for p in &mut self.params {
             p.zero_grad();
         }
+        total.backward();
+        self.step();
+        total
     }
 
     /// `buf = μ·buf + (g + λ·p)`, `p -= lr·buf`.
-    pub fn step(&mut self) {
+    fn step(&mut self) {
         tch::no_grad(|| {
             for (p, buf) in self.params.iter_mut().zip(&mut self.buffers) {
                 let g = p.grad();
@@ -451,14 +460,7 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         loader.recycle(batch);
         let outputs = net.forward(&x, true);
         let per_stage = stage_losses(&outputs, &pafs, &heat);
-        let total = per_stage
-            .iter()
-            .map(|(a, b)| a + b)
-            .reduce(|a, b| a + b)
-            .expect("at least one stage");
-        sgd.zero_grad();
-        total.backward();
-        sgd.step();
+        let total = sgd.minimise(&per_stage);
         let loss = total.double_value(&[]);
         ensure!(
             loss.is_finite(),
@@ -601,15 +603,8 @@ pub fn bench_train(
         (Kind::Float, device),
     );
     let mut step = || {
-        let total = stage_losses(&net.forward(&x, true), &p, &hm)
-            .iter()
-            .map(|(a, b)| a + b)
-            .reduce(|a, b| a + b)
-            .expect("at least one stage");
-        sgd.zero_grad();
-        total.backward();
-        sgd.step();
-        total.double_value(&[])
+        sgd.minimise(&stage_losses(&net.forward(&x, true), &p, &hm))
+            .double_value(&[])
     };
     step();
     let t0 = Instant::now();

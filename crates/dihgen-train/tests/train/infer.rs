@@ -7,11 +7,23 @@ use dihgen_eval::associate::AssociationConfig;
 use dihgen_eval::infer::{InferOptions, InferSummary, RunOptions};
 use dihgen_eval::predictions::Predictions;
 use dihgen_model::config::DeviceChoice;
+use dihgen_testkit::assert_mentions;
 use dihgen_train::engine::TorchEngine;
 use dihgen_train::net::Arch;
 
-fn tiny_model(data: &Path, out: &Path) -> PathBuf {
-    crate::tiny_model(data, out, 4, 3)
+/// A rendered dataset, a run folder and a tiny model trained on the dataset in `train/`.
+struct Trained {
+    data: tempfile::TempDir,
+    run: tempfile::TempDir,
+    model: PathBuf,
+}
+
+/// Renders `count` samples with `seed` and trains a tiny model for 3 iterations on them.
+fn trained(count: u64, seed: u64) -> Trained {
+    let data = dihgen_testkit::render_dataset(count, seed);
+    let run = tempfile::tempdir().unwrap();
+    let model = crate::tiny_model(data.path(), &run.path().join("train"), 4, 3);
+    Trained { data, run, model }
 }
 
 /// One `infer` run of a checkpoint on the CPU.
@@ -26,6 +38,7 @@ struct Opts {
     overlay: bool,
 }
 
+/// `model` on `input` into `out`, with the default settings.
 fn options(model: &Path, input: &Path, out: &Path) -> Opts {
     Opts {
         model: model.into(),
@@ -67,6 +80,14 @@ fn permissive() -> AssociationConfig {
     }
 }
 
+/// [`options`] with the [`permissive`] association.
+fn permissive_options(model: &Path, input: &Path, out: &Path) -> Opts {
+    Opts {
+        association: permissive(),
+        ..options(model, input, out)
+    }
+}
+
 /// Writes `w × h` depth PNGs with a ramp.
 fn write_png(path: &Path, w: u32, h: u32) {
     let depth: Vec<u16> = (0..w * h).map(|i| 1000 + (i % w) as u16).collect();
@@ -80,9 +101,7 @@ fn err_of(r: anyhow::Result<InferSummary>) -> String {
 
 #[test]
 fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
-    let data = dihgen_testkit::render_dataset(4, 31);
-    let run = tempfile::tempdir().unwrap();
-    let model = tiny_model(data.path(), &run.path().join("train"));
+    let Trained { data, run, model } = trained(4, 31);
     let out = run.path().join("infer");
     let with_overlay = Opts {
         overlay: true,
@@ -160,18 +179,13 @@ fn infer_on_a_rendered_dataset_writes_predictions_that_evaluate() {
 
 #[test]
 fn unreadable_images_and_foreign_checkpoints_are_clear_errors() {
-    let data = dihgen_testkit::render_dataset(1, 32);
-    let run = tempfile::tempdir().unwrap();
-    let model = tiny_model(data.path(), &run.path().join("train"));
+    let Trained { data, run, model } = trained(1, 32);
 
     let bad = run.path().join("broken.png");
     std::fs::write(&bad, b"not a png").unwrap();
     let err = infer(&options(&model, &bad, &run.path().join("a"))).unwrap_err();
     let err = format!("{err:#}");
-    assert!(
-        err.contains("broken.png") && err.contains("depth PNG"),
-        "{err}"
-    );
+    assert_mentions(&err, &["broken.png", "depth PNG"]);
 
     let gray8 = run.path().join("gray8.png");
     image::GrayImage::new(8, 8).save(&gray8).unwrap();
@@ -187,22 +201,14 @@ fn unreadable_images_and_foreign_checkpoints_are_clear_errors() {
     .unwrap();
     let err = infer(&options(&foreign, data.path(), &run.path().join("c"))).unwrap_err();
     let err = format!("{err:#}");
-    assert!(
-        err.contains("foreign.ot") && err.contains("not a usable dihgen checkpoint"),
-        "{err}"
-    );
+    assert_mentions(&err, &["foreign.ot", "not a usable dihgen checkpoint"]);
 }
 
 #[test]
 fn exr_inputs_batches_and_inpainting() {
-    let data = dihgen_testkit::render_dataset(4, 33);
-    let run = tempfile::tempdir().unwrap();
-    let model = tiny_model(data.path(), &run.path().join("train"));
-    let base = infer(&Opts {
-        association: permissive(),
-        ..options(&model, data.path(), &run.path().join("base"))
-    })
-    .unwrap();
+    let Trained { data, run, model } = trained(4, 33);
+    let base_out = run.path().join("base");
+    let base = infer(&permissive_options(&model, data.path(), &base_out)).unwrap();
     let base_preds = Predictions::read(&base.predictions).unwrap();
     assert!(base.people > 0, "the permissive association finds people");
 
@@ -217,10 +223,11 @@ fn exr_inputs_batches_and_inpainting() {
         let exr = dihgen_format::codec::encode_depth_exr(&m, w, h).unwrap();
         std::fs::write(exrs.join(format!("{}.exr", r.key)), exr).unwrap();
     }
-    let from_exr = infer(&Opts {
-        association: permissive(),
-        ..options(&model, &exrs, &run.path().join("from-exr"))
-    })
+    let from_exr = infer(&permissive_options(
+        &model,
+        &exrs,
+        &run.path().join("from-exr"),
+    ))
     .unwrap();
     assert_eq!(
         std::fs::read(&from_exr.predictions).unwrap(),
@@ -232,9 +239,8 @@ fn exr_inputs_batches_and_inpainting() {
     // (The people found on the nearly flat maps of a barely trained network can flip with that
     // rounding, so they are compared only where both runs found the same number.)
     let batched = infer(&Opts {
-        association: permissive(),
         batch: 3,
-        ..options(&model, data.path(), &run.path().join("batched"))
+        ..permissive_options(&model, data.path(), &run.path().join("batched"))
     })
     .unwrap();
     assert_eq!(batched.frames, 4);
@@ -276,10 +282,9 @@ fn exr_inputs_batches_and_inpainting() {
 
     // Inpainting fills the empty background with depth, which changes what the network sees.
     let inpainted = infer(&Opts {
-        association: permissive(),
         inpaint: true,
         overlay: true,
-        ..options(&model, data.path(), &run.path().join("inpainted"))
+        ..permissive_options(&model, data.path(), &run.path().join("inpainted"))
     })
     .unwrap();
     assert_eq!(inpainted.frames, 4);
@@ -303,14 +308,9 @@ fn exr_inputs_batches_and_inpainting() {
 
 #[test]
 fn coco_results_use_the_image_ids_of_export_coco() {
-    let data = dihgen_testkit::render_dataset(3, 34);
-    let run = tempfile::tempdir().unwrap();
-    let model = tiny_model(data.path(), &run.path().join("train"));
-    let s = infer(&Opts {
-        association: permissive(),
-        ..options(&model, data.path(), &run.path().join("infer"))
-    })
-    .unwrap();
+    let Trained { data, run, model } = trained(3, 34);
+    let out = run.path().join("infer");
+    let s = infer(&permissive_options(&model, data.path(), &out)).unwrap();
     let gt = run.path().join("gt.json");
     dihgen_eval::coco::export_coco(data.path(), &gt).unwrap();
     let gt_json: serde_json::Value = serde_json::from_slice(&std::fs::read(&gt).unwrap()).unwrap();
@@ -345,16 +345,7 @@ fn coco_results_use_the_image_ids_of_export_coco() {
     assert!(!got.is_empty());
 
     // pycocotools loads the results against the export and evaluates them.
-    let check = dihgen_testkit::python()
-        .args(["-c", "import pycocotools"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !check {
-        if dihgen_testkit::required() {
-            panic!("pycocotools is not importable by python3 (DIHGEN_REQUIRE_TEST_ASSETS=1)");
-        }
-        eprintln!("skipped: pycocotools check (pip install pycocotools)");
+    if !dihgen_testkit::pycocotools() {
         return;
     }
     let script = r#"
@@ -389,9 +380,7 @@ print(json.dumps({"detections": len(dt.getAnnIds()), "ap": float(e.stats[0])}))
 
 #[test]
 fn mismatched_sizes_and_checkpoints_are_clear_errors() {
-    let data = dihgen_testkit::render_dataset(1, 35);
-    let run = tempfile::tempdir().unwrap();
-    let model = tiny_model(data.path(), &run.path().join("train"));
+    let Trained { data, run, model } = trained(1, 35);
     let out = run.path().join("out");
 
     // Images of one run must share one size.
@@ -400,29 +389,20 @@ fn mismatched_sizes_and_checkpoints_are_clear_errors() {
     write_png(&mixed.join("a.png"), 128, 104);
     write_png(&mixed.join("b.png"), 256, 208);
     let err = err_of(infer(&options(&model, &mixed, &out)));
-    assert!(
-        err.contains("b.png") && err.contains("256×208") && err.contains("128×104"),
-        "{err}"
-    );
+    assert_mentions(&err, &["b.png", "256×208", "128×104"]);
 
     // An aspect ratio far from the network input's (128×104) is refused.
     let tall = run.path().join("tall.png");
     write_png(&tall, 100, 200);
     let err = err_of(infer(&options(&model, &tall, &out)));
-    assert!(
-        err.contains("tall.png") && err.contains("100×200") && err.contains("aspect"),
-        "{err}"
-    );
+    assert_mentions(&err, &["tall.png", "100×200", "aspect"]);
 
     // A checkpoint of another architecture than asked for.
     let err = err_of(infer(&Opts {
         expect_arch: Some(Arch::Cpm),
         ..options(&model, data.path(), &out)
     }));
-    assert!(
-        err.contains("checkpoint.ot") && err.contains("RPM-1S") && err.contains("--arch cpm"),
-        "{err}"
-    );
+    assert_mentions(&err, &["checkpoint.ot", "RPM-1S", "--arch cpm"]);
 
     // Tensors that do not fit the checkpoint's own recorded network: name and shapes.
     let edit = |name: &str, change: &dyn Fn(&mut serde_json::Value)| {
@@ -448,16 +428,8 @@ fn mismatched_sizes_and_checkpoints_are_clear_errors() {
     };
     let narrow = edit("narrow.ot", &|s| s["config"]["width"] = 16.into());
     let err = err_of(infer(&options(&narrow, data.path(), &out)));
-    assert!(
-        err.contains("narrow.ot")
-            && err.contains("has shape [32")
-            && err.contains("the network [16"),
-        "{err}"
-    );
+    assert_mentions(&err, &["narrow.ot", "has shape [32", "the network [16"]);
     let relabelled = edit("relabelled.ot", &|s| s["config"]["arch"] = "cpm".into());
     let err = err_of(infer(&options(&relabelled, data.path(), &out)));
-    assert!(
-        err.contains("relabelled.ot") && err.contains("no tensor for "),
-        "{err}"
-    );
+    assert_mentions(&err, &["relabelled.ot", "no tensor for "]);
 }

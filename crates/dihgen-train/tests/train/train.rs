@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use dihgen_data::loader::{Index, Loader};
 use dihgen_data::pipeline::{Mode, Pipeline, PipelineConfig};
 use dihgen_model::config::{metrics_path, DeviceChoice, TrainConfig};
+use dihgen_testkit::assert_mentions;
 use dihgen_train::net::Arch;
 use dihgen_train::train::{self, Metrics};
 use dihgen_types::fold::Fold::{self, Test, Train, Val};
@@ -150,10 +151,7 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
         ..small_config(data.path(), out.path().into())
     };
     let err = format!("{:#}", train::train(&resume).unwrap_err());
-    assert!(
-        err.contains("does not exist") && err.contains("checkpoint.ot"),
-        "{err}"
-    );
+    assert_mentions(&err, &["does not exist", "checkpoint.ot"]);
 
     std::fs::write(
         dihgen_model::config::checkpoint_path(out.path()),
@@ -161,10 +159,7 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
     )
     .unwrap();
     let err = format!("{:#}", train::train(&resume).unwrap_err());
-    assert!(
-        err.contains("corrupt") && err.contains("checkpoint.ot"),
-        "{err}"
-    );
+    assert_mentions(&err, &["corrupt", "checkpoint.ot"]);
 
     // The same shard with its samples removed: a valid, empty tar of the listed size, which the
     // manifest contradicts.
@@ -177,9 +172,9 @@ fn missing_or_corrupt_checkpoints_and_empty_datasets_are_clear_errors() {
     std::fs::write(&shard, vec![0u8; len]).unwrap();
     let config = small_config(data.path(), out.path().join("fresh"));
     let err = format!("{:#}", train::train(&config).unwrap_err());
-    assert!(
-        err.contains("dih-000000.tar") && err.contains("holds 0 samples, the manifest says 1"),
-        "{err}"
+    assert_mentions(
+        &err,
+        &["dih-000000.tar", "holds 0 samples, the manifest says 1"],
     );
 }
 
@@ -263,10 +258,7 @@ fn validation_loss_every_m_iterations_is_computed_on_the_val_fold() {
         ..small_config(plain.path(), tempfile::tempdir().unwrap().path().into())
     };
     let err = format!("{:#}", train::train(&no_folds).unwrap_err());
-    assert!(
-        err.contains("val_data") && err.contains("no val samples"),
-        "{err}"
-    );
+    assert_mentions(&err, &["val_data", "no val samples"]);
 }
 
 #[test]
@@ -341,12 +333,7 @@ fn progressive_training_starts_a_two_stage_net_from_a_one_stage_checkpoint() {
         let vs = nn::VarStore::new(tch::Device::Cpu);
         let _net = dihgen_train::net::Net::new(&vs.root(), bad.arch, bad.stages, bad.width);
         let err = format!("{:#}", train::init_from(&vs, &bad, &ck_path).unwrap_err());
-        assert!(
-            err.contains("init_from")
-                && err.contains("checkpoint.ot")
-                && err.contains("fewer stages"),
-            "{err}"
-        );
+        assert_mentions(&err, &["init_from", "checkpoint.ot", "fewer stages"]);
     }
 }
 
