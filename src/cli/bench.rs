@@ -13,7 +13,7 @@ use dihgen_synth::config::RenderConfig;
 
 use super::eval::FpsArgs;
 use super::render::Settings;
-use super::train::TrainArgs;
+use super::train::{NetArgs, TrainArgs};
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
@@ -112,14 +112,8 @@ pub enum BenchCommand {
     /// Forward-pass FPS of a randomly initialised network as in the paper (median over
     /// --frames passes at 444×368, batch 1; a build with `--features train`).
     Fps {
-        /// rpm or cpm.
-        #[arg(long, default_value = "rpm")]
-        arch: String,
-        #[arg(long, default_value_t = 2)]
-        stages: usize,
-        /// RPM width w (ignored by CPM).
-        #[arg(long, default_value_t = 64)]
-        width: i64,
+        #[command(flatten)]
+        net: NetArgs,
         /// auto, cpu or cuda.
         #[arg(long, default_value = "auto")]
         device: String,
@@ -205,13 +199,7 @@ pub fn run(command: BenchCommand) -> Result<()> {
             backgrounds,
             batches,
         } => loader(settings, backgrounds, batches)?,
-        BenchCommand::Fps {
-            arch,
-            stages,
-            width,
-            device,
-            fps,
-        } => self::fps(&arch, stages, width, &device, &fps)?,
+        BenchCommand::Fps { net, device, fps } => self::fps(&net, &device, &fps)?,
     }
     Ok(())
 }
@@ -274,9 +262,10 @@ fn train(a: TrainArgs, timed: u64) -> Result<()> {
 }
 
 #[cfg(feature = "train")]
-fn fps(arch: &str, stages: usize, width: i64, device: &str, a: &FpsArgs) -> Result<()> {
+fn fps(net: &NetArgs, device: &str, a: &FpsArgs) -> Result<()> {
     use dihgen_train::net::Arch;
-    let arch: Arch = arch.parse()?;
+    let arch: Arch = net.arch.parse()?;
+    let (stages, width) = (net.stages, net.width);
     let device = dihgen_train::train::device(device.parse()?)?;
     let c = a.config();
     let (r, params) = dihgen_train::fps::bench_fps(arch, stages, width, device, &c)?;
@@ -308,6 +297,6 @@ fn train(_: TrainArgs, _: u64) -> Result<()> {
 }
 
 #[cfg(not(feature = "train"))]
-fn fps(_: &str, _: usize, _: i64, _: &str, _: &FpsArgs) -> Result<()> {
+fn fps(_: &NetArgs, _: &str, _: &FpsArgs) -> Result<()> {
     super::needs_libtorch()
 }

@@ -18,6 +18,18 @@ macro_rules! say_raw {
     };
 }
 
+/// `override_given!(config <- flags: a, b)`: each of the fields `a`, `b` of `config` becomes
+/// that of `flags` where the flag was given (`Some`), so that flags override a config file.
+macro_rules! override_given {
+    ($config:ident <- $flags:ident: $($field:ident),+ $(,)?) => {
+        $(
+            if let Some(v) = $flags.$field {
+                $config.$field = v;
+            }
+        )+
+    };
+}
+
 pub mod backgrounds;
 pub mod bench;
 pub mod character;

@@ -53,29 +53,9 @@ impl TrainArgs {
             Some(p) => TrainConfig::load(p)?,
             None => TrainConfig::default(),
         };
-        if let Some(v) = self.data {
-            c.data = v;
-        }
-        if let Some(v) = self.out {
-            c.out = v;
-        }
+        override_given!(c <- self: data, out, stages, width, batch, iterations, lr);
         if let Some(v) = self.arch {
             c.arch = v.parse()?;
-        }
-        if let Some(v) = self.stages {
-            c.stages = v;
-        }
-        if let Some(v) = self.width {
-            c.width = v;
-        }
-        if let Some(v) = self.batch {
-            c.batch = v;
-        }
-        if let Some(v) = self.iterations {
-            c.iterations = v;
-        }
-        if let Some(v) = self.lr {
-            c.lr = v;
         }
         if let Some(v) = self.device {
             c.device = v.parse()?;
@@ -86,18 +66,26 @@ impl TrainArgs {
     }
 }
 
+/// A network to build from scratch: the family, its stages and width (`model summary`,
+/// `bench fps`).
+#[derive(Args)]
+pub struct NetArgs {
+    /// rpm or cpm.
+    #[arg(long, default_value = "rpm")]
+    pub arch: String,
+    #[arg(long, default_value_t = 2)]
+    pub stages: usize,
+    /// RPM width w (ignored by CPM).
+    #[arg(long, default_value_t = 64)]
+    pub width: i64,
+}
+
 #[derive(Subcommand)]
 pub enum ModelCommand {
     /// Print the layers and exact parameter counts of a network.
     Summary {
-        /// rpm or cpm.
-        #[arg(long, default_value = "rpm")]
-        arch: String,
-        #[arg(long, default_value_t = 2)]
-        stages: usize,
-        /// RPM width w (ignored by CPM).
-        #[arg(long, default_value_t = 64)]
-        width: i64,
+        #[command(flatten)]
+        net: NetArgs,
     },
 }
 
@@ -115,14 +103,10 @@ pub fn run(a: TrainArgs) -> Result<()> {
 
 #[cfg(feature = "train")]
 pub fn model(command: ModelCommand) -> Result<()> {
-    let ModelCommand::Summary {
-        arch,
-        stages,
-        width,
-    } = command;
+    let ModelCommand::Summary { net } = command;
     say_raw!(
         "{}",
-        dihgen_train::train::model_summary(arch.parse()?, stages, width)
+        dihgen_train::train::model_summary(net.arch.parse()?, net.stages, net.width)
     );
     Ok(())
 }
