@@ -2,13 +2,7 @@
 //! run, print their figures, and their output checksums are reproducible.
 
 fn run(args: &[&str]) -> String {
-    let out = crate::dihgen().args(args).output().expect("run dihgen");
-    assert!(
-        out.status.success(),
-        "dihgen {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
+    crate::stdout_of(crate::dihgen().args(args))
 }
 
 fn line<'a>(text: &'a str, start: &str) -> &'a str {
@@ -36,10 +30,9 @@ fn figures(text: &str, stage: &str) -> [f64; 4] {
 
 #[test]
 fn bench_composite_reports_every_stage_reproducibly() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(bg) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let bg = assets.join("depth-backgrounds/7scenes");
     let bg = bg.to_str().unwrap();
     let args = [
         "bench",
@@ -67,10 +60,9 @@ fn bench_composite_reports_every_stage_reproducibly() {
 
 #[test]
 fn bench_inpaint_fills_a_real_frame_with_ten_percent_missing() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(bg) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let bg = assets.join("depth-backgrounds/7scenes");
     let args = [
         "bench",
         "inpaint",

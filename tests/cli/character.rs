@@ -17,25 +17,13 @@ fn cast_build_through_the_cli_matches_the_library() {
     };
     let built = cast::build_cast_with(&dir, &options, lib.path()).unwrap();
     let cli = tempfile::tempdir().unwrap();
-    let run = crate::dihgen()
-        .args([
-            "character",
-            "build",
-            "--count",
-            "2",
-            "--seed",
-            "9",
-            "--mpfb2",
-        ])
-        .arg(&dir)
-        .arg("--out")
-        .arg(cli.path())
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    crate::run_ok(
+        crate::dihgen()
+            .args(["character", "build", "--count", "2", "--seed", "9"])
+            .arg("--mpfb2")
+            .arg(&dir)
+            .arg("--out")
+            .arg(cli.path()),
     );
     let text = std::fs::read_to_string(cli.path().join(cast::CAST_JSON)).unwrap();
     let cli_cast: CastFile = serde_json::from_str(&text).unwrap();

@@ -2,8 +2,10 @@
 //! the test is evaluated on the test fold of a rendered dataset; the results table has the
 //! paper's columns, exact parameter counts and measured FPS.
 use std::path::Path;
+use std::process::Command;
 
 use dihgen_eval::report::ResultsTable;
+use dihgen_testkit::assert_mentions;
 use dihgen_train::net::Arch;
 use dihgen_types::fold::Fold;
 
@@ -19,7 +21,7 @@ fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
          [pipeline.augment]\npixel_dropout = 0.0\nrotation_probability = 0.0\n",
     )
     .unwrap();
-    run_ok(
+    crate::run_ok(
         crate::dihgen()
             .arg("train")
             .arg("--config")
@@ -59,15 +61,14 @@ fn with_folds(src: &Path, dst: &Path) -> Vec<String> {
     test_keys
 }
 
-fn run_ok(cmd: &mut std::process::Command) -> String {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "dihgen failed: {}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
+/// `dihgen eval` on the CPU, timing `frames` forward passes at 128×104 after `warmup`.
+fn eval_cmd(frames: &str, warmup: &str) -> Command {
+    let mut cmd = crate::dihgen();
+    cmd.args([
+        "eval", "--device", "cpu", "--frames", frames, "--warmup", warmup,
+    ])
+    .args(["--fps-size", "128", "104"]);
+    cmd
 }
 
 #[test]
@@ -80,10 +81,9 @@ fn eval_model_and_compare_write_table_one() {
     let model = tiny_model(rendered.path(), &run.path().join("rpm1s"));
 
     let out = run.path().join("eval");
-    let stdout = run_ok(
-        crate::dihgen()
-            .args(["eval", "--device", "cpu", "--frames", "3", "--warmup", "1"])
-            .args(["--fps-size", "128", "104", "--model"])
+    let stdout = crate::stdout_of(
+        eval_cmd("3", "1")
+            .arg("--model")
             .arg(&model)
             .arg("--data")
             .arg(&data)
@@ -126,10 +126,9 @@ fn eval_model_and_compare_write_table_one() {
     std::fs::create_dir_all(other.parent().unwrap()).unwrap();
     std::fs::copy(&model, &other).unwrap();
     let out2 = run.path().join("compare");
-    run_ok(
-        crate::dihgen()
-            .args(["eval", "--device", "cpu", "--frames", "2", "--warmup", "0"])
-            .args(["--fps-size", "128", "104", "--data"])
+    crate::run_ok(
+        eval_cmd("2", "0")
+            .arg("--data")
             .arg(&data)
             .arg("--out")
             .arg(&out2)
@@ -145,33 +144,22 @@ fn eval_model_and_compare_write_table_one() {
     assert!(out2.join("rpm1s/report.md").is_file() && out2.join("copy/report.md").is_file());
 
     // A checkpoint of another architecture than asked for is refused by name.
-    let out3 = crate::dihgen()
-        .args(["eval", "--device", "cpu", "--arch", "cpm", "--model"])
-        .arg(&model)
-        .arg("--data")
-        .arg(&data)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out3.stderr);
-    assert!(!out3.status.success());
-    assert!(
-        err.contains("RPM-1S") && err.contains("--arch cpm"),
-        "{err}"
+    let err = crate::run_err(
+        crate::dihgen()
+            .args(["eval", "--device", "cpu", "--arch", "cpm", "--model"])
+            .arg(&model)
+            .arg("--data")
+            .arg(&data),
     );
+    assert_mentions(&err, &["RPM-1S", "--arch cpm"]);
 }
 
 #[test]
 fn bench_fps_times_a_random_network() {
-    let stdout = run_ok(crate::dihgen().args([
+    let stdout = crate::stdout_of(crate::dihgen().args([
         "bench", "fps", "--arch", "rpm", "--stages", "1", "--width", "16", "--device", "cpu",
         "--frames", "3", "--warmup", "1",
     ]));
-    assert!(
-        stdout.contains("RPM-1S w=16") && stdout.contains("at 444×368, batch 1, 3 frames"),
-        "{stdout}"
-    );
-    assert!(
-        stdout.contains("FPS") && stdout.contains("on CPU: "),
-        "{stdout}"
-    );
+    assert_mentions(&stdout, &["RPM-1S w=16", "at 444×368, batch 1, 3 frames"]);
+    assert_mentions(&stdout, &["FPS", "on CPU: "]);
 }

@@ -2,23 +2,13 @@
 
 #[test]
 fn cli_inpaints_a_real_frame_and_names_a_missing_file() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("filled.png");
-    let input = assets.join("depth-backgrounds/7scenes/frame-000000.depth.png");
-    let run = crate::dihgen()
-        .arg("inpaint")
-        .arg(&input)
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let input = frames.join("frame-000000.depth.png");
+    crate::run_ok(crate::dihgen().arg("inpaint").arg(&input).arg(&out));
     let img = image::open(&out).unwrap().into_luma16();
     assert_eq!(img.dimensions(), (640, 480));
     assert!(
@@ -27,13 +17,6 @@ fn cli_inpaints_a_real_frame_and_names_a_missing_file() {
     );
 
     let missing = tmp.path().join("nope.png");
-    let run = crate::dihgen()
-        .arg("inpaint")
-        .arg(&missing)
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(!run.status.success());
-    let msg = String::from_utf8_lossy(&run.stderr);
+    let msg = crate::run_err(crate::dihgen().arg("inpaint").arg(&missing).arg(&out));
     assert!(msg.contains("nope.png"), "{msg}");
 }

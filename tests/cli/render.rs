@@ -1,13 +1,15 @@
 //! End-to-end tests of `dihgen render` on the embedded MakeHuman characters and clips:
 //! determinism, shard-split equivalence, resume, readback and label consistency.
 
-use std::collections::BTreeMap;
 use std::path::Path;
+use std::process::{Command, Output};
 
 use dihgen_format::manifest::Dataset;
+use dihgen_testkit::assert_mentions;
+use dihgen_testkit::dir::files;
 
-/// Runs `dihgen render` in shards of 4 (10 samples, seed 11, unless `extra` says otherwise).
-fn try_render(out: &Path, extra: &[&str]) -> std::process::Output {
+/// `dihgen render` in shards of 4 (10 samples, seed 11, unless `extra` says otherwise).
+fn render_cmd(out: &Path, extra: &[&str]) -> Command {
     let mut cmd = crate::dihgen();
     cmd.args(["render", "--no-progress", "--shard-size", "4"]);
     if !extra.contains(&"--count") {
@@ -17,31 +19,17 @@ fn try_render(out: &Path, extra: &[&str]) -> std::process::Output {
         cmd.args(["--seed", "11"]);
     }
     cmd.arg("--out").arg(out).args(extra);
-    cmd.output().expect("run dihgen")
+    cmd
 }
 
-fn render(out: &Path, extra: &[&str]) -> std::process::Output {
-    let output = try_render(out, extra);
-    assert!(
-        output.status.success(),
-        "dihgen render failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    output
+/// Runs [`render_cmd`], asserting that it succeeds.
+fn render(out: &Path, extra: &[&str]) -> Output {
+    crate::run_ok(&mut render_cmd(out, extra))
 }
 
-/// Every file of a folder, by name.
-fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect()
+/// Runs [`render_cmd`], asserting that it fails; returns its stderr.
+fn refused(out: &Path, extra: &[&str]) -> String {
+    crate::run_err(&mut render_cmd(out, extra))
 }
 
 #[test]
@@ -113,17 +101,11 @@ fn resume_renders_only_missing_shards_and_refuses_to_overwrite_without_it() {
     let partial = format!("dih-000001.tar.tmp.{host}-4194303");
     std::fs::write(dir.join(&partial), b"partial").unwrap();
 
-    let refused = try_render(&dir, &[]);
-    assert!(!refused.status.success());
-    let msg = String::from_utf8_lossy(&refused.stderr);
+    let msg = refused(&dir, &[]);
     assert!(msg.contains("--resume"), "{msg}");
 
-    let other = try_render(&dir, &["--resume", "--seed", "3"]);
-    let msg = String::from_utf8_lossy(&other.stderr);
-    assert!(
-        !other.status.success() && msg.contains("different configuration"),
-        "{msg}"
-    );
+    let msg = refused(&dir, &["--resume", "--seed", "3"]);
+    assert!(msg.contains("different configuration"), "{msg}");
 
     let resumed = render(&dir, &["--resume"]);
     let stdout = String::from_utf8_lossy(&resumed.stdout);
@@ -157,10 +139,9 @@ fn the_auto_renderer_is_resolved_printed_recorded_and_kept_on_resume() {
     );
     // Resuming (or extending) the dataset with the other renderer is refused, naming the flag.
     std::fs::remove_file(dir.join("dih-000000.tar")).unwrap();
-    let refused = try_render(&dir, &["--count", "4", "--resume", "--renderer", other]);
-    let msg = String::from_utf8_lossy(&refused.stderr);
+    let msg = refused(&dir, &["--count", "4", "--resume", "--renderer", other]);
     assert!(
-        !refused.status.success() && msg.contains(&format!("resume with --renderer {want}")),
+        msg.contains(&format!("resume with --renderer {want}")),
         "{msg}"
     );
     render(&dir, &["--count", "4", "--resume", "--renderer", want]);
@@ -263,40 +244,13 @@ fn bad_config_is_reported_with_file_and_line() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("bad.toml");
     std::fs::write(&cfg, "count = 3\n[camera]\nzone_radius = \"far\"\n").unwrap();
-    let out = crate::dihgen()
-        .args(["render", "--no-progress", "--out"])
-        .arg(tmp.path().join("o"))
-        .arg("--config")
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        msg.contains("bad.toml") && msg.contains("zone_radius") && msg.contains("line 3"),
-        "{msg}"
-    );
+    let msg = refused(&tmp.path().join("o"), &["--config", cfg.to_str().unwrap()]);
+    assert_mentions(&msg, &["bad.toml", "zone_radius", "line 3"]);
     assert!(!msg.contains("panicked"), "{msg}");
 
-    let out = crate::dihgen()
-        .args([
-            "render",
-            "--no-progress",
-            "--count",
-            "2",
-            "--mocap",
-            "/nonexistent/clips",
-            "--out",
-        ])
-        .arg(tmp.path().join("o2"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        msg.contains("/nonexistent/clips") && msg.contains("does not exist"),
-        "{msg}"
-    );
+    let args = ["--count", "2", "--mocap", "/nonexistent/clips"];
+    let msg = refused(&tmp.path().join("o2"), &args);
+    assert_mentions(&msg, &["/nonexistent/clips", "does not exist"]);
 }
 
 #[test]
@@ -306,17 +260,12 @@ fn rendered_dataset_exports_to_coco_that_pycocotools_loads_and_previews() {
     render(&dir, &[]);
 
     let coco = tmp.path().join("coco.json");
-    let out = crate::dihgen()
-        .args(["export", "coco"])
-        .arg(&dir)
-        .arg("--out")
-        .arg(&coco)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::run_ok(
+        crate::dihgen()
+            .args(["export", "coco"])
+            .arg(&dir)
+            .arg("--out")
+            .arg(&coco),
     );
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&coco).unwrap()).unwrap();
     assert_eq!(json["images"].as_array().unwrap().len(), 10);
@@ -326,11 +275,7 @@ fn rendered_dataset_exports_to_coco_that_pycocotools_loads_and_previews() {
         17
     );
 
-    let have_pycocotools = dihgen_testkit::python()
-        .args(["-c", "import pycocotools.coco"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if have_pycocotools {
+    if dihgen_testkit::pycocotools() {
         let check = dihgen_testkit::python()
             .arg(dihgen_testkit::repo().join("scripts/check_coco.py"))
             .arg(&coco)
@@ -343,26 +288,15 @@ fn rendered_dataset_exports_to_coco_that_pycocotools_loads_and_previews() {
             String::from_utf8_lossy(&check.stdout),
             String::from_utf8_lossy(&check.stderr)
         );
-    } else {
-        assert!(
-            !dihgen_testkit::required(),
-            "pycocotools missing (run scripts/setup.sh --test)"
-        );
-        eprintln!("skipped: pycocotools check (run scripts/setup.sh --test)");
     }
 
     let sheet = tmp.path().join("sheet.png");
-    let out = crate::dihgen()
-        .arg("preview")
-        .arg(&dir)
-        .args(["--count", "6", "--columns", "3", "--out"])
-        .arg(&sheet)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::run_ok(
+        crate::dihgen()
+            .arg("preview")
+            .arg(&dir)
+            .args(["--count", "6", "--columns", "3", "--out"])
+            .arg(&sheet),
     );
     let img = image::open(&sheet).unwrap();
     assert!(
@@ -449,19 +383,14 @@ fn eval_scores_ground_truth_predictions_perfectly_through_the_cli() {
     let body = serde_json::json!({ "schema": 1, "images": images });
     std::fs::write(&preds, serde_json::to_vec(&body).unwrap()).unwrap();
     let out_dir = tmp.path().join("eval");
-    let out = crate::dihgen()
-        .args(["eval", "--data"])
-        .arg(&dir)
-        .arg("--predictions")
-        .arg(&preds)
-        .arg("--out")
-        .arg(&out_dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::run_ok(
+        crate::dihgen()
+            .args(["eval", "--data"])
+            .arg(&dir)
+            .arg("--predictions")
+            .arg(&preds)
+            .arg("--out")
+            .arg(&out_dir),
     );
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out_dir.join("report.json")).unwrap()).unwrap();
@@ -494,6 +423,9 @@ fn characters_from_files_carry_their_build_parameters() {
     }
 }
 
+/// The arguments of a short run: two samples without folds.
+const SHORT: [&str; 3] = ["--count", "2", "--no-folds"];
+
 /// A real CMU clip written with one frame line more than its `Frames:` line declares, and with
 /// two joints renamed: the first renders with a warning, the second is refused.
 #[test]
@@ -506,22 +438,12 @@ fn real_bvh_quirks_warn_or_stop_the_run_with_the_file_named() {
     let last = text.lines().rfind(|l| !l.trim().is_empty()).unwrap();
     let long = tmp.path().join("long.bvh");
     std::fs::write(&long, format!("{}\n{last}\n", text.trim_end())).unwrap();
-    let out = crate::dihgen()
-        .args(["render", "--no-progress", "--count", "2", "--no-folds"])
-        .args(["--renderer", "cpu", "--mocap"])
-        .arg(&long)
-        .arg("--out")
-        .arg(tmp.path().join("long"))
-        .output()
-        .unwrap();
+    let mocap = ["--renderer", "cpu", "--mocap", long.to_str().unwrap()];
+    let out = render(&tmp.path().join("long"), &[&SHORT[..], &mocap].concat());
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
-    assert!(
-        stderr.contains("warning: ")
-            && stderr.contains("long.bvh")
-            && stderr.contains("Frames: 994")
-            && stderr.contains("995 frame lines"),
-        "{stderr}"
+    assert_mentions(
+        &stderr,
+        &["warning: ", "long.bvh", "Frames: 994", "995 frame lines"],
     );
     let renamed = tmp.path().join("renamed.bvh");
     std::fs::write(
@@ -530,28 +452,9 @@ fn real_bvh_quirks_warn_or_stop_the_run_with_the_file_named() {
             .replace("JOINT LeftElbow\r\n", "JOINT L_Elbow\r\n"),
     )
     .unwrap();
-    let out = crate::dihgen()
-        .args([
-            "render",
-            "--no-progress",
-            "--count",
-            "2",
-            "--no-folds",
-            "--mocap",
-        ])
-        .arg(&renamed)
-        .arg("--out")
-        .arg(tmp.path().join("renamed"))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success()
-            && stderr.contains("renamed")
-            && stderr.contains("LeftForeArm")
-            && stderr.contains("L_Elbow"),
-        "{stderr}"
-    );
+    let mocap = ["--mocap", renamed.to_str().unwrap()];
+    let stderr = refused(&tmp.path().join("renamed"), &[&SHORT[..], &mocap].concat());
+    assert_mentions(&stderr, &["renamed", "LeftForeArm", "L_Elbow"]);
 }
 
 /// `dihgen render ... | true`: the reader is gone before the summary is printed. The data is

@@ -3,28 +3,37 @@
 
 use std::collections::BTreeSet;
 use std::path::Path;
+use std::process::Command;
 
 use glam::Vec3;
 
+use dihgen_data::background::{BackgroundConfig, BackgroundSet};
 use dihgen_format::manifest::Dataset;
 use dihgen_format::shard::SampleRecord;
 use dihgen_synth::config::RenderConfig;
 use dihgen_synth::run::{Generator, PersonSpec};
+use dihgen_testkit::assert_mentions;
+use dihgen_testkit::dir::files;
 use dihgen_types::camera::Camera;
 use dihgen_types::sample::{Person, SampleMeta};
 
-fn render(out: &Path, args: &[&str]) {
-    let output = crate::dihgen()
-        .args(["render", "--no-progress", "--renderer", "cpu", "--out"])
+/// `dihgen render` on the CPU rasteriser into `out`, with `args`.
+fn render_cmd(out: &Path, args: &[&str]) -> Command {
+    let mut cmd = crate::dihgen();
+    cmd.args(["render", "--no-progress", "--renderer", "cpu", "--out"])
         .arg(out)
-        .args(args)
-        .output()
-        .expect("run dihgen");
-    assert!(
-        output.status.success(),
-        "dihgen render failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+        .args(args);
+    cmd
+}
+
+/// Runs [`render_cmd`], asserting that it succeeds.
+fn render(out: &Path, args: &[&str]) {
+    crate::run_ok(&mut render_cmd(out, args));
+}
+
+/// Runs [`render_cmd`], asserting that it fails; returns its stderr.
+fn refused(out: &Path, args: &[&str]) -> String {
+    crate::run_err(&mut render_cmd(out, args))
 }
 
 fn samples(dir: &Path) -> Vec<SampleRecord> {
@@ -35,19 +44,29 @@ fn samples(dir: &Path) -> Vec<SampleRecord> {
         .collect()
 }
 
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = std::fs::read_dir(dir)
+/// The embedded characters and clips on the CPU rasteriser.
+fn cpu_generator() -> Generator {
+    Generator::new(RenderConfig {
+        renderer: dihgen_synth::config::RendererKind::Cpu,
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+/// The index of the clip called `name` among `generator`'s.
+fn clip(generator: &Generator, name: &str) -> usize {
+    generator
+        .clip_ids()
+        .iter()
+        .position(|c| *c == name)
         .unwrap()
-        .map(|e| e.unwrap().path())
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
+}
+
+/// The index of the frame of `set` whose file is called `name`.
+fn frame_index(set: &BackgroundSet, name: &str) -> Option<usize> {
+    set.frames
+        .iter()
+        .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
 }
 
 fn world(p: &Person, name: &str) -> Vec3 {
@@ -133,20 +152,12 @@ fn folds_are_identity_disjoint_and_recorded_in_samples_and_manifest() {
 
     // Too few characters for folds: a clear error that names the way out.
     let male = dihgen_testkit::repo().join("characters/m01.glb");
-    let out = crate::dihgen()
-        .args(["render", "--no-progress", "--count", "1", "--characters"])
-        .arg(&male)
-        .arg("--out")
-        .arg(tmp.path().join("one"))
-        .output()
-        .unwrap();
-    let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success()
-            && msg.contains("at least 3 distinct characters")
-            && msg.contains("--no-folds"),
-        "{msg}"
+    let one = tmp.path().join("one");
+    let msg = refused(
+        &one,
+        &["--count", "1", "--characters", male.to_str().unwrap()],
     );
+    assert_mentions(&msg, &["at least 3 distinct characters", "--no-folds"]);
 }
 
 #[test]
@@ -170,18 +181,8 @@ fn character_weights_steer_the_draw() {
         assert_eq!(s.meta.fold, None);
     }
     std::fs::write(&cfg, "[character_weights]\nnobody = 2.0\n").unwrap();
-    let out = crate::dihgen()
-        .args(["render", "--no-progress", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(tmp.path().join("e"))
-        .output()
-        .unwrap();
-    let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && msg.contains("nobody") && msg.contains("m05"),
-        "{msg}"
-    );
+    let msg = refused(&tmp.path().join("e"), &["--config", cfg.to_str().unwrap()]);
+    assert_mentions(&msg, &["nobody", "m05"]);
 }
 
 #[test]
@@ -226,16 +227,8 @@ fn mirrored_poses_keep_left_keypoints_on_the_body_left() {
     }
 
     // A mirrored pose is the reflection of the original with sides swapped.
-    let generator = Generator::new(RenderConfig {
-        renderer: dihgen_synth::config::RendererKind::Cpu,
-        ..Default::default()
-    })
-    .unwrap();
-    let walk = generator
-        .clip_ids()
-        .iter()
-        .position(|c| *c == "walk")
-        .unwrap();
+    let generator = cpu_generator();
+    let walk = clip(&generator, "walk");
     let k = generator.config().intrinsics;
     let camera = Camera::look_at(k, Vec3::new(0.0, 1.3, 3.5), Vec3::new(0.0, 1.0, 0.0));
     let spec = |mirrored| PersonSpec {
@@ -310,27 +303,14 @@ fn multi_person_runs_are_deterministic_with_one_mask_id_per_person() {
     }
     assert!(sizes.len() >= 2, "people counts drawn: {sizes:?}");
 
-    let bad = crate::dihgen()
-        .args(["render", "--people", "0..5", "--out"])
-        .arg(tmp.path().join("bad"))
-        .output()
-        .unwrap();
-    let msg = String::from_utf8_lossy(&bad.stderr);
-    assert!(!bad.status.success() && msg.contains("1..4"), "{msg}");
+    let msg = refused(&tmp.path().join("bad"), &["--people", "0..5"]);
+    assert!(msg.contains("1..4"), "{msg}");
 }
 
 #[test]
 fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
-    let generator = Generator::new(RenderConfig {
-        renderer: dihgen_synth::config::RendererKind::Cpu,
-        ..Default::default()
-    })
-    .unwrap();
-    let stand = generator
-        .clip_ids()
-        .iter()
-        .position(|c| *c == "stand_idle")
-        .unwrap();
+    let generator = cpu_generator();
+    let stand = clip(&generator, "stand_idle");
     let k = generator.config().intrinsics;
     // Camera at 1.2 m looking along +z; the front person at 2.5 m, the other 2 m behind it and
     // shifted 0.4 m sideways, so its body is partly hidden and partly visible.
@@ -393,7 +373,7 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
 
 /// Renders 10 samples for backgrounds `source` (`extra` TOML lines added) and checks them
 /// against the frames of `set`: tied folds, the recorded floor, feet on it and bodies in front.
-fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background::BackgroundSet) {
+fn check_background_run(source: &str, extra: &str, set: &BackgroundSet) {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("bg.toml");
     std::fs::write(
@@ -423,10 +403,7 @@ fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background
         let r = m.background.as_ref().expect("background recorded");
         let name = r.id.strip_prefix("default/").unwrap_or(&r.id);
         assert_eq!(set.is_embedded(), r.id.starts_with("default/"), "{}", r.id);
-        let frame = set
-            .frames
-            .iter()
-            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
+        let frame = frame_index(set, name)
             .unwrap_or_else(|| panic!("{}: unknown background {}", s.key, r.id));
         // Tied folds: a train body only on a train background, and so on.
         assert_eq!(m.fold, Some(set.frames[frame].1), "{}", s.key);
@@ -497,11 +474,9 @@ fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background
 
 #[test]
 fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() {
-    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let frames = assets.join("depth-backgrounds/7scenes");
     let folds = BackgroundConfig {
         folds: [0.5, 0.25, 0.25],
         ..BackgroundConfig::default()
@@ -521,44 +496,36 @@ fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() 
 
 #[test]
 fn background_frames_where_nobody_can_stand_are_left_out_with_a_clear_error() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let frames = assets.join("depth-backgrounds/7scenes");
     let tmp = tempfile::tempdir().unwrap();
-    let out = crate::dihgen()
-        .args(["render", "--count", "2", "--seed", "1", "--out"])
-        .arg(tmp.path().join("d"))
-        .arg("--backgrounds")
-        .arg(&frames)
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let frames = frames.to_str().unwrap();
+    let args = ["--count", "2", "--seed", "1", "--backgrounds", frames];
+    let err = refused(&tmp.path().join("d"), &args);
     // Before any draw: which frames were left out and why, and what to relax.
-    for want in [
-        "7scenes: 50 of 50 frames left out (0 without a floor, 12 whose camera is outside \
-         camera.height = [0.5, 2] m above its floor, 38 without a floor spot 1–8 m away from \
-         which a point 1.85 m up (a standing person's head) is in the image)",
-        "no frame of the train fold can take a standing person",
-        "relax camera.height",
-        "framing.head_outside_fraction = 1",
-    ] {
-        assert!(err.contains(want), "{want:?} not in {err}");
-    }
+    assert_mentions(
+        &err,
+        &[
+            "7scenes: 50 of 50 frames left out (0 without a floor, 12 whose camera is outside \
+             camera.height = [0.5, 2] m above its floor, 38 without a floor spot 1–8 m away \
+             from which a point 1.85 m up (a standing person's head) is in the image)",
+            "no frame of the train fold can take a standing person",
+            "relax camera.height",
+            "framing.head_outside_fraction = 1",
+        ],
+    );
     assert!(!tmp.path().join("d/manifest.json").exists());
 }
 
 #[test]
 fn bodies_rendered_for_the_default_rooms_stand_on_their_known_floor() {
-    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
     let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
     check_background_run("default", "", &set);
 }
 
 #[test]
 fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
-    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("c.toml");
     // No rotation, so every pixel off the body is the background's own.
@@ -595,11 +562,7 @@ fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
             .expect("composited over its matched frame");
         assert_eq!(Some(r), a.meta.background.as_ref());
         let name = r.id.strip_prefix("default/").unwrap();
-        let frame = set
-            .frames
-            .iter()
-            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
-            .unwrap();
+        let frame = frame_index(&set, name).unwrap();
         let bg = set.load(frame).unwrap().depth;
         // A body rendered for its frame is not moved (its feet stay on the floor).
         assert_eq!(
@@ -675,35 +638,28 @@ fn composite_runs_give_the_same_bytes_at_every_vector_level() {
             Some(l) => cmd.env("DIHGEN_SIMD", l),
             None => cmd.env_remove("DIHGEN_SIMD"),
         };
-        let o = cmd.output().expect("run dihgen");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        crate::run_ok(&mut cmd);
         files(&out)
     };
     let widest = run(None);
     assert!(run(Some("avx2")) == widest, "AVX2 run differs");
     assert!(run(Some("baseline")) == widest, "baseline run differs");
-    let o = crate::dihgen()
-        .args(["render", "--count", "1", "--out"])
-        .arg(tmp.path().join("never"))
-        .env("DIHGEN_SIMD", "sse9")
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let refused = |level: &std::ffi::OsStr| {
+        crate::run_err(
+            crate::dihgen()
+                .args(["render", "--count", "1", "--out"])
+                .arg(tmp.path().join("never"))
+                .env("DIHGEN_SIMD", level),
+        )
+    };
+    let err = refused("sse9".as_ref());
     assert!(
         err.contains("DIHGEN_SIMD=\"sse9\" is not a vector level: use baseline, avx2 or avx512"),
         "{err}"
     );
     // A value that is not UTF-8 is an error too, not ignored.
     use std::os::unix::ffi::OsStrExt;
-    let o = crate::dihgen()
-        .args(["render", "--count", "1", "--out"])
-        .arg(tmp.path().join("never"))
-        .env("DIHGEN_SIMD", std::ffi::OsStr::from_bytes(b"avx\xff"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = refused(std::ffi::OsStr::from_bytes(b"avx\xff"));
     assert!(err.contains("is not a vector level"), "{err}");
     assert!(!tmp.path().join("never").exists());
 }

@@ -83,10 +83,16 @@ impl Server {
         (status, raw[split + 4..].to_vec())
     }
 
+    /// GETs `target`, asserting the answer's status (with its body in the message); returns
+    /// the body.
+    fn expect(&self, target: &str, status: u16) -> Vec<u8> {
+        let (got, body) = self.get(target);
+        assert_eq!(got, status, "{target}: {}", String::from_utf8_lossy(&body));
+        body
+    }
+
     fn json(&self, target: &str) -> Value {
-        let (status, body) = self.get(target);
-        assert_eq!(status, 200, "{target}: {}", String::from_utf8_lossy(&body));
-        serde_json::from_slice(&body).unwrap()
+        serde_json::from_slice(&self.expect(target, 200)).unwrap()
     }
 }
 
@@ -118,11 +124,7 @@ fn make_results(data: &Path, metas: &[SampleMeta]) -> tempfile::TempDir {
                 let mut keypoints = [None; 17];
                 for (slot, k) in keypoints.iter_mut().zip(&p.keypoints) {
                     if k.visibility > 0 {
-                        *slot = Some(PredictedKeypoint {
-                            x: k.pixel[0] + 1.0,
-                            y: k.pixel[1],
-                            score: 0.9,
-                        });
+                        *slot = Some(PredictedKeypoint::new(k.pixel[0] + 1.0, k.pixel[1], 0.9));
                     }
                 }
                 PredictedPerson {
@@ -136,11 +138,7 @@ fn make_results(data: &Path, metas: &[SampleMeta]) -> tempfile::TempDir {
         }
         if i == 1 {
             let mut keypoints = [None; 17];
-            keypoints[0] = Some(PredictedKeypoint {
-                x: 3.0,
-                y: 3.0,
-                score: 0.5,
-            });
+            keypoints[0] = Some(PredictedKeypoint::new(3.0, 3.0, 0.5));
             people.push(PredictedPerson {
                 keypoints,
                 score: 1.0,
@@ -150,19 +148,14 @@ fn make_results(data: &Path, metas: &[SampleMeta]) -> tempfile::TempDir {
     }
     let pred_path = dir.path().join("predictions.json");
     preds.write(&pred_path).unwrap();
-    let out = crate::dihgen()
-        .args(["eval", "--data"])
-        .arg(data)
-        .arg("--predictions")
-        .arg(&pred_path)
-        .arg("--out")
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "dihgen eval: {}",
-        String::from_utf8_lossy(&out.stderr)
+    crate::run_ok(
+        crate::dihgen()
+            .args(["eval", "--data"])
+            .arg(data)
+            .arg("--predictions")
+            .arg(&pred_path)
+            .arg("--out")
+            .arg(dir.path()),
     );
     dir
 }
@@ -225,8 +218,7 @@ fn server_answers_the_api_and_confines_files() {
     assert_eq!(report["images"], 6);
     assert!(!report["pr_curve"].as_array().unwrap().is_empty());
 
-    let (status, png) = server.get("/img/2.png?size=full&layers=depth,parts,pred&scale=2");
-    assert_eq!(status, 200);
+    let png = server.expect("/img/2.png?size=full&layers=depth,parts,pred&scale=2", 200);
     let img = image::load_from_memory(&png).unwrap();
     assert_eq!(
         (img.width(), img.height()),
@@ -235,11 +227,10 @@ fn server_answers_the_api_and_confines_files() {
             2 * metas[2].intrinsics.height
         )
     );
-    let (status, thumb) = server.get("/img/2.png");
-    assert_eq!(status, 200);
+    let thumb = server.expect("/img/2.png", 200);
     assert_eq!(image::load_from_memory(&thumb).unwrap().width(), 192);
-    assert_eq!(server.get("/files/data/manifest.json").0, 200);
-    assert_eq!(server.get("/files/results/report.md").0, 200);
+    server.expect("/files/data/manifest.json", 200);
+    server.expect("/files/results/report.md", 200);
 
     let not_found = [
         "/files/data/../manifest.json",
@@ -260,8 +251,7 @@ fn server_answers_the_api_and_confines_files() {
         "/img/99999.png",
     ];
     for target in not_found {
-        let (status, body) = server.get(target);
-        assert_eq!(status, 404, "{target}: {}", String::from_utf8_lossy(&body));
+        let body = server.expect(target, 404);
         assert!(!String::from_utf8_lossy(&body).contains("secret"));
     }
     let bad = [
@@ -284,8 +274,7 @@ fn server_answers_the_api_and_confines_files() {
         "/api/info?x=1",
     ];
     for target in bad {
-        let (status, body) = server.get(target);
-        assert_eq!(status, 400, "{target}: {}", String::from_utf8_lossy(&body));
+        server.expect(target, 400);
     }
     // A malformed request line and a non-GET method: answered, and the server keeps serving.
     let mut s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
@@ -410,10 +399,9 @@ fn too_many_workers_are_refused_before_serving() {
         );
         assert!(!out.status.success(), "{stdout}");
         assert!(!stdout.contains("serving on"), "{stdout}");
-        assert!(
-            stderr.contains(&format!("--workers {workers} is out of range"))
-                && stderr.contains("1..=64"),
-            "{stderr}"
+        dihgen_testkit::assert_mentions(
+            &stderr,
+            &[&format!("--workers {workers} is out of range"), "1..=64"],
         );
     }
 }
@@ -491,28 +479,17 @@ fn a_corrupt_png_is_served_as_a_broken_sample() {
 
 #[test]
 fn browser_marks_broken_samples() {
-    let (chrome, driver) = match crate::webdriver::browser() {
-        Ok(b) => b,
-        Err(why) if dihgen_testkit::required() => {
-            panic!("{why} (DIHGEN_REQUIRE_TEST_ASSETS=1; scripts/setup.sh --test installs it)")
-        }
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+    let Some(browser) = crate::webdriver::browser_or_skip() else {
+        return;
     };
     let data = crate::render_dataset(3, 81);
     let metas = metas(data.path());
     corrupt_depth_png(data.path(), &metas[1].key);
     let tmp = tempfile::tempdir().unwrap();
     let server = Server::start(data.path(), None, tmp.path());
-    let d = crate::webdriver::Driver::start(&chrome, &driver);
-    let long = Duration::from_secs(60);
-    let ready = |hash: &str| format!("return document.body.dataset.ready === {hash:?};");
 
     // The gallery marks the broken sample with a badge and requests no image for it.
-    d.goto(&server.url());
-    d.wait("the gallery", &ready("#/gallery"), long);
+    let d = open_gallery(&browser, &server);
     assert_eq!(d.find_all(".thumb").len(), 3);
     let broken = d.find_all(".thumb.broken");
     assert_eq!(broken.len(), 1);
@@ -523,13 +500,13 @@ fn browser_marks_broken_samples() {
         "the other thumbnails",
         "const i = [...document.querySelectorAll('#grid img')]; \
          return i.length === 2 && i.every(i => i.complete && i.naturalWidth > 0);",
-        long,
+        LONG,
     );
     std::fs::write(artifacts().join("view-broken.png"), d.screenshot()).unwrap();
 
     // Its sample page shows the server's reason instead of an image.
     d.click(&broken[0]);
-    d.wait("sample 1", &ready("#/sample/1"), long);
+    d.wait("sample 1", &ready("#/sample/1"), LONG);
     let note = format!("sample 1 ({}) was indexed as broken", metas[1].key);
     d.wait(
         "the reason",
@@ -537,7 +514,7 @@ fn browser_marks_broken_samples() {
             "const n = document.getElementById('sample-broken'); \
              return !n.hidden && n.textContent.includes({note:?});"
         ),
-        long,
+        LONG,
     );
     assert_eq!(
         d.script(
@@ -548,49 +525,51 @@ fn browser_marks_broken_samples() {
     );
     // The next sample renders again.
     d.click(&d.find("#next"));
-    d.wait("sample 2", &ready("#/sample/2"), long);
+    d.wait("sample 2", &ready("#/sample/2"), LONG);
     d.wait(
         "its image",
         "const i = document.getElementById('sample-img'); \
          return !i.hidden && i.complete && i.naturalWidth > 0 && \
          document.getElementById('sample-broken').hidden;",
-        long,
+        LONG,
     );
 }
 
 #[test]
 fn bench_view_prints_the_open_time() {
-    let out = crate::dihgen()
-        .args(["bench", "view", "--samples", "3000"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let text = crate::stdout_of(crate::dihgen().args(["bench", "view", "--samples", "3000"]));
     assert!(
         text.starts_with("view: 3000 samples, index ") && text.contains(" = open "),
         "{text}"
     );
-    let out = crate::dihgen()
-        .args(["bench", "view", "--samples", "3000"])
-        .args(["--slow-clients", "8", "--requests", "20"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let text = crate::stdout_of(
+        crate::dihgen()
+            .args(["bench", "view", "--samples", "3000"])
+            .args(["--slow-clients", "8", "--requests", "20"]),
     );
-    let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         text.starts_with("view: 3000 samples, 4 workers, 8 slow clients: 20 requests, p50 ")
             && text.contains(" ms, p99 ")
             && !text.contains("timed out"),
         "{text}"
     );
+}
+
+/// How long the browser tests wait for a page to settle.
+const LONG: Duration = Duration::from_secs(60);
+
+/// The script that tells whether the front-end has finished showing the view at `hash`.
+fn ready(hash: &str) -> String {
+    format!("return document.body.dataset.ready === {hash:?};")
+}
+
+/// Starts headless chromium (`browser`: it and its driver) on `server`'s gallery and waits until
+/// it is shown.
+fn open_gallery(browser: &(PathBuf, PathBuf), server: &Server) -> crate::webdriver::Driver {
+    let d = crate::webdriver::Driver::start(&browser.0, &browser.1);
+    d.goto(&server.url());
+    d.wait("the gallery", &ready("#/gallery"), LONG);
+    d
 }
 
 fn artifacts() -> PathBuf {
@@ -604,41 +583,30 @@ fn artifacts() -> PathBuf {
 
 #[test]
 fn browser_gallery_sample_filters_dashboard_and_results() {
-    let (chrome, driver) = match crate::webdriver::browser() {
-        Ok(b) => b,
-        Err(why) if dihgen_testkit::required() => {
-            panic!("{why} (DIHGEN_REQUIRE_TEST_ASSETS=1; scripts/setup.sh --test installs it)")
-        }
-        Err(why) => {
-            eprintln!("skipped: {why}");
-            return;
-        }
+    let Some(browser) = crate::webdriver::browser_or_skip() else {
+        return;
     };
     let data = crate::render_dataset(12, 73);
     let metas = metas(data.path());
     let results = make_results(data.path(), &metas);
     let tmp = tempfile::tempdir().unwrap();
     let server = Server::start(data.path(), Some(results.path()), tmp.path());
-    let d = crate::webdriver::Driver::start(&chrome, &driver);
-    let long = Duration::from_secs(60);
-    let ready = |hash: &str| format!("return document.body.dataset.ready === {hash:?};");
     let images_loaded = "return [...document.querySelectorAll('#grid img')]\
         .every(i => i.complete && i.naturalWidth > 0);";
 
     // Gallery: 12 thumbnails, each image loaded, the count and the legend.
-    d.goto(&server.url());
-    d.wait("the gallery", &ready("#/gallery"), long);
+    let d = open_gallery(&browser, &server);
     let n = d.script("return document.querySelectorAll('.thumb').length + ' ' + document.body.dataset.ready + ' ' + document.getElementById('error').textContent;", json!([]));
     assert_eq!(d.find_all(".thumb").len(), 12, "{n}");
     assert_eq!(d.text(&d.find("#count")), "12 samples");
-    d.wait("thumbnails", images_loaded, long);
+    d.wait("thumbnails", images_loaded, LONG);
     assert!(d.text(&d.find("#gallery-legend")).contains(" m"));
     assert_eq!(d.find_all("#gallery-legend .ramp").len(), 1);
 
     // Click into sample 2: key, facts, JSON, error table, the full-size image.
     let thumbs = d.find_all(".thumb");
     d.click(&thumbs[2]);
-    d.wait("sample 2", &ready("#/sample/2"), long);
+    d.wait("sample 2", &ready("#/sample/2"), LONG);
     assert_eq!(d.text(&d.find("#sample-key")), metas[2].key);
     assert_eq!(d.text(&d.find("#sample-pos")), "3 / 12");
     let json = d.script(
@@ -651,7 +619,7 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     assert_eq!(d.find_all("#match-table tr").len(), 18);
     let full_loaded = "const i = document.getElementById('sample-img'); \
         return i.complete && i.naturalWidth === 512;";
-    d.wait("the full-size image", full_loaded, long);
+    d.wait("the full-size image", full_loaded, LONG);
 
     // Toggle layers: keypoints off changes the image URL; part maps on.
     let src = d.attr(&d.find("#sample-img"), "src").unwrap();
@@ -660,26 +628,26 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     d.click(&d.find("#layer-parts"));
     let src = d.attr(&d.find("#sample-img"), "src").unwrap();
     assert!(!src.contains("keypoints") && src.contains("parts"), "{src}");
-    d.wait("the re-rendered image", full_loaded, long);
+    d.wait("the re-rendered image", full_loaded, LONG);
     d.click(&d.find("#layer-pred"));
     d.wait(
         "the predictions image",
         "const i = document.getElementById('sample-pred-img'); \
          return !i.hidden && i.complete && i.naturalWidth === 512;",
-        long,
+        LONG,
     );
     std::fs::write(artifacts().join("view-sample.png"), d.screenshot()).unwrap();
 
     // Next / previous.
     d.click(&d.find("#next"));
-    d.wait("sample 3", &ready("#/sample/3"), long);
+    d.wait("sample 3", &ready("#/sample/3"), LONG);
     assert_eq!(d.text(&d.find("#sample-key")), metas[3].key);
     d.click(&d.find("#prev"));
-    d.wait("sample 2 again", &ready("#/sample/2"), long);
+    d.wait("sample 2 again", &ready("#/sample/2"), LONG);
 
     // Filter by a character and by the visible fraction; counts match the labels.
     d.click(&d.find("#back"));
-    d.wait("the gallery", &ready("#/gallery"), long);
+    d.wait("the gallery", &ready("#/gallery"), LONG);
     let character = metas[0].people[0].character.clone();
     let want = metas
         .iter()
@@ -691,7 +659,7 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     );
     d.script("document.body.dataset.ready = '';", json!([]));
     d.click(&d.find("#apply"));
-    d.wait("the filtered gallery", &ready("#/gallery"), long);
+    d.wait("the filtered gallery", &ready("#/gallery"), LONG);
     assert_eq!(d.find_all(".thumb").len(), want);
     assert_eq!(d.text(&d.find("#count")), format!("{want} samples"));
     let caps: Vec<String> = d
@@ -705,7 +673,7 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
         .all(|c| c.contains(&character)));
     d.script("document.body.dataset.ready = '';", json!([]));
     d.click(&d.find("#clear"));
-    d.wait("the cleared gallery", &ready("#/gallery"), long);
+    d.wait("the cleared gallery", &ready("#/gallery"), LONG);
     assert_eq!(d.text(&d.find("#count")), "12 samples");
     let frac = |m: &SampleMeta| {
         let v = m
@@ -723,7 +691,7 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     d.send_keys(&d.find("#f-visible_min"), &format!("{cut}"));
     d.script("document.body.dataset.ready = '';", json!([]));
     d.click(&d.find("#apply"));
-    d.wait("the visibility filter", &ready("#/gallery"), long);
+    d.wait("the visibility filter", &ready("#/gallery"), LONG);
     let q = d.script("return JSON.stringify(state.filters);", json!([]));
     assert_eq!(
         d.text(&d.find("#count")),
@@ -735,7 +703,7 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     // Sorted by error: sample 0 (everything missed) comes first.
     d.script("document.body.dataset.ready = '';", json!([]));
     d.click(&d.find("#clear"));
-    d.wait("the cleared gallery", &ready("#/gallery"), long);
+    d.wait("the cleared gallery", &ready("#/gallery"), LONG);
     assert_eq!(d.text(&d.find("#count")), "12 samples");
     d.script(
         "document.getElementById('f-sort').value = 'error';",
@@ -743,15 +711,15 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
     );
     d.script("document.body.dataset.ready = '';", json!([]));
     d.click(&d.find("#apply"));
-    d.wait("the error order", &ready("#/gallery"), long);
+    d.wait("the error order", &ready("#/gallery"), LONG);
     let first = d.find_all(".thumb")[0].clone();
     assert_eq!(d.attr(&first, "data-id").as_deref(), Some("0"));
-    d.wait("thumbnails", images_loaded, long);
+    d.wait("thumbnails", images_loaded, LONG);
     std::fs::write(artifacts().join("view-gallery.png"), d.screenshot()).unwrap();
 
     // Dashboard: 17 visibility bars of 3 parts, 5 histograms, tables of names.
     d.goto(&format!("{}#/dashboard", server.url()));
-    d.wait("the dashboard", &ready("#/dashboard"), long);
+    d.wait("the dashboard", &ready("#/dashboard"), LONG);
     assert_eq!(d.find_all("#visibility-chart rect").len(), 17 * 3);
     assert_eq!(d.find_all("svg.hist").len(), 5);
     let labels: Vec<Option<String>> = d
@@ -773,7 +741,7 @@ fn browser_gallery_sample_filters_dashboard_and_results() {
 
     // Results: Table I equivalent and the PR curves.
     d.goto(&format!("{}#/results", server.url()));
-    d.wait("the results", &ready("#/results"), long);
+    d.wait("the results", &ready("#/results"), LONG);
     assert_eq!(d.find_all("#table-one tr").len(), 3);
     assert_eq!(d.find_all("#per-landmark tr").len(), 18);
     let points = d

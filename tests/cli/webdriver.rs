@@ -33,6 +33,21 @@ pub fn browser() -> Result<(PathBuf, PathBuf), String> {
     Ok((chrome, driver))
 }
 
+/// [`browser`], or `None` (a printed skip) when it is missing; a panic instead when the test
+/// set-up is [required](dihgen_testkit::required).
+pub fn browser_or_skip() -> Option<(PathBuf, PathBuf)> {
+    match browser() {
+        Ok(b) => Some(b),
+        Err(why) if dihgen_testkit::required() => {
+            panic!("{why} (DIHGEN_REQUIRE_TEST_ASSETS=1; scripts/setup.sh --test installs it)")
+        }
+        Err(why) => {
+            eprintln!("skipped: {why}");
+            None
+        }
+    }
+}
+
 fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0")
         .unwrap()
