@@ -1035,9 +1035,16 @@ mod tests {
 
     /// A `w × h` depth ramp rising 1 cm per column and 2 cm per row from 1 m.
     fn ramp(w: u32, h: u32) -> Vec<f32> {
-        (0..w * h)
-            .map(|i| 1.0 + 0.01 * (i % w) as f32 + 0.02 * (i / w) as f32)
-            .collect()
+        image_of(w, h, |x, y| 1.0 + 0.01 * x as f32 + 0.02 * y as f32)
+    }
+
+    /// Sets the pixels `xs × ys` of the `w`-wide image `d` to 0 (no data).
+    fn punch(d: &mut [f32], w: u32, xs: std::ops::Range<u32>, ys: std::ops::Range<u32>) {
+        for y in ys {
+            for x in xs.clone() {
+                d[(y * w + x) as usize] = 0.0;
+            }
+        }
     }
 
     #[test]
@@ -1045,11 +1052,7 @@ mod tests {
         let (w, h) = (40u32, 30u32);
         let truth = ramp(w, h);
         let mut d = truth.clone();
-        for y in 10..20 {
-            for x in 12..25 {
-                d[y * w as usize + x] = 0.0;
-            }
-        }
+        punch(&mut d, w, 12..25, 10..20);
         let n = inpaint_depth(&mut d, w, h, InpaintOptions::default()).unwrap();
         assert_eq!(n, 130);
         let mut max_err = 0.0f32;
@@ -1072,11 +1075,7 @@ mod tests {
         let (w, h) = (48u32, 36u32);
         let clean = ramp(w, h);
         let mut d = clean.clone();
-        for y in 10..20 {
-            for x in 15..30 {
-                d[(y * w + x) as usize] = 0.0;
-            }
-        }
+        punch(&mut d, w, 15..30, 10..20);
         let filled = inpaint_depth(&mut d, w, h, InpaintOptions { radius: 5 }).unwrap();
         assert_eq!(filled, 150);
         let (lo, hi) = (1.0, clean.iter().copied().fold(0.0, f32::max));
