@@ -2,7 +2,7 @@
 //! folds, pose-diversity frames, mirroring, multi-person scenes and their occlusion labels.
 
 use std::collections::BTreeSet;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use glam::Vec3;
@@ -34,6 +34,25 @@ fn render(out: &Path, args: &[&str]) {
 /// Runs [`render_cmd`], asserting that it fails; returns its stderr.
 fn refused(out: &Path, args: &[&str]) -> String {
     crate::run_err(&mut render_cmd(out, args))
+}
+
+/// Writes `toml` into the config file `dir/name`; returns its path.
+fn config_file(dir: &Path, name: &str, toml: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, toml).unwrap();
+    path
+}
+
+/// The arguments of a run of `config` composited over the matched frames of the default rooms.
+fn composite_args(config: &Path) -> [&str; 5] {
+    let config = config.to_str().unwrap();
+    [
+        "--config",
+        config,
+        "--backgrounds",
+        "default",
+        "--composite",
+    ]
 }
 
 fn samples(dir: &Path) -> Vec<SampleRecord> {
@@ -375,15 +394,11 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
 /// against the frames of `set`: tied folds, the recorded floor, feet on it and bodies in front.
 fn check_background_run(source: &str, extra: &str, set: &BackgroundSet) {
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("bg.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "count = 10\nseed = 3\nshard_size = 5\npeople = [1, 2]\n{extra}\n\
-             [backgrounds]\nsource = {source:?}\n"
-        ),
-    )
-    .unwrap();
+    let toml = format!(
+        "count = 10\nseed = 3\nshard_size = 5\npeople = [1, 2]\n{extra}\n\
+         [backgrounds]\nsource = {source:?}\n"
+    );
+    let cfg = config_file(tmp.path(), "bg.toml", &toml);
     let (dir, split) = (tmp.path().join("d"), tmp.path().join("split"));
     let c = cfg.to_str().unwrap();
     render(&dir, &["--config", c]);
@@ -527,20 +542,16 @@ fn bodies_rendered_for_the_default_rooms_stand_on_their_known_floor() {
 #[test]
 fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("c.toml");
     // No rotation, so every pixel off the body is the background's own.
-    std::fs::write(
-        &cfg,
+    let cfg = config_file(
+        tmp.path(),
+        "c.toml",
         "count = 6\nseed = 8\npeople = [1, 2]\n[pipeline.augment]\nrotation_probability = 0.0\n",
-    )
-    .unwrap();
+    );
     let c = cfg.to_str().unwrap();
     let (clean, comp) = (tmp.path().join("clean"), tmp.path().join("comp"));
     render(&clean, &["--config", c, "--backgrounds", "default"]);
-    render(
-        &comp,
-        &["--config", c, "--backgrounds", "default", "--composite"],
-    );
+    render(&comp, &composite_args(&cfg));
     let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
     let (mut body_px, mut dropped) = (0usize, 0usize);
     for (a, b) in samples(&clean).iter().zip(&samples(&comp)) {
@@ -620,20 +631,16 @@ fn composite_runs_give_the_same_bytes_at_every_vector_level() {
     // Noise, inpainting and the paper's augmentation, run with the CPU's widest vector loops
     // and capped to AVX2 and to baseline x86-64 (`DIHGEN_SIMD`).
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("c.toml");
-    std::fs::write(
-        &cfg,
+    let cfg = config_file(
+        tmp.path(),
+        "c.toml",
         "count = 3\nseed = 12\n[pipeline]\nnoise = \"kinect_v1\"\ninpaint = true\n\
          [pipeline.augment]\nrotation_probability = 1.0\nflip_probability = 0.5\n",
-    )
-    .unwrap();
+    );
+    let args = composite_args(&cfg);
     let run = |level: Option<&str>| {
         let out = tmp.path().join(level.unwrap_or("widest"));
-        let mut cmd = crate::dihgen();
-        cmd.args(["render", "--no-progress", "--renderer", "cpu", "--config"])
-            .arg(&cfg)
-            .args(["--backgrounds", "default", "--composite", "--out"])
-            .arg(&out);
+        let mut cmd = render_cmd(&out, &args);
         match level {
             Some(l) => cmd.env("DIHGEN_SIMD", l),
             None => cmd.env_remove("DIHGEN_SIMD"),
@@ -670,19 +677,14 @@ fn composite_runs_give_the_same_bytes_at_every_vector_level() {
 #[test]
 fn composite_floors_follow_every_augmentation() {
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("c.toml");
-    std::fs::write(
-        &cfg,
+    let cfg = config_file(
+        tmp.path(),
+        "c.toml",
         "count = 16\nseed = 22\n[pipeline.augment]\nrotation_probability = 1.0\n\
          flip_probability = 0.5\nscale = [0.85, 1.15]\ncrop = [480, 400]\n",
-    )
-    .unwrap();
-    let out = tmp.path().join("comp");
-    let c = cfg.to_str().unwrap();
-    render(
-        &out,
-        &["--config", c, "--backgrounds", "default", "--composite"],
     );
+    let out = tmp.path().join("comp");
+    render(&out, &composite_args(&cfg));
     let mut checked = 0;
     for s in samples(&out) {
         let floor = s.meta.background.as_ref().expect("matched frame").floor;
@@ -767,8 +769,11 @@ fn framing_bounds_cut_off_heads_over_backgrounds_and_the_manifest_reports_it() {
     );
     assert!(redrawn > 0.0, "the framing redraws are counted");
 
-    let cfg = tmp.path().join("loose.toml");
-    std::fs::write(&cfg, "[framing]\nhead_outside_fraction = 1.0\n").unwrap();
+    let cfg = config_file(
+        tmp.path(),
+        "loose.toml",
+        "[framing]\nhead_outside_fraction = 1.0\n",
+    );
     let loose = tmp.path().join("loose");
     render(
         &loose,
