@@ -2,29 +2,57 @@
 //! folds, pose-diversity frames, mirroring, multi-person scenes and their occlusion labels.
 
 use std::collections::BTreeSet;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use glam::Vec3;
 
+use dihgen_data::background::{BackgroundConfig, BackgroundSet};
 use dihgen_format::manifest::Dataset;
 use dihgen_format::shard::SampleRecord;
 use dihgen_synth::config::RenderConfig;
 use dihgen_synth::run::{Generator, PersonSpec};
+use dihgen_testkit::assert_mentions;
+use dihgen_testkit::dir::files;
 use dihgen_types::camera::Camera;
 use dihgen_types::sample::{Person, SampleMeta};
 
-fn render(out: &Path, args: &[&str]) {
-    let output = crate::dihgen()
-        .args(["render", "--no-progress", "--renderer", "cpu", "--out"])
+/// `dihgen render` on the CPU rasteriser into `out`, with `args`.
+fn render_cmd(out: &Path, args: &[&str]) -> Command {
+    let mut cmd = crate::dihgen();
+    cmd.args(["render", "--no-progress", "--renderer", "cpu", "--out"])
         .arg(out)
-        .args(args)
-        .output()
-        .expect("run dihgen");
-    assert!(
-        output.status.success(),
-        "dihgen render failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+        .args(args);
+    cmd
+}
+
+/// Runs [`render_cmd`], asserting that it succeeds.
+fn render(out: &Path, args: &[&str]) {
+    crate::run_ok(&mut render_cmd(out, args));
+}
+
+/// Runs [`render_cmd`], asserting that it fails; returns its stderr.
+fn refused(out: &Path, args: &[&str]) -> String {
+    crate::run_err(&mut render_cmd(out, args))
+}
+
+/// Writes `toml` into the config file `dir/name`; returns its path.
+fn config_file(dir: &Path, name: &str, toml: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, toml).unwrap();
+    path
+}
+
+/// The arguments of a run of `config` composited over the matched frames of the default rooms.
+fn composite_args(config: &Path) -> [&str; 5] {
+    let config = config.to_str().unwrap();
+    [
+        "--config",
+        config,
+        "--backgrounds",
+        "default",
+        "--composite",
+    ]
 }
 
 fn samples(dir: &Path) -> Vec<SampleRecord> {
@@ -35,19 +63,29 @@ fn samples(dir: &Path) -> Vec<SampleRecord> {
         .collect()
 }
 
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = std::fs::read_dir(dir)
+/// The embedded characters and clips on the CPU rasteriser.
+fn cpu_generator() -> Generator {
+    Generator::new(RenderConfig {
+        renderer: dihgen_synth::config::RendererKind::Cpu,
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+/// The index of the clip called `name` among `generator`'s.
+fn clip(generator: &Generator, name: &str) -> usize {
+    generator
+        .clip_ids()
+        .iter()
+        .position(|c| *c == name)
         .unwrap()
-        .map(|e| e.unwrap().path())
-        .map(|p| {
-            (
-                p.file_name().unwrap().to_string_lossy().into_owned(),
-                std::fs::read(&p).unwrap(),
-            )
-        })
-        .collect();
-    v.sort();
-    v
+}
+
+/// The index of the frame of `set` whose file is called `name`.
+fn frame_index(set: &BackgroundSet, name: &str) -> Option<usize> {
+    set.frames
+        .iter()
+        .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
 }
 
 fn world(p: &Person, name: &str) -> Vec3 {
@@ -133,20 +171,12 @@ fn folds_are_identity_disjoint_and_recorded_in_samples_and_manifest() {
 
     // Too few characters for folds: a clear error that names the way out.
     let male = dihgen_testkit::repo().join("characters/m01.glb");
-    let out = crate::dihgen()
-        .args(["render", "--no-progress", "--count", "1", "--characters"])
-        .arg(&male)
-        .arg("--out")
-        .arg(tmp.path().join("one"))
-        .output()
-        .unwrap();
-    let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success()
-            && msg.contains("at least 3 distinct characters")
-            && msg.contains("--no-folds"),
-        "{msg}"
+    let one = tmp.path().join("one");
+    let msg = refused(
+        &one,
+        &["--count", "1", "--characters", male.to_str().unwrap()],
     );
+    assert_mentions(&msg, &["at least 3 distinct characters", "--no-folds"]);
 }
 
 #[test]
@@ -170,18 +200,8 @@ fn character_weights_steer_the_draw() {
         assert_eq!(s.meta.fold, None);
     }
     std::fs::write(&cfg, "[character_weights]\nnobody = 2.0\n").unwrap();
-    let out = crate::dihgen()
-        .args(["render", "--no-progress", "--config"])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(tmp.path().join("e"))
-        .output()
-        .unwrap();
-    let msg = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success() && msg.contains("nobody") && msg.contains("m05"),
-        "{msg}"
-    );
+    let msg = refused(&tmp.path().join("e"), &["--config", cfg.to_str().unwrap()]);
+    assert_mentions(&msg, &["nobody", "m05"]);
 }
 
 #[test]
@@ -226,16 +246,8 @@ fn mirrored_poses_keep_left_keypoints_on_the_body_left() {
     }
 
     // A mirrored pose is the reflection of the original with sides swapped.
-    let generator = Generator::new(RenderConfig {
-        renderer: dihgen_synth::config::RendererKind::Cpu,
-        ..Default::default()
-    })
-    .unwrap();
-    let walk = generator
-        .clip_ids()
-        .iter()
-        .position(|c| *c == "walk_000")
-        .unwrap();
+    let generator = cpu_generator();
+    let walk = clip(&generator, "walk_000");
     let k = generator.config().intrinsics;
     let camera = Camera::look_at(k, Vec3::new(0.0, 1.3, 3.5), Vec3::new(0.0, 1.0, 0.0));
     let spec = |mirrored| PersonSpec {
@@ -310,27 +322,14 @@ fn multi_person_runs_are_deterministic_with_one_mask_id_per_person() {
     }
     assert!(sizes.len() >= 2, "people counts drawn: {sizes:?}");
 
-    let bad = crate::dihgen()
-        .args(["render", "--people", "0..5", "--out"])
-        .arg(tmp.path().join("bad"))
-        .output()
-        .unwrap();
-    let msg = String::from_utf8_lossy(&bad.stderr);
-    assert!(!bad.status.success() && msg.contains("1..4"), "{msg}");
+    let msg = refused(&tmp.path().join("bad"), &["--people", "0..5"]);
+    assert!(msg.contains("1..4"), "{msg}");
 }
 
 #[test]
 fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
-    let generator = Generator::new(RenderConfig {
-        renderer: dihgen_synth::config::RendererKind::Cpu,
-        ..Default::default()
-    })
-    .unwrap();
-    let stand = generator
-        .clip_ids()
-        .iter()
-        .position(|c| *c == "idle_000")
-        .unwrap();
+    let generator = cpu_generator();
+    let stand = clip(&generator, "idle_000");
     let k = generator.config().intrinsics;
     // Camera at 1.2 m looking along +z; the front person at 2.5 m, the other 2 m behind it and
     // shifted 0.4 m sideways, so its body is partly hidden and partly visible.
@@ -393,17 +392,13 @@ fn a_person_behind_another_has_its_hidden_keypoints_occluded() {
 
 /// Renders 10 samples for backgrounds `source` (`extra` TOML lines added) and checks them
 /// against the frames of `set`: tied folds, the recorded floor, feet on it and bodies in front.
-fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background::BackgroundSet) {
+fn check_background_run(source: &str, extra: &str, set: &BackgroundSet) {
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("bg.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "count = 10\nseed = 3\nshard_size = 5\npeople = [1, 2]\n{extra}\n\
-             [backgrounds]\nsource = {source:?}\n"
-        ),
-    )
-    .unwrap();
+    let toml = format!(
+        "count = 10\nseed = 3\nshard_size = 5\npeople = [1, 2]\n{extra}\n\
+         [backgrounds]\nsource = {source:?}\n"
+    );
+    let cfg = config_file(tmp.path(), "bg.toml", &toml);
     let (dir, split) = (tmp.path().join("d"), tmp.path().join("split"));
     let c = cfg.to_str().unwrap();
     render(&dir, &["--config", c]);
@@ -423,10 +418,7 @@ fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background
         let r = m.background.as_ref().expect("background recorded");
         let name = r.id.strip_prefix("default/").unwrap_or(&r.id);
         assert_eq!(set.is_embedded(), r.id.starts_with("default/"), "{}", r.id);
-        let frame = set
-            .frames
-            .iter()
-            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
+        let frame = frame_index(set, name)
             .unwrap_or_else(|| panic!("{}: unknown background {}", s.key, r.id));
         // Tied folds: a train body only on a train background, and so on.
         assert_eq!(m.fold, Some(set.frames[frame].1), "{}", s.key);
@@ -497,11 +489,9 @@ fn check_background_run(source: &str, extra: &str, set: &dihgen_data::background
 
 #[test]
 fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() {
-    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let frames = assets.join("depth-backgrounds/7scenes");
     let folds = BackgroundConfig {
         folds: [0.5, 0.25, 0.25],
         ..BackgroundConfig::default()
@@ -521,59 +511,47 @@ fn bodies_rendered_for_real_backgrounds_stand_on_their_floor_in_front_of_them() 
 
 #[test]
 fn background_frames_where_nobody_can_stand_are_left_out_with_a_clear_error() {
-    let Some(assets) = dihgen_testkit::assets() else {
+    let Some(frames) = dihgen_testkit::seven_scenes() else {
         return;
     };
-    let frames = assets.join("depth-backgrounds/7scenes");
     let tmp = tempfile::tempdir().unwrap();
-    let out = crate::dihgen()
-        .args(["render", "--count", "2", "--seed", "1", "--out"])
-        .arg(tmp.path().join("d"))
-        .arg("--backgrounds")
-        .arg(&frames)
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let frames = frames.to_str().unwrap();
+    let args = ["--count", "2", "--seed", "1", "--backgrounds", frames];
+    let err = refused(&tmp.path().join("d"), &args);
     // Before any draw: which frames were left out and why, and what to relax.
-    for want in [
-        "7scenes: 50 of 50 frames left out (0 without a floor, 12 whose camera is outside \
-         camera.height = [0.5, 2] m above its floor, 38 without a floor spot 1–8 m away from \
-         which a point 1.85 m up (a standing person's head) is in the image)",
-        "no frame of the train fold can take a standing person",
-        "relax camera.height",
-        "framing.head_outside_fraction = 1",
-    ] {
-        assert!(err.contains(want), "{want:?} not in {err}");
-    }
+    assert_mentions(
+        &err,
+        &[
+            "7scenes: 50 of 50 frames left out (0 without a floor, 12 whose camera is outside \
+             camera.height = [0.5, 2] m above its floor, 38 without a floor spot 1–8 m away \
+             from which a point 1.85 m up (a standing person's head) is in the image)",
+            "no frame of the train fold can take a standing person",
+            "relax camera.height",
+            "framing.head_outside_fraction = 1",
+        ],
+    );
     assert!(!tmp.path().join("d/manifest.json").exists());
 }
 
 #[test]
 fn bodies_rendered_for_the_default_rooms_stand_on_their_known_floor() {
-    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
     let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
     check_background_run("default", "", &set);
 }
 
 #[test]
 fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
-    use dihgen_data::background::{BackgroundConfig, BackgroundSet};
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("c.toml");
     // No rotation, so every pixel off the body is the background's own.
-    std::fs::write(
-        &cfg,
+    let cfg = config_file(
+        tmp.path(),
+        "c.toml",
         "count = 6\nseed = 8\npeople = [1, 2]\n[pipeline.augment]\nrotation_probability = 0.0\n",
-    )
-    .unwrap();
+    );
     let c = cfg.to_str().unwrap();
     let (clean, comp) = (tmp.path().join("clean"), tmp.path().join("comp"));
     render(&clean, &["--config", c, "--backgrounds", "default"]);
-    render(
-        &comp,
-        &["--config", c, "--backgrounds", "default", "--composite"],
-    );
+    render(&comp, &composite_args(&cfg));
     let set = BackgroundSet::embedded(&BackgroundConfig::default()).unwrap();
     let (mut body_px, mut dropped) = (0usize, 0usize);
     for (a, b) in samples(&clean).iter().zip(&samples(&comp)) {
@@ -595,11 +573,7 @@ fn composite_runs_write_the_pipeline_result_over_the_matched_background() {
             .expect("composited over its matched frame");
         assert_eq!(Some(r), a.meta.background.as_ref());
         let name = r.id.strip_prefix("default/").unwrap();
-        let frame = set
-            .frames
-            .iter()
-            .position(|(p, _)| p.file_name().unwrap().to_str() == Some(name))
-            .unwrap();
+        let frame = frame_index(&set, name).unwrap();
         let bg = set.load(frame).unwrap().depth;
         // A body rendered for its frame is not moved (its feet stay on the floor).
         assert_eq!(
@@ -657,53 +631,42 @@ fn composite_runs_give_the_same_bytes_at_every_vector_level() {
     // Noise, inpainting and the paper's augmentation, run with the CPU's widest vector loops
     // and capped to AVX2 and to baseline x86-64 (`DIHGEN_SIMD`).
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("c.toml");
-    std::fs::write(
-        &cfg,
+    let cfg = config_file(
+        tmp.path(),
+        "c.toml",
         "count = 3\nseed = 12\n[pipeline]\nnoise = \"kinect_v1\"\ninpaint = true\n\
          [pipeline.augment]\nrotation_probability = 1.0\nflip_probability = 0.5\n",
-    )
-    .unwrap();
+    );
+    let args = composite_args(&cfg);
     let run = |level: Option<&str>| {
         let out = tmp.path().join(level.unwrap_or("widest"));
-        let mut cmd = crate::dihgen();
-        cmd.args(["render", "--no-progress", "--renderer", "cpu", "--config"])
-            .arg(&cfg)
-            .args(["--backgrounds", "default", "--composite", "--out"])
-            .arg(&out);
+        let mut cmd = render_cmd(&out, &args);
         match level {
             Some(l) => cmd.env("DIHGEN_SIMD", l),
             None => cmd.env_remove("DIHGEN_SIMD"),
         };
-        let o = cmd.output().expect("run dihgen");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        crate::run_ok(&mut cmd);
         files(&out)
     };
     let widest = run(None);
     assert!(run(Some("avx2")) == widest, "AVX2 run differs");
     assert!(run(Some("baseline")) == widest, "baseline run differs");
-    let o = crate::dihgen()
-        .args(["render", "--count", "1", "--out"])
-        .arg(tmp.path().join("never"))
-        .env("DIHGEN_SIMD", "sse9")
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let refused = |level: &std::ffi::OsStr| {
+        crate::run_err(
+            crate::dihgen()
+                .args(["render", "--count", "1", "--out"])
+                .arg(tmp.path().join("never"))
+                .env("DIHGEN_SIMD", level),
+        )
+    };
+    let err = refused("sse9".as_ref());
     assert!(
         err.contains("DIHGEN_SIMD=\"sse9\" is not a vector level: use baseline, avx2 or avx512"),
         "{err}"
     );
     // A value that is not UTF-8 is an error too, not ignored.
     use std::os::unix::ffi::OsStrExt;
-    let o = crate::dihgen()
-        .args(["render", "--count", "1", "--out"])
-        .arg(tmp.path().join("never"))
-        .env("DIHGEN_SIMD", std::ffi::OsStr::from_bytes(b"avx\xff"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = refused(std::ffi::OsStr::from_bytes(b"avx\xff"));
     assert!(err.contains("is not a vector level"), "{err}");
     assert!(!tmp.path().join("never").exists());
 }
@@ -714,19 +677,14 @@ fn composite_runs_give_the_same_bytes_at_every_vector_level() {
 #[test]
 fn composite_floors_follow_every_augmentation() {
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tmp.path().join("c.toml");
-    std::fs::write(
-        &cfg,
+    let cfg = config_file(
+        tmp.path(),
+        "c.toml",
         "count = 16\nseed = 22\n[pipeline.augment]\nrotation_probability = 1.0\n\
          flip_probability = 0.5\nscale = [0.85, 1.15]\ncrop = [480, 400]\n",
-    )
-    .unwrap();
-    let out = tmp.path().join("comp");
-    let c = cfg.to_str().unwrap();
-    render(
-        &out,
-        &["--config", c, "--backgrounds", "default", "--composite"],
     );
+    let out = tmp.path().join("comp");
+    render(&out, &composite_args(&cfg));
     let mut checked = 0;
     for s in samples(&out) {
         let floor = s.meta.background.as_ref().expect("matched frame").floor;
@@ -811,8 +769,11 @@ fn framing_bounds_cut_off_heads_over_backgrounds_and_the_manifest_reports_it() {
     );
     assert!(redrawn > 0.0, "the framing redraws are counted");
 
-    let cfg = tmp.path().join("loose.toml");
-    std::fs::write(&cfg, "[framing]\nhead_outside_fraction = 1.0\n").unwrap();
+    let cfg = config_file(
+        tmp.path(),
+        "loose.toml",
+        "[framing]\nhead_outside_fraction = 1.0\n",
+    );
     let loose = tmp.path().join("loose");
     render(
         &loose,

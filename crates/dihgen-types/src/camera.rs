@@ -6,6 +6,12 @@
 use glam::{Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 
+/// Whether pixel position `p` lies in an image of `width × height` pixels: pixel centres are at
+/// integer coordinates, so the image spans [−0.5, width − 0.5) × [−0.5, height − 0.5).
+pub fn in_image(p: [f32; 2], width: u32, height: u32) -> bool {
+    p[0] >= -0.5 && p[1] >= -0.5 && p[0] < width as f32 - 0.5 && p[1] < height as f32 - 0.5
+}
+
 /// Pinhole intrinsics of a depth camera.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
@@ -28,6 +34,24 @@ impl Intrinsics {
             cx: 255.5,
             cy: 211.5,
         }
+    }
+
+    /// A Kinect v1-like depth camera as in Microsoft's 7-Scenes: 640×480, fx = fy = 585,
+    /// principal point (320, 240).
+    pub fn kinect_v1() -> Self {
+        Self {
+            width: 640,
+            height: 480,
+            fx: 585.0,
+            fy: 585.0,
+            cx: 320.0,
+            cy: 240.0,
+        }
+    }
+
+    /// Whether pixel position `p` lies in the image (see [`in_image`]).
+    pub fn contains(&self, p: [f32; 2]) -> bool {
+        in_image(p, self.width, self.height)
     }
 
     /// Pixel coordinates of a camera-frame point (z > 0).

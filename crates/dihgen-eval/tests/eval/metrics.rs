@@ -4,49 +4,9 @@ use std::time::Instant;
 
 use dihgen_eval::metrics::{eval_predictions, evaluate, EvalConfig, Report};
 use dihgen_eval::predictions::{PredictedKeypoint, PredictedPerson, Predictions};
-use dihgen_types::camera::Intrinsics;
-use dihgen_types::label::KEYPOINTS;
-use dihgen_types::sample::{Keypoint, Person, SampleMeta, SCHEMA};
-
-/// A ground-truth person: 17 pixels (all visible unless `vis` says otherwise).
-fn gt_person(pixels: &[[f32; 2]; 17], vis: &[u8; 17]) -> Person {
-    let keypoints: Vec<Keypoint> = (0..17)
-        .map(|k| Keypoint {
-            name: KEYPOINTS[k].into(),
-            world: [0.0; 3],
-            camera: [0.0, 0.0, 3.0],
-            pixel: pixels[k],
-            visibility: vis[k],
-        })
-        .collect();
-    Person {
-        mask_id: 1,
-        character: "c".into(),
-        character_params: None,
-        mirrored: false,
-        clip: "k".into(),
-        frame: 0,
-        bbox_keypoints: dihgen_types::label::keypoint_bbox(&keypoints),
-        keypoints,
-        bbox_mask: [0.0; 4],
-        mask_area: 0,
-    }
-}
-
-fn meta(key: &str, people: Vec<Person>) -> SampleMeta {
-    SampleMeta {
-        schema: SCHEMA,
-        key: key.into(),
-        index: 0,
-        seed: 0,
-        intrinsics: Intrinsics::kinect_v2(),
-        world_to_camera: [[0.0; 4]; 4],
-        camera_position: [0.0; 3],
-        people,
-        fold: None,
-        background: None,
-    }
-}
+use dihgen_testkit::assert_mentions;
+use dihgen_testkit::labels::{meta, person as gt_person};
+use dihgen_types::sample::SampleMeta;
 
 /// A body 100 px tall (HeadTop y = top, ankles y = top + 100) centred at x.
 fn body(x: f32, top: f32) -> [[f32; 2]; 17] {
@@ -64,7 +24,7 @@ fn body(x: f32, top: f32) -> [[f32; 2]; 17] {
 
 fn predicted(pixels: &[[f32; 2]; 17], score: f32) -> PredictedPerson {
     PredictedPerson {
-        keypoints: pixels.map(|[x, y]| Some(PredictedKeypoint { x, y, score })),
+        keypoints: pixels.map(|[x, y]| Some(PredictedKeypoint::new(x, y, score))),
         score,
     }
 }
@@ -197,11 +157,7 @@ fn matching_is_one_to_one_and_closest_first() {
     let data = [meta("s0", vec![gt_person(&a, &ALL), gt_person(&b, &ALL)])];
     let mut only_neck = predicted(&a, 1.0);
     only_neck.keypoints = [None; 17];
-    only_neck.keypoints[0] = Some(PredictedKeypoint {
-        x: b[0][0] - 1.0,
-        y: b[0][1],
-        score: 1.0,
-    });
+    only_neck.keypoints[0] = Some(PredictedKeypoint::new(b[0][0] - 1.0, b[0][1], 1.0));
     let r = evaluate(
         &data,
         &preds(vec![("s0", vec![only_neck])]),
@@ -254,11 +210,11 @@ fn gt_predictions(metas: &[SampleMeta], jitter: f32) -> Predictions {
                 for (k, q) in p.keypoints.iter().enumerate() {
                     if q.visibility > 0 {
                         let a = rng.uniform(0.0, std::f64::consts::TAU) as f32;
-                        kp[k] = Some(PredictedKeypoint {
-                            x: q.pixel[0] + jitter * a.cos(),
-                            y: q.pixel[1] + jitter * a.sin(),
-                            score: 1.0,
-                        });
+                        kp[k] = Some(PredictedKeypoint::new(
+                            q.pixel[0] + jitter * a.cos(),
+                            q.pixel[1] + jitter * a.sin(),
+                            1.0,
+                        ));
                     }
                 }
                 PredictedPerson {
@@ -375,14 +331,14 @@ fn rendered_dataset_end_to_end_and_file_errors() {
     };
     let bad = write("bad.json", "{\"schema\": 1,\n \"images\": {\"s0\": [}\n");
     let e = err(&bad);
-    assert!(e.contains("bad.json") && e.contains("line 2"), "{e}");
+    assert_mentions(&e, &["bad.json", "line 2"]);
 
     let mut p = gt_predictions(&metas, 0.0);
     p.images.insert("nosuchkey".into(), vec![]);
     let unknown = tmp.path().join("unknown.json");
     p.write(&unknown).unwrap();
     let e = err(&unknown);
-    assert!(e.contains("unknown.json") && e.contains("nosuchkey"), "{e}");
+    assert_mentions(&e, &["unknown.json", "nosuchkey"]);
 
     let mut p = gt_predictions(&metas, 0.0);
     let first = p.images.keys().next().unwrap().clone();
@@ -390,7 +346,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
     let missing = tmp.path().join("missing.json");
     p.write(&missing).unwrap();
     let e = err(&missing);
-    assert!(e.contains("missing.json") && e.contains(&first), "{e}");
+    assert_mentions(&e, &["missing.json", &first]);
 
     let key = &metas[0].key;
     let short = write(
@@ -398,9 +354,12 @@ fn rendered_dataset_end_to_end_and_file_errors() {
         &format!("{{\"schema\": 1, \"images\": {{\"{key}\": [{{\"keypoints\": [[1, 2, 0.5], null]}}]}}}}"),
     );
     let e = err(&short);
-    assert!(
-        e.contains("short.json") && e.contains(&format!("images.{key}[0].keypoints has 2 entries")),
-        "{e}"
+    assert_mentions(
+        &e,
+        &[
+            "short.json",
+            &format!("images.{key}[0].keypoints has 2 entries"),
+        ],
     );
     let mut kps = vec!["null".to_string(); 17];
     kps[4] = "[1, 2]".into();
@@ -412,10 +371,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
         ),
     );
     let e = err(&two);
-    assert!(
-        e.contains("two.json") && e.contains("keypoints[4] (LeftKnee) has 2 numbers"),
-        "{e}"
-    );
+    assert_mentions(&e, &["two.json", "keypoints[4] (LeftKnee) has 2 numbers"]);
 }
 
 /// `cargo test --release --test metrics -- --ignored --nocapture`
