@@ -7,6 +7,7 @@ use std::process::Command;
 
 use glam::Vec3;
 
+use dihgen_authoring::motion::plausibility::AIRBORNE_CLASSES;
 use dihgen_data::background::{BackgroundConfig, BackgroundSet};
 use dihgen_format::manifest::Dataset;
 use dihgen_format::shard::SampleRecord;
@@ -92,6 +93,19 @@ fn world(p: &Person, name: &str) -> Vec3 {
     Vec3::from(p.keypoints.iter().find(|k| k.name == name).unwrap().world)
 }
 
+/// The clips of a dataset whose action class leaves the floor (jumps and hops): their frames in
+/// flight stand above it, so floor contact is checked on the others.
+fn airborne_clips(dir: &Path) -> BTreeSet<String> {
+    Dataset::open(dir)
+        .unwrap()
+        .manifest()
+        .poses
+        .iter()
+        .filter(|p| AIRBORNE_CLASSES.contains(&p.class.as_str()))
+        .map(|p| p.clip.clone())
+        .collect()
+}
+
 /// The body's own left, from its face: up × forward, forward pointing from the head centre
 /// between the eyes.
 fn body_left(p: &Person) -> Vec3 {
@@ -156,10 +170,18 @@ fn folds_are_identity_disjoint_and_recorded_in_samples_and_manifest() {
         assert_eq!(*c, poses.clip);
         let m = clips.iter().position(|x| x == c).unwrap();
         assert_eq!(poses.distinct, generator.distinct_frames(m).len() as u64);
-        assert!(
-            poses.distinct >= 1 && poses.distinct < poses.candidates,
-            "{poses:?}"
-        );
+        assert!(poses.distinct <= poses.candidates, "{poses:?}");
+    }
+    // Distinct poses are counted once over the library: a clip may add none of its own, but
+    // every fold draws from some.
+    for f in &manifest.folds {
+        let own = manifest
+            .poses
+            .iter()
+            .filter(|p| f.clips.contains(&p.clip))
+            .map(|p| p.distinct)
+            .sum::<u64>();
+        assert!(own > 0, "fold {} has no distinct pose", f.name);
     }
     let mut counts = [0usize; 3];
     for i in 0..20_000 {
@@ -410,6 +432,7 @@ fn check_background_run(source: &str, extra: &str, set: &BackgroundSet) {
     }
     assert!(files(&dir) == files(&split), "split background run differs");
 
+    let airborne = airborne_clips(&dir);
     let (mut feet_checked, mut pixels) = (0, 0);
     for s in samples(&dir) {
         let m = &s.meta;
@@ -471,7 +494,7 @@ fn check_background_run(source: &str, extra: &str, set: &BackgroundSet) {
                 .iter()
                 .filter(|kp| kp.name.ends_with("Ankle"))
                 .all(|kp| kp.visibility == 2);
-            if ankles_seen {
+            if ankles_seen && !airborne.contains(&person.clip) {
                 eprintln!(
                     "{} person {}: lowest body point {lowest:.4} m above the floor",
                     s.key, person.mask_id
@@ -685,6 +708,7 @@ fn composite_floors_follow_every_augmentation() {
     );
     let out = tmp.path().join("comp");
     render(&out, &composite_args(&cfg));
+    let airborne = airborne_clips(&out);
     let mut checked = 0;
     for s in samples(&out) {
         let floor = s.meta.background.as_ref().expect("matched frame").floor;
@@ -696,22 +720,28 @@ fn composite_floors_follow_every_augmentation() {
                 .iter()
                 .any(|kp| kp.name == name && kp.visibility > 0)
         };
-        if !(in_image("LeftAnkle") && in_image("RightAnkle")) {
+        if !(in_image("LeftAnkle") && in_image("RightAnkle")) || airborne.contains(&p.clip) {
             continue;
         }
-        let lowest = s
+        // The lowest body pixel, and whether it lies on the image border (a sole cut off
+        // by the crop or the rotation says nothing about the floor).
+        let (lowest, cut) = s
             .mask
             .iter()
             .zip(&s.depth_mm)
             .enumerate()
             .filter(|(_, (&m, &z))| m == p.mask_id && z != 0)
             .map(|(i, (_, &z))| {
-                let (u, v) = ((i as u32 % k.width) as f32, (i as u32 / k.width) as f32);
-                let z = z as f32 / 1000.0;
+                let (u, v) = (i as u32 % k.width, i as u32 / k.width);
+                let border = u == 0 || v == 0 || u + 1 == k.width || v + 1 == k.height;
+                let (u, v, z) = (u as f32, v as f32, z as f32 / 1000.0);
                 let pt = Vec3::new((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z);
-                n.dot(pt) + d
+                (n.dot(pt) + d, border)
             })
-            .fold(f32::INFINITY, f32::min);
+            .fold((f32::INFINITY, false), |a, b| if b.0 < a.0 { b } else { a });
+        if cut {
+            continue;
+        }
         assert!(
             lowest.abs() < 0.02,
             "{}: the lowest body point is {lowest:.3} m off the recorded floor",
@@ -760,7 +790,7 @@ fn framing_bounds_cut_off_heads_over_backgrounds_and_the_manifest_reports_it() {
     let framed = tmp.path().join("framed");
     render(
         &framed,
-        &["--count", "60", "--seed", "5", "--backgrounds", "default"],
+        &["--count", "200", "--seed", "5", "--backgrounds", "default"],
     );
     let (cut, redrawn) = headtop_out(&framed);
     assert!(
@@ -779,7 +809,7 @@ fn framing_bounds_cut_off_heads_over_backgrounds_and_the_manifest_reports_it() {
         &loose,
         &[
             "--count",
-            "60",
+            "200",
             "--seed",
             "5",
             "--backgrounds",

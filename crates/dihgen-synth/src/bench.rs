@@ -23,13 +23,7 @@ pub fn render(config: RenderConfig, runs: usize) -> Result<BenchReport> {
     let mut summaries = Vec::new();
     for _ in 0..runs.max(1) {
         let dir = tempfile::tempdir()?;
-        let options = RunOptions {
-            out: dir.path().to_path_buf(),
-            shard_index: 0,
-            shard_count: 1,
-            resume: false,
-            progress: false,
-        };
+        let options = RunOptions::whole(dir.path());
         summaries.push(run::run(&generator, &options)?);
     }
     Ok(BenchReport {
@@ -327,16 +321,7 @@ pub fn composite(options: &CompositeBenchOptions) -> Result<CompositeBenchReport
             };
             let generator = Generator::new(config)?;
             let dir = tempfile::tempdir()?;
-            run::run(
-                &generator,
-                &RunOptions {
-                    out: dir.path().to_path_buf(),
-                    shard_index: 0,
-                    shard_count: 1,
-                    resume: false,
-                    progress: false,
-                },
-            )?;
+            run::run(&generator, &RunOptions::whole(dir.path()))?;
             read_bodies(dir.path())?
         }
     };

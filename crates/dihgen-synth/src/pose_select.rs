@@ -1,6 +1,7 @@
-//! Pose diversity: mocap at 120 fps is highly redundant, so frames are selected greedily, keeping
-//! a frame only when its root-aligned pose differs from every kept pose of the clip by at least a
-//! threshold (mean per-joint distance, meters), plus left/right mirroring as an augmentation.
+//! Pose diversity: motion is highly redundant frame to frame and clip to clip, so frames are
+//! selected greedily over a whole library, keeping a frame only when its root-aligned pose
+//! differs from every pose kept before it by at least a threshold (mean per-joint distance,
+//! meters); plus left/right mirroring as an augmentation.
 //!
 //! Root alignment removes the hips' position and heading (the yaw of the right-to-left hip
 //! vector), so a walk that covers ground or turns in place still repeats its poses.
@@ -33,26 +34,6 @@ pub(crate) fn root_aligned(
     positions.iter().map(|p| undo * (*p - root)).collect()
 }
 
-/// Mean per-joint distance of two equally long pose vectors.
-pub(crate) fn pose_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x.distance(*y)).sum::<f32>() / a.len().max(1) as f32
-}
-
-/// Greedy selection: indices of the poses (in order) kept because each is at least `threshold`
-/// away from all poses kept before it. The first pose is always kept.
-pub(crate) fn select_distinct(poses: &[Vec<Vec3>], threshold: f32) -> Vec<usize> {
-    let mut kept: Vec<usize> = Vec::new();
-    for (i, p) in poses.iter().enumerate() {
-        if kept
-            .iter()
-            .all(|&k| pose_distance(&poses[k], p) >= threshold)
-        {
-            kept.push(i);
-        }
-    }
-    kept
-}
-
 /// Root-aligned joint positions of frame `frame` of a retargeted clip, flattened `[x, y, z]`
 /// per joint.
 fn aligned_frame(rt: &Retarget, frame: usize, hips: [usize; 3]) -> Vec<f32> {
@@ -76,6 +57,20 @@ fn closer_than(a: &[f32], b: &[f32], threshold: f32) -> bool {
         }
     }
     true
+}
+
+/// Greedy selection: the indices of `poses` (flattened, in order) that are at least `threshold`
+/// (mean per-joint distance) from every pose of `kept` and from those taken before them, which
+/// are appended to `kept`.
+fn keep_novel(kept: &mut Vec<Vec<f32>>, poses: Vec<Vec<f32>>, threshold: f32) -> Vec<usize> {
+    let mut out = Vec::new();
+    for (i, pose) in poses.into_iter().enumerate() {
+        if !kept.par_iter().any(|k| closer_than(k, &pose, threshold)) {
+            kept.push(pose);
+            out.push(i);
+        }
+    }
+    out
 }
 
 /// The hips and hip joints of a skeleton, for root alignment.
@@ -108,19 +103,13 @@ pub fn select_library(
     let mut kept: Vec<Vec<f32>> = Vec::new();
     let mut out = Vec::with_capacity(clips.len());
     for rt in clips {
-        let mut frames = Vec::new();
         let poses: Vec<Vec<f32>> = (0..rt.num_frames())
             .into_par_iter()
             .step_by(stride)
             .map(|f| aligned_frame(rt, f, hips))
             .collect();
-        for (i, pose) in poses.into_iter().enumerate() {
-            if !kept.par_iter().any(|k| closer_than(k, &pose, threshold)) {
-                kept.push(pose);
-                frames.push((i * stride) as u32);
-            }
-        }
-        out.push(frames);
+        let kept_now = keep_novel(&mut kept, poses, threshold);
+        out.push(kept_now.into_iter().map(|i| (i * stride) as u32).collect());
     }
     Ok(out)
 }
@@ -193,51 +182,6 @@ pub fn library_frames(
     Ok((frames, candidates))
 }
 
-/// How many distinct poses a clip contributed.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct ClipSelection {
-    pub clip: String,
-    /// Frames looked at (every `stride`-th).
-    pub candidates: usize,
-    /// Selected frame indices of the clip, increasing.
-    pub frames: Vec<usize>,
-}
-
-/// Selects the distinct frames of a retargeted clip, looking at every `stride`-th frame.
-pub fn select_clip(
-    clip: &str,
-    rt: &Retarget,
-    skeleton: &Skeleton,
-    threshold: f32,
-    stride: usize,
-) -> Result<ClipSelection> {
-    let find = |n: &str| {
-        skeleton
-            .joints
-            .iter()
-            .position(|j| j.name == n)
-            .ok_or_else(|| anyhow::anyhow!("pose selection needs joint '{n}' in the skeleton"))
-    };
-    let (h, l, r) = (find("Hips")?, find("LeftUpLeg")?, find("RightUpLeg")?);
-    if stride == 0 {
-        bail!("pose selection stride must be at least 1");
-    }
-    let candidates: Vec<usize> = (0..rt.num_frames()).step_by(stride).collect();
-    let poses: Vec<Vec<Vec3>> = candidates
-        .iter()
-        .map(|&f| root_aligned(&crate::skin::joint_positions(&rt.pose(f)), h, l, r))
-        .collect();
-    let frames = select_distinct(&poses, threshold)
-        .into_iter()
-        .map(|i| candidates[i])
-        .collect();
-    Ok(ClipSelection {
-        clip: clip.to_string(),
-        candidates: candidates.len(),
-        frames,
-    })
-}
-
 /// The left/right partner of a joint name (`Left…`↔`Right…`, `L…`↔`R…` before an upper-case
 /// letter), if the skeleton has it; otherwise the joint itself.
 fn partner(skeleton: &Skeleton, j: usize) -> usize {
@@ -288,17 +232,17 @@ mod tests {
 
     #[test]
     fn greedy_selection_drops_repeats_and_near_duplicates() {
-        let pose = |x: f32| vec![Vec3::new(x, 0.0, 0.0), Vec3::new(0.0, 1.0, x)];
-        let poses = vec![
-            pose(0.0),
-            pose(0.01),
-            pose(0.1),
-            pose(0.0),
-            pose(0.1),
-            pose(0.2),
-        ];
-        assert_eq!(select_distinct(&poses, 0.05), vec![0, 2, 5]);
-        assert_eq!(select_distinct(&poses, 0.0), vec![0, 1, 2, 3, 4, 5]);
+        let pose = |x: f32| vec![x, 0.0, 0.0, 0.0, 1.0, x];
+        let poses: Vec<Vec<f32>> = [0.0, 0.01, 0.1, 0.0, 0.1, 0.2].map(pose).into();
+        assert_eq!(keep_novel(&mut Vec::new(), poses.clone(), 0.05), [0, 2, 5]);
+        assert_eq!(
+            keep_novel(&mut Vec::new(), poses.clone(), 0.0),
+            [0, 1, 2, 3, 4, 5]
+        );
+        // Poses kept earlier (another clip's) count: near-copies of them are dropped.
+        let mut kept = vec![pose(0.1)];
+        assert_eq!(keep_novel(&mut kept, poses, 0.05), [0, 5]);
+        assert_eq!(kept.len(), 3);
     }
 
     #[test]
@@ -315,7 +259,7 @@ mod tests {
             .map(|x| turn * *x + Vec3::new(3.0, 0.0, -2.0))
             .collect();
         let (a, b) = (root_aligned(&p, 0, 1, 2), root_aligned(&q, 0, 1, 2));
-        assert!(pose_distance(&a, &b) < 1e-5);
+        assert!(a.iter().zip(&b).all(|(x, y)| x.distance(*y) < 1e-5));
         assert!(a[1].z.abs() < 1e-6 && a[1].x > 0.0);
     }
 }

@@ -54,6 +54,19 @@ pub struct RunOptions {
     pub progress: bool,
 }
 
+impl RunOptions {
+    /// One process writing every shard into `out`, fresh (no resume), without a progress bar.
+    pub fn whole(out: impl Into<PathBuf>) -> Self {
+        Self {
+            out: out.into(),
+            shard_index: 0,
+            shard_count: 1,
+            resume: false,
+            progress: false,
+        }
+    }
+}
+
 /// Busy time of each stage, summed over the run.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct StageTimes {

@@ -119,13 +119,7 @@ pub fn render_dataset(count: u64, seed: u64) -> tempfile::TempDir {
     config.folds.enabled = false;
     config.validate().unwrap();
     let generator = Generator::new(config).expect("render set-up");
-    let options = RunOptions {
-        out: dir.path().to_path_buf(),
-        shard_index: 0,
-        shard_count: 1,
-        resume: false,
-        progress: false,
-    };
+    let options = RunOptions::whole(dir.path());
     run::run(&generator, &options).expect("render");
     dir
 }

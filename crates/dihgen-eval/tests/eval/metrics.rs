@@ -241,17 +241,7 @@ fn rendered_dataset_end_to_end_and_file_errors() {
         ..RenderConfig::default()
     })
     .unwrap();
-    run(
-        &generator,
-        &RunOptions {
-            out: data.clone(),
-            shard_index: 0,
-            shard_count: 1,
-            resume: false,
-            progress: false,
-        },
-    )
-    .unwrap();
+    run(&generator, &RunOptions::whole(&data)).unwrap();
     let metas: Vec<SampleMeta> = dihgen_format::manifest::Dataset::open(&data)
         .unwrap()
         .samples()

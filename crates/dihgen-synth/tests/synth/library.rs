@@ -158,13 +158,7 @@ fn default_folds_hold_every_class_and_a_default_run_draws_thousands_of_poses() {
     let mut short = cfg.clone();
     short.count = 40;
     let generator = Generator::new(short).unwrap();
-    let options = dihgen_synth::run::RunOptions {
-        out: out.path().to_path_buf(),
-        shard_index: 0,
-        shard_count: 1,
-        resume: false,
-        progress: false,
-    };
+    let options = dihgen_synth::run::RunOptions::whole(out.path());
     dihgen_synth::run::run(&generator, &options).unwrap();
     let manifest = dihgen_format::manifest::Manifest::read(out.path()).unwrap();
     let library = manifest.library.as_ref().unwrap();
@@ -237,13 +231,7 @@ fn clips_that_need_a_support_are_skipped_and_counted() {
         let plan = generator.plan(i).unwrap();
         assert!(plan.people.iter().all(|p| p.clip != seated), "sample {i}");
     }
-    let options = dihgen_synth::run::RunOptions {
-        out: out.path().to_path_buf(),
-        shard_index: 0,
-        shard_count: 1,
-        resume: false,
-        progress: false,
-    };
+    let options = dihgen_synth::run::RunOptions::whole(out.path());
     dihgen_synth::run::run(&generator, &options).unwrap();
     let manifest = dihgen_format::manifest::Manifest::read(out.path()).unwrap();
     let library = manifest.library.as_ref().unwrap();

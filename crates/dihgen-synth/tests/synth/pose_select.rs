@@ -20,33 +20,29 @@ fn a_clip_that_repeats_itself_loses_its_duplicates() {
         .into_iter()
         .step_by(25)
     {
-        let once = Retarget::new_shared(Arc::clone(&clip.bvh), skel).unwrap();
-        let single =
-            pose_select::select_clip(&clip.id, &once, skel, DEFAULT_THRESHOLD_M, 1).unwrap();
+        let select = |rt: &Retarget| {
+            pose_select::select_library(&[rt], skel, DEFAULT_THRESHOLD_M, 1)
+                .unwrap()
+                .remove(0)
+        };
+        let single = select(&Retarget::new_shared(Arc::clone(&clip.bvh), skel).unwrap());
         // The same motion twice in a row.
         let b: &Bvh = &clip.bvh;
         let mut twice = b.clone();
         twice.motion.extend_from_slice(&b.motion);
         twice.num_frames *= 2;
-        let rt = Retarget::new(&twice, skel).unwrap();
-        let sel = pose_select::select_clip(&clip.id, &rt, skel, DEFAULT_THRESHOLD_M, 1).unwrap();
-        assert_eq!(sel.candidates, 2 * b.num_frames);
+        let sel = select(&Retarget::new(&twice, skel).unwrap());
+        let n = b.num_frames as u32;
         assert!(
-            sel.frames.iter().all(|&f| f < b.num_frames),
-            "{}: frames of the repeat kept: {:?}",
-            clip.id,
-            sel.frames
+            sel.iter().all(|&f| f < n),
+            "{}: frames of the repeat kept: {sel:?}",
+            clip.id
         );
-        assert_eq!(sel.frames, single.frames, "{}: once {:?}", clip.id, single);
-        assert!(sel.frames.len() < b.num_frames, "{}", clip.id);
-        (kept, frames) = (kept + sel.frames.len(), frames + b.num_frames);
-        most = most.max(sel.frames.len());
-        report.push(format!(
-            "{}: {} of {} frames",
-            clip.id,
-            single.frames.len(),
-            b.num_frames
-        ));
+        assert_eq!(sel, single, "{}", clip.id);
+        assert!(sel.len() < b.num_frames, "{}", clip.id);
+        (kept, frames) = (kept + sel.len(), frames + b.num_frames);
+        most = most.max(sel.len());
+        report.push(format!("{}: {} of {n} frames", clip.id, single.len()));
     }
     eprintln!("distinct poses per clip: {}", report.join("; "));
     // Motion at 30 fps is redundant: far fewer poses than frames.
