@@ -9,7 +9,7 @@ use serde_json::Value;
 use dihgen_format::clip::Support;
 use dihgen_types::rng::{Fnv, Rng};
 
-use super::classes::{bending, kneeling, layered, locomotion, sitting, standing};
+use super::classes::{bending, exercise, kneeling, layered, locomotion, sitting, standing};
 use super::rig::{contact, Rig};
 use super::skeleton::{channels, fk_channels, Body, Pose, FRAME_TIME};
 use super::Clip;
@@ -80,6 +80,7 @@ pub(crate) fn classes() -> Vec<ClassDef> {
     out.extend(kneeling::classes());
     out.extend(sitting::classes());
     out.extend(layered::classes());
+    out.extend(exercise::classes());
     out
 }
 

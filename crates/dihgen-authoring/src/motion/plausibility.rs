@@ -66,8 +66,9 @@ pub const LIMITS: Limits = Limits {
 /// measured rates rounded up; to be brought down to the general limits): deep crouching and
 /// picking things up from the floor (arms against the thighs, hip and ankle ranges), kneeling
 /// (the tucked toes and the knee coming down), crossed legs and seated gestures (thighs and
-/// hands touching), hands at the face, in pockets and behind the back.
-pub const OVERRIDES: [(&str, Limits); 11] = [
+/// hands touching), hands at the face, in pockets and behind the back, lunges (the back leg's
+/// hip and toes at the end of their ranges, free arms).
+pub const OVERRIDES: [(&str, Limits); 12] = [
     ("reach_side", with(0.035, 0.03, 0.005)),
     ("hand_to_face", with(0.06, 0.07, 0.005)),
     ("pockets", with(0.05, 0.03, 0.005)),
@@ -79,6 +80,7 @@ pub const OVERRIDES: [(&str, Limits); 11] = [
     ("sit", with(0.07, 0.03, 0.005)),
     ("sit_cross_legs", with(0.03, 0.03, 0.005)),
     ("sit_gesture", with(0.02, 0.09, 0.005)),
+    ("lunge", with(0.04, 0.03, 0.005)),
 ];
 
 const fn with(angle: f64, intersection: f64, floor: f64) -> Limits {
@@ -111,11 +113,12 @@ pub struct Limits {
 }
 
 /// Classes that may leave the floor.
-pub const AIRBORNE_CLASSES: [&str; 2] = ["jump", "hop"];
+pub const AIRBORNE_CLASSES: [&str; 4] = ["jump", "hop", "jump_free", "hop_free"];
 
 /// Classes that flex knees and ankles deeply.
-pub const DEEP_CLASSES: [&str; 8] = [
+pub const DEEP_CLASSES: [&str; 9] = [
     "squat",
+    "lunge",
     "crouch",
     "pick_up",
     "kneel_one",

@@ -70,6 +70,10 @@ pub(crate) struct LegGoal {
     pub foot: FootPose,
     pub pole: Option<DVec3>,
     pub support: bool,
+    /// How much of the hip centre's move by the solver (lowered to the stance legs' reach,
+    /// shifted for balance) a free foot follows: 0 stays where it is in the world, 1 moves with
+    /// the hips (a raised leg).
+    pub carry: f64,
 }
 
 impl LegGoal {
@@ -78,6 +82,7 @@ impl LegGoal {
             foot,
             pole: None,
             support: true,
+            carry: 0.0,
         }
     }
 
@@ -86,6 +91,7 @@ impl LegGoal {
             foot,
             pole,
             support: false,
+            carry: 0.0,
         }
     }
 }
@@ -316,6 +322,37 @@ impl Rig {
         }
     }
 
+    /// Keeps the ankle of a foot in the air within 15° dorsiflexion and 45° plantar flexion.
+    fn limit_free_ankle(&self, p: &mut Pose, s: usize) {
+        let f = p.rot[FOOT[s]] * DVec3::Z;
+        let pitch = f.y.atan2(f.z).to_degrees();
+        if pitch > 15.0 {
+            p.rot[FOOT[s]] *= rxd(pitch - 15.0);
+        } else if pitch < -45.0 {
+            p.rot[FOOT[s]] *= rxd(pitch + 45.0);
+        }
+    }
+
+    /// Raises the ankle goal of a raised foot until its heel, ball and toes are 1.2 cm above
+    /// the floor, solving the leg again.
+    fn clear_floor(&self, p: &mut Pose, s: usize, g: &mut LegGoal) {
+        use super::plausibility::{ball_point, heel_point, toe_tip};
+        let clear = 0.012 * self.b.scale();
+        for _ in 0..3 {
+            let w = self.fk(p);
+            let low = heel_point(&self.b, &w, s)
+                .y
+                .min(ball_point(&self.b, &w, s).y)
+                .min(toe_tip(&self.b, &w, s).y);
+            if low >= clear {
+                return;
+            }
+            g.foot.ankle.y += clear - low;
+            self.leg_ik(p, s, g);
+            self.limit_free_ankle(p, s);
+        }
+    }
+
     /// Solves a frame: hip height limited by the supporting legs, the upper body posed by
     /// `upper` (spine, head, arms; it may read the current pose), the legs solved, and the hip
     /// centre moved (up to 0.25 m) until the centre of mass is over `base.balance`.
@@ -337,21 +374,19 @@ impl Rig {
             p.root = self.root_from_hip_centre(base.pelvis, v(hc.x, y, hc.z));
             upper(self, &mut p);
             for s in 0..2 {
-                let g = base.legs[s];
+                let mut g = base.legs[s];
+                if !g.support && g.carry != 0.0 {
+                    g.foot.ankle += (v(hc.x, y, hc.z) - start) * g.carry;
+                }
                 self.leg_ik(&mut p, s, &g);
                 if base.contacts & (contact::HEEL[s] | contact::BALL[s]) != 0 {
                     if g.support {
                         self.limit_dorsiflexion(&mut p, s, &g, base);
                     }
                 } else {
-                    // A foot in the air keeps its ankle within 15° dorsiflexion and 45°
-                    // plantar flexion.
-                    let f = p.rot[FOOT[s]] * DVec3::Z;
-                    let pitch = f.y.atan2(f.z).to_degrees();
-                    if pitch > 15.0 {
-                        p.rot[FOOT[s]] *= rxd(pitch - 15.0);
-                    } else if pitch < -45.0 {
-                        p.rot[FOOT[s]] *= rxd(pitch + 45.0);
+                    self.limit_free_ankle(&mut p, s);
+                    if g.carry != 0.0 {
+                        self.clear_floor(&mut p, s, &mut g);
                     }
                 }
             }

@@ -24,10 +24,10 @@ pub(crate) fn classes() -> Vec<ClassDef> {
         make,
     };
     vec![
-        c("pick_up", 28, pick_up),
-        c("pick_up_table", 14, pick_up_table),
-        c("crouch", 16, crouch),
-        c("squat", 16, squat),
+        c("pick_up", 20, pick_up),
+        c("pick_up_table", 10, pick_up_table),
+        c("crouch", 12, crouch),
+        c("squat", 12, squat),
     ]
 }
 

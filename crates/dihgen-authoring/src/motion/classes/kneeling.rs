@@ -27,10 +27,7 @@ pub(crate) fn classes() -> Vec<ClassDef> {
         count,
         make,
     };
-    vec![
-        c("kneel_one", 10, kneel_one),
-        c("kneel_both", 10, kneel_both),
-    ]
+    vec![c("kneel_one", 6, kneel_one), c("kneel_both", 8, kneel_both)]
 }
 
 /// A kneeling leg: foot on the ball behind, knee on the floor, thigh rising at `lean`°
@@ -342,11 +339,13 @@ fn kneel(rig: &Rig, rng: &mut Rng, p: &mut Params, both: bool) -> Motion {
                 foot: back_foot,
                 pole: (kb > 0.0).then(|| fwd - DVec3::Y * 0.3),
                 support: !stepping_back && !stepping_fwd && kb < 0.999,
+                carry: 0.0,
             };
             legs[front] = LegGoal {
                 foot: front_foot,
                 pole: (kf > 0.0).then(|| fwd - DVec3::Y * 0.3),
                 support: kf <= 0.0,
+                carry: 0.0,
             };
             let _ = bhip;
             let base = Base {

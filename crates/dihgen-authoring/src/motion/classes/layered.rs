@@ -19,8 +19,8 @@ pub(crate) fn classes() -> Vec<ClassDef> {
         make,
     };
     vec![
-        c("walk_gesture", 36, walk_gesture),
-        c("seated_gesture", 20, seated_gesture),
+        c("walk_gesture", 28, walk_gesture),
+        c("seated_gesture", 12, seated_gesture),
     ]
 }
 

@@ -14,6 +14,7 @@ use super::super::steps::{
     FOREVER,
 };
 use super::super::upper::{Additive, ArmGoal, ArmTrack, Upper};
+use super::free::{free_upper, FreeStyle};
 use super::{chance, draw, side, side_name};
 
 /// The locomotion classes.
@@ -25,31 +26,34 @@ pub(crate) fn classes() -> Vec<ClassDef> {
         make,
     };
     vec![
-        c("walk", 24, walk),
-        c("walk_start_stop", 16, walk_start_stop),
-        c("back_step", 10, back_step),
-        c("side_step", 6, side_step),
-        c("turn", 4, turn),
-        c("step", 24, step),
-        c("jump", 24, jump),
-        c("hop", 14, hop),
+        c("walk", 18, walk),
+        c("walk_start_stop", 6, walk_start_stop),
+        c("back_step", 4, back_step),
+        c("side_step", 3, side_step),
+        c("turn", 3, turn),
+        c("step", 7, step),
+        c("jump", 18, |r, g, p| jump(r, g, p, false)),
+        c("hop", 6, |r, g, p| hop(r, g, p, false)),
+        c("jump_free", 22, |r, g, p| jump(r, g, p, true)),
+        c("hop_free", 20, |r, g, p| hop(r, g, p, true)),
     ]
 }
 
-/// Upper body of a walker: relaxed arms (elbows flexed 10–35°), a small forward lean and a
+/// Upper body of a walker: relaxed arms (elbows flexed 10–45°), a small forward lean and a
 /// head looking ahead or slightly down.
 pub(crate) fn walker_upper(rig: &Rig, rng: &mut Rng, p: &mut Params) -> Upper {
     let mut u = Upper::new(rng, 0.5);
-    let elbow = p.num("elbow_deg", rng.uniform(10.0, 35.0), 1.0);
+    let elbow = p.num("elbow_deg", rng.uniform(10.0, 45.0), 1.0);
     for a in 0..2 {
         u.arms[a] = ArmTrack::new(
             ArmGoal::angles(
-                rng.uniform(-2.0, 6.0),
-                hang_abduction(&rig.b, rng.uniform(3.0, 9.0)),
-                rng.uniform(0.0, 12.0),
+                rng.uniform(-10.0, 6.0),
+                hang_abduction(&rig.b, rng.uniform(2.0, 9.0)),
+                rng.uniform(0.0, 25.0),
                 elbow + rng.uniform(-5.0, 5.0),
             )
-            .fingers(rng.uniform(10.0, 35.0)),
+            .fingers(rng.uniform(10.0, 35.0))
+            .clav(rng.uniform(0.0, 8.0), rng.uniform(-4.0, 6.0)),
         );
     }
     u.spine[0] = Curve::constant(rng.uniform(-2.0, 4.0));
@@ -471,6 +475,7 @@ fn ballistic_motion(duration: f64, b: Ballistic) -> Motion {
                     foot: f,
                     pole: None,
                     support: pitch.is_some(),
+                    carry: 0.0,
                 }
             });
             let mut base = Base {
@@ -498,7 +503,9 @@ fn ballistic_motion(duration: f64, b: Ballistic) -> Motion {
 
 /// Jumping with both feet: one to three jumps forward (0–1 m) or in place, some turning in
 /// the air, each with a countermovement, arm swing, flight and a landing absorbed by the knees.
-fn jump(rig: &Rig, rng: &mut Rng, p: &mut Params) -> Motion {
+/// With `free` arms the upper body moves freely ([`free_upper`]) and each landing has its own
+/// stance width (up to jumping jacks' wide landings).
+fn jump(rig: &Rig, rng: &mut Rng, p: &mut Params, free: bool) -> Motion {
     let b = rig.b;
     let k = b.scale();
     let mut heading_deg = p.num("heading_deg", rng.uniform(-180.0, 180.0), 1.0);
@@ -594,6 +601,11 @@ fn jump(rig: &Rig, rng: &mut Rng, p: &mut Params) -> Motion {
             (rng.uniform(0.25, 0.4), rng.uniform(0.4, 0.7))
         };
         let (e, f) = (d + absorb, d + absorb + recover);
+        let land_hw = if free {
+            draw(rng, 0.06, 0.32, 0.005) * k
+        } else {
+            hw
+        };
         // Takeoff: hips up and forward, heels up; landing: toes first ahead.
         let crouch = centre + fwd * (-0.04 * k) + v(0.0, stand_h - dip, 0.0);
         let take = centre + fwd * (0.06 * k + 0.25 * dist) + v(0.0, stand_h + 0.04 * k, 0.0);
@@ -669,7 +681,7 @@ fn jump(rig: &Rig, rng: &mut Rng, p: &mut Params) -> Motion {
             lp.key(d, -22.0).key(d + 0.12, 0.0);
             ground[s] = (
                 d,
-                land_centre + nlat * (SIGN[s] * hw),
+                land_centre + nlat * (SIGN[s] * land_hw),
                 new_heading + SIGN[s] * 6.0,
                 lp,
             );
@@ -704,6 +716,9 @@ fn jump(rig: &Rig, rng: &mut Rng, p: &mut Params) -> Motion {
         upper.swing_gain[a] = Curve::constant(0.0);
     }
     let duration = p.num("duration_s", t + rng.uniform(0.2, 0.6), 0.1);
+    if free {
+        upper = free_upper(rig, rng, p, duration, FreeStyle::new());
+    }
     ballistic_motion(
         duration,
         Ballistic {
@@ -727,8 +742,10 @@ fn pick_sign(rng: &mut Rng) -> f64 {
 }
 
 /// Hopping on one leg: the weight goes onto the stance leg and the other foot is raised, two to
-/// six hops forward (0–0.5 m each) or in place, and the raised foot comes down again.
-fn hop(rig: &Rig, rng: &mut Rng, p: &mut Params) -> Motion {
+/// six hops forward (0–0.5 m each) or in place, and the raised foot comes down again. With
+/// `free_arms` the upper body moves freely ([`free_upper`]) and the raised foot is held
+/// anywhere from low behind to a knee lift in front.
+fn hop(rig: &Rig, rng: &mut Rng, p: &mut Params, free_arms: bool) -> Motion {
     let b = rig.b;
     let k = b.scale();
     let heading = p.num("heading_deg", rng.uniform(-180.0, 180.0), 1.0);
@@ -765,11 +782,19 @@ fn hop(rig: &Rig, rng: &mut Rng, p: &mut Params) -> Motion {
     ];
     let mut flights = Vec::new();
     let mut stance = FootPlan::default();
-    let raised = v(
-        SIGN[o] * b.hip_half * 1.4,
-        -(0.55 + rng.uniform(0.0, 0.1)) * b.leg(),
-        -rng.uniform(0.05, 0.22) * k,
-    );
+    let raised = if free_arms {
+        v(
+            SIGN[o] * b.hip_half * rng.uniform(0.9, 2.2),
+            -rng.uniform(0.4, 0.65) * b.leg(),
+            rng.uniform(-0.22, 0.3) * k,
+        )
+    } else {
+        v(
+            SIGN[o] * b.hip_half * 1.4,
+            -(0.55 + rng.uniform(0.0, 0.1)) * b.leg(),
+            -rng.uniform(0.05, 0.22) * k,
+        )
+    };
     let mut g_on = -1e6;
     let mut g_print = prints[s];
     let mut g_pitch = Curve::constant(0.0);
@@ -906,6 +931,9 @@ fn hop(rig: &Rig, rng: &mut Rng, p: &mut Params) -> Motion {
     let spine = Curve::constant(rng.uniform(2.0, 10.0));
     let mut tilt = Curve::constant(6.0);
     tilt.key(t1, 8.0);
+    if free_arms {
+        upper = free_upper(rig, rng, p, duration, FreeStyle::new());
+    }
     ballistic_motion(
         duration,
         Ballistic {

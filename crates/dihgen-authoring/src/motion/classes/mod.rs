@@ -2,6 +2,8 @@
 //! shifts and balance ([`Stance`]), and small helpers for drawing variations.
 
 pub(crate) mod bending;
+pub(crate) mod exercise;
+pub(crate) mod free;
 pub(crate) mod gesture;
 pub(crate) mod kneeling;
 pub(crate) mod layered;

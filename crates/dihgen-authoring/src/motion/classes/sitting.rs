@@ -26,10 +26,10 @@ pub(crate) fn classes() -> Vec<ClassDef> {
     };
     vec![
         c("sit", 6, sit),
-        c("sit_cross_legs", 8, sit_cross_legs),
+        c("sit_cross_legs", 3, sit_cross_legs),
         c("sit_gesture", 10, sit_gesture),
-        c("sit_down", 14, sit_down),
-        c("stand_up", 14, stand_up),
+        c("sit_down", 8, sit_down),
+        c("stand_up", 8, stand_up),
     ]
 }
 

@@ -24,37 +24,37 @@ pub(crate) fn classes() -> Vec<ClassDef> {
     };
     vec![
         c("idle", 8, idle),
-        c("wave", 20, |r, g, p| one(r, g, p, Gesture::Wave)),
-        c("point", 20, |r, g, p| one(r, g, p, Gesture::Point)),
-        c("reach_forward", 16, |r, g, p| {
+        c("wave", 14, |r, g, p| one(r, g, p, Gesture::Wave)),
+        c("point", 12, |r, g, p| one(r, g, p, Gesture::Point)),
+        c("reach_forward", 10, |r, g, p| {
             one(r, g, p, Gesture::ReachForward)
         }),
-        c("reach_up", 24, |r, g, p| one(r, g, p, Gesture::ReachUp)),
-        c("reach_side", 20, |r, g, p| one(r, g, p, Gesture::ReachSide)),
+        c("reach_up", 16, |r, g, p| one(r, g, p, Gesture::ReachUp)),
+        c("reach_side", 14, |r, g, p| one(r, g, p, Gesture::ReachSide)),
         c("reach_down", 14, |r, g, p| one(r, g, p, Gesture::ReachDown)),
-        c("arms_crossed", 14, |r, g, p| {
+        c("arms_crossed", 10, |r, g, p| {
             one(r, g, p, Gesture::ArmsCrossed)
         }),
-        c("hands_on_hips", 12, |r, g, p| {
+        c("hands_on_hips", 6, |r, g, p| {
             one(r, g, p, Gesture::HandsOnHips)
         }),
-        c("phone", 14, |r, g, p| one(r, g, p, Gesture::Phone)),
-        c("hand_to_face", 14, |r, g, p| one(r, g, p, Gesture::Face)),
-        c("pockets", 10, |r, g, p| one(r, g, p, Gesture::Pockets)),
-        c("behind_back", 12, |r, g, p| {
+        c("phone", 12, |r, g, p| one(r, g, p, Gesture::Phone)),
+        c("hand_to_face", 10, |r, g, p| one(r, g, p, Gesture::Face)),
+        c("pockets", 5, |r, g, p| one(r, g, p, Gesture::Pockets)),
+        c("behind_back", 8, |r, g, p| {
             one(r, g, p, Gesture::BehindBack)
         }),
-        c("carry", 14, |r, g, p| one(r, g, p, Gesture::Carry)),
-        c("stretch", 24, |r, g, p| one(r, g, p, Gesture::Stretch)),
+        c("carry", 10, |r, g, p| one(r, g, p, Gesture::Carry)),
+        c("stretch", 16, |r, g, p| one(r, g, p, Gesture::Stretch)),
         c("look_around", 6, |r, g, p| {
             one(r, g, p, Gesture::LookAround)
         }),
-        c("talk", 16, |r, g, p| one(r, g, p, Gesture::Talk)),
+        c("talk", 10, |r, g, p| one(r, g, p, Gesture::Talk)),
     ]
 }
 
-/// A resting arm posture for standing: hanging (elbow and shoulder varied), hands clasped in
-/// front or holding a wrist.
+/// A resting arm posture for standing: hanging (a little forward or behind, elbow, humeral
+/// rotation and shoulder elevation varied), hands clasped in front or holding a wrist.
 pub(crate) fn rest_arms(rig: &Rig, rng: &mut Rng, p: &mut Params) -> [ArmGoal; 2] {
     let kind = pick(rng, &["hang", "hang", "hang", "clasped"]);
     p.text("rest", kind);
@@ -71,12 +71,13 @@ pub(crate) fn rest_arms(rig: &Rig, rng: &mut Rng, p: &mut Params) -> [ArmGoal; 2
         }
         _ => [0, 1].map(|_| {
             ArmGoal::angles(
-                rng.uniform(-4.0, 10.0),
-                hang_abduction(&rig.b, rng.uniform(2.0, 8.0)),
-                rng.uniform(0.0, 15.0),
-                rng.uniform(8.0, 30.0),
+                rng.uniform(-15.0, 10.0),
+                hang_abduction(&rig.b, rng.uniform(1.0, 8.0)),
+                rng.uniform(0.0, 25.0),
+                rng.uniform(8.0, 45.0),
             )
             .fingers(rng.uniform(8.0, 30.0))
+            .clav(rng.uniform(0.0, 10.0), rng.uniform(-4.0, 6.0))
         }),
     }
 }
