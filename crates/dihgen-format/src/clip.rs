@@ -38,7 +38,7 @@ pub struct ClipMeta {
     /// Action class (`idle`, `wave`, `walk`, `sit_down`, ...; `user` for clips without a sidecar).
     pub class: String,
     /// Group of classes: `standing`, `locomotion`, `bending`, `kneeling`, `sitting`, `layered`,
-    /// or `user`.
+    /// `exercise`, or `user`.
     pub family: String,
     /// Seed the clip was authored from.
     #[serde(default, skip_serializing_if = "Option::is_none")]

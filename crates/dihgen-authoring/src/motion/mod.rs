@@ -1,8 +1,8 @@
 //! The procedural motion library, authored in the CMU cgspeed BVH skeleton.
 //!
 //! The repository cannot carry CMU motion data, so dihgen authors its own: action classes
-//! (standing gestures, locomotion, bending, kneeling, sitting and gestures layered over walking
-//! and sitting), each with many clips that vary speed, amplitude, handedness, timing,
+//! (standing gestures, locomotion, bending, kneeling, sitting, gestures layered over walking
+//! and sitting, and exercise moves with a free upper body), each with many clips that vary speed, amplitude, handedness, timing,
 //! direction, lean and the body's proportions. The clips use the joint names, hierarchy,
 //! channel layout, Y-up axes, T-pose zero pose and length unit of the cgspeed "CMU-friendly"
 //! BVH conversion, so that real CMU files can join or replace them unchanged.
@@ -419,11 +419,18 @@ hands on hips; phone at the ear; hand to the face; hands in the pockets or behin
 carrying in front; stretching; looking around; talking with the hands), **locomotion** \
 (walking at 0.5–1.8 m/s straight and on curves; starting and stopping; back steps; side \
 steps; single steps into a new stance; turning on the spot; jumping forward or in place, with \
-turns in the air and series of small hops; hopping on one leg), **bending** (picking up from \
+turns in the air and series of small hops; hopping on one leg; jumps and hops with free arm \
+carriages, jumps landing in stances up to 0.64 m wide), **bending** (picking up from \
 the floor, stooping or with bent knees, and from table height; crouching; squatting), \
 **kneeling** (on one knee and on both, sitting back toward the heels), **sitting** (on a seat \
 0.35–0.55 m high: upright, leaning forward or back, legs crossed, talking with the hands, \
-sitting down, standing up) and **layered** (gestures over walking and over sitting). \
+sitting down, standing up), **layered** (gestures over walking and over sitting) and \
+**exercise** (standing in narrow, wide up to 1 m and staggered stances with deep weight shifts \
+and knee bends; split and side lunges; knee lifts, leg raises to the front, side and back, \
+kicks and marching on the spot, balanced on the standing foot; jogging on the spot), each \
+exercise clip and the free-arm jumps and hops with arm carriages drawn from the whole \
+reachable range (hanging, relaxed behind the body, bent in front, forward, sideways, \
+overhead, raised and bent, behind, across the chest, on the hips), independently of the legs. \
 Standing clips also wander with the trunk and head, shift the weight, and vary the stance \
 (narrow, wide up to 0.9 m, staggered).
 ";
@@ -443,7 +450,7 @@ written (`crates/dihgen-authoring/src/motion/plausibility.rs`) and prints the ra
   90°; thoracolumbar flexion 80°, extension 25°, lateral bending 35°, rotation 45°; neck \
   flexion and extension 45°, lateral bending 45°, rotation 60°. Shoulder internal rotation \
   with the arm at the side: 95° (Kapandji, \"The Physiology of the Joints\", vol. 1). Deep \
-  squatting and kneeling classes: knee 155°, ankle dorsiflexion 40°, hip flexion 130° \
+  squatting, lunging and kneeling classes: knee 155°, ankle dorsiflexion 40°, hip flexion 130° \
   (Hemmerich et al., J. Orthop. Res. 24, 2006). Tolerance 2°.
 - **Self-intersection**: capsules for the head, neck, chest, belly, pelvis, upper arms, \
   forearms, hands, thighs and shanks (tapered) and feet, with radii for a 1.75 m body scaled \

@@ -15,7 +15,7 @@
 //!   elbow flexion 150°; forearm pronation and supination 80°; wrist flexion 80°, extension
 //!   70°, radial deviation 20°, ulnar deviation 30°; finger flexion 90°; thoracolumbar
 //!   flexion 80°, extension 25°, lateral bending 35°, rotation 45°; cervical flexion and
-//!   extension 45°, lateral bending 45°, rotation 60°. Deep squatting and kneeling reach
+//!   extension 45°, lateral bending 45°, rotation 60°. Deep squatting, lunging and kneeling reach
 //!   beyond the knee and ankle figures in healthy adults: for those classes the knee may flex
 //!   to 155° and the ankle dorsiflex to 40°, the hip flex to 130° (Hemmerich et al.,
 //!   "Hip, knee, and ankle kinematics of high range of motion activities of daily living",

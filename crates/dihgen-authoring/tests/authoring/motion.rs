@@ -119,6 +119,44 @@ fn mocap_folder_is_under_30_mb() {
 }
 
 #[test]
+fn exercise_and_free_arm_classes_vary_legs_and_arms_independently() {
+    let classes: BTreeMap<&str, &str> = motion::classes()
+        .iter()
+        .map(|c| (c.name, c.family))
+        .collect();
+    for (class, family) in [
+        ("free_stance", "exercise"),
+        ("lunge", "exercise"),
+        ("leg_lift", "exercise"),
+        ("jog_in_place", "exercise"),
+        ("jump_free", "locomotion"),
+        ("hop_free", "locomotion"),
+    ] {
+        assert_eq!(classes.get(class), Some(&family), "{class}");
+        // The arm carriages are drawn on their own: the sidecar lists them, and two clips of a
+        // class do not share them.
+        let arms: Vec<String> = (0..2)
+            .map(|i| {
+                let clip = motion::author_clip(DEFAULT_SEED, class, i).unwrap();
+                let arms = clip.params.get("arms").and_then(|a| a.as_str());
+                arms.unwrap_or_else(|| panic!("{class}_{i:03}: no arms"))
+                    .to_string()
+            })
+            .collect();
+        assert!(!arms[0].is_empty() && arms[0] != arms[1], "{class}: {arms:?}");
+    }
+    // Leg lifts name what the raised leg does, lunges their kind.
+    let kinds: BTreeSet<String> = (0..12)
+        .map(|i| motion::author_clip(DEFAULT_SEED, "leg_lift", i).unwrap())
+        .filter_map(|c| c.params.get("kind").and_then(|k| k.as_str()).map(String::from))
+        .collect();
+    assert!(kinds.len() >= 3, "{kinds:?}");
+    let lunge = motion::author_clip(DEFAULT_SEED, "lunge", 0).unwrap();
+    let kind = lunge.params.get("kind").and_then(|k| k.as_str());
+    assert!(matches!(kind, Some("split" | "side")), "{kind:?}");
+}
+
+#[test]
 fn sidecars_parse_and_sitting_and_kneeling_clips_name_their_support() {
     let families = [
         "standing",
@@ -127,6 +165,7 @@ fn sidecars_parse_and_sitting_and_kneeling_clips_name_their_support() {
         "kneeling",
         "sitting",
         "layered",
+        "exercise",
     ];
     let classes: BTreeMap<&str, &str> = motion::classes()
         .iter()
