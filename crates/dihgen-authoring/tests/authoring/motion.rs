@@ -143,12 +143,20 @@ fn exercise_and_free_arm_classes_vary_legs_and_arms_independently() {
                     .to_string()
             })
             .collect();
-        assert!(!arms[0].is_empty() && arms[0] != arms[1], "{class}: {arms:?}");
+        assert!(
+            !arms[0].is_empty() && arms[0] != arms[1],
+            "{class}: {arms:?}"
+        );
     }
     // Leg lifts name what the raised leg does, lunges their kind.
     let kinds: BTreeSet<String> = (0..12)
         .map(|i| motion::author_clip(DEFAULT_SEED, "leg_lift", i).unwrap())
-        .filter_map(|c| c.params.get("kind").and_then(|k| k.as_str()).map(String::from))
+        .filter_map(|c| {
+            c.params
+                .get("kind")
+                .and_then(|k| k.as_str())
+                .map(String::from)
+        })
         .collect();
     assert!(kinds.len() >= 3, "{kinds:?}");
     let lunge = motion::author_clip(DEFAULT_SEED, "lunge", 0).unwrap();

@@ -222,27 +222,19 @@ impl Raise {
     }
 }
 
-/// The foot of free leg `o` raised to hip flexion `flex`, abduction `abd` and knee flexion
-/// `knee` (degrees) from the hips at `hc` with orientation `pelvis`, and the knee's pole.
-fn raised_foot(
-    rig: &Rig,
-    pelvis: DQuat,
-    hc: DVec3,
-    o: usize,
-    flex: f64,
-    abd: f64,
-    knee: f64,
-    plantar: f64,
-) -> (FootPose, DVec3) {
+/// The foot of the leg of raise `r` at its peak hip flexion and abduction and knee flexion
+/// `knee` (degrees), from the hips at `hc` with orientation `pelvis`, and the knee's pole.
+fn raised_foot(rig: &Rig, pelvis: DQuat, hc: DVec3, r: &Raise, knee: f64) -> (FootPose, DVec3) {
     let b = &rig.b;
+    let o = r.leg;
     let hip = hc + rig.hip_rel(pelvis, o);
-    let thigh = pelvis * rzd(SIGN[o] * abd) * rxd(-flex);
+    let thigh = pelvis * rzd(SIGN[o] * r.abd) * rxd(-r.flex);
     let shank = thigh * rxd(knee);
     let knee_pos = hip + thigh * v(0.0, -b.thigh, 0.0);
     let ankle = knee_pos + shank * v(0.0, -b.shank, 0.0);
     let foot = FootPose {
         ankle,
-        foot: (shank * rxd(plantar)).normalize(),
+        foot: (shank * rxd(r.plantar)).normalize(),
         toe: DQuat::IDENTITY,
     };
     (foot, thigh * DVec3::Z)
@@ -384,16 +376,7 @@ impl Lifted {
             }
             let l = r.leg;
             let floor = base.legs[l].foot;
-            let (up, pole) = raised_foot(
-                rig,
-                base.pelvis,
-                base.hc,
-                l,
-                r.flex,
-                r.abd,
-                r.knee_at(t),
-                r.plantar,
-            );
+            let (up, pole) = raised_foot(rig, base.pelvis, base.hc, r, r.knee_at(t));
             let b = &rig.b;
             let k = b.scale();
             let mut foot = FootPose {
