@@ -253,6 +253,62 @@ fn bad_config_is_reported_with_file_and_line() {
     assert_mentions(&msg, &["/nonexistent/clips", "does not exist"]);
 }
 
+/// Values that parse but make no physical sense are refused with the key, the value and the
+/// range, before anything is written.
+#[test]
+fn absurd_but_finite_settings_are_refused_by_key_and_range() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (i, (toml, key, range)) in [
+        (
+            "[pipeline]\nvisibility_tolerance = nan",
+            "pipeline.visibility_tolerance",
+            "[0, 1] m",
+        ),
+        (
+            "[camera]\nheight = [-5.0, -1.0]",
+            "camera.height[0]",
+            "[0.05, 5] m",
+        ),
+        (
+            "[intrinsics]\nwidth = 512\nheight = 424\nfx = 1e-30\nfy = 365.0\ncx = 255.5\ncy = 211.5",
+            "intrinsics.fx",
+            "[22.39, 29334.7] px, got 1e-30",
+        ),
+        (
+            "[pipeline.augment]\nscale = [1e-30, 1.0]",
+            "pipeline.augment.scale[0]",
+            "[0.25, 4]",
+        ),
+        (
+            "[pipeline.augment]\nscale = [1.0, 1e30]",
+            "pipeline.augment.scale[1]",
+            "[0.25, 4]",
+        ),
+        (
+            "[labels]\nmin_person_height_px = nan",
+            "labels.min_person_height_px",
+            "[0, 8192] px",
+        ),
+        (
+            "[labels]\nvisibility_tolerance = inf",
+            "labels.visibility_tolerance",
+            "[0, 1] m",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let cfg = tmp.path().join(format!("absurd{i}.toml"));
+        std::fs::write(&cfg, format!("count = 2\n{toml}\n")).unwrap();
+        let out = tmp.path().join(format!("o{i}"));
+        let msg = refused(&out, &["--config", cfg.to_str().unwrap()]);
+        assert_mentions(&msg, &[&format!("absurd{i}.toml"), key, range]);
+        assert!(!out.exists(), "{toml}: output written");
+    }
+    let msg = refused(&tmp.path().join("r"), &["--resolution", "8193", "8193"]);
+    assert_mentions(&msg, &["intrinsics", "1..=8192"]);
+}
+
 #[test]
 fn rendered_dataset_exports_to_coco_that_pycocotools_loads_and_previews() {
     let tmp = tempfile::tempdir().unwrap();

@@ -106,11 +106,13 @@ fn airborne_clips(dir: &Path) -> BTreeSet<String> {
         .collect()
 }
 
-/// The body's own left, from its face: up × forward, forward pointing from the head centre
-/// between the eyes.
+/// The body's own left, from its head: up × forward, up along the neck (from Neck to Head) and
+/// forward from the head centre to between the eyes, so that it holds also when the body bends
+/// over and the face looks at the floor.
 fn body_left(p: &Person) -> Vec3 {
     let f = (world(p, "LeftEye") + world(p, "RightEye")) * 0.5 - world(p, "Head");
-    Vec3::Y.cross(Vec3::new(f.x, 0.0, f.z).normalize())
+    let up = world(p, "Head") - world(p, "Neck");
+    up.cross(f).normalize()
 }
 
 #[test]
@@ -792,11 +794,28 @@ fn framing_bounds_cut_off_heads_over_backgrounds_and_the_manifest_reports_it() {
         &framed,
         &["--count", "200", "--seed", "5", "--backgrounds", "default"],
     );
-    let (cut, redrawn) = headtop_out(&framed);
+    let (cut, _) = headtop_out(&framed);
     assert!(
         cut <= 0.05,
         "HeadTop outside the image for {cut:.3} of the people"
     );
+    // Two to four people: more heads to keep in view, and draws redrawn for it.
+    let crowd = tmp.path().join("crowd");
+    render(
+        &crowd,
+        &[
+            "--count",
+            "40",
+            "--seed",
+            "5",
+            "--people",
+            "2..4",
+            "--backgrounds",
+            "default",
+        ],
+    );
+    let (cut_crowd, redrawn) = headtop_out(&crowd);
+    assert!(cut_crowd <= 0.05, "{cut_crowd:.3} of 2–4 people cut");
     assert!(redrawn > 0.0, "the framing redraws are counted");
 
     let cfg = config_file(

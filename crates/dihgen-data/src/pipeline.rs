@@ -64,6 +64,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use dihgen_format::codec::Plane;
+use dihgen_types::bounds;
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::fold::Fold;
 use dihgen_types::rng::Rng;
@@ -340,18 +341,26 @@ impl PipelineConfig {
             "pipeline.augment.rotation_max_deg must be in [0, 180], got {}",
             a.rotation_max_deg
         );
-        ensure!(
-            a.scale[0] > 0.0 && a.scale[0] <= a.scale[1],
-            "pipeline.augment.scale must be [min, max] with 0 < min ≤ max, got {:?}",
-            a.scale
-        );
+        // A quarter to four times the rendered size: beyond that people shrink to a few
+        // pixels or the intrinsics leave any real camera's.
+        bounds::check_span("pipeline.augment.scale", a.scale, 0.25, 4.0, "")?;
         if let Some([w, h]) = a.crop {
             ensure!(
                 w >= 1 && h >= 1,
                 "pipeline.augment.crop must be at least 1×1"
             );
         }
-        ensure!(self.margin >= 0.0, "pipeline.margin must be non-negative");
+        bounds::check("pipeline.margin", self.margin, 0.0, 5.0, "m")?;
+        bounds::check(
+            "pipeline.visibility_tolerance",
+            self.visibility_tolerance,
+            0.0,
+            1.0,
+            "m",
+        )?;
+        if let Some(k) = &self.background_intrinsics {
+            bounds::check_intrinsics("pipeline.background_intrinsics", k)?;
+        }
         ensure!(
             self.min_scale > 0.0 && self.min_scale <= 1.0,
             "pipeline.min_scale must be in (0, 1], got {}",

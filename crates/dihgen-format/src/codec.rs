@@ -7,6 +7,8 @@ use anyhow::{anyhow, bail, ensure, Context, Result};
 use image::codecs::png::{CompressionType, FilterType, PngDecoder, PngEncoder};
 use image::{ColorType, ExtendedColorType, ImageDecoder, ImageEncoder};
 
+use dihgen_types::bounds::MAX_IMAGE_SIDE;
+
 /// Largest depth a 16-bit millimeter PNG can hold, in meters; anything farther is stored as 0.
 pub const MAX_DEPTH_M: f32 = 65.535;
 
@@ -91,10 +93,23 @@ pub fn encode_mask_png(mask: &[u8], width: u32, height: u32) -> Result<Vec<u8>> 
     Ok(out)
 }
 
+/// Refuses an image whose header declares more than [`MAX_IMAGE_SIDE`] pixels a side, before
+/// any pixel is decoded (a small file can declare gigabytes).
+fn check_declared_size(what: &str, format: &str, width: u64, height: u64) -> Result<()> {
+    let max = MAX_IMAGE_SIDE as u64;
+    ensure!(
+        width <= max && height <= max,
+        "{what}: the {format} header declares {width}×{height} pixels, more than the largest \
+         accepted image ({max}×{max}); resize it first"
+    );
+    Ok(())
+}
+
 fn decode_png(bytes: &[u8], what: &str, want: ColorType) -> Result<(u32, u32, Vec<u8>)> {
     let decoder =
         PngDecoder::new(Cursor::new(bytes)).with_context(|| format!("{what}: not a valid PNG"))?;
     let (width, height) = decoder.dimensions();
+    check_declared_size(what, "PNG", width as u64, height as u64)?;
     let original = decoder.original_color_type();
     let want_ext = match want {
         ColorType::L16 => ExtendedColorType::L16,
@@ -179,6 +194,17 @@ pub fn encode_depth_exr(depth_m: &[f32], width: u32, height: u32) -> Result<Vec<
 /// Decodes a depth EXR written by [`encode_depth_exr`]: one float32 channel (`Z`), meters.
 pub fn decode_depth_exr(bytes: &[u8]) -> Result<Plane<f32>> {
     use exr::prelude::*;
+    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
+        .map_err(|e| anyhow!("depth EXR: not a valid OpenEXR file: {e}"))?;
+    for h in &meta.headers {
+        let size = h.layer_size;
+        check_declared_size(
+            "depth EXR",
+            "EXR",
+            size.width() as u64,
+            size.height() as u64,
+        )?;
+    }
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -216,6 +242,20 @@ pub fn decode_depth_exr(bytes: &[u8]) -> Result<Plane<f32>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn images_larger_than_the_largest_render_are_refused_from_their_header() {
+        let wide = vec![1.0f32; MAX_IMAGE_SIDE as usize + 1];
+        let side = MAX_IMAGE_SIDE + 1;
+        let png = encode_depth_png(&wide, side, 1).unwrap();
+        let e = decode_depth_png(&png).unwrap_err().to_string();
+        assert!(e.contains("8193×1") && e.contains("8192×8192"), "{e}");
+        let exr = encode_depth_exr(&wide, 1, side).unwrap();
+        let e = decode_depth_exr(&exr).unwrap_err().to_string();
+        assert!(e.contains("1×8193") && e.contains("8192×8192"), "{e}");
+        let ok = encode_depth_png(&wide[..8192], 8192, 1).unwrap();
+        assert_eq!(decode_depth_png(&ok).unwrap().width, 8192);
+    }
 
     #[test]
     fn depth_conversion_rounds_and_clamps() {

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use dihgen_data::loader::LoaderConfig;
 use dihgen_data::maps::MapConfig;
 use dihgen_data::pipeline::PipelineConfig;
+use dihgen_types::bounds::check;
 
 use crate::Arch;
 
@@ -164,8 +165,15 @@ impl TrainConfig {
             "input_width and input_height must be at least 16"
         );
         ensure!(self.batch >= 1, "batch must be at least 1");
-        ensure!(self.lr > 0.0 && self.lr.is_finite(), "lr must be positive");
-        ensure!(self.max_depth_m > 0.0, "max_depth_m must be positive");
+        ensure!(
+            self.input_width <= 4096 && self.input_height <= 4096,
+            "input_width and input_height must be at most 4096"
+        );
+        ensure!(self.lr > 0.0, "lr must be positive, got {}", self.lr);
+        check("lr", self.lr, 0.0, 1.0, "")?;
+        check("momentum", self.momentum, 0.0, 0.999, "")?;
+        check("weight_decay", self.weight_decay, 0.0, 1.0, "")?;
+        check("max_depth_m", self.max_depth_m, 0.5, 20.0, "m")?;
         ensure!(
             self.loader_threads >= 1,
             "loader_threads must be at least 1"
@@ -178,7 +186,14 @@ impl TrainConfig {
             self.plateau_window >= 1,
             "plateau_window must be at least 1"
         );
-        ensure!(self.maps.sigma > 0.0, "maps.sigma must be positive");
+        check("maps.sigma", self.maps.sigma, 0.1, 64.0, "map cells")?;
+        check(
+            "maps.paf_distance",
+            self.maps.paf_distance,
+            0.1,
+            64.0,
+            "map cells",
+        )?;
         self.pipeline.validate()?;
         Ok(())
     }
@@ -214,4 +229,34 @@ pub fn checkpoint_path(out: &Path) -> PathBuf {
 /// File of the metrics log (JSON lines) in an output folder.
 pub fn metrics_path(out: &Path) -> PathBuf {
     out.join("metrics.jsonl")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn absurd_training_settings_are_refused_by_key() {
+        TrainConfig::default().validate().unwrap();
+        let dir = std::env::temp_dir().join(format!("dihgen-train-config-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        for (toml, key) in [
+            ("momentum = nan", "momentum"),
+            ("weight_decay = 1e30", "weight_decay"),
+            ("lr = inf", "lr"),
+            ("max_depth_m = 1e-30", "max_depth_m"),
+            ("[maps]\nsigma = nan", "maps.sigma"),
+            ("[maps]\npaf_distance = -1.0", "maps.paf_distance"),
+            (
+                "[pipeline]\nvisibility_tolerance = nan",
+                "pipeline.visibility_tolerance",
+            ),
+        ] {
+            let file = dir.join("t.toml");
+            fs::write(&file, toml).unwrap();
+            let e = format!("{:#}", TrainConfig::load(&file).unwrap_err());
+            assert!(e.contains("t.toml") && e.contains(key), "{toml}: {e}");
+        }
+        fs::remove_dir_all(&dir).unwrap();
+    }
 }

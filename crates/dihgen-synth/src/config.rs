@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use dihgen_data::background::FoldPolicy;
 use dihgen_data::composite::Conflict;
 use dihgen_data::pipeline::OnConflict;
+use dihgen_types::bounds;
 use dihgen_types::camera::{Intrinsics, ViewSampling};
 use dihgen_types::label::LabelConfig;
 
@@ -327,22 +328,23 @@ impl RenderConfig {
             "name must be a plain file prefix without '/', '\\' or '.', got {:?}",
             self.name
         );
-        let k = &self.intrinsics;
-        anyhow::ensure!(
-            k.width > 0 && k.height > 0 && k.width <= 8192 && k.height <= 8192,
-            "intrinsics width and height must be in 1..=8192, got {}×{}",
-            k.width,
-            k.height
-        );
-        anyhow::ensure!(
-            [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) && k.fx > 0.0 && k.fy > 0.0,
-            "intrinsics fx, fy must be positive and cx, cy finite, got {k:?}"
-        );
+        bounds::check_intrinsics("intrinsics", &self.intrinsics)?;
         self.camera.validate()?;
-        anyhow::ensure!(
-            self.labels.visibility_tolerance >= 0.0,
-            "labels.visibility_tolerance must be >= 0 meters"
-        );
+        let l = &self.labels;
+        bounds::check(
+            "labels.visibility_tolerance",
+            l.visibility_tolerance,
+            0.0,
+            1.0,
+            "m",
+        )?;
+        bounds::check(
+            "labels.min_person_height_px",
+            l.min_person_height_px,
+            0.0,
+            bounds::MAX_IMAGE_SIDE as f64,
+            "px",
+        )?;
         anyhow::ensure!(
             self.labels.min_keypoints_in_image <= 17,
             "labels.min_keypoints_in_image must be at most 17"
@@ -354,11 +356,7 @@ impl RenderConfig {
             );
         }
         let p = &self.poses;
-        anyhow::ensure!(
-            p.threshold.is_finite() && p.threshold >= 0.0,
-            "poses.threshold must be >= 0 meters, got {}",
-            p.threshold
-        );
+        bounds::check("poses.threshold", p.threshold, 0.0, 1.0, "m")?;
         anyhow::ensure!(p.stride >= 1, "poses.stride must be at least 1");
         anyhow::ensure!(
             (0.0..=1.0).contains(&self.framing.head_outside_fraction),
@@ -383,22 +381,13 @@ impl RenderConfig {
             (1..=4).contains(&lo) && lo <= hi && hi <= 4,
             "people must be [min, max] with 1 <= min <= max <= 4, got [{lo}, {hi}]"
         );
-        anyhow::ensure!(
-            self.people_separation.is_finite() && self.people_separation >= 0.0,
-            "people_separation must be >= 0 meters, got {}",
-            self.people_separation
-        );
-        if self.composite {
-            self.pipeline
-                .validate()
-                .context("invalid [pipeline] section")?;
-        }
+        bounds::check("people_separation", self.people_separation, 0.0, 10.0, "m")?;
+        // Checked also when unused (without `--composite`): a NaN is bad input wherever it is.
+        self.pipeline
+            .validate()
+            .context("invalid [pipeline] section")?;
         if let Some(b) = &self.backgrounds {
-            anyhow::ensure!(
-                b.margin.is_finite() && b.margin >= 0.0,
-                "backgrounds.margin must be >= 0 meters, got {}",
-                b.margin
-            );
+            bounds::check("backgrounds.margin", b.margin, 0.0, 5.0, "m")?;
             anyhow::ensure!(
                 b.min_scale > 0.0 && b.min_scale <= 1.0,
                 "backgrounds.min_scale must be in (0, 1], got {}",

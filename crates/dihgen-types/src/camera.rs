@@ -160,22 +160,16 @@ impl Torso {
 impl ViewSampling {
     /// Checks that the ranges make sense, naming the offending setting.
     pub fn validate(&self) -> anyhow::Result<()> {
-        anyhow::ensure!(
-            self.zone_radius.is_finite() && self.zone_radius > 0.0,
-            "camera.zone_radius must be a positive number of meters, got {}",
-            self.zone_radius
-        );
+        use crate::bounds::{check, check_span};
+        check("camera.zone_radius", self.zone_radius, 0.1, 50.0, "m")?;
         anyhow::ensure!(
             self.min_distance >= 0.0 && self.min_distance < self.zone_radius,
-            "camera.min_distance must be in [0, zone_radius = {}), got {}",
+            "camera.min_distance must be in [0, zone_radius = {}) m, got {}",
             self.zone_radius,
             self.min_distance
         );
-        anyhow::ensure!(
-            self.height[0].is_finite() && self.height[0] <= self.height[1],
-            "camera.height must be [min, max] with min <= max, got {:?}",
-            self.height
-        );
+        // Above the floor and below any ceiling a depth camera is mounted under.
+        check_span("camera.height", self.height, 0.05, 5.0, "m")?;
         Ok(())
     }
 

@@ -7,7 +7,9 @@
 //!   identity-disjoint train/val/test folds.
 //! - [`rng`]: seeded, splittable random streams (every sample owns one).
 //! - [`draw`]: the depth colormap shared by previews, overlays and the viewer.
+//! - [`bounds`]: the valid ranges of numeric settings, checked when a configuration is read.
 
+pub mod bounds;
 pub mod camera;
 pub mod draw;
 pub mod floor;

@@ -230,7 +230,7 @@ fn inpainting_fills_every_hole_of_noised_composites_and_keeps_the_rest() {
     );
     let (mut wa, mut wb) = (Workspace::new(), Workspace::new());
     let mut composited = 0;
-    for (item, (meta, body)) in bodies(12, 31).iter().enumerate() {
+    for (item, (meta, body)) in bodies(24, 31).iter().enumerate() {
         let run = |p: &Pipeline, ws: &mut Workspace, mode| {
             let o = p
                 .process(ws, body, meta, Fold::Train, 5, item as u64, mode)

@@ -1,0 +1,137 @@
+//! Valid ranges of numeric settings. Values that parse but make no physical sense — NaN or an
+//! infinity, a camera below the floor, a focal length of 1e-30, a scale of 1e30 — are refused
+//! when a configuration is read, with the key, the value and the range, instead of producing
+//! samples that are silently wrong.
+
+use std::fmt::Debug;
+
+use anyhow::{ensure, Result};
+
+use crate::camera::Intrinsics;
+
+/// Largest accepted image side, pixels (the largest render size).
+pub const MAX_IMAGE_SIDE: u32 = 8192;
+
+/// Horizontal and vertical fields of view that a depth camera may have, degrees: from a 1°
+/// telephoto to a 170° fisheye, which bounds fx and fy for a given image size.
+pub const FIELD_OF_VIEW_DEG: [f64; 2] = [1.0, 170.0];
+
+/// Checks that setting `key` is a finite `value` within `[lo, hi]` (inclusive), in `unit`.
+/// The value is printed as written (`1e-30`, `NaN`).
+pub fn check<T: Into<f64> + Debug + Copy>(
+    key: &str,
+    value: T,
+    lo: f64,
+    hi: f64,
+    unit: &str,
+) -> Result<()> {
+    let v: f64 = value.into();
+    ensure!(
+        v.is_finite() && v >= lo && v <= hi,
+        "{key} must be a number in [{lo}, {hi}]{}{unit}, got {value:?}",
+        if unit.is_empty() { "" } else { " " }
+    );
+    Ok(())
+}
+
+/// Checks a `[min, max]` range setting: both ends within `[lo, hi]` and `min ≤ max`.
+pub fn check_span<T: Into<f64> + Debug + Copy>(
+    key: &str,
+    span: [T; 2],
+    lo: f64,
+    hi: f64,
+    unit: &str,
+) -> Result<()> {
+    check(&format!("{key}[0]"), span[0], lo, hi, unit)?;
+    check(&format!("{key}[1]"), span[1], lo, hi, unit)?;
+    ensure!(
+        span[0].into() <= span[1].into(),
+        "{key} must be [min, max] with min <= max, got {span:?}"
+    );
+    Ok(())
+}
+
+/// Checks intrinsics named `key`: the image within 1..=[`MAX_IMAGE_SIDE`] pixels a side, focal
+/// lengths that give a field of view within [`FIELD_OF_VIEW_DEG`], the principal point inside
+/// the image.
+pub fn check_intrinsics(key: &str, k: &Intrinsics) -> Result<()> {
+    ensure!(
+        (1..=MAX_IMAGE_SIDE).contains(&k.width) && (1..=MAX_IMAGE_SIDE).contains(&k.height),
+        "{key} width and height must be in 1..={MAX_IMAGE_SIDE} pixels, got {}×{}",
+        k.width,
+        k.height
+    );
+    for (name, f, side) in [("fx", k.fx, k.width), ("fy", k.fy, k.height)] {
+        let (lo, hi) = focal_range(side);
+        check(&format!("{key}.{name}"), f, lo, hi, "px")?;
+    }
+    check(&format!("{key}.cx"), k.cx, 0.0, k.width as f64, "px")?;
+    check(
+        &format!("{key}.cy"),
+        k.cy as f64,
+        0.0,
+        k.height as f64,
+        "px",
+    )?;
+    Ok(())
+}
+
+/// The focal lengths (pixels) that give an image side of `side` pixels a field of view within
+/// [`FIELD_OF_VIEW_DEG`], rounded outward to 0.01 px.
+fn focal_range(side: u32) -> (f64, f64) {
+    let f = |fov: f64| side as f64 / (2.0 * (fov.to_radians() / 2.0).tan());
+    let [narrow, wide] = FIELD_OF_VIEW_DEG;
+    (
+        (f(wide) * 100.0).floor() / 100.0,
+        (f(narrow) * 100.0).ceil() / 100.0,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_outside_their_range_and_non_finite_ones_are_refused_by_name() {
+        assert!(check("a.b", 0.5, 0.0, 1.0, "m").is_ok());
+        assert!(check("a.b", 1.0, 0.0, 1.0, "m").is_ok());
+        for bad in [f64::NAN, f64::INFINITY, -1e-9, 1.0 + 1e-9, 1e30] {
+            let e = check("a.b", bad, 0.0, 1.0, "m").unwrap_err().to_string();
+            assert!(e.contains("a.b") && e.contains("[0, 1] m"), "{e}");
+        }
+        let e = check_span("c", [2.0, 1.0], 0.0, 5.0, "m").unwrap_err();
+        assert!(e.to_string().contains("min <= max"), "{e}");
+        let e = check_span("c", [-5.0, -1.0], 0.05, 5.0, "m").unwrap_err();
+        assert!(e.to_string().contains("c[0]"), "{e}");
+    }
+
+    #[test]
+    fn intrinsics_need_a_field_of_view_between_1_and_170_degrees() {
+        check_intrinsics("intrinsics", &Intrinsics::kinect_v2()).unwrap();
+        check_intrinsics("intrinsics", &Intrinsics::kinect_v1()).unwrap();
+        // 512 px wide: fx from 512 / (2 tan 85°) ≈ 22.4 to 512 / (2 tan 0.5°) ≈ 29,335.
+        let (lo, hi) = focal_range(512);
+        assert!(
+            (lo - 22.39).abs() < 0.01 && (hi - 29335.1).abs() < 1.0,
+            "{lo} {hi}"
+        );
+        for (fx, cx) in [
+            (1e-30, 255.5),
+            (1e9, 255.5),
+            (365.0, -1.0),
+            (365.0, f32::NAN),
+        ] {
+            let k = Intrinsics {
+                fx,
+                cx,
+                ..Intrinsics::kinect_v2()
+            };
+            assert!(check_intrinsics("intrinsics", &k).is_err(), "{k:?}");
+        }
+        let big = Intrinsics {
+            width: 8193,
+            ..Intrinsics::kinect_v2()
+        };
+        assert!(check_intrinsics("intrinsics", &big).is_err());
+    }
+}
