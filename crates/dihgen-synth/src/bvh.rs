@@ -5,11 +5,27 @@
 //! frame). Rotation channels are in degrees and compose in the order they are listed: for
 //! `Zrotation Yrotation Xrotation` the local transform is `T(offset + translation) * Rz * Ry * Rx`.
 //! Lengths stay in the file's units.
+//!
+//! Values that parse but describe no body are refused with the file, the line and the joint or
+//! channel: at most [`MAX_JOINTS`] joints nested at most [`MAX_DEPTH`] deep, offsets and
+//! position channels within [`MAX_LENGTH`] units of zero (100 m in millimetre files), rotations
+//! within [`MAX_ROTATION_DEG`], and a frame time of [`FRAME_TIME_S`].
 
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use glam::{Mat4, Quat, Vec3};
+
+/// Most joints a skeleton may have (the CMU skeletons have 31, a hand-detailed one ~150).
+pub const MAX_JOINTS: usize = 512;
+/// Deepest joint nesting (a human skeleton is about 10 deep, with fingers about 15).
+pub const MAX_DEPTH: usize = 64;
+/// Largest magnitude of an offset or position value, file units: 100 m in millimetres.
+pub const MAX_LENGTH: f32 = 1e5;
+/// Largest magnitude of a rotation value, degrees (unwrapped angles may exceed 360°).
+pub const MAX_ROTATION_DEG: f32 = 1e5;
+/// Accepted seconds per frame: 1,000 down to 1 frame per second.
+pub const FRAME_TIME_S: [f64; 2] = [1e-3, 1.0];
 
 /// One animated degree of freedom of a joint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -116,22 +132,28 @@ impl<'a> Toks<'a> {
         Ok(t)
     }
 
-    fn number(&mut self, what: &str) -> Result<f32> {
-        let t = self.expect(what)?;
-        parse_f32(t.text).with_context(|| {
-            format!(
-                "{}:{}: {what}: '{}' is not a number",
-                self.src, t.line, t.text
-            )
-        })
-    }
-
+    /// Three numbers, each within [`MAX_LENGTH`] of zero (an offset).
     fn vec3(&mut self, what: &str) -> Result<Vec3> {
-        Ok(Vec3::new(
-            self.number(what)?,
-            self.number(what)?,
-            self.number(what)?,
-        ))
+        let mut v = [0.0f32; 3];
+        for x in &mut v {
+            let t = self.expect(what)?;
+            *x = parse_f32(t.text).with_context(|| {
+                format!(
+                    "{}:{}: {what}: '{}' is not a number",
+                    self.src, t.line, t.text
+                )
+            })?;
+            if x.abs() > MAX_LENGTH {
+                bail!(
+                    "{}:{}: {what} {} is farther than {MAX_LENGTH} units from zero (100 m in \
+                     millimetres): no body is that large",
+                    self.src,
+                    t.line,
+                    t.text
+                );
+            }
+        }
+        Ok(Vec3::from_array(v))
     }
 }
 
@@ -176,8 +198,14 @@ impl Bvh {
             );
         };
         let num_channels = joints.iter().map(|j| j.channels.len()).sum();
+        let mut channels = vec![("", Channel::Xposition); num_channels];
+        for j in &joints {
+            for (k, &c) in j.channels.iter().enumerate() {
+                channels[j.channel_start + k] = (j.name.as_str(), c);
+            }
+        }
         let (num_frames, frame_time, motion, warnings) =
-            parse_motion(&lines, motion_at + 1, num_channels, source)?;
+            parse_motion(&lines, motion_at + 1, &channels, source)?;
         Ok(Bvh {
             joints,
             frame_time,
@@ -427,6 +455,22 @@ fn open_joint(
         bail!("{}:{}: joint without a name", toks.src, name.line);
     }
     toks.expect_word("{")?;
+    if stack.len() >= MAX_DEPTH {
+        bail!(
+            "{}:{line}: joint '{}' is nested {} deep, more than {MAX_DEPTH}: not a body's skeleton",
+            toks.src,
+            name.text,
+            stack.len() + 1
+        );
+    }
+    if joints.len() >= MAX_JOINTS {
+        bail!(
+            "{}:{line}: joint '{}' is joint {}, more than {MAX_JOINTS}: not a body's skeleton",
+            toks.src,
+            name.text,
+            joints.len() + 1
+        );
+    }
     joints.push(BvhJoint {
         name: name.text.to_string(),
         parent,
@@ -450,9 +494,10 @@ fn open_joint(
 fn parse_motion(
     lines: &[&str],
     start: usize,
-    num_channels: usize,
+    channels: &[(&str, Channel)],
     src: &str,
 ) -> Result<(usize, f64, Vec<f32>, Vec<String>)> {
+    let num_channels = channels.len();
     let mut rest = lines
         .iter()
         .enumerate()
@@ -492,11 +537,14 @@ fn parse_motion(
     let frame_time: f64 = ft
         .parse()
         .ok()
-        .filter(|t: &f64| t.is_finite() && *t > 0.0)
+        .filter(|t: &f64| t.is_finite() && (FRAME_TIME_S[0]..=FRAME_TIME_S[1]).contains(t))
         .ok_or_else(|| {
             anyhow::anyhow!(
-                "{src}:{}: frame time '{ft}' is not a positive number",
-                i + 1
+                "{src}:{}: frame time '{ft}' is not a number of seconds in [{}, {}] (1,000 to 1 \
+                 frames per second)",
+                i + 1,
+                FRAME_TIME_S[0],
+                FRAME_TIME_S[1]
             )
         })?;
 
@@ -526,6 +574,18 @@ fn parse_motion(
                     n - 1
                 )
             })?;
+            let (joint, channel) = channels[n - 1];
+            let (limit, unit) = match channel {
+                Channel::Xposition | Channel::Yposition | Channel::Zposition => {
+                    (MAX_LENGTH, "units (100 m in millimetres)")
+                }
+                _ => (MAX_ROTATION_DEG, "degrees"),
+            };
+            if v.abs() > limit {
+                bail!(
+                    "{src}:{line}: frame {count}, {joint} {channel:?}: {w} is beyond ±{limit} {unit}"
+                );
+            }
             motion.push(v);
         }
         if n != num_channels {
@@ -583,6 +643,66 @@ mod tests {
             Quat::from_rotation_z(90f32.to_radians()) * Quat::from_rotation_y(90f32.to_radians());
         let (rot, _) = b.world_rt(1);
         assert!(rot[1].dot(expect).abs() > 1.0 - 1e-6);
+    }
+
+    #[test]
+    fn values_no_body_has_are_refused_with_line_and_channel() {
+        let edits = [
+            (
+                "1 2 3 0 0 0 0 0",
+                "1 -1e30 3 0 0 0 0 0",
+                ":20:",
+                "Hips Yposition",
+            ),
+            (
+                "1 2 3 0 0 0 0 0",
+                "1e30 2 3 0 0 0 0 0",
+                ":20:",
+                "Hips Xposition",
+            ),
+            (
+                "1 2 3 90 0 0 90 0.5",
+                "1 2 3 1e9 0 0 90 0.5",
+                ":21:",
+                "Hips Zrotation",
+            ),
+            (
+                "1 2 3 90 0 0 90 0.5",
+                "1 2 3 90 0 0 90 2e5",
+                ":21:",
+                "Leg Xposition",
+            ),
+            ("OFFSET 1 -2 0", "OFFSET 1 -2e30 0", ":8:", "farther than"),
+            ("Frame Time: .5", "Frame Time: 5", ":18:", "frame time"),
+            ("Frame Time: .5", "Frame Time: 1e-9", ":18:", "frame time"),
+        ];
+        for (from, to, line, what) in edits {
+            let err = format!(
+                "{:#}",
+                Bvh::parse(&SMALL.replace(from, to), "x.bvh").unwrap_err()
+            );
+            dihgen_testkit::assert_mentions(&err, &[&format!("x.bvh{line}"), what]);
+        }
+        // A 200,000-deep hierarchy stops at the 65th level, at once.
+        let deep = 200_000;
+        let mut text = String::from("HIERARCHY\nROOT J0\n{\nOFFSET 0 0 0\n");
+        for i in 1..deep {
+            text.push_str(&format!("JOINT J{i}\n{{\nOFFSET 0 1 0\n"));
+        }
+        text.push_str(&"}\n".repeat(deep));
+        text.push_str("MOTION\nFrames: 0\nFrame Time: 0.03\n");
+        let start = std::time::Instant::now();
+        let err = format!("{:#}", Bvh::parse(&text, "deep.bvh").unwrap_err());
+        assert!(start.elapsed().as_secs_f64() < 2.0);
+        dihgen_testkit::assert_mentions(&err, &["deep.bvh:194:", "J64", "65 deep"]);
+        // 513 joints side by side.
+        let mut wide = String::from("HIERARCHY\nROOT R\n{\nOFFSET 0 0 0\n");
+        for i in 1..MAX_JOINTS + 1 {
+            wide.push_str(&format!("JOINT J{i}\n{{\nOFFSET 0 1 0\n}}\n"));
+        }
+        wide.push_str("}\nMOTION\nFrames: 0\nFrame Time: 0.03\n");
+        let err = format!("{:#}", Bvh::parse(&wide, "wide.bvh").unwrap_err());
+        dihgen_testkit::assert_mentions(&err, &["wide.bvh:", "J512", "more than 512"]);
     }
 
     #[test]
