@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
+use rayon::prelude::*;
 
 use dihgen_format::clip::ClipMeta;
 
@@ -124,8 +125,9 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
             !embedded::MOTIONS.is_empty(),
             "this dihgen was built without default motions"
         );
-        return embedded::MOTIONS
-            .iter()
+        // Parsed in parallel (most of a default run's start-up); the first error in order wins.
+        let clips: Vec<Result<Clip>> = embedded::MOTIONS
+            .par_iter()
             .map(|(id, bytes, side)| {
                 let text = std::str::from_utf8(bytes)
                     .with_context(|| format!("embedded clip {id} is not UTF-8"))?;
@@ -140,9 +142,10 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
                 })
             })
             .collect();
+        return clips.into_iter().collect();
     }
-    expand(paths, &["bvh"])?
-        .iter()
+    let clips: Vec<Result<Clip>> = expand(paths, &["bvh"])?
+        .par_iter()
         .map(|p| {
             let id = p
                 .file_stem()
@@ -162,5 +165,6 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
                 meta,
             })
         })
-        .collect()
+        .collect();
+    clips.into_iter().collect()
 }
