@@ -9,7 +9,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use cli::{
     backgrounds, bench, character, eval, export, infer, inpaint, mocap, preview, render, train,
-    view,
+    validate, view,
 };
 
 #[derive(Parser)]
@@ -42,6 +42,9 @@ enum Command {
         #[command(subcommand)]
         command: export::ExportCommand,
     },
+    /// Check a dataset: shards against their sidecars and the manifest, every sample against the
+    /// schema, its labels against its images and against physics; names each bad sample.
+    Validate(validate::ValidateArgs),
     /// Write a contact sheet of dataset samples (depth, silhouette, skeleton).
     Preview(preview::PreviewArgs),
     /// Train RPM or the CPM baseline on dihgen shards (a build with `--features train`).
@@ -82,6 +85,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Character { command } => character::run(command),
         Command::Mocap { command } => mocap::run(command),
         Command::Export { command } => export::run(command),
+        Command::Validate(a) => validate::run(a),
         Command::Preview(a) => preview::run(a),
         Command::Train(a) => train::run(a),
         Command::Infer(a) => infer::run(a),

@@ -41,6 +41,7 @@ pub mod mocap;
 pub mod preview;
 pub mod render;
 pub mod train;
+pub mod validate;
 pub mod view;
 
 /// Writes to stdout and flushes. A closed pipe (the reader exited) ends the program quietly with

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
+use dihgen_format::validate::Scope;
 use dihgen_synth::config::{BackgroundsConfig, RenderConfig, RendererKind};
 use dihgen_synth::run::{self, Generator, RunOptions};
 
@@ -28,6 +29,9 @@ pub struct RenderArgs {
     /// Do not draw a progress bar.
     #[arg(long)]
     no_progress: bool,
+    /// Validate the shards this process wrote (as `dihgen validate` does) before finishing.
+    #[arg(long)]
+    validate: bool,
 }
 
 /// Render settings: a TOML file, overridden by flags.
@@ -224,5 +228,12 @@ pub fn run(args: RenderArgs) -> Result<()> {
         say!("rejected draws: {}", list.join(", "));
     }
     say!("manifest: {}", args.out.join("manifest.json").display());
+    if args.validate {
+        let scope = Scope {
+            index: args.shard_index,
+            count: args.shard_count,
+        };
+        super::validate::check(&args.out, scope, 20, !args.no_progress)?;
+    }
     Ok(())
 }

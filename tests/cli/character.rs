@@ -40,3 +40,92 @@ fn cast_build_through_the_cli_matches_the_library() {
         );
     }
 }
+
+/// The JSON and BIN chunks of a `.glb`.
+fn glb_chunks(bytes: &[u8]) -> (serde_json::Value, usize) {
+    let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap()) as usize;
+    let json_len = u32_at(12);
+    let json = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+    // The BIN chunk's data start after its 8-byte header.
+    (json, 20 + json_len + 8)
+}
+
+/// The `.glb` `bytes` (BIN chunk data at `bin`) with its JSON chunk replaced by `json`.
+fn glb_with_json(bytes: &[u8], bin: usize, json: &str) -> Vec<u8> {
+    let mut chunk = json.as_bytes().to_vec();
+    while !chunk.len().is_multiple_of(4) {
+        chunk.push(b' ');
+    }
+    let rest = &bytes[bin - 8..];
+    let mut out = bytes[..8].to_vec();
+    out.extend(((12 + 8 + chunk.len() + rest.len()) as u32).to_le_bytes());
+    out.extend((chunk.len() as u32).to_le_bytes());
+    out.extend(&bytes[16..20]);
+    out.extend(chunk);
+    out.extend(rest);
+    out
+}
+
+/// Refuses `file` as a character of `dihgen render`: its stderr.
+fn refused_character(file: &std::path::Path) -> String {
+    let out = tempfile::tempdir().unwrap();
+    crate::run_err(
+        crate::dihgen()
+            .args(["render", "--no-progress", "--count", "1", "--characters"])
+            .arg(file)
+            .arg("--out")
+            .arg(out.path()),
+    )
+}
+
+#[test]
+fn characters_that_are_no_plausible_body_are_refused_naming_the_file_and_the_place() {
+    let repo = dihgen_testkit::repo();
+    let bytes = std::fs::read(repo.join("characters/f01.glb")).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+
+    // One vertex of the first primitive at x = 3e38.
+    let (json, bin) = glb_chunks(&bytes);
+    let accessor = &json["accessors"][json["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+        .as_u64()
+        .unwrap() as usize];
+    let view = &json["bufferViews"][accessor["bufferView"].as_u64().unwrap() as usize];
+    let stride = view["byteStride"].as_u64().unwrap_or(12) as usize;
+    let start = bin
+        + view["byteOffset"].as_u64().unwrap_or(0) as usize
+        + accessor["byteOffset"].as_u64().unwrap_or(0) as usize;
+    let mut spiked = bytes.clone();
+    let at = start + 100 * stride;
+    spiked[at..at + 4].copy_from_slice(&3e38f32.to_le_bytes());
+    let file = tmp.path().join("spiked.glb");
+    std::fs::write(&file, &spiked).unwrap();
+    let err = refused_character(&file);
+    dihgen_testkit::assert_mentions(
+        &err,
+        &[
+            "spiked.glb is not a plausible body",
+            "vertex 100 at",
+            "expected a body 0.5–2.5 m tall",
+        ],
+    );
+
+    // Left and right arms swapped in the node names.
+    let text = std::str::from_utf8(&bytes[20..bin - 8]).unwrap();
+    let swapped = text
+        .replace("\"LeftArm\"", "\"@\"")
+        .replace("\"RightArm\"", "\"LeftArm\"")
+        .replace("\"@\"", "\"RightArm\"");
+    assert_ne!(swapped, text);
+    let mirrored = glb_with_json(&bytes, bin, swapped.trim_end());
+    let file = tmp.path().join("mirrored.glb");
+    std::fs::write(&file, &mirrored).unwrap();
+    let err = refused_character(&file);
+    dihgen_testkit::assert_mentions(
+        &err,
+        &[
+            "mirrored.glb is not a plausible body",
+            "keypoint LeftShoulder (joint LeftArm)",
+            "to the body's right of RightShoulder",
+        ],
+    );
+}

@@ -9,8 +9,10 @@ mod docs;
 mod eval;
 mod inpaint;
 mod mocap;
+mod mutation;
 mod render;
 mod scenes;
+mod validate;
 mod view;
 mod webdriver;
 

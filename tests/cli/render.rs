@@ -309,6 +309,37 @@ fn absurd_but_finite_settings_are_refused_by_key_and_range() {
     assert_mentions(&msg, &["intrinsics", "1..=8192"]);
 }
 
+/// The largest accepted image renders through wgpu in batches the adapter's buffers hold: five
+/// 8192×8192 images need 1.7 GB of readback, which a power-of-two staging buffer would round up
+/// past lavapipe's 2 GiB − 1 limit.
+#[test]
+fn the_largest_resolution_renders_through_wgpu_in_batches_the_adapter_holds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("big");
+    let args = [
+        "--renderer",
+        "wgpu",
+        "--resolution",
+        "8192",
+        "8192",
+        "--count",
+        "5",
+    ];
+    let printed = render(&out, &[&args[..], &["--batch", "8", "--no-folds"]].concat());
+    let text = String::from_utf8_lossy(&printed.stdout);
+    assert_mentions(&text, &["wrote 5 samples"]);
+    let samples: Vec<_> = Dataset::open(&out)
+        .unwrap()
+        .samples()
+        .map(|s| s.unwrap())
+        .collect();
+    assert_eq!(samples.len(), 5);
+    for s in &samples {
+        assert_eq!(s.size(), (8192, 8192));
+        assert!(s.meta.people[0].mask_area > 0, "{}: nobody rendered", s.key);
+    }
+}
+
 #[test]
 fn rendered_dataset_exports_to_coco_that_pycocotools_loads_and_previews() {
     let tmp = tempfile::tempdir().unwrap();

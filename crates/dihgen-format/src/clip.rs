@@ -30,6 +30,10 @@ pub const CLIP_SCHEMA: u32 = 1;
 /// Class and family of a clip without a sidecar.
 pub const USER_CLASS: &str = "user";
 
+/// Action classes whose bodies leave the floor (jumps and hops): their frames in flight stand
+/// above it, so floor contact is required of the other classes only.
+pub const AIRBORNE_CLASSES: [&str; 4] = ["jump", "hop", "jump_free", "hop_free"];
+
 /// The sidecar of one clip.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

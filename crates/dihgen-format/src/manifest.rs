@@ -154,7 +154,7 @@ pub struct ClipPoses {
 }
 
 /// Shard indices of the sidecars `<name>-NNNNNN.json` in `dir`, sorted.
-fn sidecar_indices(dir: &Path, name: &str) -> Result<Vec<u64>> {
+pub(crate) fn sidecar_indices(dir: &Path, name: &str) -> Result<Vec<u64>> {
     let prefix = format!("{name}-");
     let mut out = Vec::new();
     for entry in fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {

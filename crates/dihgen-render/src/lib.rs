@@ -214,6 +214,10 @@ pub struct Renderer {
     intrinsics: Intrinsics,
     options: RenderOptions,
     max_layers: u32,
+    /// Most images per submission: as many as the adapter's largest buffer holds for readback.
+    max_batch: usize,
+    /// The adapter's largest buffer, bytes.
+    max_buffer: u64,
     pipeline: wgpu::RenderPipeline,
     targets: Option<Targets>,
     vertices: GpuBuffer,
@@ -396,6 +400,22 @@ impl Renderer {
             }
         }));
 
+        // One readback buffer holds a batch's depth and masks: the largest buffer bounds the
+        // batch, and an image that does not fit alone cannot be rendered here at all.
+        let per_image = u64::from(padded_row(k.width, 4)) * u64::from(k.height)
+            + u64::from(padded_row(k.width, 1)) * u64::from(k.height);
+        ensure!(
+            per_image <= limits.max_buffer_size,
+            "render: one {}×{} image needs a readback buffer of {} MiB, more than the largest \
+             buffer of {} MiB that {} allows; render a smaller --resolution, or use \
+             --renderer cpu (no such limit)",
+            k.width,
+            k.height,
+            per_image >> 20,
+            limits.max_buffer_size >> 20,
+            describe(&info)
+        );
+        let max_batch = (limits.max_buffer_size / per_image).max(1) as usize;
         let pipeline = build_pipeline(&device, &k, &options);
         let max_layers = options
             .max_layers
@@ -409,6 +429,8 @@ impl Renderer {
             intrinsics: k,
             options,
             max_layers,
+            max_batch,
+            max_buffer: limits.max_buffer_size,
             pipeline,
             targets: None,
             vertices: GpuBuffer::new(wgpu::BufferUsages::VERTEX, "render vertices"),
@@ -452,6 +474,13 @@ impl Renderer {
         self.stats = RenderStats::default();
     }
 
+    /// Most images one [`submit`](Self::submit) takes at this image size: as many as the
+    /// adapter's largest buffer holds for readback (a GPU typically allows thousands at 512×424,
+    /// and 6 at 8192×8192 with a 2 GiB limit).
+    pub fn max_batch(&self) -> usize {
+        self.max_batch
+    }
+
     /// Renders a batch and waits for it: `wait(submit(scenes))`.
     pub fn render(&mut self, scenes: &[Scene]) -> Result<Vec<Frame>> {
         let ticket = self.submit(scenes)?;
@@ -465,6 +494,16 @@ impl Renderer {
     pub fn submit(&mut self, scenes: &[Scene]) -> Result<Ticket> {
         let serial = self.next_serial;
         self.next_serial += 1;
+        ensure!(
+            scenes.len() <= self.max_batch,
+            "render: a batch of {} images is more than the {} that one readback buffer of {} \
+             holds at {}×{}; submit at most max_batch() images",
+            scenes.len(),
+            self.max_batch,
+            describe(&self.info),
+            self.intrinsics.width,
+            self.intrinsics.height
+        );
         if scenes.is_empty() {
             return Ok(Ticket {
                 renderer: self.id,
@@ -496,7 +535,10 @@ impl Renderer {
             }
         };
         if self.slots[slot].buffer.is_none() || self.slots[slot].capacity < staging_size {
-            let capacity = staging_size.next_power_of_two();
+            let capacity = staging_size
+                .next_power_of_two()
+                .min(self.max_buffer)
+                .max(staging_size);
             self.slots[slot].buffer = Some(self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("render staging"),
                 size: capacity,

@@ -10,6 +10,7 @@ use dihgen_format::clip::ClipMeta;
 
 use crate::bvh::Bvh;
 use crate::character::Character;
+use crate::plausible;
 
 /// Files and folder contents compiled into the binary (see build.rs).
 pub mod embedded {
@@ -79,10 +80,12 @@ pub fn cast(paths: &[PathBuf]) -> Result<Vec<CastMember>> {
             !embedded::CHARACTERS.is_empty(),
             "this dihgen was built without default characters"
         );
-        return embedded::CHARACTERS
-            .iter()
+        // Parsed and checked in parallel; the first error in order wins.
+        let cast: Vec<Result<CastMember>> = embedded::CHARACTERS
+            .par_iter()
             .map(|(id, bytes)| {
                 let character = Character::from_glb(bytes, id)
+                    .and_then(|c| plausible::check_body(&c).map(|()| c))
                     .with_context(|| format!("embedded character {id}"))?;
                 Ok(CastMember {
                     character,
@@ -90,18 +93,22 @@ pub fn cast(paths: &[PathBuf]) -> Result<Vec<CastMember>> {
                 })
             })
             .collect();
+        return cast.into_iter().collect();
     }
-    expand(paths, &["glb", "gltf"])?
-        .iter()
+    let cast: Vec<Result<CastMember>> = expand(paths, &["glb", "gltf"])?
+        .par_iter()
         .map(|p| {
             let bytes = std::fs::read(p).with_context(|| format!("cannot read {}", p.display()))?;
             let character = Character::from_file_bytes(&bytes, p)?;
+            plausible::check_body(&character)
+                .with_context(|| format!("{} is not a plausible body", p.display()))?;
             Ok(CastMember {
                 character,
                 params: gltf_params(&bytes),
             })
         })
-        .collect()
+        .collect();
+    cast.into_iter().collect()
 }
 
 /// Loads characters from paths, or the embedded defaults when `paths` is empty.
@@ -113,6 +120,8 @@ pub fn characters(paths: &[PathBuf]) -> Result<Vec<Character>> {
 /// frames; [`ClipMeta::user`] for a BVH file without one).
 pub struct Clip {
     pub id: String,
+    /// The file it was read from (`<id>.bvh (embedded)` for the default clips), for messages.
+    pub source: String,
     pub bvh: Arc<Bvh>,
     pub meta: ClipMeta,
 }
@@ -135,9 +144,11 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
                     Some(b) => ClipMeta::parse(b, &format!("{id}.json (embedded)"))?,
                     None => ClipMeta::user(),
                 };
+                let source = format!("{id}.bvh (embedded)");
                 Ok(Clip {
                     id: id.to_string(),
-                    bvh: Arc::new(Bvh::parse(text, &format!("{id}.bvh (embedded)"))?),
+                    bvh: Arc::new(Bvh::parse(text, &source)?),
+                    source,
                     meta,
                 })
             })
@@ -161,6 +172,7 @@ pub fn clips(paths: &[PathBuf]) -> Result<Vec<Clip>> {
             };
             Ok(Clip {
                 id,
+                source: p.display().to_string(),
                 bvh: Arc::new(Bvh::load(p)?),
                 meta,
             })

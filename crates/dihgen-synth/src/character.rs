@@ -102,8 +102,8 @@ impl Character {
     /// `bind_world = inverse(inverseBindMatrix)` the stored positions are exactly the bind-pose
     /// world positions. Every triangle primitive (lists, strips and fans) of every skinned
     /// mesh node is merged. Non-joint nodes without a mesh that are children of a joint become
-    /// anchors. All `JOINTS_n`/`WEIGHTS_n` sets are read; zero weights are dropped and the
-    /// rest normalized to sum 1. The whole file is validated first (non-finite values,
+    /// anchors. All `JOINTS_n`/`WEIGHTS_n` sets are read; a vertex's weights must sum to 1
+    /// (within 0.02); zero weights are dropped and the rest normalized to sum exactly 1. The whole file is validated first (non-finite values,
     /// out-of-range indices, inconsistent attribute lengths, ...) and every problem found is
     /// reported, with the file, the accessor, mesh or node, and what is wrong.
     pub fn load(path: &Path) -> Result<Character> {
@@ -301,6 +301,25 @@ mod gltf_load {
         use gltf::json::validation::{Error, Validate};
         let root = doc.as_json();
         let mut errors = Vec::new();
+        // gltf-json's own check of a POSITION accessor indexes the accessors unchecked (and
+        // panics on a missing one), so the attribute references are checked first.
+        for (m, mesh) in root.meshes.iter().enumerate() {
+            for (p, prim) in mesh.primitives.iter().enumerate() {
+                for (semantic, accessor) in &prim.attributes {
+                    if accessor.value() >= root.accessors.len() {
+                        errors.push(format!(
+                            "meshes[{m}].primitives[{p}].attributes: {semantic:?} refers to \
+                             accessor {}, but there are {} accessors",
+                            accessor.value(),
+                            root.accessors.len()
+                        ));
+                    }
+                }
+            }
+        }
+        if !errors.is_empty() {
+            bail!("{file}: not a valid glTF 2.0 file: {}", errors.join("; "));
+        }
         root.validate(root, gltf::json::Path::new, &mut |path, error| {
             let path = path().0;
             let bounds = path.ends_with(".min") || path.ends_with(".max");
@@ -894,6 +913,18 @@ mod gltf_load {
             let total: f32 = influences.iter().map(|i| i.1).sum();
             if influences.is_empty() {
                 bail!("vertex {v} has no non-zero weight");
+            }
+            // glTF skin weights sum to 1; 0.02 allows the rounding of 8-bit normalized weights.
+            if (total - 1.0).abs() > 0.02 {
+                let sets: Vec<String> = prim
+                    .sets
+                    .iter()
+                    .map(|s| format!("WEIGHTS_{}", s.n))
+                    .collect();
+                bail!(
+                    "vertex {v}: its weights ({}) sum to {total}, expected 1",
+                    sets.join(", ")
+                );
             }
             for &(j, w) in &influences {
                 out.joints.push(j);

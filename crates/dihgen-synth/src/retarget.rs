@@ -334,6 +334,75 @@ fn canonical_names(names: &[&str], map: Option<&JointMap>) -> (Naming, Vec<Optio
     (naming, out)
 }
 
+/// How far the hips may move from their median position over a clip, meters, horizontally and
+/// vertically, measured on a body with legs of [`NOMINAL_LEG_M`] (the clip's root motion is
+/// scaled to each character's legs): a walk across a large hall, a climb onto a high step.
+pub const ROOT_RANGE_M: [f32; 2] = [100.0, 3.0];
+/// Leg length (hip to ankle) of the body on which [`ROOT_RANGE_M`] is measured, meters.
+pub const NOMINAL_LEG_M: f32 = 0.8;
+
+/// Checks that the hips of `clip` stay within [`ROOT_RANGE_M`] of their median position in
+/// every frame: one frame at y = −1e4 would lift every other frame of the grounded clip far off
+/// the floor. The error names the frame and the position channel. A clip whose hips or legs
+/// are not found is left to [`Matching::new`], which names what is missing.
+pub fn check_root_motion(clip: &Bvh, map: Option<&JointMap>) -> Result<()> {
+    let names: Vec<&str> = clip.joints.iter().map(|j| j.name.as_str()).collect();
+    let (_, canon) = canonical_names(&names, map);
+    let find = |c: &str| canon.iter().position(|n| *n == Some(c));
+    let legs = [
+        "LeftUpLeg",
+        "LeftLeg",
+        "LeftFoot",
+        "RightUpLeg",
+        "RightLeg",
+        "RightFoot",
+    ]
+    .map(&find);
+    let (Some(hips), [Some(a), Some(b), Some(c), Some(d), Some(e), Some(f)]) = (find("Hips"), legs)
+    else {
+        return Ok(());
+    };
+    let rest = clip.rest_positions();
+    let leg = 0.5
+        * (rest[a].distance(rest[b])
+            + rest[b].distance(rest[c])
+            + rest[d].distance(rest[e])
+            + rest[e].distance(rest[f]));
+    if !(leg.is_finite() && leg > 0.0) || clip.num_frames == 0 {
+        return Ok(());
+    }
+    let m_per_unit = NOMINAL_LEG_M / leg;
+    let path: Vec<Vec3> = (0..clip.num_frames)
+        .map(|f| clip.world_rt(f).1[hips] * m_per_unit)
+        .collect();
+    let median = |k: usize| {
+        let mut v: Vec<f32> = path.iter().map(|p| p[k]).collect();
+        let mid = v.len() / 2;
+        *v.select_nth_unstable_by(mid, f32::total_cmp).1
+    };
+    let centre = Vec3::new(median(0), median(1), median(2));
+    let joint = &clip.joints[hips].name;
+    for (frame, p) in path.iter().enumerate() {
+        let d = *p - centre;
+        let (horizontal, vertical) = (d.x.hypot(d.z), d.y.abs());
+        if horizontal > ROOT_RANGE_M[0] || vertical > ROOT_RANGE_M[1] {
+            let (channel, far, limit) = if vertical > ROOT_RANGE_M[1] {
+                ("Yposition", vertical, ROOT_RANGE_M[1])
+            } else if d.x.abs() >= d.z.abs() {
+                ("Xposition", horizontal, ROOT_RANGE_M[0])
+            } else {
+                ("Zposition", horizontal, ROOT_RANGE_M[0])
+            };
+            bail!(
+                "frame {frame}: the hips (joint '{joint}', channel {channel}) are {far:.1} m from \
+                 their median position in the clip, more than {limit} m (the clip scaled to \
+                 legs of {NOMINAL_LEG_M} m from its {leg:.2} units)"
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Length unit of a BVH skeleton, guessed from its leg (hip to ankle) length.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub enum LengthUnit {

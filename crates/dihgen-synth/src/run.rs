@@ -120,6 +120,14 @@ impl Raster {
         }
     }
 
+    /// Most images one submission takes (the GPU's readback buffer limit; none on the CPU).
+    fn max_batch(&self) -> usize {
+        match self {
+            Raster::Wgpu(r) => r.max_batch(),
+            Raster::Cpu(_) => usize::MAX,
+        }
+    }
+
     fn submit(&mut self, scenes: &[dihgen_render::Scene]) -> Result<Pending> {
         Ok(match self {
             Raster::Wgpu(r) => Pending::Gpu(r.submit(scenes)?),
@@ -587,6 +595,15 @@ impl Generator {
             .as_deref()
             .map(crate::retarget::JointMap::load)
             .transpose()?;
+        // The hips' path of every clip, in parallel; the first error in order wins.
+        let paths: Vec<Result<()>> = clips
+            .par_iter()
+            .map(|k| {
+                crate::retarget::check_root_motion(&k.bvh, mapping.as_ref())
+                    .with_context(|| k.source.clone())
+            })
+            .collect();
+        paths.into_iter().collect::<Result<()>>()?;
         // Every pair is checked now (cheap: joint names); retargets are built when first used.
         let matchings = characters
             .iter()
@@ -1783,7 +1800,7 @@ fn write_shard(
         // One batch stays in flight on the GPU while the CPU draws and skins the next one.
         let mut produce = || -> Result<()> {
             let mut in_flight: Option<(Vec<Drawn>, Pending)> = None;
-            let mut batches = indices.chunks(cfg.batch);
+            let mut batches = indices.chunks(cfg.batch.min(renderer.max_batch()));
             loop {
                 let t0 = Instant::now();
                 let next = match batches.next() {

@@ -12,7 +12,7 @@ use glam::{Mat4, Vec3, Vec4};
 use dihgen_format::manifest::{write_manifest, Manifest};
 use dihgen_format::shard::{SampleRecord, ShardCounts, ShardInfo, ShardWriter};
 use dihgen_types::camera::Intrinsics;
-use dihgen_types::label::KEYPOINTS;
+use dihgen_types::label::{mask_bbox, KEYPOINTS};
 use dihgen_types::rng::Rng;
 use dihgen_types::sample::{Keypoint, Person, SampleMeta, SCHEMA};
 
@@ -205,25 +205,8 @@ pub fn sample(seed: u64, index: u64, people: usize) -> (SampleMeta, Vec<f32>, Ve
                 visibility,
             });
         }
-        let (mut mlo, mut mhi, mut area) = ([usize::MAX; 2], [0usize; 2], 0u32);
-        for (i, &m) in mask.iter().enumerate() {
-            if m == mask_id {
-                let (x, y) = (i % w, i / w);
-                mlo = [mlo[0].min(x), mlo[1].min(y)];
-                mhi = [mhi[0].max(x), mhi[1].max(y)];
-                area += 1;
-            }
-        }
-        let bbox_mask = if area > 0 {
-            [
-                mlo[0] as f32,
-                mlo[1] as f32,
-                (mhi[0] - mlo[0] + 1) as f32,
-                (mhi[1] - mlo[1] + 1) as f32,
-            ]
-        } else {
-            [0.0; 4]
-        };
+        // Pixel edges, as the renderer's labels give them.
+        let (bbox_mask, area) = mask_bbox(&mask, w as u32, mask_id);
         let bbox_keypoints = if lo[0] <= hi[0] {
             [lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1]]
         } else {

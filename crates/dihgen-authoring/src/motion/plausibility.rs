@@ -112,8 +112,7 @@ pub struct Limits {
     pub balance: f64,
 }
 
-/// Classes that may leave the floor.
-pub const AIRBORNE_CLASSES: [&str; 4] = ["jump", "hop", "jump_free", "hop_free"];
+pub use dihgen_format::clip::AIRBORNE_CLASSES;
 
 /// Classes that flex knees and ankles deeply.
 pub const DEEP_CLASSES: [&str; 9] = [

@@ -85,7 +85,9 @@ fn export_matches_dataset_and_passes_pycocotools() {
                 }
             }
             assert_eq!(a["num_keypoints"].as_u64(), Some(labelled));
-            assert_eq!(floats(&a["bbox"]), person.bbox_mask);
+            // COCO's box starts at the first mask pixel's centre, the sample's at its edge.
+            let b = person.bbox_mask;
+            assert_eq!(floats(&a["bbox"]), [b[0] + 0.5, b[1] + 0.5, b[2], b[3]]);
             assert_eq!(a["area"].as_f64(), Some(person.mask_area as f64));
         }
     }

@@ -459,6 +459,25 @@ fn rig_defects_are_reported() {
             &["WEIGHTS_0 accessor 6", "vertex 0 has weight -0.5"],
         ),
         (
+            // gltf-json's validator would index the accessors with it and panic.
+            Box::new(|r| {
+                r.patches
+                    .push(("/meshes/0/primitives/0/attributes/POSITION", json!(99)))
+            }),
+            &[
+                "not a valid glTF 2.0 file",
+                "meshes[0].primitives[0].attributes",
+                "refers to accessor 99, but there are",
+            ],
+        ),
+        (
+            Box::new(|r| r.fan_weights[0] = 0.5),
+            &[
+                "mesh 0 'Body' primitive 1",
+                "vertex 0: its weights (WEIGHTS_0) sum to 0.5, expected 1",
+            ],
+        ),
+        (
             Box::new(|r| r.fan_indices[2] = 9),
             &[
                 "indices accessor 3 (unnamed)",

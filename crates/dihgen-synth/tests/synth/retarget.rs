@@ -2,7 +2,7 @@
 
 use glam::{Mat3, Mat4, Quat, Vec3};
 
-use dihgen_synth::bvh::Bvh;
+use dihgen_synth::bvh::{Bvh, Channel};
 use dihgen_synth::character::{Joint, Skeleton};
 use dihgen_synth::retarget::{Naming, Retarget};
 
@@ -573,4 +573,41 @@ fn shared_cmu_clips_retarget_onto_the_default_makehuman_characters() {
             );
         }
     }
+}
+
+#[test]
+fn hips_far_from_their_path_are_refused_naming_the_frame_and_channel() {
+    // The shared clips, jumps and climbs of 01_01 included, keep their hips within range.
+    for name in CLIPS {
+        let Some(clip) = load(name) else { return };
+        dihgen_synth::retarget::check_root_motion(&clip, None).unwrap();
+    }
+    let Some(mut clip) = load("01_01.bvh") else {
+        return;
+    };
+    // Frame 40's hips 5,000 units (about 235 m on 0.8 m legs) down, then 1e4 units aside.
+    let row = 40 * clip.num_channels;
+    let channel = |want: Channel| clip.joints[0].channels.iter().position(|c| *c == want);
+    let (x, y) = (
+        channel(Channel::Xposition).unwrap(),
+        channel(Channel::Yposition).unwrap(),
+    );
+    clip.motion[row + clip.joints[0].channel_start + y] -= 5000.0;
+    let err = dihgen_synth::retarget::check_root_motion(&clip, None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("frame 40: the hips (joint 'Hips', channel Yposition) are")
+            && err.contains("more than 3 m"),
+        "{err}"
+    );
+    clip.motion[row + clip.joints[0].channel_start + y] += 5000.0;
+    clip.motion[row + clip.joints[0].channel_start + x] += 1e4;
+    let err = dihgen_synth::retarget::check_root_motion(&clip, None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("channel Xposition") && err.contains("more than 100 m"),
+        "{err}"
+    );
 }
