@@ -46,3 +46,49 @@ fn cli_writes_a_loadable_set_and_rejects_bad_input() {
     let err = crate::run_err(&mut build(&["--count", "1"]));
     assert!(err.contains("room-00001.png"), "{err}");
 }
+
+/// A real 7-Scenes frame whose PNG header declares 20000×20000 pixels (the CRC fixed, so only
+/// the size is wrong) among valid frames: refused from its header, at once, naming that file.
+#[test]
+fn a_background_declaring_an_absurd_size_is_refused_by_name_before_decoding() {
+    let Some(assets) = dihgen_testkit::assets() else {
+        return;
+    };
+    let scenes = assets.join("depth-backgrounds/7scenes");
+    let dir = tempfile::tempdir().unwrap();
+    for f in [
+        "camera-intrinsics.txt",
+        "frame-000000.depth.png",
+        "frame-000020.depth.png",
+    ] {
+        std::fs::copy(scenes.join(f), dir.path().join(f)).unwrap();
+    }
+    let mut png = std::fs::read(scenes.join("frame-000040.depth.png")).unwrap();
+    // IHDR: length (8..12), type (12..16), width (16..20), height (20..24), ..., CRC (29..33).
+    assert_eq!(&png[12..16], b"IHDR");
+    png[16..20].copy_from_slice(&20000u32.to_be_bytes());
+    png[20..24].copy_from_slice(&20000u32.to_be_bytes());
+    let mut crc = flate2::Crc::new();
+    crc.update(&png[12..29]);
+    png[29..33].copy_from_slice(&crc.sum().to_be_bytes());
+    std::fs::write(dir.path().join("frame-000040.depth.png"), &png).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let start = std::time::Instant::now();
+    let err = crate::run_err(
+        crate::dihgen()
+            .args([
+                "render",
+                "--no-progress",
+                "--count",
+                "2",
+                "--no-folds",
+                "--backgrounds",
+            ])
+            .arg(dir.path())
+            .arg("--out")
+            .arg(out.path().join("d")),
+    );
+    dihgen_testkit::assert_mentions(&err, &["frame-000040.depth.png", "20000×20000", "8192"]);
+    assert!(!err.contains("frame-000020"), "{err}");
+    assert!(start.elapsed().as_secs() < 20, "took {:?}", start.elapsed());
+}

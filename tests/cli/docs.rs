@@ -148,6 +148,45 @@ fn links(text: &str) -> Vec<String> {
     out
 }
 
+/// Every range of `dihgen_types::bounds::RANGES` appears in the range column of its key's rows
+/// in docs/config.md, with its unit: the code's one table and the documentation agree.
+#[test]
+fn config_docs_show_the_ranges_the_code_checks() {
+    let text = std::fs::read_to_string(dihgen_testkit::repo().join("docs/config.md")).unwrap();
+    let mut rows: Vec<(String, String)> = Vec::new();
+    for line in text.lines() {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        if let [_, key, _, range, ..] = cells.as_slice() {
+            if let Some(key) = key.strip_prefix('`').and_then(|k| k.strip_suffix('`')) {
+                rows.push((key.to_string(), range.to_string()));
+            }
+        }
+    }
+    for r in dihgen_types::bounds::RANGES {
+        let cells: Vec<&String> = rows
+            .iter()
+            .filter(|(k, _)| k == r.key)
+            .map(|(_, c)| c)
+            .collect();
+        assert!(!cells.is_empty(), "docs/config.md has no row for {}", r.key);
+        let unit = if r.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", r.unit)
+        };
+        // A range may be documented as half-open where a separate rule excludes its end.
+        let closed = format!("`[{}, {}]`{unit}", r.lo, r.hi);
+        let open = format!("`({}, {}]`{unit}", r.lo, r.hi);
+        for cell in cells {
+            assert!(
+                cell.contains(&closed) || cell.contains(&open),
+                "docs/config.md shows {} as {cell:?}, the code checks {closed}",
+                r.key
+            );
+        }
+    }
+}
+
 #[test]
 fn links_between_the_readme_and_docs_resolve() {
     let repo = dihgen_testkit::repo();

@@ -322,42 +322,19 @@ impl PipelineConfig {
             self.inpaint_radius
         );
         let a = &self.augment;
-        ensure!(
-            (0.0..=1.0).contains(&a.pixel_dropout),
-            "pipeline.augment.pixel_dropout must be in [0, 1], got {}",
-            a.pixel_dropout
-        );
-        for (name, p) in [
-            ("rotation_probability", a.rotation_probability),
-            ("flip_probability", a.flip_probability),
-        ] {
-            ensure!(
-                (0.0..=1.0).contains(&p),
-                "pipeline.augment.{name} must be in [0, 1], got {p}"
-            );
-        }
-        ensure!(
-            a.rotation_max_deg >= 0.0 && a.rotation_max_deg <= 180.0,
-            "pipeline.augment.rotation_max_deg must be in [0, 180], got {}",
-            a.rotation_max_deg
-        );
-        // A quarter to four times the rendered size: beyond that people shrink to a few
-        // pixels or the intrinsics leave any real camera's.
-        bounds::check_span("pipeline.augment.scale", a.scale, 0.25, 4.0, "")?;
+        bounds::AUGMENT_PIXEL_DROPOUT.check(a.pixel_dropout)?;
+        bounds::AUGMENT_ROTATION_PROBABILITY.check(a.rotation_probability)?;
+        bounds::AUGMENT_FLIP_PROBABILITY.check(a.flip_probability)?;
+        bounds::AUGMENT_ROTATION_MAX_DEG.check(a.rotation_max_deg)?;
+        bounds::AUGMENT_SCALE.check_span(a.scale)?;
         if let Some([w, h]) = a.crop {
             ensure!(
                 w >= 1 && h >= 1,
                 "pipeline.augment.crop must be at least 1×1"
             );
         }
-        bounds::check("pipeline.margin", self.margin, 0.0, 5.0, "m")?;
-        bounds::check(
-            "pipeline.visibility_tolerance",
-            self.visibility_tolerance,
-            0.0,
-            1.0,
-            "m",
-        )?;
+        bounds::PIPELINE_MARGIN.check(self.margin)?;
+        bounds::PIPELINE_VISIBILITY_TOLERANCE.check(self.visibility_tolerance)?;
         if let Some(k) = &self.background_intrinsics {
             bounds::check_intrinsics("pipeline.background_intrinsics", k)?;
         }

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use dihgen_data::loader::LoaderConfig;
 use dihgen_data::maps::MapConfig;
 use dihgen_data::pipeline::PipelineConfig;
-use dihgen_types::bounds::check;
+use dihgen_types::bounds;
 
 use crate::Arch;
 
@@ -170,10 +170,10 @@ impl TrainConfig {
             "input_width and input_height must be at most 4096"
         );
         ensure!(self.lr > 0.0, "lr must be positive, got {}", self.lr);
-        check("lr", self.lr, 0.0, 1.0, "")?;
-        check("momentum", self.momentum, 0.0, 0.999, "")?;
-        check("weight_decay", self.weight_decay, 0.0, 1.0, "")?;
-        check("max_depth_m", self.max_depth_m, 0.5, 20.0, "m")?;
+        bounds::LR.check(self.lr)?;
+        bounds::MOMENTUM.check(self.momentum)?;
+        bounds::WEIGHT_DECAY.check(self.weight_decay)?;
+        bounds::MAX_DEPTH_M.check(self.max_depth_m)?;
         ensure!(
             self.loader_threads >= 1,
             "loader_threads must be at least 1"
@@ -186,14 +186,8 @@ impl TrainConfig {
             self.plateau_window >= 1,
             "plateau_window must be at least 1"
         );
-        check("maps.sigma", self.maps.sigma, 0.1, 64.0, "map cells")?;
-        check(
-            "maps.paf_distance",
-            self.maps.paf_distance,
-            0.1,
-            64.0,
-            "map cells",
-        )?;
+        bounds::MAPS_SIGMA.check(self.maps.sigma)?;
+        bounds::MAPS_PAF_DISTANCE.check(self.maps.paf_distance)?;
         self.pipeline.validate()?;
         Ok(())
     }

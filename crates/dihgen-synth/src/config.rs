@@ -331,20 +331,8 @@ impl RenderConfig {
         bounds::check_intrinsics("intrinsics", &self.intrinsics)?;
         self.camera.validate()?;
         let l = &self.labels;
-        bounds::check(
-            "labels.visibility_tolerance",
-            l.visibility_tolerance,
-            0.0,
-            1.0,
-            "m",
-        )?;
-        bounds::check(
-            "labels.min_person_height_px",
-            l.min_person_height_px,
-            0.0,
-            bounds::MAX_IMAGE_SIDE as f64,
-            "px",
-        )?;
+        bounds::LABELS_VISIBILITY_TOLERANCE.check(l.visibility_tolerance)?;
+        bounds::LABELS_MIN_PERSON_HEIGHT_PX.check(l.min_person_height_px)?;
         anyhow::ensure!(
             self.labels.min_keypoints_in_image <= 17,
             "labels.min_keypoints_in_image must be at most 17"
@@ -356,18 +344,10 @@ impl RenderConfig {
             );
         }
         let p = &self.poses;
-        bounds::check("poses.threshold", p.threshold, 0.0, 1.0, "m")?;
+        bounds::POSES_THRESHOLD.check(p.threshold)?;
         anyhow::ensure!(p.stride >= 1, "poses.stride must be at least 1");
-        anyhow::ensure!(
-            (0.0..=1.0).contains(&self.framing.head_outside_fraction),
-            "framing.head_outside_fraction must be in [0, 1], got {}",
-            self.framing.head_outside_fraction
-        );
-        anyhow::ensure!(
-            (0.0..=1.0).contains(&p.mirror_probability),
-            "poses.mirror_probability must be in [0, 1], got {}",
-            p.mirror_probability
-        );
+        bounds::FRAMING_HEAD_OUTSIDE_FRACTION.check(self.framing.head_outside_fraction)?;
+        bounds::POSES_MIRROR_PROBABILITY.check(p.mirror_probability)?;
         anyhow::ensure!(
             self.folds
                 .fractions
@@ -381,13 +361,13 @@ impl RenderConfig {
             (1..=4).contains(&lo) && lo <= hi && hi <= 4,
             "people must be [min, max] with 1 <= min <= max <= 4, got [{lo}, {hi}]"
         );
-        bounds::check("people_separation", self.people_separation, 0.0, 10.0, "m")?;
+        bounds::PEOPLE_SEPARATION.check(self.people_separation)?;
         // Checked also when unused (without `--composite`): a NaN is bad input wherever it is.
         self.pipeline
             .validate()
             .context("invalid [pipeline] section")?;
         if let Some(b) = &self.backgrounds {
-            bounds::check("backgrounds.margin", b.margin, 0.0, 5.0, "m")?;
+            bounds::BACKGROUNDS_MARGIN.check(b.margin)?;
             anyhow::ensure!(
                 b.min_scale > 0.0 && b.min_scale <= 1.0,
                 "backgrounds.min_scale must be in (0, 1], got {}",

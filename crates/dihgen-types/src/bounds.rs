@@ -16,6 +16,117 @@ pub const MAX_IMAGE_SIDE: u32 = 8192;
 /// telephoto to a 170° fisheye, which bounds fx and fy for a given image size.
 pub const FIELD_OF_VIEW_DEG: [f64; 2] = [1.0, 170.0];
 
+/// The valid range of one numeric setting: its key as written in the config files, the bounds
+/// (inclusive) and the unit. [`RANGES`] lists them all; docs/config.md shows each (a test keeps
+/// the two equal).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range {
+    pub key: &'static str,
+    pub lo: f64,
+    pub hi: f64,
+    pub unit: &'static str,
+}
+
+impl Range {
+    const fn new(key: &'static str, lo: f64, hi: f64, unit: &'static str) -> Self {
+        Self { key, lo, hi, unit }
+    }
+
+    /// Checks one value of this setting (see [`check`]).
+    pub fn check<T: Into<f64> + Debug + Copy>(&self, value: T) -> Result<()> {
+        check(self.key, value, self.lo, self.hi, self.unit)
+    }
+
+    /// Checks a `[min, max]` value of this setting (see [`check_span`]).
+    pub fn check_span<T: Into<f64> + Debug + Copy>(&self, span: [T; 2]) -> Result<()> {
+        check_span(self.key, span, self.lo, self.hi, self.unit)
+    }
+}
+
+/// `camera.zone_radius`: radius of the recording zone around the character.
+pub const CAMERA_ZONE_RADIUS: Range = Range::new("camera.zone_radius", 0.1, 50.0, "m");
+/// `camera.height`: above the floor, below any ceiling a depth camera is mounted under.
+pub const CAMERA_HEIGHT: Range = Range::new("camera.height", 0.05, 5.0, "m");
+/// `labels.visibility_tolerance`.
+pub const LABELS_VISIBILITY_TOLERANCE: Range =
+    Range::new("labels.visibility_tolerance", 0.0, 1.0, "m");
+/// `labels.min_person_height_px`: at most the largest image side.
+pub const LABELS_MIN_PERSON_HEIGHT_PX: Range = Range::new(
+    "labels.min_person_height_px",
+    0.0,
+    MAX_IMAGE_SIDE as f64,
+    "px",
+);
+/// `framing.head_outside_fraction`.
+pub const FRAMING_HEAD_OUTSIDE_FRACTION: Range =
+    Range::new("framing.head_outside_fraction", 0.0, 1.0, "");
+/// `poses.threshold`.
+pub const POSES_THRESHOLD: Range = Range::new("poses.threshold", 0.0, 1.0, "m");
+/// `poses.mirror_probability`.
+pub const POSES_MIRROR_PROBABILITY: Range = Range::new("poses.mirror_probability", 0.0, 1.0, "");
+/// `people_separation`.
+pub const PEOPLE_SEPARATION: Range = Range::new("people_separation", 0.0, 10.0, "m");
+/// `backgrounds.margin`.
+pub const BACKGROUNDS_MARGIN: Range = Range::new("backgrounds.margin", 0.0, 5.0, "m");
+/// `pipeline.margin`.
+pub const PIPELINE_MARGIN: Range = Range::new("pipeline.margin", 0.0, 5.0, "m");
+/// `pipeline.visibility_tolerance`.
+pub const PIPELINE_VISIBILITY_TOLERANCE: Range =
+    Range::new("pipeline.visibility_tolerance", 0.0, 1.0, "m");
+/// `pipeline.augment.pixel_dropout`.
+pub const AUGMENT_PIXEL_DROPOUT: Range = Range::new("pipeline.augment.pixel_dropout", 0.0, 1.0, "");
+/// `pipeline.augment.rotation_probability`.
+pub const AUGMENT_ROTATION_PROBABILITY: Range =
+    Range::new("pipeline.augment.rotation_probability", 0.0, 1.0, "");
+/// `pipeline.augment.rotation_max_deg`.
+pub const AUGMENT_ROTATION_MAX_DEG: Range =
+    Range::new("pipeline.augment.rotation_max_deg", 0.0, 180.0, "°");
+/// `pipeline.augment.scale`: a quarter to four times the rendered size; beyond that people
+/// shrink to a few pixels or the intrinsics leave any real camera's.
+pub const AUGMENT_SCALE: Range = Range::new("pipeline.augment.scale", 0.25, 4.0, "");
+/// `pipeline.augment.flip_probability`.
+pub const AUGMENT_FLIP_PROBABILITY: Range =
+    Range::new("pipeline.augment.flip_probability", 0.0, 1.0, "");
+/// `lr` (training): SGD learning rate.
+pub const LR: Range = Range::new("lr", 0.0, 1.0, "");
+/// `momentum` (training).
+pub const MOMENTUM: Range = Range::new("momentum", 0.0, 0.999, "");
+/// `weight_decay` (training).
+pub const WEIGHT_DECAY: Range = Range::new("weight_decay", 0.0, 1.0, "");
+/// `max_depth_m` (training): depth normalisation range.
+pub const MAX_DEPTH_M: Range = Range::new("max_depth_m", 0.5, 20.0, "m");
+/// `maps.sigma` (training): part map Gaussian width.
+pub const MAPS_SIGMA: Range = Range::new("maps.sigma", 0.1, 64.0, "map cells");
+/// `maps.paf_distance` (training): PAF half-width.
+pub const MAPS_PAF_DISTANCE: Range = Range::new("maps.paf_distance", 0.1, 64.0, "map cells");
+
+/// Every numeric setting's range, in the order of docs/config.md. (Intrinsics are checked by
+/// field of view, [`check_intrinsics`]; counts and sizes by their own rules.)
+pub const RANGES: [Range; 22] = [
+    CAMERA_ZONE_RADIUS,
+    CAMERA_HEIGHT,
+    LABELS_VISIBILITY_TOLERANCE,
+    LABELS_MIN_PERSON_HEIGHT_PX,
+    FRAMING_HEAD_OUTSIDE_FRACTION,
+    POSES_THRESHOLD,
+    POSES_MIRROR_PROBABILITY,
+    PEOPLE_SEPARATION,
+    BACKGROUNDS_MARGIN,
+    PIPELINE_MARGIN,
+    PIPELINE_VISIBILITY_TOLERANCE,
+    AUGMENT_PIXEL_DROPOUT,
+    AUGMENT_ROTATION_PROBABILITY,
+    AUGMENT_ROTATION_MAX_DEG,
+    AUGMENT_SCALE,
+    AUGMENT_FLIP_PROBABILITY,
+    LR,
+    MOMENTUM,
+    WEIGHT_DECAY,
+    MAX_DEPTH_M,
+    MAPS_SIGMA,
+    MAPS_PAF_DISTANCE,
+];
+
 /// Checks that setting `key` is a finite `value` within `[lo, hi]` (inclusive), in `unit`.
 /// The value is printed as written (`1e-30`, `NaN`).
 pub fn check<T: Into<f64> + Debug + Copy>(

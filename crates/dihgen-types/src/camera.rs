@@ -160,16 +160,15 @@ impl Torso {
 impl ViewSampling {
     /// Checks that the ranges make sense, naming the offending setting.
     pub fn validate(&self) -> anyhow::Result<()> {
-        use crate::bounds::{check, check_span};
-        check("camera.zone_radius", self.zone_radius, 0.1, 50.0, "m")?;
+        use crate::bounds::{CAMERA_HEIGHT, CAMERA_ZONE_RADIUS};
+        CAMERA_ZONE_RADIUS.check(self.zone_radius)?;
         anyhow::ensure!(
             self.min_distance >= 0.0 && self.min_distance < self.zone_radius,
             "camera.min_distance must be in [0, zone_radius = {}) m, got {}",
             self.zone_radius,
             self.min_distance
         );
-        // Above the floor and below any ceiling a depth camera is mounted under.
-        check_span("camera.height", self.height, 0.05, 5.0, "m")?;
+        CAMERA_HEIGHT.check_span(self.height)?;
         Ok(())
     }
 
