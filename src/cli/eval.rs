@@ -1,4 +1,5 @@
-//! `dihgen eval`: the paper's precision/recall protocol on a predictions file, or on models run
+//! `dihgen eval`: the paper's precision/recall protocol on a predictions file, on the ground
+//! truth's maps decoded like a network's (`--oracle`, the decoding's upper bound), or on models run
 //! over a dataset's test fold (libtorch, feature `train`) with the results table; and the FPS
 //! settings shared with `dihgen bench fps`.
 
@@ -11,7 +12,7 @@ use super::infer::EngineArgs;
 
 #[derive(Args)]
 #[command(group(clap::ArgGroup::new("source").required(true).multiple(true)
-    .args(["predictions", "model", "compare"])))]
+    .args(["predictions", "model", "compare", "oracle"])))]
 pub struct EvalArgs {
     /// Labelled dataset folder.
     #[arg(long)]
@@ -19,6 +20,13 @@ pub struct EvalArgs {
     /// Predictions JSON made elsewhere (see docs/evaluation.md, "Predictions file").
     #[arg(long, conflicts_with_all = ["model", "compare"])]
     predictions: Option<PathBuf>,
+    /// Score the ground-truth maps at the network's stride through the same association and
+    /// protocol: the decoding's upper bound at the --input size (no network, no libtorch).
+    #[arg(long, conflicts_with_all = ["predictions", "model", "compare"])]
+    oracle: bool,
+    /// Network input width and height of --oracle.
+    #[arg(long, num_args = 2, value_names = ["W", "H"], default_values_t = [444, 368])]
+    input: Vec<u32>,
     /// Checkpoint to run on the dataset's test fold (all samples when it has no folds).
     #[arg(long)]
     model: Option<PathBuf>,
@@ -62,6 +70,17 @@ impl FpsArgs {
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
+    if a.oracle {
+        let report = dihgen_eval::oracle::eval_oracle(&a.data, a.input[0], a.input[1], &a.out)?;
+        say_raw!("{}", report.to_markdown());
+        say!(
+            "oracle report ({}×{} input) written to {}",
+            a.input[0],
+            a.input[1],
+            a.out.display()
+        );
+        return Ok(());
+    }
     match &a.predictions {
         Some(predictions) => {
             let report = dihgen_eval::metrics::eval_predictions(&a.data, predictions, &a.out)?;

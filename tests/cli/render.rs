@@ -440,6 +440,43 @@ fn cpu_rasteriser_gives_the_same_labels_and_masks_as_wgpu() {
     }
 }
 
+/// `eval --oracle` at the default 444×368 input: the ground-truth maps of multi-person samples,
+/// decoded and scored like a network's output, reach at least 95 % AP and AR; at 144×120 the
+/// stride costs recall, so the upper bound falls.
+#[test]
+fn eval_oracle_scores_the_decoding_upper_bound_of_multi_person_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("d");
+    render(&dir, &["--count", "60", "--people", "2..4", "--no-folds"]);
+    let score = |input: [&str; 2]| {
+        let out = tmp.path().join(format!("oracle-{}", input[0]));
+        let printed = crate::stdout_of(
+            crate::dihgen()
+                .args(["eval", "--oracle", "--input", input[0], input[1], "--data"])
+                .arg(&dir)
+                .arg("--out")
+                .arg(&out),
+        );
+        assert_mentions(&printed, &["oracle report", "60 images"]);
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        let get = |k: &str| report["complete"][k].as_f64().unwrap();
+        (get("precision"), get("recall"))
+    };
+    let (ap, ar) = score(["444", "368"]);
+    assert!(ap >= 0.95 && ar >= 0.95, "AP {ap}, AR {ar} at 444×368");
+    let (_, small) = score(["144", "120"]);
+    assert!(small < ar, "AR {small} at 144×120, {ar} at 444×368");
+    let err = crate::run_err(
+        crate::dihgen()
+            .args(["eval", "--oracle", "--input", "300", "100", "--data"])
+            .arg(&dir)
+            .arg("--out")
+            .arg(tmp.path().join("bad")),
+    );
+    assert_mentions(&err, &["aspect ratio", "--input"]);
+}
+
 #[test]
 fn eval_scores_ground_truth_predictions_perfectly_through_the_cli() {
     let tmp = tempfile::tempdir().unwrap();

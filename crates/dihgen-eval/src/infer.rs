@@ -53,7 +53,7 @@ use crate::predictions::{self, PredictedPerson, Predictions};
 use crate::report::{self, ResultsTable, TableRow};
 
 /// Network stride (input pixels per map cell).
-const STRIDE: u32 = 8;
+pub(crate) const STRIDE: u32 = 8;
 
 /// Largest relative difference between the aspect ratios of the images and the network input.
 pub(crate) const MAX_ASPECT_MISMATCH: f64 = 0.05;
@@ -451,7 +451,7 @@ fn read_image(path: &Path, image_id: u64) -> Result<Frame> {
 }
 
 /// Maps a keypoint from the network input (`iw × ih`) to the original image (`w0 × h0`).
-fn to_image(v: f32, input: u32, original: u32) -> f32 {
+pub(crate) fn to_image(v: f32, input: u32, original: u32) -> f32 {
     ((v + 0.5) * original as f32 / input as f32 - 0.5).clamp(0.0, original as f32 - 1.0)
 }
 
