@@ -349,15 +349,8 @@ pub fn check_root_motion(clip: &Bvh, map: Option<&JointMap>) -> Result<()> {
     let names: Vec<&str> = clip.joints.iter().map(|j| j.name.as_str()).collect();
     let (_, canon) = canonical_names(&names, map);
     let find = |c: &str| canon.iter().position(|n| *n == Some(c));
-    let legs = [
-        "LeftUpLeg",
-        "LeftLeg",
-        "LeftFoot",
-        "RightUpLeg",
-        "RightLeg",
-        "RightFoot",
-    ]
-    .map(&find);
+    // ESSENTIAL[1..7]: the upper legs, legs and feet, left then right.
+    let legs: [Option<usize>; 6] = std::array::from_fn(|i| find(ESSENTIAL[1 + i]));
     let (Some(hips), [Some(a), Some(b), Some(c), Some(d), Some(e), Some(f)]) = (find("Hips"), legs)
     else {
         return Ok(());
