@@ -84,30 +84,43 @@ fn characters_that_are_no_plausible_body_are_refused_naming_the_file_and_the_pla
     let bytes = std::fs::read(repo.join("characters/f01.glb")).unwrap();
     let tmp = tempfile::tempdir().unwrap();
 
-    // One vertex of the first primitive at x = 3e38.
+    // One vertex of the first primitive at x = 3e38 (refused by the reader, naming the
+    // accessor), or 5 m aside (a valid file, but no body).
     let (json, bin) = glb_chunks(&bytes);
-    let accessor = &json["accessors"][json["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+    let position = json["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
         .as_u64()
-        .unwrap() as usize];
+        .unwrap();
+    let accessor = &json["accessors"][position as usize];
     let view = &json["bufferViews"][accessor["bufferView"].as_u64().unwrap() as usize];
     let stride = view["byteStride"].as_u64().unwrap_or(12) as usize;
     let start = bin
         + view["byteOffset"].as_u64().unwrap_or(0) as usize
         + accessor["byteOffset"].as_u64().unwrap_or(0) as usize;
-    let mut spiked = bytes.clone();
     let at = start + 100 * stride;
-    spiked[at..at + 4].copy_from_slice(&3e38f32.to_le_bytes());
-    let file = tmp.path().join("spiked.glb");
-    std::fs::write(&file, &spiked).unwrap();
-    let err = refused_character(&file);
-    dihgen_testkit::assert_mentions(
-        &err,
-        &[
-            "spiked.glb is not a plausible body",
-            "vertex 100 at",
-            "expected a body 0.5–2.5 m tall",
-        ],
-    );
+    let accessor_name = format!("POSITION accessor {position}");
+    for (x, name, expected) in [
+        (
+            3e38f32,
+            "spiked.glb",
+            [accessor_name.as_str(), "vertex 100 at", "1e4 m"],
+        ),
+        (
+            5.0,
+            "wide.glb",
+            [
+                "is not a plausible body",
+                "vertex 100 at",
+                "expected a body 0.5–2.5 m tall",
+            ],
+        ),
+    ] {
+        let mut moved = bytes.clone();
+        moved[at..at + 4].copy_from_slice(&x.to_le_bytes());
+        let file = tmp.path().join(name);
+        std::fs::write(&file, &moved).unwrap();
+        let err = refused_character(&file);
+        dihgen_testkit::assert_mentions(&err, &[&[name][..], &expected[..]].concat());
+    }
 
     // Left and right arms swapped in the node names.
     let text = std::str::from_utf8(&bytes[20..bin - 8]).unwrap();

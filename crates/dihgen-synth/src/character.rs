@@ -159,6 +159,9 @@ mod gltf_load {
     use gltf::{Accessor, Document, Semantic};
     use std::path::Path;
 
+    /// Largest magnitude of a vertex coordinate, meters.
+    const MAX_COORDINATE_M: f32 = 1e4;
+
     /// Problems found while validating a file; all are reported together.
     #[derive(Default)]
     struct Problems(Vec<String>);
@@ -536,6 +539,18 @@ mod gltf_load {
             let n = positions.iter().filter(|v| !v.is_finite()).count();
             bail!(
                 "{what}: {n} of {count} positions are not finite, the first is vertex {v}: {bad}"
+            );
+        }
+        // glTF positions are meters: no character is kilometres across (a vertex at 3e38 would
+        // draw spikes through depth and mask).
+        if let Some((v, bad)) = positions
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.abs().max_element() > MAX_COORDINATE_M)
+        {
+            bail!(
+                "{what}: vertex {v} at {bad} lies farther than {MAX_COORDINATE_M:e} m from the \
+                 origin on an axis (glTF positions are meters)"
             );
         }
 
