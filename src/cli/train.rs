@@ -17,7 +17,7 @@ pub struct TrainArgs {
     /// Training dataset folder (dihgen shards).
     #[arg(long)]
     pub data: Option<PathBuf>,
-    /// Output folder: checkpoint.ot, metrics.jsonl, loss.png.
+    /// Output folder: checkpoint.ot, metrics.jsonl, loss.svg, loss.png.
     #[arg(long)]
     out: Option<PathBuf>,
     /// rpm or cpm.

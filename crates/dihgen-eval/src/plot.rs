@@ -218,9 +218,220 @@ pub fn bars(title: &str, y_label: &str, categories: &[String], series: &[Series]
     out
 }
 
+/// Weight of the past in the smoothed loss curve (an exponential moving average).
+pub const LOSS_SMOOTHING: f64 = 0.9;
+
+/// The exponential moving average of `values` with weight `past` on the previous average,
+/// bias-corrected so that it starts at the first value (as TensorBoard smooths); non-finite
+/// values are skipped and left as they are.
+pub fn smooth(values: &[f64], past: f64) -> Vec<f64> {
+    let (mut avg, mut norm) = (0.0, 0.0);
+    values
+        .iter()
+        .map(|&v| {
+            if !v.is_finite() {
+                return v;
+            }
+            avg = past * avg + (1.0 - past) * v;
+            norm = past * norm + (1.0 - past);
+            avg / norm
+        })
+        .collect()
+}
+
+/// A round step near `span / 5` (1, 2 or 5 times a power of ten) for axis ticks.
+fn tick_step(span: f64) -> f64 {
+    let raw = (span / 5.0).max(1e-12);
+    let p = 10f64.powf(raw.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * p)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * p)
+}
+
+/// A training-loss plot: the iteration (x, linear, round ticks) against the loss (y, log scale,
+/// a grid line and label per decade); the per-iteration loss (light), its smoothed curve
+/// ([`smooth`] with [`LOSS_SMOOTHING`]) and the validation loss (dots and line). Points with a
+/// loss that is not a positive number are left out (a gap), so one NaN does not hide the rest
+/// and the first spike does not flatten the curve.
+pub fn loss_curve(title: &str, train: &[(f64, f64)], validation: &[(f64, f64)]) -> String {
+    let usable = |&&(i, l): &&(f64, f64)| i.is_finite() && l.is_finite() && l > 0.0;
+    let all: Vec<(f64, f64)> = train
+        .iter()
+        .chain(validation)
+        .filter(usable)
+        .copied()
+        .collect();
+    let (mut x_lo, mut x_hi) = all
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.0), b.max(p.0))
+        });
+    let (lo, hi) = all
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.1.log10()), b.max(p.1.log10()))
+        });
+    if all.is_empty() {
+        (x_lo, x_hi) = (0.0, 1.0);
+    }
+    if x_hi <= x_lo {
+        x_hi = x_lo + 1.0;
+    }
+    let (d_lo, mut d_hi) = if all.is_empty() {
+        (0.0, 1.0)
+    } else {
+        (lo.floor(), hi.ceil())
+    };
+    if d_hi <= d_lo {
+        d_hi = d_lo + 1.0;
+    }
+    let f = Frame::new();
+    let px = |i: f64| f.x((i - x_lo) / (x_hi - x_lo));
+    let py = |l: f64| f.y((l.log10() - d_lo) / (d_hi - d_lo));
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(out, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
+    let _ = writeln!(
+        out,
+        r#"<text x="{:.1}" y="24" text-anchor="middle" font-size="15">{}</text>"#,
+        W / 2.0,
+        escape(title)
+    );
+    for d in (d_lo as i32)..=(d_hi as i32) {
+        let y = f.y((d as f64 - d_lo) / (d_hi - d_lo));
+        let _ = writeln!(
+            out,
+            r##"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#dddddd"/>"##,
+            f.x(0.0),
+            f.x(1.0)
+        );
+        let _ = writeln!(
+            out,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"#,
+            f.x0 - 6.0,
+            y + 4.0,
+            10f64.powi(d)
+        );
+    }
+    let step = tick_step(x_hi - x_lo);
+    let mut t = (x_lo / step).ceil() * step;
+    while t <= x_hi + 1e-9 * step {
+        let x = px(t);
+        let _ = writeln!(
+            out,
+            r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#dddddd"/>"##,
+            f.y(0.0),
+            f.y(1.0)
+        );
+        let _ = writeln!(
+            out,
+            r#"<text x="{x:.1}" y="{:.1}" text-anchor="middle">{t}</text>"#,
+            f.y(0.0) + 18.0
+        );
+        t += step;
+    }
+    let _ = writeln!(
+        out,
+        r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="black"/>"#,
+        f.x0, f.y0, f.w, f.h
+    );
+    let _ = writeln!(
+        out,
+        r#"<text transform="translate(18 {:.1}) rotate(-90)" text-anchor="middle">loss (log scale)</text>"#,
+        f.y0 + f.h / 2.0
+    );
+    let _ = writeln!(
+        out,
+        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">iteration</text>"#,
+        f.x0 + f.w / 2.0,
+        f.y(0.0) + 36.0
+    );
+    let polyline = |out: &mut String, points: &[(f64, f64)], colour: &str, width: f64| {
+        for run in points.split(|p| !usable(&p)) {
+            if run.len() >= 2 {
+                let pts: Vec<String> = run
+                    .iter()
+                    .map(|&(i, l)| format!("{:.2},{:.2}", px(i), py(l)))
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    r#"<polyline fill="none" stroke="{colour}" stroke-width="{width}" points="{}"/>"#,
+                    pts.join(" ")
+                );
+            }
+        }
+    };
+    const LIGHT: &str = "#aec7e8";
+    polyline(&mut out, train, LIGHT, 1.0);
+    let losses: Vec<f64> = train.iter().map(|p| p.1).collect();
+    let smoothed: Vec<(f64, f64)> = train
+        .iter()
+        .zip(smooth(&losses, LOSS_SMOOTHING))
+        .map(|(p, s)| (p.0, s))
+        .collect();
+    polyline(&mut out, &smoothed, BLUE, 2.0);
+    polyline(&mut out, validation, ORANGE, 2.0);
+    for &(i, l) in validation.iter().filter(usable) {
+        let _ = writeln!(
+            out,
+            r#"<circle cx="{:.2}" cy="{:.2}" r="3" fill="{ORANGE}"/>"#,
+            px(i),
+            py(l)
+        );
+    }
+    close(
+        &mut out,
+        &[("loss", LIGHT), ("smoothed", BLUE), ("validation", ORANGE)],
+    );
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_loss_plot_has_log_axes_labels_a_smoothed_curve_and_the_validation_loss() {
+        // A spike at the start, then a fall from 200 to 2; one NaN; validation every 10.
+        let train: Vec<(f64, f64)> = (1..=50)
+            .map(|i| {
+                let l = if i == 1 {
+                    5000.0
+                } else {
+                    200.0 * (-(i as f64) / 10.8).exp()
+                };
+                (i as f64, if i == 20 { f64::NAN } else { l })
+            })
+            .collect();
+        let val: Vec<(f64, f64)> = (1..=5)
+            .map(|k| (10.0 * k as f64, 150.0 / k as f64))
+            .collect();
+        let svg = loss_curve("RPM-2S", &train, &val);
+        assert!(svg.contains(">iteration</text>") && svg.contains(">loss (log scale)</text>"));
+        // One label per decade from 1 to 10,000, x ticks every 10 iterations.
+        for d in ["1", "10", "100", "1000", "10000"] {
+            assert!(svg.contains(&format!(">{d}</text>")), "decade {d}");
+        }
+        for t in ["10", "20", "30", "40", "50"] {
+            assert!(
+                svg.contains(&format!("text-anchor=\"middle\">{t}</text>")),
+                "tick {t}"
+            );
+        }
+        // The NaN breaks the raw curve in two; the smoothed curve too; the validation line is one.
+        assert_eq!(svg.matches("<polyline").count(), 2 + 2 + 1);
+        assert_eq!(svg.matches("<circle").count(), 5);
+        assert!(svg.contains(">smoothed</text>") && svg.contains(">validation</text>"));
+        // The smoothed curve starts at the first value and follows the fall.
+        let s = smooth(&[4.0, 2.0, f64::NAN, 2.0], 0.5);
+        assert_eq!(s[0], 4.0);
+        assert!(s[1] < 4.0 && s[1] > 2.0 && s[2].is_nan() && s[3] < s[1]);
+    }
 
     #[test]
     fn a_line_plot_maps_points_into_the_frame_and_breaks_at_gaps() {

@@ -500,12 +500,11 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
             save_checkpoint(&ckpt_path, &vs, &sgd, &state)?;
             let text = fs::read_to_string(&log_path)
                 .with_context(|| format!("reading {}", log_path.display()))?;
-            let all: Vec<f64> = text
+            let all: Vec<Metrics> = text
                 .lines()
                 .filter_map(|l| serde_json::from_str::<Metrics>(l).ok())
-                .map(|m| m.loss)
                 .collect();
-            plot_losses(&plot_path(&config.out), &all)?;
+            plot_losses(&config.out, &all)?;
         }
     }
     Ok(TrainSummary {
@@ -635,37 +634,88 @@ pub fn load_net(path: &Path, device: Device) -> Result<(nn::VarStore, Net, Check
     Ok((vs, net, ck.state))
 }
 
-/// Draws the training loss (log scale) against the iteration as a PNG: a quick look at a run.
-pub(crate) fn plot_losses(path: &Path, losses: &[f64]) -> Result<()> {
+/// Draws the loss curves of a run into its output folder: `loss.svg` (axes, labels, legend:
+/// `dihgen_eval::plot::loss_curve`) and `loss.png`, the same curves without text: the loss
+/// against the iteration on a log scale with a grid line per decade, the per-iteration loss
+/// (light), its smoothed curve (dark, 2 px) and the validation loss (orange dots).
+pub(crate) fn plot_losses(out: &Path, metrics: &[Metrics]) -> Result<()> {
+    use dihgen_eval::plot::{loss_curve, smooth, LOSS_SMOOTHING};
+    let train: Vec<(f64, f64)> = metrics
+        .iter()
+        .map(|m| (m.iteration as f64, m.loss))
+        .collect();
+    let val: Vec<(f64, f64)> = metrics
+        .iter()
+        .filter_map(|m| m.val_loss.map(|v| (m.iteration as f64, v)))
+        .collect();
+    let svg_path = out.join("loss.svg");
+    dihgen_format::atomic::write_atomic(
+        &svg_path,
+        loss_curve("training loss", &train, &val).as_bytes(),
+    )?;
+
     let (w, h, margin) = (640u32, 320u32, 20u32);
     let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
-    let logs: Vec<f64> = losses
+    let good = |l: f64| l.is_finite() && l > 0.0;
+    let logs: Vec<f64> = train
         .iter()
-        .filter(|l| l.is_finite() && **l > 0.0)
-        .map(|l| l.log10())
+        .chain(&val)
+        .map(|p| p.1)
+        .filter(|l| good(*l))
+        .map(f64::log10)
         .collect();
-    if logs.len() >= 2 {
-        let lo = logs.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let span = (hi - lo).max(1e-9);
-        let (pw, ph) = ((w - 2 * margin) as f64, (h - 2 * margin) as f64);
-        let at = |i: usize, v: f64| {
-            let x = margin as f64 + pw * i as f64 / (logs.len() - 1) as f64;
-            let y = margin as f64 + ph * (hi - v) / span;
+    let (pw, ph) = ((w - 2 * margin) as f64, (h - 2 * margin) as f64);
+    if let (Some(first), Some(last)) = (train.first(), train.last()) {
+        let lo = logs.iter().copied().fold(f64::INFINITY, f64::min).floor();
+        let hi = logs
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+            .ceil()
+            .max(lo + 1.0);
+        let span_x = (last.0 - first.0).max(1.0);
+        let at = |i: f64, l: f64| {
+            let x = margin as f64 + pw * (i - first.0) / span_x;
+            let y = margin as f64 + ph * (hi - l.log10()) / (hi - lo);
             (x, y)
         };
-        for i in 1..logs.len() {
-            let (x0, y0) = at(i - 1, logs[i - 1]);
-            let (x1, y1) = at(i, logs[i]);
-            let steps = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
-            for s in 0..=steps {
-                let t = s as f64 / steps as f64;
-                let (x, y) = (x0 + (x1 - x0) * t, y0 + (y1 - y0) * t);
-                img.put_pixel(
-                    x.round() as u32,
-                    y.round() as u32,
-                    image::Rgb([200, 30, 30]),
-                );
+        for d in (lo as i32)..=(hi as i32) {
+            let y = (margin as f64 + ph * (hi - d as f64) / (hi - lo)).round() as u32;
+            for x in margin..w - margin {
+                img.put_pixel(x, y.min(h - 1), image::Rgb([221, 221, 221]));
+            }
+        }
+        let mut line = |points: &[(f64, f64)], colour: [u8; 3], thick: bool| {
+            for pair in points.windows(2).filter(|p| good(p[0].1) && good(p[1].1)) {
+                let (x0, y0) = at(pair[0].0, pair[0].1);
+                let (x1, y1) = at(pair[1].0, pair[1].1);
+                let steps = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as usize).max(1);
+                for s in 0..=steps {
+                    let t = s as f64 / steps as f64;
+                    let (x, y) = (x0 + (x1 - x0) * t, y0 + (y1 - y0) * t);
+                    for dy in 0..=u32::from(thick) {
+                        let (px, py) = (x.round() as u32, (y.round() as u32 + dy).min(h - 1));
+                        img.put_pixel(px.min(w - 1), py, image::Rgb(colour));
+                    }
+                }
+            }
+        };
+        line(&train, [174, 199, 232], false);
+        let losses: Vec<f64> = train.iter().map(|p| p.1).collect();
+        let smoothed: Vec<(f64, f64)> = train
+            .iter()
+            .zip(smooth(&losses, LOSS_SMOOTHING))
+            .map(|(p, s)| (p.0, s))
+            .collect();
+        line(&smoothed, [31, 119, 180], true);
+        for &(i, l) in val.iter().filter(|p| good(p.1)) {
+            let (x, y) = at(i, l);
+            for dx in -1i32..=1 {
+                for dy in -1i32..=1 {
+                    let px = (x.round() as i32 + dx).clamp(0, w as i32 - 1) as u32;
+                    let py = (y.round() as i32 + dy).clamp(0, h as i32 - 1) as u32;
+                    img.put_pixel(px, py, image::Rgb([255, 127, 14]));
+                }
             }
         }
     }
@@ -675,10 +725,11 @@ pub(crate) fn plot_losses(path: &Path, losses: &[f64]) -> Result<()> {
     for y in margin..=h - margin {
         img.put_pixel(margin, y, image::Rgb([0, 0, 0]));
     }
+    let path = plot_path(out);
     let mut png = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .with_context(|| format!("encoding {}", path.display()))?;
-    dihgen_format::atomic::write_atomic(path, &png)
+    dihgen_format::atomic::write_atomic(&path, &png)
 }
 
 /// File of the loss-curve plot in an output folder.

@@ -61,6 +61,14 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
     assert_eq!(metrics(out.path()).len(), 100);
     let plot = image::open(train::plot_path(out.path())).unwrap();
     assert_eq!((plot.width(), plot.height()), (640, 320));
+    let svg = std::fs::read_to_string(out.path().join("loss.svg")).unwrap();
+    for label in [
+        ">iteration</text>",
+        ">loss (log scale)</text>",
+        ">smoothed</text>",
+    ] {
+        assert!(svg.contains(label), "loss.svg lacks {label}");
+    }
 
     // The trained heatmaps peak near the labelled keypoints of the training samples.
     let (_vs, net, _) = train::load_net(&summary.checkpoint, tch::Device::Cpu).unwrap();
