@@ -58,10 +58,8 @@ impl Frame {
     }
 }
 
-/// The document head, title, grid every 0.1 on y (and on x when `x_grid`), the frame and the
-/// y axis with its label.
-fn open(out: &mut String, title: &str, y_label: &str, x_grid: bool) -> Frame {
-    let f = Frame::new();
+/// The document's opening tag, white background and title.
+fn head(out: &mut String, title: &str) {
     let _ = writeln!(
         out,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#
@@ -73,6 +71,28 @@ fn open(out: &mut String, title: &str, y_label: &str, x_grid: bool) -> Frame {
         W / 2.0,
         escape(title)
     );
+}
+
+/// The plot area's frame and the y axis label beside it.
+fn border(out: &mut String, f: &Frame, y_label: &str) {
+    let _ = writeln!(
+        out,
+        r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="black"/>"#,
+        f.x0, f.y0, f.w, f.h
+    );
+    let _ = writeln!(
+        out,
+        r#"<text transform="translate(18 {:.1}) rotate(-90)" text-anchor="middle">{}</text>"#,
+        f.y0 + f.h / 2.0,
+        escape(y_label)
+    );
+}
+
+/// The document head, title, grid every 0.1 on y (and on x when `x_grid`), the frame and the
+/// y axis with its label.
+fn open(out: &mut String, title: &str, y_label: &str, x_grid: bool) -> Frame {
+    let f = Frame::new();
+    head(out, title);
     for i in 0..=10 {
         let t = i as f64 / 10.0;
         let _ = writeln!(
@@ -106,17 +126,7 @@ fn open(out: &mut String, title: &str, y_label: &str, x_grid: bool) -> Frame {
             );
         }
     }
-    let _ = writeln!(
-        out,
-        r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="black"/>"#,
-        f.x0, f.y0, f.w, f.h
-    );
-    let _ = writeln!(
-        out,
-        r#"<text transform="translate(18 {:.1}) rotate(-90)" text-anchor="middle">{}</text>"#,
-        f.y0 + f.h / 2.0,
-        escape(y_label)
-    );
+    border(out, &f, y_label);
     f
 }
 
@@ -239,6 +249,16 @@ pub fn smooth(values: &[f64], past: f64) -> Vec<f64> {
         .collect()
 }
 
+/// The smoothed curve of `(iteration, loss)` points: [`smooth`] with [`LOSS_SMOOTHING`].
+pub fn smoothed(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let losses: Vec<f64> = points.iter().map(|p| p.1).collect();
+    points
+        .iter()
+        .zip(smooth(&losses, LOSS_SMOOTHING))
+        .map(|(p, s)| (p.0, s))
+        .collect()
+}
+
 /// A round step near `span / 5` (1, 2 or 5 times a power of ten) for axis ticks.
 fn tick_step(span: f64) -> f64 {
     let raw = (span / 5.0).max(1e-12);
@@ -291,17 +311,7 @@ pub fn loss_curve(title: &str, train: &[(f64, f64)], validation: &[(f64, f64)]) 
     let px = |i: f64| f.x((i - x_lo) / (x_hi - x_lo));
     let py = |l: f64| f.y((l.log10() - d_lo) / (d_hi - d_lo));
     let mut out = String::new();
-    let _ = writeln!(
-        out,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = writeln!(out, r#"<rect width="{W}" height="{H}" fill="white"/>"#);
-    let _ = writeln!(
-        out,
-        r#"<text x="{:.1}" y="24" text-anchor="middle" font-size="15">{}</text>"#,
-        W / 2.0,
-        escape(title)
-    );
+    head(&mut out, title);
     for d in (d_lo as i32)..=(d_hi as i32) {
         let y = f.y((d as f64 - d_lo) / (d_hi - d_lo));
         let _ = writeln!(
@@ -335,16 +345,7 @@ pub fn loss_curve(title: &str, train: &[(f64, f64)], validation: &[(f64, f64)]) 
         );
         t += step;
     }
-    let _ = writeln!(
-        out,
-        r#"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="none" stroke="black"/>"#,
-        f.x0, f.y0, f.w, f.h
-    );
-    let _ = writeln!(
-        out,
-        r#"<text transform="translate(18 {:.1}) rotate(-90)" text-anchor="middle">loss (log scale)</text>"#,
-        f.y0 + f.h / 2.0
-    );
+    border(&mut out, &f, "loss (log scale)");
     let _ = writeln!(
         out,
         r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">iteration</text>"#,
@@ -368,13 +369,7 @@ pub fn loss_curve(title: &str, train: &[(f64, f64)], validation: &[(f64, f64)]) 
     };
     const LIGHT: &str = "#aec7e8";
     polyline(&mut out, train, LIGHT, 1.0);
-    let losses: Vec<f64> = train.iter().map(|p| p.1).collect();
-    let smoothed: Vec<(f64, f64)> = train
-        .iter()
-        .zip(smooth(&losses, LOSS_SMOOTHING))
-        .map(|(p, s)| (p.0, s))
-        .collect();
-    polyline(&mut out, &smoothed, BLUE, 2.0);
+    polyline(&mut out, &smoothed(train), BLUE, 2.0);
     polyline(&mut out, validation, ORANGE, 2.0);
     for &(i, l) in validation.iter().filter(usable) {
         let _ = writeln!(

@@ -639,7 +639,7 @@ pub fn load_net(path: &Path, device: Device) -> Result<(nn::VarStore, Net, Check
 /// against the iteration on a log scale with a grid line per decade, the per-iteration loss
 /// (light), its smoothed curve (dark, 2 px) and the validation loss (orange dots).
 pub(crate) fn plot_losses(out: &Path, metrics: &[Metrics]) -> Result<()> {
-    use dihgen_eval::plot::{loss_curve, smooth, LOSS_SMOOTHING};
+    use dihgen_eval::plot::{loss_curve, smoothed};
     let train: Vec<(f64, f64)> = metrics
         .iter()
         .map(|m| (m.iteration as f64, m.loss))
@@ -701,13 +701,7 @@ pub(crate) fn plot_losses(out: &Path, metrics: &[Metrics]) -> Result<()> {
             }
         };
         line(&train, [174, 199, 232], false);
-        let losses: Vec<f64> = train.iter().map(|p| p.1).collect();
-        let smoothed: Vec<(f64, f64)> = train
-            .iter()
-            .zip(smooth(&losses, LOSS_SMOOTHING))
-            .map(|(p, s)| (p.0, s))
-            .collect();
-        line(&smoothed, [31, 119, 180], true);
+        line(&smoothed(&train), [31, 119, 180], true);
         for &(i, l) in val.iter().filter(|p| good(p.1)) {
             let (x, y) = at(i, l);
             for dx in -1i32..=1 {
