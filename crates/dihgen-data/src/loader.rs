@@ -226,26 +226,10 @@ fn prepare(
         input,
     );
     lap(&mut times.input);
-    // Sample pixel → input pixel (pixel centres scale).
-    let (sx, sy) = (
-        prep.width as f32 / k0.width as f32,
-        prep.height as f32 / k0.height as f32,
-    );
     let people: Vec<Points> = s
         .people
         .iter()
-        .map(|kps| {
-            let mut pts: Points = [None; HEATMAPS];
-            for (slot, kp) in pts.iter_mut().zip(kps) {
-                if kp.visibility > 0 && kp.pixel.iter().all(|c| c.is_finite()) {
-                    *slot = Some([
-                        (kp.pixel[0] + 0.5) * sx - 0.5,
-                        (kp.pixel[1] + 0.5) * sy - 0.5,
-                    ]);
-                }
-            }
-            pts
-        })
+        .map(|kps| maps::input_points(kps, [k0.width, k0.height], [prep.width, prep.height]))
         .collect();
     let (n_h, n_p) = (HEATMAPS * batch_cells(prep), PAFS * batch_cells(prep));
     maps::ground_truth_into(

@@ -9,7 +9,7 @@
 
 use dihgen_types::camera::in_image;
 use dihgen_types::label::{KEYPOINTS, LIMBS};
-use dihgen_types::sample::Person;
+use dihgen_types::sample::{Keypoint, Person};
 
 /// Number of part confidence maps (one per keypoint).
 pub const HEATMAPS: usize = KEYPOINTS.len();
@@ -72,6 +72,20 @@ pub fn person_points(person: &Person) -> Points {
     for (slot, k) in points.iter_mut().zip(&person.keypoints) {
         if k.visibility > 0 && k.pixel.iter().all(|c| c.is_finite()) {
             *slot = Some(k.pixel);
+        }
+    }
+    points
+}
+
+/// The annotated keypoints of a person (as [`person_points`]) moved from an image of
+/// `from = [width, height]` pixels into a network input of `to` pixels by the pixel-centre
+/// scaling `u' = (u + 0.5) · W' / W − 0.5`: where the trainer's ground truth puts them.
+pub fn input_points(keypoints: &[Keypoint], from: [u32; 2], to: [u32; 2]) -> Points {
+    let (sx, sy) = (to[0] as f32 / from[0] as f32, to[1] as f32 / from[1] as f32);
+    let mut points = [None; HEATMAPS];
+    for (slot, k) in points.iter_mut().zip(keypoints) {
+        if k.visibility > 0 && k.pixel.iter().all(|c| c.is_finite()) {
+            *slot = Some([(k.pixel[0] + 0.5) * sx - 0.5, (k.pixel[1] + 0.5) * sy - 0.5]);
         }
     }
     points

@@ -17,12 +17,6 @@ use crate::infer::{is_evaluated, to_image, MAX_ASPECT_MISMATCH, STRIDE};
 use crate::metrics::{self, EvalConfig, Report};
 use crate::predictions::{PredictedPerson, Predictions};
 
-/// Where a pixel of the original image (`original` pixels a side) lies in the network input
-/// (`input` pixels): the inverse of [`to_image`].
-fn to_input(v: f32, original: u32, input: u32) -> f32 {
-    (v + 0.5) * input as f32 / original as f32 - 0.5
-}
-
 /// The oracle's people of one sample: its labelled keypoints moved into a `width × height`
 /// input, their ground-truth maps (`config`), associated and moved back to the image.
 fn decode_truth(
@@ -36,11 +30,7 @@ fn decode_truth(
     let people: Vec<maps::Points> = meta
         .people
         .iter()
-        .map(|p| {
-            maps::person_points(p).map(|pt| {
-                pt.map(|[x, y]| [to_input(x, k.width, width), to_input(y, k.height, height)])
-            })
-        })
+        .map(|p| maps::input_points(&p.keypoints, [k.width, k.height], [width, height]))
         .collect();
     let truth = maps::ground_truth(&people, width, height, config);
     let m = Maps {
@@ -118,12 +108,21 @@ mod tests {
 
     #[test]
     fn input_and_image_coordinates_are_inverse() {
+        use dihgen_types::sample::Keypoint;
         for v in [0.0f32, 3.25, 255.5, 511.0] {
-            let back = to_image(to_input(v, 512, 444), 444, 512);
-            assert!((back - v).abs() < 1e-4, "{v} {back}");
+            let kp = Keypoint {
+                name: "Neck".into(),
+                world: [0.0; 3],
+                camera: [0.0; 3],
+                pixel: [v, v * 0.5],
+                visibility: 2,
+            };
+            let [x, y] = maps::input_points(&[kp], [512, 424], [444, 368])[0].unwrap();
+            let (bx, by) = (to_image(x, 444, 512), to_image(y, 368, 424));
+            assert!(
+                (bx - v).abs() < 1e-4 && (by - v * 0.5).abs() < 1e-4,
+                "{v}: {bx} {by}"
+            );
         }
-        // Pixel centres map to pixel centres: the image's edges to the input's.
-        assert!((to_input(-0.5, 512, 444) + 0.5).abs() < 1e-6);
-        assert!((to_input(511.5, 512, 444) - 443.5).abs() < 1e-4);
     }
 }
