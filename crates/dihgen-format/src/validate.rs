@@ -150,11 +150,6 @@ pub fn validate_dataset(
         place: manifest_path.clone(),
         message,
     };
-    let listed: Vec<&ShardInfo> = manifest
-        .shards
-        .iter()
-        .filter(|s| scope.holds(s.index))
-        .collect();
     if scope.count <= 1 {
         let on_disk = sidecar_indices(dir, &manifest.name)?;
         for index in on_disk {
@@ -190,8 +185,14 @@ pub fn validate_dataset(
             .iter()
             .map(|p| (p.clip.clone(), p.class.clone()))
             .collect(),
-        manifest: manifest.clone(),
+        manifest,
     };
+    let listed: Vec<&ShardInfo> = cx
+        .manifest
+        .shards
+        .iter()
+        .filter(|s| scope.holds(s.index))
+        .collect();
     let per_shard: Vec<(u64, u64, Vec<Problem>)> = listed
         .par_iter()
         .map(|info| {
