@@ -177,6 +177,26 @@ pub fn validate_meta(meta: &SampleMeta) -> Result<()> {
     Ok(())
 }
 
+/// Checks that every value of a sample's mask is 0 or the `mask_id` of one of its people.
+pub(crate) fn check_mask_ids(meta: &SampleMeta, mask: &[u8]) -> Result<()> {
+    let mut known = [false; 256];
+    known[0] = true;
+    for p in &meta.people {
+        known[p.mask_id as usize] = true;
+    }
+    if let Some(i) = mask.iter().position(|&m| !known[m as usize]) {
+        let w = meta.intrinsics.width.max(1);
+        bail!(
+            "sample {}: mask value {} at pixel ({}, {}) belongs to no person",
+            meta.key,
+            mask[i],
+            i as u32 % w,
+            i as u32 / w
+        );
+    }
+    Ok(())
+}
+
 impl SampleRecord {
     /// Builds a record from a rendered float depth image in meters (converted with
     /// [`depth_m_to_mm`]); `keep_exr` also stores the float depth as `<key>.depth.exr`.
@@ -235,20 +255,7 @@ impl SampleRecord {
         if let Some(exr) = &self.depth_exr {
             check_len(&format!("sample {key}: EXR depth"), exr.len(), w, h)?;
         }
-        let mut known = [false; 256];
-        known[0] = true;
-        for p in &self.meta.people {
-            known[p.mask_id as usize] = true;
-        }
-        if let Some(i) = self.mask.iter().position(|&m| !known[m as usize]) {
-            bail!(
-                "sample {key}: mask value {} at pixel ({}, {}) belongs to no person",
-                self.mask[i],
-                i as u32 % w,
-                i as u32 / w
-            );
-        }
-        Ok(())
+        check_mask_ids(&self.meta, &self.mask)
     }
 
     /// Validates and encodes the record into its tar member payloads.

@@ -44,7 +44,9 @@ use dihgen_types::sample::SampleMeta;
 use crate::clip::{AIRBORNE_CLASSES, USER_CLASS};
 use crate::index::{decode_sample, scan_shard};
 use crate::manifest::{sidecar_indices, FoldSummary, Manifest, MANIFEST_FILE};
-use crate::shard::{hex, read_sidecar, shard_file_name, sidecar_file_name, ShardInfo};
+use crate::shard::{
+    check_mask_ids, hex, read_sidecar, shard_file_name, sidecar_file_name, ShardInfo,
+};
 
 /// Plausible human stature, meters (children of about 7 years to very tall adults).
 pub const STATURE_M: [f32; 2] = [1.2, 2.2];
@@ -303,7 +305,8 @@ fn check_shard(dir: &Path, info: &ShardInfo, cx: &DatasetFacts) -> (u64, u64, Ve
             Ok(record) => {
                 people += record.meta.people.len() as u64;
                 let mut found = Vec::new();
-                if let Err(e) = record.validate() {
+                // decode_sample checked the labels, key and image sizes; the mask values remain.
+                if let Err(e) = check_mask_ids(&record.meta, &record.mask) {
                     found.push(format!("{e:#}"));
                 }
                 if record.meta.index != expected || record.meta.key != format!("s{expected:09}") {
