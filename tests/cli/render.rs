@@ -475,6 +475,14 @@ fn eval_oracle_scores_the_decoding_upper_bound_of_multi_person_data() {
             .arg(tmp.path().join("bad")),
     );
     assert_mentions(&err, &["aspect ratio", "--input"]);
+    let err = crate::run_err(
+        crate::dihgen()
+            .args(["eval", "--oracle", "--data"])
+            .arg(tmp.path().join("no-dataset"))
+            .arg("--out")
+            .arg(tmp.path().join("none")),
+    );
+    assert_mentions(&err, &["no-dataset", "manifest.json"]);
 }
 
 #[test]

@@ -73,6 +73,20 @@ fn validate_passes_rendered_datasets_and_names_each_kind_of_damage() {
     );
     assert!(out.contains(": valid"), "{out}");
 
+    // A folder without a dataset, and a manifest that is not JSON, are named.
+    let missing = tmp.path().join("nothing-here");
+    assert_mentions(&invalid(&missing), &["nothing-here", "manifest.json"]);
+    let garbled = copy(&dir);
+    fs::write(
+        garbled.path().join("manifest.json"),
+        b"{\"schema\": 1, trunc",
+    )
+    .unwrap();
+    assert_mentions(
+        &invalid(garbled.path()),
+        &["manifest.json", "invalid manifest JSON"],
+    );
+
     // A flipped byte in shard 1: its hash, and what no longer decodes, with the file named.
     let flipped = copy(&dir);
     let tar = flipped.path().join("dih-000001.tar");
