@@ -2,9 +2,11 @@
 //! skeletons drawn on top.
 //!
 //! Depth is colored with the turbo colormap stretched between the frame's nearest and farthest
-//! valid depth (near warm, far cool); no data (0 or 65535 mm) is black. Each person gets a color
-//! of `PALETTE` in output order; limbs (`label::LIMBS` with both ends found) are 3-pixel lines,
-//! keypoints discs of radius 3 with a white centre.
+//! valid depth (near warm, far cool); no data (0 or 65535 mm) is black. Limbs (`label::LIMBS`
+//! with both ends found) are 3-pixel lines in the colour of their limb type (`LIMB_COLORS`, the
+//! same for everyone) inside a 1-pixel border in the person's colour (`PALETTE`, in output
+//! order); keypoints are discs of radius 3 in the person's colour with a white centre. So a
+//! limb's type reads from its core and its owner from its border.
 
 use anyhow::{Context, Result};
 
@@ -23,6 +25,28 @@ pub(crate) const PALETTE: [[u8; 3]; 6] = [
     [0, 255, 255],
     [255, 128, 0],
 ];
+
+/// Limb-type colors (`label::LIMBS` order): evenly spaced hues, so that each limb type has its
+/// own color in every person.
+pub(crate) const LIMB_COLORS: [[u8; 3]; 16] = {
+    let mut c = [[0u8; 3]; 16];
+    let mut l = 0;
+    while l < 16 {
+        // Hue (l + ½)/16 of the full-saturation HSV circle: never one of the person colors.
+        let h6 = (2 * l + 1) * 3 * 255 / 16;
+        let (sector, f) = (h6 / 255, (h6 % 255) as u8);
+        c[l] = match sector {
+            0 => [255, f, 0],
+            1 => [255 - f, 255, 0],
+            2 => [0, 255, f],
+            3 => [0, 255 - f, 255],
+            4 => [f, 0, 255],
+            _ => [255, 0, 255 - f],
+        };
+        l += 1;
+    }
+    c
+};
 
 /// Turbo positions of the farthest and nearest depth (the colormap without its dark ends).
 const FAR_T: f32 = 0.1;
@@ -56,32 +80,37 @@ pub(crate) fn overlay_rgb(depth: &Plane<u16>, people: &[PredictedPerson]) -> Vec
             rgb[i..i + 3].copy_from_slice(&c);
         }
     };
+    let mut disc = |cx: i64, cy: i64, r: i64, c: [u8; 3]| {
+        for dy in -r..=r {
+            for dx in -r..=r {
+                if dx * dx + dy * dy <= r * r {
+                    put(cx + dx, cy + dy, c);
+                }
+            }
+        }
+    };
     for (n, person) in people.iter().enumerate() {
         let color = PALETTE[n % PALETTE.len()];
-        for &(a, b) in &LIMBS {
-            let (Some(p), Some(q)) = (person.keypoints[a], person.keypoints[b]) else {
-                continue;
-            };
-            let steps = (q.x - p.x).abs().max((q.y - p.y).abs()).ceil().max(1.0) as i64;
-            for s in 0..=steps {
-                let t = s as f32 / steps as f32;
-                let x = (p.x + t * (q.x - p.x)).round() as i64;
-                let y = (p.y + t * (q.y - p.y)).round() as i64;
-                for (dx, dy) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
-                    put(x + dx, y + dy, color);
+        // Borders first, then cores, so that a limb's core is not covered by the next one's border.
+        for (radius, core) in [(2, false), (1, true)] {
+            for (l, &(a, b)) in LIMBS.iter().enumerate() {
+                let (Some(p), Some(q)) = (person.keypoints[a], person.keypoints[b]) else {
+                    continue;
+                };
+                let c = if core { LIMB_COLORS[l] } else { color };
+                let steps = (q.x - p.x).abs().max((q.y - p.y).abs()).ceil().max(1.0) as i64;
+                for s in 0..=steps {
+                    let t = s as f32 / steps as f32;
+                    let x = (p.x + t * (q.x - p.x)).round() as i64;
+                    let y = (p.y + t * (q.y - p.y)).round() as i64;
+                    disc(x, y, radius, c);
                 }
             }
         }
         for k in person.keypoints.iter().flatten() {
             let (cx, cy) = (k.x.round() as i64, k.y.round() as i64);
-            for dy in -3..=3i64 {
-                for dx in -3..=3i64 {
-                    if dx * dx + dy * dy <= 9 {
-                        put(cx + dx, cy + dy, color);
-                    }
-                }
-            }
-            put(cx, cy, [255, 255, 255]);
+            disc(cx, cy, 3, color);
+            disc(cx, cy, 0, [255, 255, 255]);
         }
     }
     rgb
@@ -129,13 +158,27 @@ mod tests {
             let i = 3 * (y * w + x) as usize;
             [rgb[i], rgb[i + 1], rgb[i + 2]]
         };
-        // No data is black, the limb Neck–Head is drawn in the first person's color.
+        // No data is black; the limb Neck–Head (limb 0) has its type's color in a 3-pixel
+        // core and the first person's color in a 1-pixel border on each side.
         assert_eq!(px(15, 15), [0, 0, 0]);
-        assert_eq!(px(5, 15), PALETTE[0]);
+        for x in 4..=6 {
+            assert_eq!(px(x, 15), LIMB_COLORS[0], "core at x = {x}");
+        }
+        assert_eq!(px(3, 15), PALETTE[0]);
+        assert_eq!(px(7, 15), PALETTE[0]);
+        assert_eq!(px(2, 15), [0, 0, 0]);
         assert_eq!(px(15, 5), [0, 0, 0]);
+        // Keypoints: a disc in the person's color with a white centre.
+        assert_eq!(px(5, 5), [255, 255, 255]);
+        assert_eq!(px(5, 2), PALETTE[0]);
         // Nearest and farthest depth get the colormap's ends.
         assert_eq!(px(20, 0), turbo(NEAR_T));
         assert_eq!(px(39, 0), turbo(FAR_T));
+        // Limb types and people never share a color.
+        for (l, c) in LIMB_COLORS.iter().enumerate() {
+            assert!(!PALETTE.contains(c), "limb {l}");
+            assert!(!LIMB_COLORS[..l].contains(c), "limb {l}");
+        }
         let png = overlay_png(&depth, &people).unwrap();
         let back = image::load_from_memory(&png).unwrap().to_rgb8();
         assert_eq!(back.into_raw(), rgb);
