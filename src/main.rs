@@ -48,7 +48,7 @@ enum Command {
     /// Write a contact sheet of dataset samples (depth, silhouette, skeleton).
     Preview(preview::PreviewArgs),
     /// Train RPM or the CPM baseline on dihgen shards (a build with `--features train`).
-    Train(train::TrainArgs),
+    Train(train::TrainCommand),
     /// Estimate poses in depth images with a trained model: part maps, then part association
     /// (a build with `--features train`).
     Infer(infer::InferArgs),

@@ -88,8 +88,9 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 50)]
         runs: usize,
     },
-    /// Training iterations/s of a network on random input, and the data loader's samples/s
-    /// when --data is given (a build with `--features train`).
+    /// Training iterations/s: with --data, of the training loop itself (the same loader,
+    /// threads and step as `dihgen train`) and the data loader's samples/s alone; without, of
+    /// the network alone on random input (a build with `--features train`).
     Train {
         #[command(flatten)]
         settings: TrainArgs,
@@ -244,7 +245,7 @@ fn train(a: TrainArgs, timed: u64) -> Result<()> {
     let c = a.config()?;
     let r = dihgen_train::train::bench_train(&c, timed, with_loader)?;
     say!(
-        "{:?}-{}S w={} batch {} at {}×{} on {}: {:.3} s/iteration, {:.3} iterations/s",
+        "{:?}-{}S w={} batch {} at {}×{} on {}, {}: {:.3} s/iteration, {:.3} iterations/s",
         c.arch,
         c.stages,
         c.width,
@@ -252,6 +253,7 @@ fn train(a: TrainArgs, timed: u64) -> Result<()> {
         c.input_width,
         c.input_height,
         r.device,
+        r.work,
         r.seconds_per_iteration,
         r.iterations_per_s
     );

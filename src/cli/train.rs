@@ -35,6 +35,12 @@ pub struct TrainArgs {
     /// Initial learning rate.
     #[arg(long)]
     lr: Option<f64>,
+    /// Iterations of linear learning-rate warm-up (0: none).
+    #[arg(long)]
+    warmup_iterations: Option<u64>,
+    /// Scale gradients down to this norm when larger (0: no clipping).
+    #[arg(long)]
+    clip_grad_norm: Option<f64>,
     /// auto, cpu or cuda.
     #[arg(long)]
     device: Option<String>,
@@ -53,7 +59,7 @@ impl TrainArgs {
             Some(p) => TrainConfig::load(p)?,
             None => TrainConfig::default(),
         };
-        override_given!(c <- self: data, out, stages, width, batch, iterations, lr);
+        override_given!(c <- self: data, out, stages, width, batch, iterations, lr, warmup_iterations, clip_grad_norm);
         if let Some(v) = self.arch {
             c.arch = v.parse()?;
         }
@@ -64,6 +70,23 @@ impl TrainArgs {
         c.pipeline.inpaint |= self.inpaint;
         Ok(c)
     }
+}
+
+/// `dihgen train`: a run, or with `--lr-find` a learning-rate sweep.
+#[derive(Args)]
+pub struct TrainCommand {
+    #[command(flatten)]
+    settings: TrainArgs,
+    /// Instead of training: run the first iterations once per learning rate and suggest the
+    /// one with the lowest validation loss (writes <out>/lr-find.json).
+    #[arg(long)]
+    lr_find: bool,
+    /// Iterations per learning rate of --lr-find.
+    #[arg(long, default_value_t = 100)]
+    lr_find_iterations: u64,
+    /// Learning rates of --lr-find, comma-separated (default: 1e-6, 3e-6, … 1e-3).
+    #[arg(long, value_delimiter = ',')]
+    lr_candidates: Vec<f64>,
 }
 
 /// A network to build from scratch: the family, its stages and width (`model summary`,
@@ -90,13 +113,60 @@ pub enum ModelCommand {
 }
 
 #[cfg(feature = "train")]
-pub fn run(a: TrainArgs) -> Result<()> {
-    let s = dihgen_train::train::train(&a.config()?)?;
+pub fn run(a: TrainCommand) -> Result<()> {
+    let config = a.settings.config()?;
+    if a.lr_find {
+        return lr_find(&config, &a.lr_candidates, a.lr_find_iterations);
+    }
+    let s = dihgen_train::train::train(&config)?;
     say!(
         "trained {} iterations, final loss {:.4}; checkpoint {}",
         s.iterations,
         s.final_loss,
         s.checkpoint.display()
+    );
+    Ok(())
+}
+
+#[cfg(feature = "train")]
+fn lr_find(config: &TrainConfig, candidates: &[f64], iterations: u64) -> Result<()> {
+    use dihgen_train::train::LR_FIND_CANDIDATES;
+    let candidates = if candidates.is_empty() {
+        &LR_FIND_CANDIDATES[..]
+    } else {
+        candidates
+    };
+    let show = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.3}"));
+    say!(
+        "lr-find: {} learning rates, {iterations} iterations each, validation over {} batches",
+        candidates.len(),
+        config.val_batches.max(1)
+    );
+    say!(
+        "{:>9}  {:>11}  {:>11}  {:>11}",
+        "lr",
+        "train loss",
+        "val loss",
+        "zeros loss"
+    );
+    let r = dihgen_train::train::lr_find(config, candidates, iterations, |t| {
+        let val = match t.diverged_at {
+            Some(i) => format!("diverged at {i}"),
+            None => show(t.val_loss),
+        };
+        say!(
+            "{:>9.1e}  {:>11}  {:>11}  {:>11.3}",
+            t.lr,
+            show(t.train_loss),
+            val,
+            t.zero_loss
+        );
+        Ok(())
+    })?;
+    say!(
+        "suggested lr: {:.1e} (lowest validation loss); {}",
+        r.suggested,
+        config.out.join("lr-find.json").display()
     );
     Ok(())
 }
@@ -112,7 +182,7 @@ pub fn model(command: ModelCommand) -> Result<()> {
 }
 
 #[cfg(not(feature = "train"))]
-pub fn run(_: TrainArgs) -> Result<()> {
+pub fn run(_: TrainCommand) -> Result<()> {
     super::needs_libtorch()
 }
 

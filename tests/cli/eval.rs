@@ -38,8 +38,14 @@ fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
     out.join("checkpoint.ot")
 }
 
-/// Copies a rendered dataset, assigning folds: sample i is "test" when i % 2 == 1.
+/// Copies a rendered dataset, assigning folds: sample i is "test" when i % 2 == 1 (else
+/// "train"), or `other` when given.
 fn with_folds(src: &Path, dst: &Path) -> Vec<String> {
+    with_folds_as(src, dst, Fold::Test)
+}
+
+/// [`with_folds`] with `other` for the odd samples; returns their keys.
+fn with_folds_as(src: &Path, dst: &Path, other: Fold) -> Vec<String> {
     let dataset = dihgen_format::manifest::Dataset::open(src).unwrap();
     std::fs::create_dir_all(dst).unwrap();
     let mut writer =
@@ -47,9 +53,9 @@ fn with_folds(src: &Path, dst: &Path) -> Vec<String> {
     let mut test_keys = Vec::new();
     for (i, r) in dataset.samples().enumerate() {
         let mut r = r.unwrap();
-        let fold = if i % 2 == 1 { Fold::Test } else { Fold::Train };
+        let fold = if i % 2 == 1 { other } else { Fold::Train };
         r.meta.fold = Some(fold);
-        if fold == Fold::Test {
+        if fold == other {
             test_keys.push(r.key.clone());
         }
         writer.add(&r).unwrap();
@@ -162,4 +168,62 @@ fn bench_fps_times_a_random_network() {
     ]));
     assert_mentions(&stdout, &["RPM-1S w=16", "at 444×368, batch 1, 3 frames"]);
     assert_mentions(&stdout, &["FPS", "on CPU: "]);
+}
+
+#[test]
+fn train_lr_find_prints_a_loss_per_rate_and_suggests_one() {
+    let rendered = crate::render_dataset(6, 43);
+    let run = tempfile::tempdir().unwrap();
+    let data = run.path().join("data");
+    with_folds_as(rendered.path(), &data, Fold::Val);
+    let out = run.path().join("find");
+    let config = run.path().join("find.toml");
+    std::fs::write(
+        &config,
+        "input_width = 128\ninput_height = 104\nloader_threads = 1\nval_batches = 1\n",
+    )
+    .unwrap();
+    let stdout = crate::stdout_of(
+        crate::dihgen()
+            .args(["train", "--lr-find", "--config"])
+            .arg(&config)
+            .arg("--data")
+            .arg(&data)
+            .arg("--out")
+            .arg(&out)
+            .args([
+                "--arch", "rpm", "--stages", "1", "--width", "16", "--batch", "2",
+            ])
+            .args(["--device", "cpu", "--warmup-iterations", "1"])
+            .args(["--lr-find-iterations", "3", "--lr-candidates", "1e-5,1e-4"]),
+    );
+    eprintln!("{stdout}");
+    assert!(
+        stdout.contains("2 learning rates, 3 iterations each"),
+        "{stdout}"
+    );
+    for row in ["1.0e-5", "1.0e-4"] {
+        assert!(
+            stdout.lines().any(|l| l.trim_start().starts_with(row)),
+            "no row for {row}: {stdout}"
+        );
+    }
+    let found: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("lr-find.json")).unwrap()).unwrap();
+    let trials = found["trials"].as_array().unwrap();
+    assert_eq!(trials.len(), 2);
+    let best = trials
+        .iter()
+        .min_by(|a, b| {
+            a["val_loss"]
+                .as_f64()
+                .unwrap()
+                .total_cmp(&b["val_loss"].as_f64().unwrap())
+        })
+        .unwrap();
+    assert_eq!(found["suggested"], best["lr"]);
+    let suggested = format!("suggested lr: {:.1e}", best["lr"].as_f64().unwrap());
+    assert!(stdout.contains(&suggested), "{stdout}");
+    // It trains nothing: no checkpoint.
+    assert!(!out.join("checkpoint.ot").exists());
 }

@@ -60,6 +60,13 @@ pub struct TrainConfig {
     pub iterations: u64,
     /// Initial learning rate.
     pub lr: f64,
+    /// Linear learning-rate warm-up: iteration `i` (from 0) of the first `warmup_iterations`
+    /// uses `lr · (i + 1) / warmup_iterations` (0: none). Keeps the first steps of a
+    /// from-scratch run, whose gradients are the largest, from throwing the weights away.
+    pub warmup_iterations: u64,
+    /// Gradient-norm clipping: when the L2 norm of all gradients together exceeds this, they
+    /// are scaled down to it before the update (0: off). Bounds every step at `lr · clip`.
+    pub clip_grad_norm: f64,
     pub momentum: f64,
     pub weight_decay: f64,
     /// Divide the learning rate by 10 every this many iterations.
@@ -105,6 +112,11 @@ impl Default for MapSettings {
     }
 }
 
+/// Default `warmup_iterations`.
+pub const WARMUP_ITERATIONS: u64 = 100;
+/// Default `clip_grad_norm`.
+pub const CLIP_GRAD_NORM: f64 = 1000.0;
+
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
@@ -120,6 +132,8 @@ impl Default for TrainConfig {
             batch: 10,
             iterations: 100_000,
             lr: 4e-6,
+            warmup_iterations: WARMUP_ITERATIONS,
+            clip_grad_norm: CLIP_GRAD_NORM,
             momentum: 0.9,
             weight_decay: 5e-4,
             lr_step: None,
@@ -172,6 +186,12 @@ impl TrainConfig {
         ensure!(self.lr > 0.0, "lr must be positive, got {}", self.lr);
         bounds::LR.check(self.lr)?;
         bounds::MOMENTUM.check(self.momentum)?;
+        bounds::CLIP_GRAD_NORM.check(self.clip_grad_norm)?;
+        ensure!(
+            self.warmup_iterations <= 1_000_000,
+            "warmup_iterations must be at most 1000000, got {}",
+            self.warmup_iterations
+        );
         bounds::WEIGHT_DECAY.check(self.weight_decay)?;
         bounds::MAX_DEPTH_M.check(self.max_depth_m)?;
         ensure!(
@@ -238,6 +258,8 @@ mod tests {
             ("momentum = nan", "momentum"),
             ("weight_decay = 1e30", "weight_decay"),
             ("lr = inf", "lr"),
+            ("clip_grad_norm = -1.0", "clip_grad_norm"),
+            ("warmup_iterations = 100000000", "warmup_iterations"),
             ("max_depth_m = 1e-30", "max_depth_m"),
             ("[maps]\nsigma = nan", "maps.sigma"),
             ("[maps]\npaf_distance = -1.0", "maps.paf_distance"),

@@ -23,7 +23,10 @@ fn bn(p: nn::Path, c: i64) -> nn::BatchNorm {
 }
 
 /// One branch of a stage: `n` k×k convolutions and a 1×1 convolution (each followed by ReLU),
-/// then the 1×1 output convolution.
+/// then the 1×1 output convolution, whose weights and bias start at zero: a fresh network
+/// predicts the all-zeros maps, the loss starts at the all-zeros loss instead of about 40 times
+/// above it, and the first gradients go into finding the parts instead of shrinking random
+/// outputs (whose gradient norms of ~1e5 made every rate above 3e-5 diverge in a few steps).
 #[derive(Debug)]
 struct Branch {
     layers: Vec<nn::Conv2D>,
@@ -39,7 +42,14 @@ impl Branch {
             c = width;
         }
         layers.push(conv(&p / format!("conv{n}"), c, hidden, 1));
-        layers.push(conv(&p / "out", hidden, cout, 1));
+        let mut out = conv(&p / "out", hidden, cout, 1);
+        tch::no_grad(|| {
+            let _ = out.ws.zero_();
+            if let Some(b) = &mut out.bs {
+                let _ = b.zero_();
+            }
+        });
+        layers.push(out);
         Self { layers }
     }
 

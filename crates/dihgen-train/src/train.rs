@@ -23,6 +23,7 @@ use dihgen_data::maps::{self, HEATMAPS, PAFS};
 use dihgen_data::pipeline::{Mode, Pipeline};
 use dihgen_format::atomic::write_atomic_with;
 use dihgen_model::config::{checkpoint_path, metrics_path, DeviceChoice, TrainConfig};
+use dihgen_types::bounds;
 use dihgen_types::fold::Fold;
 
 use crate::net::{Arch, Net};
@@ -70,8 +71,9 @@ impl Sgd {
     }
 
     /// One descent step on the sum of the `per_stage` losses: clears the gradients,
-    /// back-propagates the sum and updates; returns the sum.
-    pub(crate) fn minimise(&mut self, per_stage: &[(Tensor, Tensor)]) -> Tensor {
+    /// back-propagates the sum, clips the gradients to the norm `clip` (0: no clipping) and
+    /// updates; returns the sum and the gradient norm before clipping.
+    pub(crate) fn minimise(&mut self, per_stage: &[(Tensor, Tensor)], clip: f64) -> (Tensor, f64) {
         let total = per_stage
             .iter()
             .map(|(a, b)| a + b)
@@ -81,8 +83,34 @@ impl Sgd {
             p.zero_grad();
         }
         total.backward();
+        let norm = self.clip_gradients(clip);
         self.step();
-        total
+        (total, norm)
+    }
+
+    /// The L2 norm of all gradients together; when it exceeds `clip` (> 0), every gradient is
+    /// scaled by `clip / norm`, which keeps the direction and bounds the step.
+    fn clip_gradients(&mut self, clip: f64) -> f64 {
+        let grads: Vec<Tensor> = self
+            .params
+            .iter()
+            .map(|p| p.grad())
+            .filter(|g| g.defined())
+            .collect();
+        if grads.is_empty() {
+            return 0.0;
+        }
+        let norms: Vec<Tensor> = grads.iter().map(|g| g.norm()).collect();
+        let norm = Tensor::stack(&norms, 0).norm().double_value(&[]);
+        if clip > 0.0 && norm > clip {
+            let f = clip / norm;
+            tch::no_grad(|| {
+                for mut g in grads {
+                    let _ = g.g_mul_scalar_(f);
+                }
+            });
+        }
+        norm
     }
 
     /// `buf = μ·buf + (g + λ·p)`, `p -= lr·buf`.
@@ -118,6 +146,97 @@ pub(crate) fn stage_losses(
             )
         })
         .collect()
+}
+
+/// The warm-up factor of iteration `iteration` (from 0): `(iteration + 1) / warmup_iterations`
+/// during the warm-up, then 1.
+pub fn warmup_factor(config: &TrainConfig, iteration: u64) -> f64 {
+    match config.warmup_iterations {
+        0 => 1.0,
+        w => ((iteration + 1) as f64 / w as f64).min(1.0),
+    }
+}
+
+/// What one training iteration did.
+#[derive(Debug, Clone)]
+struct Step {
+    loss: f64,
+    stages: Vec<(f64, f64)>,
+    /// The loss that predicting zeros everywhere would have had on this batch.
+    zero_loss: f64,
+    /// The gradient norm before clipping.
+    grad_norm: f64,
+}
+
+/// A network with its optimiser, advanced one batch at a time: the work of an iteration,
+/// shared by `train`, `--lr-find` and `bench train`.
+struct Trainer {
+    vs: nn::VarStore,
+    net: Net,
+    sgd: Sgd,
+    device: Device,
+}
+
+impl Trainer {
+    /// A fresh network of `config` (its seed's initial weights, VGG weights for CPM when given).
+    fn new(config: &TrainConfig, device: Device) -> Result<Self> {
+        let vs = nn::VarStore::new(device);
+        let mut net = Net::seeded(
+            &vs.root(),
+            config.arch,
+            config.stages,
+            config.width,
+            config.seed,
+        );
+        if let (Some(file), Net::Cpm(cpm)) = (&config.vgg_weights, &mut net) {
+            cpm.load_vgg(file)?;
+        }
+        let sgd = Sgd::new(&vs, config.lr, config.momentum, config.weight_decay);
+        Ok(Self {
+            vs,
+            net,
+            sgd,
+            device,
+        })
+    }
+
+    /// One descent step on `batch` with learning rate `lr`; an error when the loss is not
+    /// finite (the step of iteration `iteration`, from 0).
+    fn step(
+        &mut self,
+        batch: &Batch,
+        config: &TrainConfig,
+        lr: f64,
+        iteration: u64,
+    ) -> Result<Step> {
+        let (x, pafs, heat) = to_tensors(batch, config, self.device);
+        let outputs = self.net.forward(&x, true);
+        let per_stage = stage_losses(&outputs, &pafs, &heat);
+        self.sgd.lr = lr;
+        let (total, grad_norm) = self.sgd.minimise(&per_stage, config.clip_grad_norm);
+        let loss = total.double_value(&[]);
+        ensure!(
+            loss.is_finite() && grad_norm.is_finite(),
+            "training diverged at iteration {}: loss {loss}, gradient norm {grad_norm} (lower lr, \
+             or raise warmup_iterations or lower clip_grad_norm)",
+            iteration + 1
+        );
+        let n = batch.size as f64;
+        let zero_loss = outputs.len() as f64
+            * (pafs.square().sum(Kind::Float).double_value(&[])
+                + heat.square().sum(Kind::Float).double_value(&[]))
+            / n;
+        let stages = per_stage
+            .iter()
+            .map(|(a, b)| (a.double_value(&[]), b.double_value(&[])))
+            .collect();
+        Ok(Step {
+            loss,
+            stages,
+            zero_loss,
+            grad_norm,
+        })
+    }
 }
 
 /// Learning-rate schedule state (part of the checkpoint).
@@ -331,6 +450,13 @@ pub struct Metrics {
     pub lr: f64,
     pub samples_per_s: f64,
     pub val_loss: Option<f64>,
+    /// The loss of predicting zeros everywhere on the same batch: a run that stays near it has
+    /// learnt nothing yet.
+    #[serde(default)]
+    pub zero_loss: f64,
+    /// The norm of all gradients before clipping.
+    #[serde(default)]
+    pub grad_norm: f64,
 }
 
 /// What a run did.
@@ -375,18 +501,7 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
     if val_index.is_some() {
         pipeline.check_fold(Fold::Val)?;
     }
-    let vs = nn::VarStore::new(device);
-    let mut net = Net::seeded(
-        &vs.root(),
-        config.arch,
-        config.stages,
-        config.width,
-        config.seed,
-    );
-    if let (Some(file), Net::Cpm(cpm)) = (&config.vgg_weights, &mut net) {
-        cpm.load_vgg(file)?;
-    }
-    let mut sgd = Sgd::new(&vs, config.lr, config.momentum, config.weight_decay);
+    let mut trainer = Trainer::new(config, device)?;
     let ckpt_path = checkpoint_path(&config.out);
     let log_path = metrics_path(&config.out);
     let mut state = CheckpointState {
@@ -412,8 +527,8 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
              checkpoint_every may change on --resume)",
             ckpt_path.display()
         );
-        restore_model(&vs, &ck.model, false, &ckpt_path)?;
-        for (n, b) in sgd.names.iter().zip(&mut sgd.buffers) {
+        restore_model(&trainer.vs, &ck.model, false, &ckpt_path)?;
+        for (n, b) in trainer.sgd.names.iter().zip(&mut trainer.sgd.buffers) {
             let src = ck.momentum.get(n).ok_or_else(|| {
                 anyhow!("checkpoint {}: no momentum for {n}", ckpt_path.display())
             })?;
@@ -435,11 +550,10 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         }
     } else {
         if let Some(file) = &config.init_from {
-            init_from(&vs, config, file)?;
+            init_from(&trainer.vs, config, file)?;
         }
         dihgen_format::atomic::write_atomic(&log_path, b"")?;
     }
-    sgd.lr = state.schedule.lr;
     let mut log = fs::OpenOptions::new()
         .append(true)
         .open(&log_path)
@@ -456,48 +570,36 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
     while state.iteration < config.iterations {
         let t0 = Instant::now();
         let batch = loader.next_batch()?;
-        let (x, pafs, heat) = to_tensors(&batch, config, device);
+        let lr_used = state.schedule.lr * warmup_factor(config, state.iteration);
+        let step = trainer.step(&batch, config, lr_used, state.iteration)?;
         loader.recycle(batch);
-        let outputs = net.forward(&x, true);
-        let per_stage = stage_losses(&outputs, &pafs, &heat);
-        let total = sgd.minimise(&per_stage);
-        let loss = total.double_value(&[]);
-        ensure!(
-            loss.is_finite(),
-            "training diverged at iteration {}: loss {loss} (lower lr)",
-            state.iteration + 1
-        );
-        let stages: Vec<(f64, f64)> = per_stage
-            .iter()
-            .map(|(a, b)| (a.double_value(&[]), b.double_value(&[])))
-            .collect();
-        let lr_used = sgd.lr;
         state.iteration += 1;
         state.samples_drawn += config.batch as u64;
-        state.schedule.update(config, state.iteration, loss);
-        sgd.lr = state.schedule.lr;
+        state.schedule.update(config, state.iteration, step.loss);
         let val_loss =
             match &val_index {
                 Some(vi) if state.iteration.is_multiple_of(config.val_every) => Some(
-                    validation_loss(&net, vi.clone(), pipeline.clone(), config, device)?,
+                    validation_loss(&trainer.net, vi.clone(), pipeline.clone(), config, device)?,
                 ),
                 _ => None,
             };
         let m = Metrics {
             iteration: state.iteration,
-            loss,
-            stages,
+            loss: step.loss,
+            stages: step.stages,
             lr: lr_used,
             samples_per_s: config.batch as f64 / t0.elapsed().as_secs_f64(),
             val_loss,
+            zero_loss: step.zero_loss,
+            grad_norm: step.grad_norm,
         };
         writeln!(log, "{}", serde_json::to_string(&m)?)
             .with_context(|| format!("writing {}", log_path.display()))?;
-        losses.push(loss);
+        losses.push(step.loss);
         if state.iteration.is_multiple_of(config.checkpoint_every)
             || state.iteration == config.iterations
         {
-            save_checkpoint(&ckpt_path, &vs, &sgd, &state)?;
+            save_checkpoint(&ckpt_path, &trainer.vs, &trainer.sgd, &state)?;
             let text = fs::read_to_string(&log_path)
                 .with_context(|| format!("reading {}", log_path.display()))?;
             let all: Vec<Metrics> = text
@@ -565,14 +667,19 @@ pub fn model_summary(arch: Arch, stages: usize, width: i64) -> String {
 #[derive(Debug, Clone)]
 pub struct BenchReport {
     pub device: String,
+    /// What was timed: the training loop on a dataset, or the network alone.
+    pub work: String,
     pub seconds_per_iteration: f64,
     pub iterations_per_s: f64,
     /// Loader samples/s on its own (None without a dataset).
     pub loader_samples_per_s: Option<f64>,
 }
 
-/// Times `iterations` training iterations (after one warm-up) of a network on random inputs of
-/// `config`'s size and batch, and the loader alone on `config.data` when it exists.
+/// Times `iterations` training iterations after one warm-up iteration. With `with_loader`, the
+/// work of `dihgen train` itself: batches of `config.data`'s train fold from the same loader
+/// with the same threads, the same step (clipping, warm-up), so the figure is what a run
+/// takes; then the loader alone. Without, the network's step alone on random inputs and
+/// targets of `config`'s size (no dataset needed).
 pub fn bench_train(
     config: &TrainConfig,
     iterations: u64,
@@ -580,37 +687,62 @@ pub fn bench_train(
 ) -> Result<BenchReport> {
     config.validate()?;
     let device = device(config.device)?;
-    let vs = nn::VarStore::new(device);
-    let net = Net::seeded(
-        &vs.root(),
-        config.arch,
-        config.stages,
-        config.width,
-        config.seed,
-    );
-    let mut sgd = Sgd::new(&vs, config.lr, config.momentum, config.weight_decay);
-    let (w, h) = (config.input_width as i64, config.input_height as i64);
-    let (mw, mh) = maps::output_size(config.input_width, config.input_height, 8);
-    let n = config.batch as i64;
-    let x = crate::net::with_torch_rng(|| Tensor::rand([n, 1, h, w], (Kind::Float, device))) - 0.5;
-    let p = Tensor::zeros(
-        [n, PAFS as i64, mh as i64, mw as i64],
-        (Kind::Float, device),
-    );
-    let hm = Tensor::zeros(
-        [n, HEATMAPS as i64, mh as i64, mw as i64],
-        (Kind::Float, device),
-    );
-    let mut step = || {
-        sgd.minimise(&stage_losses(&net.forward(&x, true), &p, &hm))
+    let mut trainer = Trainer::new(config, device)?;
+    let timed = iterations.max(1);
+    let (spi, work) = if with_loader {
+        let index = Arc::new(Index::open_fold(&config.data, Fold::Train, true)?);
+        let pipeline = Arc::new(Pipeline::open(&config.pipeline)?);
+        pipeline.check_fold(Fold::Train)?;
+        let mut loader = Loader::new(index, pipeline, &config.loader(), Mode::Train, 0);
+        let mut t0 = Instant::now();
+        for i in 0..=timed {
+            if i == 1 {
+                t0 = Instant::now();
+            }
+            let batch = loader.next_batch()?;
+            trainer.step(&batch, config, config.lr * warmup_factor(config, i), i)?;
+            loader.recycle(batch);
+        }
+        let work = format!(
+            "training loop on {} ({} loader threads)",
+            config.data.display(),
+            config.loader_threads
+        );
+        (t0.elapsed().as_secs_f64() / timed as f64, work)
+    } else {
+        let (w, h) = (config.input_width as i64, config.input_height as i64);
+        let (mw, mh) = maps::output_size(config.input_width, config.input_height, 8);
+        let (mw, mh, n) = (mw as i64, mh as i64, config.batch as i64);
+        let rand = |shape: [i64; 4]| {
+            crate::net::with_torch_rng(|| Tensor::rand(shape, (Kind::Float, device))) - 0.5
+        };
+        // Random targets, so the weights do not shrink toward zero (and denormals) as they
+        // would fitting zero maps.
+        let (x, p, hm) = (
+            rand([n, 1, h, w]),
+            rand([n, PAFS as i64, mh, mw]),
+            rand([n, HEATMAPS as i64, mh, mw]),
+        );
+        let sgd = &mut trainer.sgd;
+        let net = &trainer.net;
+        let mut step = || {
+            sgd.minimise(
+                &stage_losses(&net.forward(&x, true), &p, &hm),
+                config.clip_grad_norm,
+            )
+            .0
             .double_value(&[])
-    };
-    step();
-    let t0 = Instant::now();
-    for _ in 0..iterations.max(1) {
+        };
         step();
-    }
-    let spi = t0.elapsed().as_secs_f64() / iterations.max(1) as f64;
+        let t0 = Instant::now();
+        for _ in 0..timed {
+            step();
+        }
+        (
+            t0.elapsed().as_secs_f64() / timed as f64,
+            "network alone on random inputs".to_string(),
+        )
+    };
     let loader_samples_per_s = if with_loader {
         Some(loader::bench(&config.data, &config.pipeline, &config.loader(), 5)?.samples_per_s)
     } else {
@@ -618,10 +750,144 @@ pub fn bench_train(
     };
     Ok(BenchReport {
         device: format!("{device:?}"),
+        work,
         seconds_per_iteration: spi,
         iterations_per_s: 1.0 / spi,
         loader_samples_per_s,
     })
+}
+
+/// Learning rates that `dihgen train --lr-find` tries by default: half decades from 1e-6 to
+/// 1e-3, which brackets the paper's 4e-6 and the largest rate that trains here.
+pub const LR_FIND_CANDIDATES: [f64; 7] = [1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3];
+
+/// One learning rate of a sweep (`lr-find.json`, see docs/training.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LrTrial {
+    pub lr: f64,
+    /// Mean training loss of the trial's last tenth of iterations (at least one).
+    pub train_loss: Option<f64>,
+    /// Validation loss after the trial (None when it diverged).
+    pub val_loss: Option<f64>,
+    /// The all-zeros loss of the same batches: a trial that ends near it has learnt nothing.
+    pub zero_loss: f64,
+    /// The iteration (from 1) whose loss was not finite, if any.
+    pub diverged_at: Option<u64>,
+}
+
+/// A learning-rate sweep's result (`<out>/lr-find.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LrFind {
+    /// Iterations per trial.
+    pub iterations: u64,
+    pub trials: Vec<LrTrial>,
+    /// The learning rate of the lowest validation loss.
+    pub suggested: f64,
+}
+
+/// `dihgen train --lr-find`: for each learning rate of `candidates`, the first `iterations`
+/// iterations of the run that `config` describes (same initial weights, same batches, same
+/// warm-up and clipping), then the validation loss on the validation samples (`val_data`, else
+/// the `val` fold of `data`; never the test fold). Suggests the rate with the lowest validation
+/// loss; `on_trial` sees each trial as it ends. Writes `<out>/lr-find.json`.
+pub fn lr_find(
+    config: &TrainConfig,
+    candidates: &[f64],
+    iterations: u64,
+    mut on_trial: impl FnMut(&LrTrial) -> Result<()>,
+) -> Result<LrFind> {
+    config.validate()?;
+    ensure!(
+        !candidates.is_empty(),
+        "--lr-find needs at least one learning rate"
+    );
+    ensure!(
+        iterations >= 1,
+        "--lr-find needs at least one iteration per learning rate"
+    );
+    for &lr in candidates {
+        bounds::LR.check(lr)?;
+        ensure!(lr > 0.0, "lr must be positive, got {lr}");
+    }
+    let device = device(config.device)?;
+    let index = Arc::new(Index::open_fold(&config.data, Fold::Train, true)?);
+    let pipeline = Arc::new(Pipeline::open(&config.pipeline)?);
+    pipeline.check_fold(Fold::Train)?;
+    let val_index =
+        Arc::new(validation_index(config).context("--lr-find chooses on validation data")?);
+    pipeline.check_fold(Fold::Val)?;
+    fs::create_dir_all(&config.out)
+        .with_context(|| format!("creating {}", config.out.display()))?;
+    let mut trials = Vec::new();
+    for &lr in candidates {
+        let trial_config = TrainConfig {
+            lr,
+            ..config.clone()
+        };
+        let mut trainer = Trainer::new(&trial_config, device)?;
+        let mut loader = Loader::new(
+            index.clone(),
+            pipeline.clone(),
+            &config.loader(),
+            Mode::Train,
+            0,
+        );
+        let mut losses = Vec::new();
+        let mut zero = 0.0;
+        let mut diverged_at = None;
+        for i in 0..iterations {
+            let batch = loader.next_batch()?;
+            let step = trainer.step(&batch, &trial_config, lr * warmup_factor(config, i), i);
+            loader.recycle(batch);
+            match step {
+                Ok(s) => {
+                    losses.push(s.loss);
+                    zero = s.zero_loss;
+                }
+                Err(_) => {
+                    diverged_at = Some(i + 1);
+                    break;
+                }
+            }
+        }
+        let tail = (losses.len() / 10).max(1).min(losses.len());
+        let train_loss = (!losses.is_empty())
+            .then(|| losses[losses.len() - tail..].iter().sum::<f64>() / tail as f64);
+        let val_loss = match diverged_at {
+            Some(_) => None,
+            None => Some(validation_loss(
+                &trainer.net,
+                val_index.clone(),
+                pipeline.clone(),
+                config,
+                device,
+            )?)
+            .filter(|v| v.is_finite()),
+        };
+        let trial = LrTrial {
+            lr,
+            train_loss,
+            val_loss,
+            zero_loss: zero,
+            diverged_at,
+        };
+        on_trial(&trial)?;
+        trials.push(trial);
+    }
+    let suggested = trials
+        .iter()
+        .filter_map(|t| t.val_loss.map(|v| (v, t.lr)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, lr)| lr)
+        .ok_or_else(|| anyhow!("--lr-find: every learning rate diverged; try smaller ones"))?;
+    let report = LrFind {
+        iterations,
+        trials,
+        suggested,
+    };
+    let path = config.out.join("lr-find.json");
+    dihgen_format::atomic::write_atomic(&path, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    Ok(report)
 }
 
 /// Loads a trained network from a checkpoint (for evaluation and inference).
@@ -729,4 +995,44 @@ pub(crate) fn plot_losses(out: &Path, metrics: &[Metrics]) -> Result<()> {
 /// File of the loss-curve plot in an output folder.
 pub fn plot_path(out: &Path) -> PathBuf {
     out.join("loss.png")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn warm_up_ramps_linearly_then_holds() {
+        let c = TrainConfig {
+            warmup_iterations: 4,
+            ..Default::default()
+        };
+        let f: Vec<f64> = (0..6).map(|i| warmup_factor(&c, i)).collect();
+        assert_eq!(f, [0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
+        let none = TrainConfig {
+            warmup_iterations: 0,
+            ..Default::default()
+        };
+        assert_eq!(warmup_factor(&none, 0), 1.0);
+    }
+
+    #[test]
+    fn clipping_scales_all_gradients_to_the_norm_and_keeps_their_direction() {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let a = vs.root().var("a", &[3], nn::Init::Const(1.0));
+        let b = vs.root().var("b", &[1], nn::Init::Const(1.0));
+        let mut sgd = Sgd::new(&vs, 0.1, 0.0, 0.0);
+        // Loss 3·Σa + 4·b: gradients (3, 3, 3) and 4, norm √43.
+        let loss = |a: &Tensor, b: &Tensor| (a.sum(Kind::Float) * 3.0, b.sum(Kind::Float) * 4.0);
+        let (_, norm) = sgd.minimise(&[loss(&a, &b)], 1.0);
+        assert!((norm - 43f64.sqrt()).abs() < 1e-5, "{norm}");
+        // The step is lr · g / ‖g‖.
+        let s = 0.1 / 43f64.sqrt();
+        assert!((a.double_value(&[0]) - (1.0 - 3.0 * s)).abs() < 1e-6);
+        assert!((b.double_value(&[0]) - (1.0 - 4.0 * s)).abs() < 1e-6);
+        // Below the bound, or with clipping off, gradients are untouched.
+        let (_, norm) = sgd.minimise(&[loss(&a, &b)], 0.0);
+        assert!((norm - 43f64.sqrt()).abs() < 1e-5);
+        assert!((a.double_value(&[0]) - (1.0 - 3.0 * s - 0.3)).abs() < 1e-6);
+    }
 }

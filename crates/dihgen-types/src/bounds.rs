@@ -89,6 +89,8 @@ pub const AUGMENT_FLIP_PROBABILITY: Range =
     Range::new("pipeline.augment.flip_probability", 0.0, 1.0, "");
 /// `lr` (training): SGD learning rate.
 pub const LR: Range = Range::new("lr", 0.0, 1.0, "");
+/// `clip_grad_norm` (training): the gradient norm above which gradients are scaled down (0: off).
+pub const CLIP_GRAD_NORM: Range = Range::new("clip_grad_norm", 0.0, 1e9, "");
 /// `momentum` (training).
 pub const MOMENTUM: Range = Range::new("momentum", 0.0, 0.999, "");
 /// `weight_decay` (training).
@@ -102,7 +104,7 @@ pub const MAPS_PAF_DISTANCE: Range = Range::new("maps.paf_distance", 0.1, 64.0, 
 
 /// Every numeric setting's range, in the order of docs/config.md. (Intrinsics are checked by
 /// field of view, [`check_intrinsics`]; counts and sizes by their own rules.)
-pub const RANGES: [Range; 22] = [
+pub const RANGES: [Range; 23] = [
     CAMERA_ZONE_RADIUS,
     CAMERA_HEIGHT,
     LABELS_VISIBILITY_TOLERANCE,
@@ -120,6 +122,7 @@ pub const RANGES: [Range; 22] = [
     AUGMENT_SCALE,
     AUGMENT_FLIP_PROBABILITY,
     LR,
+    CLIP_GRAD_NORM,
     MOMENTUM,
     WEIGHT_DECAY,
     MAX_DEPTH_M,

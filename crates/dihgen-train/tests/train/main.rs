@@ -8,8 +8,9 @@ use std::path::{Path, PathBuf};
 use dihgen_model::config::{DeviceChoice, TrainConfig};
 
 /// Trains RPM-1S (w = 32) at 128×104 on the CPU for `iterations` iterations of `batch` clean
-/// bodies of the dataset at `data`; returns the checkpoint. Such a model is barely trained: tests
-/// use it to run inference end to end, not to judge accuracy.
+/// bodies of the dataset at `data`, at lr 1e-4 without warm-up (so that its maps, which start at
+/// zero, have moved); returns the checkpoint. Such a model is barely trained: tests use it to
+/// run inference end to end, not to judge accuracy.
 fn tiny_model(data: &Path, out: &Path, batch: usize, iterations: u64) -> PathBuf {
     let config = TrainConfig {
         data: data.to_path_buf(),
@@ -21,7 +22,8 @@ fn tiny_model(data: &Path, out: &Path, batch: usize, iterations: u64) -> PathBuf
         input_height: 104,
         batch,
         iterations,
-        lr: 2e-5,
+        lr: 1e-4,
+        warmup_iterations: 0,
         plateau_patience: None,
         loader_threads: (batch / 2).clamp(1, 2),
         checkpoint_every: 1000,

@@ -107,6 +107,109 @@ fn overfitting_a_few_samples_lowers_the_loss_and_puts_peaks_near_the_keypoints()
 }
 
 #[test]
+fn a_high_learning_rate_stays_finite_and_learns_with_the_default_warm_up_and_clipping() {
+    // 1e-4 is the top of the range the defaults must handle; without warm-up, clipping and
+    // zero-initialised outputs it gave NaN at iteration 3.
+    let data = dihgen_testkit::render_dataset(4, 22);
+    let out = tempfile::tempdir().unwrap();
+    let config = TrainConfig {
+        iterations: 60,
+        lr: 1e-4,
+        checkpoint_every: 1000,
+        pipeline: PipelineConfig::clean(),
+        ..small_config(data.path(), out.path().to_path_buf())
+    };
+    assert_eq!(config.warmup_iterations, 100);
+    assert_eq!(config.clip_grad_norm, 1000.0);
+    train::train(&config).unwrap();
+    let m = metrics(out.path());
+    assert_eq!(m.len(), 60);
+    for r in &m {
+        assert!(r.loss.is_finite() && r.grad_norm.is_finite(), "{r:?}");
+        assert!(r.zero_loss > 0.0, "{r:?}");
+    }
+    // A fresh network predicts zeros: it starts at the all-zeros loss and falls below it.
+    assert!(
+        (m[0].loss - m[0].zero_loss).abs() <= 1e-3 * m[0].zero_loss,
+        "{:?}",
+        m[0]
+    );
+    let tail = |f: fn(&Metrics) -> f64| m[50..].iter().map(f).sum::<f64>() / 10.0;
+    let (loss, zeros) = (tail(|r| r.loss), tail(|r| r.zero_loss));
+    assert!(loss < 0.8 * zeros, "loss {loss} vs all-zeros {zeros}");
+    // The warm-up ramps the rate linearly, and the checkpoint records both settings.
+    assert!((m[0].lr - 1e-6).abs() < 1e-12 && (m[49].lr - 5e-5).abs() < 1e-12);
+    let ck = train::load_checkpoint(&dihgen_model::config::checkpoint_path(out.path())).unwrap();
+    assert_eq!(ck.state.config.warmup_iterations, 100);
+    assert_eq!(ck.state.config.clip_grad_norm, 1000.0);
+}
+
+#[test]
+fn lr_find_tries_each_rate_from_the_same_start_and_chooses_on_the_val_fold() {
+    let plain = dihgen_testkit::render_dataset(6, 25);
+    let data = with_folds(plain.path(), &[Train, Train, Val, Train, Test, Val]);
+    let out = tempfile::tempdir().unwrap();
+    let config = TrainConfig {
+        val_batches: 1,
+        warmup_iterations: 2,
+        ..small_config(data.path(), out.path().into())
+    };
+    let mut seen = Vec::new();
+    let r = train::lr_find(&config, &[1e-6, 1e-4], 4, |t| {
+        seen.push(t.clone());
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(r.trials, seen);
+    assert_eq!(r.iterations, 4);
+    assert_eq!(
+        r.trials.iter().map(|t| t.lr).collect::<Vec<_>>(),
+        [1e-6, 1e-4]
+    );
+    // The same first batches for both: the same all-zeros loss.
+    assert_eq!(r.trials[0].zero_loss, r.trials[1].zero_loss);
+    let val: Vec<f64> = r.trials.iter().map(|t| t.val_loss.unwrap()).collect();
+    assert!(
+        val.iter().all(|v| v.is_finite()) && val[0] != val[1],
+        "{val:?}"
+    );
+    let best = if val[0] <= val[1] { 1e-6 } else { 1e-4 };
+    assert_eq!(r.suggested, best);
+    let written: train::LrFind =
+        serde_json::from_slice(&std::fs::read(out.path().join("lr-find.json")).unwrap()).unwrap();
+    assert_eq!(written.suggested, r.suggested);
+    for (w, t) in written.trials.iter().zip(&r.trials) {
+        assert_eq!((w.lr, w.diverged_at), (t.lr, t.diverged_at));
+        assert!((w.val_loss.unwrap() - t.val_loss.unwrap()).abs() < 1e-9 * t.val_loss.unwrap());
+    }
+
+    // The validation samples decide, never the test fold: without val samples, an error.
+    let no_val = with_folds(plain.path(), &[Train, Test]);
+    let config = TrainConfig {
+        val_batches: 1,
+        ..small_config(no_val.path(), tempfile::tempdir().unwrap().path().into())
+    };
+    let err = format!(
+        "{:#}",
+        train::lr_find(&config, &[1e-5], 1, |_| Ok(())).unwrap_err()
+    );
+    assert_mentions(&err, &["--lr-find", "validation", "no val samples"]);
+}
+
+#[test]
+fn bench_train_times_the_training_loop_on_the_dataset_or_the_network_alone() {
+    let data = dihgen_testkit::render_dataset(4, 23);
+    let out = tempfile::tempdir().unwrap();
+    let config = small_config(data.path(), out.path().into());
+    let r = train::bench_train(&config, 2, true).unwrap();
+    assert!(r.work.starts_with("training loop on"), "{}", r.work);
+    assert!(r.seconds_per_iteration > 0.0 && r.loader_samples_per_s.unwrap() > 0.0);
+    let r = train::bench_train(&config, 1, false).unwrap();
+    assert_eq!(r.work, "network alone on random inputs");
+    assert!(r.seconds_per_iteration > 0.0 && r.loader_samples_per_s.is_none());
+}
+
+#[test]
 fn checkpoints_round_trip_and_resume_continues_exactly() {
     let data = dihgen_testkit::render_dataset(6, 22);
     let straight = tempfile::tempdir().unwrap();
@@ -415,9 +518,16 @@ fn training_over_real_backgrounds_composites_and_lowers_the_loss() {
         recycled.recycle(b);
     }
 
-    let summary = train::train(&config).unwrap();
+    // A fresh network predicts zeros; in 40 iterations it falls below the all-zeros loss.
+    let summary = train::train(&TrainConfig {
+        lr: 1e-4,
+        warmup_iterations: 10,
+        ..config
+    })
+    .unwrap();
     eprintln!("losses: {:?}", summary.losses);
-    let first: f64 = summary.losses[..5].iter().sum::<f64>() / 5.0;
-    let last: f64 = summary.losses[35..].iter().sum::<f64>() / 5.0;
-    assert!(last < 0.7 * first, "loss {first} → {last}");
+    let m = metrics(out.path());
+    let tail = |f: fn(&Metrics) -> f64| m[35..].iter().map(f).sum::<f64>() / 5.0;
+    let (last, zeros) = (tail(|r| r.loss), tail(|r| r.zero_loss));
+    assert!(last < 0.95 * zeros, "loss {last} vs all-zeros {zeros}");
 }
