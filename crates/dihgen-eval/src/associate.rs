@@ -25,7 +25,12 @@
 //!    connection extends the person that holds one of its ends (if that person's slot for the other
 //!    end is free), merges two people that hold its ends when their parts are disjoint, or starts a
 //!    new person. A part candidate belongs to at most one person and each person has at most one
-//!    candidate per part. People with fewer than `min_parts` parts are dropped.
+//!    candidate per part.
+//! 5. **Shared necks.** A fragment left without a neck (two necks within about a map pixel give
+//!    one peak, which each limb's matching uses once) is connected to the neck candidate with
+//!    its best valid connection and joins that neck's person, or a second person sharing that
+//!    neck when the two have parts in common (`Associator::share_necks`). People with fewer
+//!    than `min_parts` parts are then dropped.
 //!
 //! Bilinear upsampling puts every maximum on the input pixels nearest a map pixel centre, so
 //! positions are quantised to the network stride. With `refine` (default), each candidate found
@@ -421,38 +426,41 @@ impl Associator {
         // owner[part][candidate] = person index.
         let mut owner: Vec<Vec<Option<usize>>> =
             peaks.iter().map(|p| vec![None; p.len()]).collect();
+        // The connection score of limb `l` from candidate `a` to `b`, when it is one.
+        let connection = |l: usize, a: &Peak, b: &Peak| -> Option<f32> {
+            let fx = &maps.pafs[2 * l * mw * mh..(2 * l + 1) * mw * mh];
+            let fy = &maps.pafs[(2 * l + 1) * mw * mh..(2 * l + 2) * mw * mh];
+            let (dx, dy) = (b.x - a.x, b.y - a.y);
+            let len = (dx * dx + dy * dy).sqrt();
+            if len < 1e-3 {
+                return None;
+            }
+            let (ux, uy) = (dx / len, dy / len);
+            let mut sum = 0.0;
+            let mut support = 0usize;
+            for k in 0..n {
+                let t = k as f32 / (n - 1) as f32;
+                let (x, y) = (a.x + dx * t, a.y + dy * t);
+                let p =
+                    sample(fx, mw, mh, sx, sy, x, y) * ux + sample(fy, mw, mh, sx, sy, x, y) * uy;
+                sum += p;
+                if p > cfg.paf_sample_threshold {
+                    support += 1;
+                }
+            }
+            let score = sum / n as f32 + (cfg.length_penalty * ih as f32 / len - 1.0).min(0.0);
+            (support as f32 >= need && score > 0.0).then_some(score)
+        };
         let mut cands: Vec<(f32, usize, usize)> = Vec::new();
         for (l, &(pa, pb)) in LIMBS.iter().enumerate() {
             let (ca, cb) = (&peaks[pa], &peaks[pb]);
             if ca.is_empty() || cb.is_empty() {
                 continue;
             }
-            let fx = &maps.pafs[2 * l * mw * mh..(2 * l + 1) * mw * mh];
-            let fy = &maps.pafs[(2 * l + 1) * mw * mh..(2 * l + 2) * mw * mh];
             cands.clear();
             for (i, a) in ca.iter().enumerate() {
                 for (j, b) in cb.iter().enumerate() {
-                    let (dx, dy) = (b.x - a.x, b.y - a.y);
-                    let len = (dx * dx + dy * dy).sqrt();
-                    if len < 1e-3 {
-                        continue;
-                    }
-                    let (ux, uy) = (dx / len, dy / len);
-                    let mut sum = 0.0;
-                    let mut support = 0usize;
-                    for k in 0..n {
-                        let t = k as f32 / (n - 1) as f32;
-                        let (x, y) = (a.x + dx * t, a.y + dy * t);
-                        let p = sample(fx, mw, mh, sx, sy, x, y) * ux
-                            + sample(fy, mw, mh, sx, sy, x, y) * uy;
-                        sum += p;
-                        if p > cfg.paf_sample_threshold {
-                            support += 1;
-                        }
-                    }
-                    let score =
-                        sum / n as f32 + (cfg.length_penalty * ih as f32 / len - 1.0).min(0.0);
-                    if support as f32 >= need && score > 0.0 {
+                    if let Some(score) = connection(l, a, b) {
                         cands.push((score, i, j));
                     }
                 }
@@ -508,6 +516,7 @@ impl Associator {
                 }
             }
         }
+        self.share_necks(&mut people, peaks, connection);
         let mut out: Vec<PredictedPerson> = people
             .into_iter()
             .filter(|(parts, _)| parts.iter().flatten().count() >= cfg.min_parts.max(1))
@@ -524,6 +533,87 @@ impl Associator {
             .collect();
         out.sort_by(|a, b| b.score.total_cmp(&a.score));
         out
+    }
+
+    /// Step 5 of the module doc: neck-less fragments joined through a neck candidate that the
+    /// per-limb matching gave away. Two necks closer than about a map pixel give one peak, which
+    /// each limb's matching gives to one person; the other's head, arms and legs, which the tree
+    /// joins only through the neck, are left as neck-less fragments (and `min_parts` drops the
+    /// small ones). Each fragment with a part that hangs from the neck (head, shoulders, hips)
+    /// takes the neck candidate with the best valid connection to it, strongest first, and joins
+    /// the person holding that neck when they have no part in common, else the second person
+    /// sharing that neck (started by the first such fragment). Fragments without a valid
+    /// connection stay as they are.
+    fn share_necks(
+        &self,
+        people: &mut [([Option<usize>; 17], f32)],
+        peaks: &[Vec<Peak>],
+        connection: impl Fn(usize, &Peak, &Peak) -> Option<f32>,
+    ) {
+        const NECK: usize = 0;
+        if peaks[NECK].is_empty() {
+            return;
+        }
+        // (score, fragment, neck candidate): each neck-less fragment's best root connection.
+        let mut joins: Vec<(f32, usize, usize)> = Vec::new();
+        for (f, (parts, _)) in people.iter().enumerate() {
+            if parts[NECK].is_some() || parts.iter().all(Option::is_none) {
+                continue;
+            }
+            let mut best: Option<(f32, usize)> = None;
+            for (l, &(a, b)) in LIMBS.iter().enumerate() {
+                let Some(c) = parts[b].filter(|_| a == NECK) else {
+                    continue;
+                };
+                for (k, neck) in peaks[NECK].iter().enumerate() {
+                    if let Some(s) = connection(l, neck, &peaks[b][c]) {
+                        if best.is_none_or(|(bs, _)| s > bs) {
+                            best = Some((s, k));
+                        }
+                    }
+                }
+            }
+            if let Some((s, k)) = best {
+                joins.push((s, f, k));
+            }
+        }
+        joins.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+        // The person holding each neck candidate, and the one formed to share it.
+        let mut holder: Vec<Option<usize>> = vec![None; peaks[NECK].len()];
+        for (i, (parts, _)) in people.iter().enumerate() {
+            if let Some(k) = parts[NECK] {
+                holder[k] = Some(i);
+            }
+        }
+        let mut sharer: Vec<Option<usize>> = vec![None; peaks[NECK].len()];
+        let disjoint = |people: &[([Option<usize>; 17], f32)], t: usize, f: usize| {
+            (1..17).all(|p| people[t].0[p].is_none() || people[f].0[p].is_none())
+        };
+        for (score, f, k) in joins {
+            // The neck's own person first (its connection may just have lost the matching),
+            // then the person sharing the neck, else the fragment starts that person.
+            let target = [holder[k], sharer[k]]
+                .into_iter()
+                .flatten()
+                .find(|&t| disjoint(people, t, f));
+            match target {
+                Some(t) => {
+                    let (parts, s) = std::mem::replace(&mut people[f], ([None; 17], 0.0));
+                    for (p, slot) in parts.iter().enumerate().skip(1) {
+                        if slot.is_some() {
+                            people[t].0[p] = *slot;
+                        }
+                    }
+                    people[t].1 += s + score;
+                }
+                None if sharer[k].is_none() => {
+                    people[f].0[NECK] = Some(k);
+                    people[f].1 += score + peaks[NECK][k].score;
+                    sharer[k] = Some(f);
+                }
+                None => {}
+            }
+        }
     }
 }
 

@@ -174,6 +174,40 @@ fn two_people_with_crossing_arms() {
 }
 
 #[test]
+fn two_people_whose_necks_share_one_peak_are_both_found() {
+    // B's neck is 3 px from A's, so the two give one neck peak; B leans 70° to the side, so
+    // nothing else of the two overlaps. Without joining fragments through the shared neck, one
+    // person came out whole and the other's arms and legs were dropped.
+    let a = person(200.0, 40.0, 280.0);
+    let (nx, ny) = (a[0][0] + 3.0, a[0][1] + 1.0);
+    let (sin, cos) = 70f32.to_radians().sin_cos();
+    let upright = person(0.0, 0.0, 240.0);
+    let b = upright.map(|[x, y]| {
+        let (dx, dy) = (x - upright[0][0], y - upright[0][1]);
+        [nx + dx * cos - dy * sin, ny + dx * sin + dy * cos]
+    });
+    let found = run(&[a, b], 448, 368, 8);
+    assert_eq!(found.len(), 2, "people found: {found:#?}");
+    // Both are whole, and every part of either truth is found. (Which limb at the shared neck
+    // goes to whom, nothing in the maps says: the per-limb matching picks.)
+    for p in &found {
+        assert_eq!(p.keypoints.iter().flatten().count(), 17, "{p:#?}");
+    }
+    for (t, gt) in [a, b].iter().enumerate() {
+        for (k, q) in gt.iter().enumerate() {
+            let d = found
+                .iter()
+                .filter_map(|p| p.keypoints[k])
+                .map(|kp| (kp.x - q[0]).hypot(kp.y - q[1]))
+                .fold(f32::INFINITY, f32::min);
+            assert!(d <= 4.0, "person {t}: {} {d} px off", KEYPOINTS[k]);
+        }
+    }
+    // The two share the one neck candidate.
+    assert_eq!(found[0].keypoints[0], found[1].keypoints[0]);
+}
+
+#[test]
 fn four_people_side_by_side() {
     let truth = four_apart();
     assert_recovers(&truth, &run(&truth, 444, 368, 8), 2.5);
