@@ -272,14 +272,21 @@ fn tick_step(span: f64) -> f64 {
 
 /// A training-loss plot: the iteration (x, linear, round ticks) against the loss (y, log scale,
 /// a grid line and label per decade); the per-iteration loss (light), its smoothed curve
-/// ([`smooth`] with [`LOSS_SMOOTHING`]) and the validation loss (dots and line). Points with a
-/// loss that is not a positive number are left out (a gap), so one NaN does not hide the rest
-/// and the first spike does not flatten the curve.
-pub fn loss_curve(title: &str, train: &[(f64, f64)], validation: &[(f64, f64)]) -> String {
+/// ([`smooth`] with [`LOSS_SMOOTHING`]), the validation loss (dots and line) and, dashed, the
+/// smoothed loss of predicting zeros on the same batches (a run near it has learnt nothing).
+/// Points with a loss that is not a positive number are left out (a gap), so one NaN does not
+/// hide the rest and the first spike does not flatten the curve.
+pub fn loss_curve(
+    title: &str,
+    train: &[(f64, f64)],
+    validation: &[(f64, f64)],
+    zeros: &[(f64, f64)],
+) -> String {
     let usable = |&&(i, l): &&(f64, f64)| i.is_finite() && l.is_finite() && l > 0.0;
     let all: Vec<(f64, f64)> = train
         .iter()
         .chain(validation)
+        .chain(zeros)
         .filter(usable)
         .copied()
         .collect();
@@ -352,7 +359,11 @@ pub fn loss_curve(title: &str, train: &[(f64, f64)], validation: &[(f64, f64)]) 
         f.x0 + f.w / 2.0,
         f.y(0.0) + 36.0
     );
-    let polyline = |out: &mut String, points: &[(f64, f64)], colour: &str, width: f64| {
+    let polyline = |out: &mut String,
+                    points: &[(f64, f64)],
+                    colour: &str,
+                    width: f64,
+                    dash: &str| {
         for run in points.split(|p| !usable(&p)) {
             if run.len() >= 2 {
                 let pts: Vec<String> = run
@@ -361,16 +372,24 @@ pub fn loss_curve(title: &str, train: &[(f64, f64)], validation: &[(f64, f64)]) 
                     .collect();
                 let _ = writeln!(
                     out,
-                    r#"<polyline fill="none" stroke="{colour}" stroke-width="{width}" points="{}"/>"#,
+                    r#"<polyline fill="none" stroke="{colour}" stroke-width="{width}"{dash} points="{}"/>"#,
                     pts.join(" ")
                 );
             }
         }
     };
     const LIGHT: &str = "#aec7e8";
-    polyline(&mut out, train, LIGHT, 1.0);
-    polyline(&mut out, &smoothed(train), BLUE, 2.0);
-    polyline(&mut out, validation, ORANGE, 2.0);
+    const GREY: &str = "#7f7f7f";
+    polyline(
+        &mut out,
+        &smoothed(zeros),
+        GREY,
+        1.5,
+        r#" stroke-dasharray="6 4""#,
+    );
+    polyline(&mut out, train, LIGHT, 1.0, "");
+    polyline(&mut out, &smoothed(train), BLUE, 2.0, "");
+    polyline(&mut out, validation, ORANGE, 2.0, "");
     for &(i, l) in validation.iter().filter(usable) {
         let _ = writeln!(
             out,
@@ -379,10 +398,11 @@ pub fn loss_curve(title: &str, train: &[(f64, f64)], validation: &[(f64, f64)]) 
             py(l)
         );
     }
-    close(
-        &mut out,
-        &[("loss", LIGHT), ("smoothed", BLUE), ("validation", ORANGE)],
-    );
+    let mut legend = vec![("loss", LIGHT), ("smoothed", BLUE), ("validation", ORANGE)];
+    if !zeros.is_empty() {
+        legend.push(("all-zeros loss", GREY));
+    }
+    close(&mut out, &legend);
     out
 }
 
@@ -406,7 +426,8 @@ mod tests {
         let val: Vec<(f64, f64)> = (1..=5)
             .map(|k| (10.0 * k as f64, 150.0 / k as f64))
             .collect();
-        let svg = loss_curve("RPM-2S", &train, &val);
+        let zeros: Vec<(f64, f64)> = (1..=50).map(|i| (i as f64, 150.0)).collect();
+        let svg = loss_curve("RPM-2S", &train, &val, &zeros);
         assert!(svg.contains(">iteration</text>") && svg.contains(">loss (log scale)</text>"));
         // One label per decade from 1 to 10,000, x ticks every 10 iterations.
         for d in ["1", "10", "100", "1000", "10000"] {
@@ -418,8 +439,12 @@ mod tests {
                 "tick {t}"
             );
         }
-        // The NaN breaks the raw curve in two; the smoothed curve too; the validation line is one.
-        assert_eq!(svg.matches("<polyline").count(), 2 + 2 + 1);
+        // The NaN breaks the raw curve in two; the smoothed curve too; the validation line and
+        // the dashed all-zeros line are one each.
+        assert_eq!(svg.matches("<polyline").count(), 2 + 2 + 1 + 1);
+        assert_eq!(svg.matches("stroke-dasharray").count(), 1);
+        assert!(svg.contains(">all-zeros loss</text>"));
+        assert!(!loss_curve("", &train, &val, &[]).contains("all-zeros"));
         assert_eq!(svg.matches("<circle").count(), 5);
         assert!(svg.contains(">smoothed</text>") && svg.contains(">validation</text>"));
         // The smoothed curve starts at the first value and follows the fall.

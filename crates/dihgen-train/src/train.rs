@@ -900,8 +900,9 @@ pub fn load_net(path: &Path, device: Device) -> Result<(nn::VarStore, Net, Check
     Ok((vs, net, ck.state))
 }
 
-/// Draws the loss curves of a run into its output folder: `loss.svg` (axes, labels, legend:
-/// `dihgen_eval::plot::loss_curve`) and `loss.png`, the same curves without text: the loss
+/// Draws the loss curves of a run into its output folder: `loss.svg` (axes, labels, legend and
+/// the all-zeros loss dashed: `dihgen_eval::plot::loss_curve`) and `loss.png`, the same curves
+/// without text: the loss
 /// against the iteration on a log scale with a grid line per decade, the per-iteration loss
 /// (light), its smoothed curve (dark, 2 px) and the validation loss (orange dots).
 pub(crate) fn plot_losses(out: &Path, metrics: &[Metrics]) -> Result<()> {
@@ -914,10 +915,15 @@ pub(crate) fn plot_losses(out: &Path, metrics: &[Metrics]) -> Result<()> {
         .iter()
         .filter_map(|m| m.val_loss.map(|v| (m.iteration as f64, v)))
         .collect();
+    let zeros: Vec<(f64, f64)> = metrics
+        .iter()
+        .filter(|m| m.zero_loss > 0.0)
+        .map(|m| (m.iteration as f64, m.zero_loss))
+        .collect();
     let svg_path = out.join("loss.svg");
     dihgen_format::atomic::write_atomic(
         &svg_path,
-        loss_curve("training loss", &train, &val).as_bytes(),
+        loss_curve("training loss", &train, &val, &zeros).as_bytes(),
     )?;
 
     let (w, h, margin) = (640u32, 320u32, 20u32);
