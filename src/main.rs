@@ -8,8 +8,8 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 use cli::{
-    backgrounds, bench, character, eval, export, infer, inpaint, mocap, preview, render, train,
-    validate, view,
+    backgrounds, bench, character, eval, export, infer, inpaint, mocap, plot, preview, render,
+    train, validate, view,
 };
 
 #[derive(Parser)]
@@ -52,6 +52,11 @@ enum Command {
     /// Estimate poses in depth images with a trained model: part maps, then part association
     /// (a build with `--features train`).
     Infer(infer::InferArgs),
+    /// Plots of training runs.
+    Plot {
+        #[command(subcommand)]
+        command: plot::PlotCommand,
+    },
     /// Pose network models (a build with `--features train`).
     Model {
         #[command(subcommand)]
@@ -89,6 +94,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Preview(a) => preview::run(a),
         Command::Train(a) => train::run(a),
         Command::Infer(a) => infer::run(a),
+        Command::Plot { command } => plot::run(command),
         Command::Model { command } => train::model(command),
         Command::Eval(a) => eval::run(a),
         Command::Inpaint(a) => inpaint::run(a),

@@ -38,6 +38,7 @@ pub mod export;
 pub mod infer;
 pub mod inpaint;
 pub mod mocap;
+pub mod plot;
 pub mod preview;
 pub mod render;
 pub mod train;

@@ -10,6 +10,7 @@ mod eval;
 mod inpaint;
 mod mocap;
 mod mutation;
+mod plot;
 mod render;
 mod scenes;
 mod validate;

@@ -270,8 +270,141 @@ fn tick_step(span: f64) -> f64 {
         .unwrap_or(10.0 * p)
 }
 
-/// A training-loss plot: the iteration (x, linear, round ticks) against the loss (y, log scale,
-/// a grid line and label per decade); the per-iteration loss (light), its smoothed curve
+/// A point a log-scale loss plot can show: finite, with a positive loss.
+fn usable(&(i, l): &(f64, f64)) -> bool {
+    i.is_finite() && l.is_finite() && l > 0.0
+}
+
+/// The axes of a loss plot: the iteration (x, linear, round ticks) against the loss (y, log
+/// scale, a grid line and label per decade, and at 2 and 5 times it when the plot spans one
+/// decade), spanning the usable points.
+struct LogAxes {
+    f: Frame,
+    x_lo: f64,
+    x_hi: f64,
+    d_lo: f64,
+    d_hi: f64,
+}
+
+impl LogAxes {
+    fn spanning<'a>(points: impl Iterator<Item = &'a (f64, f64)>) -> Self {
+        let all: Vec<(f64, f64)> = points.filter(|p| usable(p)).copied().collect();
+        let (mut x_lo, mut x_hi, mut d_lo, mut d_hi) = (0.0, 1.0, 0.0, 1.0);
+        if !all.is_empty() {
+            let fold = |g: fn(&(f64, f64)) -> f64| {
+                all.iter()
+                    .map(g)
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                        (a.min(v), b.max(v))
+                    })
+            };
+            (x_lo, x_hi) = fold(|p| p.0);
+            // Values within 5 % beyond a decade line do not open another decade (they touch
+            // the frame instead): a run starting at exactly 1.001 still plots on 0.1–1.
+            let (lo, hi) = fold(|p| p.1.log10());
+            (d_lo, d_hi) = ((lo + 0.02).floor(), (hi - 0.02).ceil());
+        }
+        if x_hi <= x_lo {
+            x_hi = x_lo + 1.0;
+        }
+        if d_hi <= d_lo {
+            d_hi = d_lo + 1.0;
+        }
+        Self {
+            f: Frame::new(),
+            x_lo,
+            x_hi,
+            d_lo,
+            d_hi,
+        }
+    }
+
+    fn px(&self, i: f64) -> f64 {
+        self.f.x((i - self.x_lo) / (self.x_hi - self.x_lo))
+    }
+
+    fn py(&self, l: f64) -> f64 {
+        self.f.y((l.log10() - self.d_lo) / (self.d_hi - self.d_lo))
+    }
+
+    /// The document head, grid, tick labels, frame and axis labels.
+    fn draw(&self, out: &mut String, title: &str, y_label: &str) {
+        let f = &self.f;
+        head(out, title);
+        let mut ticks: Vec<f64> = Vec::new();
+        for d in (self.d_lo as i32)..=(self.d_hi as i32) {
+            ticks.push(10f64.powi(d));
+            if self.d_hi - self.d_lo <= 1.0 && (d as f64) < self.d_hi {
+                ticks.extend([2.0, 5.0].map(|m| m * 10f64.powi(d)));
+            }
+        }
+        for v in ticks {
+            let y = self.py(v);
+            let _ = writeln!(
+                out,
+                r##"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#dddddd"/>"##,
+                f.x(0.0),
+                f.x(1.0)
+            );
+            let _ = writeln!(
+                out,
+                r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{v}</text>"#,
+                f.x0 - 6.0,
+                y + 4.0
+            );
+        }
+        let step = tick_step(self.x_hi - self.x_lo);
+        let mut t = (self.x_lo / step).ceil() * step;
+        while t <= self.x_hi + 1e-9 * step {
+            let x = self.px(t);
+            let _ = writeln!(
+                out,
+                r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#dddddd"/>"##,
+                f.y(0.0),
+                f.y(1.0)
+            );
+            let _ = writeln!(
+                out,
+                r#"<text x="{x:.1}" y="{:.1}" text-anchor="middle">{t}</text>"#,
+                f.y(0.0) + 18.0
+            );
+            t += step;
+        }
+        border(out, f, y_label);
+        let _ = writeln!(
+            out,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">iteration</text>"#,
+            f.x0 + f.w / 2.0,
+            f.y(0.0) + 36.0
+        );
+    }
+
+    /// One polyline per unbroken run of usable points (`dash`: extra attributes).
+    fn polyline(
+        &self,
+        out: &mut String,
+        points: &[(f64, f64)],
+        colour: &str,
+        width: f64,
+        dash: &str,
+    ) {
+        for run in points.split(|p| !usable(p)) {
+            if run.len() >= 2 {
+                let pts: Vec<String> = run
+                    .iter()
+                    .map(|&(i, l)| format!("{:.2},{:.2}", self.px(i), self.py(l)))
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    r#"<polyline fill="none" stroke="{colour}" stroke-width="{width}"{dash} points="{}"/>"#,
+                    pts.join(" ")
+                );
+            }
+        }
+    }
+}
+
+/// A training-loss plot on [`LogAxes`]: the per-iteration loss (light), its smoothed curve
 /// ([`smooth`] with [`LOSS_SMOOTHING`]), the validation loss (dots and line) and, dashed, the
 /// smoothed loss of predicting zeros on the same batches (a run near it has learnt nothing).
 /// Points with a loss that is not a positive number are left out (a gap), so one NaN does not
@@ -282,120 +415,27 @@ pub fn loss_curve(
     validation: &[(f64, f64)],
     zeros: &[(f64, f64)],
 ) -> String {
-    let usable = |&&(i, l): &&(f64, f64)| i.is_finite() && l.is_finite() && l > 0.0;
-    let all: Vec<(f64, f64)> = train
-        .iter()
-        .chain(validation)
-        .chain(zeros)
-        .filter(usable)
-        .copied()
-        .collect();
-    let (mut x_lo, mut x_hi) = all
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.0), b.max(p.0))
-        });
-    let (lo, hi) = all
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.1.log10()), b.max(p.1.log10()))
-        });
-    if all.is_empty() {
-        (x_lo, x_hi) = (0.0, 1.0);
-    }
-    if x_hi <= x_lo {
-        x_hi = x_lo + 1.0;
-    }
-    let (d_lo, mut d_hi) = if all.is_empty() {
-        (0.0, 1.0)
-    } else {
-        (lo.floor(), hi.ceil())
-    };
-    if d_hi <= d_lo {
-        d_hi = d_lo + 1.0;
-    }
-    let f = Frame::new();
-    let px = |i: f64| f.x((i - x_lo) / (x_hi - x_lo));
-    let py = |l: f64| f.y((l.log10() - d_lo) / (d_hi - d_lo));
+    let axes = LogAxes::spanning(train.iter().chain(validation).chain(zeros));
     let mut out = String::new();
-    head(&mut out, title);
-    for d in (d_lo as i32)..=(d_hi as i32) {
-        let y = f.y((d as f64 - d_lo) / (d_hi - d_lo));
-        let _ = writeln!(
-            out,
-            r##"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#dddddd"/>"##,
-            f.x(0.0),
-            f.x(1.0)
-        );
-        let _ = writeln!(
-            out,
-            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"#,
-            f.x0 - 6.0,
-            y + 4.0,
-            10f64.powi(d)
-        );
-    }
-    let step = tick_step(x_hi - x_lo);
-    let mut t = (x_lo / step).ceil() * step;
-    while t <= x_hi + 1e-9 * step {
-        let x = px(t);
-        let _ = writeln!(
-            out,
-            r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#dddddd"/>"##,
-            f.y(0.0),
-            f.y(1.0)
-        );
-        let _ = writeln!(
-            out,
-            r#"<text x="{x:.1}" y="{:.1}" text-anchor="middle">{t}</text>"#,
-            f.y(0.0) + 18.0
-        );
-        t += step;
-    }
-    border(&mut out, &f, "loss (log scale)");
-    let _ = writeln!(
-        out,
-        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">iteration</text>"#,
-        f.x0 + f.w / 2.0,
-        f.y(0.0) + 36.0
-    );
-    let polyline = |out: &mut String,
-                    points: &[(f64, f64)],
-                    colour: &str,
-                    width: f64,
-                    dash: &str| {
-        for run in points.split(|p| !usable(&p)) {
-            if run.len() >= 2 {
-                let pts: Vec<String> = run
-                    .iter()
-                    .map(|&(i, l)| format!("{:.2},{:.2}", px(i), py(l)))
-                    .collect();
-                let _ = writeln!(
-                    out,
-                    r#"<polyline fill="none" stroke="{colour}" stroke-width="{width}"{dash} points="{}"/>"#,
-                    pts.join(" ")
-                );
-            }
-        }
-    };
+    axes.draw(&mut out, title, "loss (log scale)");
     const LIGHT: &str = "#aec7e8";
     const GREY: &str = "#7f7f7f";
-    polyline(
+    axes.polyline(
         &mut out,
         &smoothed(zeros),
         GREY,
         1.5,
         r#" stroke-dasharray="6 4""#,
     );
-    polyline(&mut out, train, LIGHT, 1.0, "");
-    polyline(&mut out, &smoothed(train), BLUE, 2.0, "");
-    polyline(&mut out, validation, ORANGE, 2.0, "");
-    for &(i, l) in validation.iter().filter(usable) {
+    axes.polyline(&mut out, train, LIGHT, 1.0, "");
+    axes.polyline(&mut out, &smoothed(train), BLUE, 2.0, "");
+    axes.polyline(&mut out, validation, ORANGE, 2.0, "");
+    for &(i, l) in validation.iter().filter(|p| usable(p)) {
         let _ = writeln!(
             out,
             r#"<circle cx="{:.2}" cy="{:.2}" r="3" fill="{ORANGE}"/>"#,
-            px(i),
-            py(l)
+            axes.px(i),
+            axes.py(l)
         );
     }
     let mut legend = vec![("loss", LIGHT), ("smoothed", BLUE), ("validation", ORANGE)];
@@ -403,6 +443,57 @@ pub fn loss_curve(
         legend.push(("all-zeros loss", GREY));
     }
     close(&mut out, &legend);
+    out
+}
+
+/// Colours of the runs of [`loss_comparison`], in order (then repeated).
+const RUN_COLOURS: [&str; 8] = [
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+];
+
+/// Several runs' smoothed loss curves on one plot of [`LogAxes`] (`dihgen plot losses`), each in
+/// its own colour and named in a legend inside the plot's bottom left corner.
+pub fn loss_comparison(title: &str, y_label: &str, runs: &[(String, Vec<(f64, f64)>)]) -> String {
+    let smooth_runs: Vec<Vec<(f64, f64)>> = runs.iter().map(|r| smoothed(&r.1)).collect();
+    let axes = LogAxes::spanning(smooth_runs.iter().flatten());
+    let mut out = String::new();
+    axes.draw(&mut out, title, y_label);
+    for (k, points) in smooth_runs.iter().enumerate() {
+        axes.polyline(
+            &mut out,
+            points,
+            RUN_COLOURS[k % RUN_COLOURS.len()],
+            2.0,
+            "",
+        );
+    }
+    // Loss curves fall: the bottom left corner is where they are not.
+    let (x, n) = (axes.f.x0 + 10.0, runs.len() as f64);
+    let top = axes.f.y0 + axes.f.h - 10.0 - 18.0 * n;
+    let _ = writeln!(
+        out,
+        r##"<rect x="{:.1}" y="{:.1}" width="220" height="{:.1}" fill="white" fill-opacity="0.85" stroke="#dddddd"/>"##,
+        x - 4.0,
+        top - 4.0,
+        18.0 * n + 6.0
+    );
+    for (k, (name, _)) in runs.iter().enumerate() {
+        let y = top + 18.0 * k as f64;
+        let colour = RUN_COLOURS[k % RUN_COLOURS.len()];
+        let _ = writeln!(
+            out,
+            r#"<rect x="{x:.1}" y="{:.1}" width="14" height="4" fill="{colour}"/>"#,
+            y + 5.0
+        );
+        let _ = writeln!(
+            out,
+            r#"<text x="{:.1}" y="{:.1}">{}</text>"#,
+            x + 20.0,
+            y + 11.0,
+            escape(name)
+        );
+    }
+    out.push_str("</svg>\n");
     out
 }
 
@@ -451,6 +542,31 @@ mod tests {
         let s = smooth(&[4.0, 2.0, f64::NAN, 2.0], 0.5);
         assert_eq!(s[0], 4.0);
         assert!(s[1] < 4.0 && s[1] > 2.0 && s[2].is_nan() && s[3] < s[1]);
+    }
+
+    #[test]
+    fn a_loss_comparison_draws_one_named_curve_per_run_with_ticks_inside_a_decade() {
+        let run = |scale: f64| -> Vec<(f64, f64)> {
+            (1..=100)
+                .map(|i| (i as f64, scale * (1.0 - i as f64 / 200.0)))
+                .collect()
+        };
+        let runs = vec![
+            ("lr 1e-5".to_string(), run(0.9)),
+            ("lr <1e-4>".to_string(), run(0.6)),
+        ];
+        let svg = loss_comparison("sweep", "loss ÷ all-zeros loss", &runs);
+        assert!(svg.starts_with("<svg ") && svg.ends_with("</svg>\n"));
+        assert_eq!(svg.matches("<polyline").count(), 2);
+        assert!(svg.contains(">lr 1e-5</text>") && svg.contains(">lr &lt;1e-4&gt;</text>"));
+        assert!(svg.contains(">loss ÷ all-zeros loss</text>") && svg.contains(">iteration</text>"));
+        // 0.3–0.9 lies within one decade: labels at 0.1, 0.2, 0.5 and 1.
+        for v in ["0.1", "0.2", "0.5", "1"] {
+            assert!(
+                svg.contains(&format!("text-anchor=\"end\">{v}</text>")),
+                "tick {v}"
+            );
+        }
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! and inference read this description without it.
 
 pub mod config;
+pub mod metrics;
 
 use serde::{Deserialize, Serialize};
 

@@ -23,6 +23,7 @@ use dihgen_data::maps::{self, HEATMAPS, PAFS};
 use dihgen_data::pipeline::{Mode, Pipeline};
 use dihgen_format::atomic::write_atomic_with;
 use dihgen_model::config::{checkpoint_path, metrics_path, DeviceChoice, TrainConfig};
+pub use dihgen_model::metrics::Metrics;
 use dihgen_types::bounds;
 use dihgen_types::fold::Fold;
 
@@ -438,25 +439,6 @@ pub fn init_from(vs: &nn::VarStore, config: &TrainConfig, file: &Path) -> Result
         );
     }
     restore_model(vs, &ck.model, true, file)
-}
-
-/// One metrics record.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Metrics {
-    pub iteration: u64,
-    pub loss: f64,
-    /// Per stage: (PAF, heatmap) loss.
-    pub stages: Vec<(f64, f64)>,
-    pub lr: f64,
-    pub samples_per_s: f64,
-    pub val_loss: Option<f64>,
-    /// The loss of predicting zeros everywhere on the same batch: a run that stays near it has
-    /// learnt nothing yet.
-    #[serde(default)]
-    pub zero_loss: f64,
-    /// The norm of all gradients before clipping.
-    #[serde(default)]
-    pub grad_norm: f64,
 }
 
 /// What a run did.
