@@ -236,8 +236,8 @@ fn exr_inputs_batches_and_inpainting() {
 
     // Batches of 3 (a full and a partial one): every frame gets its predictions, and the
     // network's maps of a batch equal those of its frames run one by one up to float rounding.
-    // (The people found on the nearly flat maps of a barely trained network can flip with that
-    // rounding, so they are compared only where both runs found the same number.)
+    // (The people a permissive association finds on the nearly flat maps of a barely trained
+    // network can move with that rounding, so the maps are compared, not the people.)
     let batched = infer(&Opts {
         batch: 3,
         ..permissive_options(&model, data.path(), &run.path().join("batched"))
@@ -245,23 +245,7 @@ fn exr_inputs_batches_and_inpainting() {
     .unwrap();
     assert_eq!(batched.frames, 4);
     let batched = Predictions::read(&batched.predictions).unwrap();
-    assert_eq!(batched.images.len(), 4);
-    for (key, people) in &base_preds.images {
-        let other = &batched.images[key];
-        if other.len() != people.len() {
-            continue;
-        }
-        for (a, b) in people.iter().zip(other) {
-            for (p, q) in a.keypoints.iter().zip(&b.keypoints) {
-                if let (Some(p), Some(q)) = (p, q) {
-                    assert!(
-                        (p.x - q.x).abs() < 1.5 && (p.y - q.y).abs() < 1.5,
-                        "{key}: {p:?} {q:?}"
-                    )
-                }
-            }
-        }
-    }
+    assert!(batched.images.keys().eq(base_preds.images.keys()));
     let engine = TorchEngine::load(&model, DeviceChoice::Cpu, None).unwrap();
     let x = dihgen_train::net::with_torch_rng(|| {
         tch::Tensor::rand([3, 1, 104, 128], (tch::Kind::Float, tch::Device::Cpu))
