@@ -422,7 +422,7 @@ impl Associator {
         let n = cfg.paf_samples.max(2);
         let need = cfg.min_sample_fraction * n as f32;
         // people: part slots (candidate index per part), score.
-        let mut people: Vec<([Option<usize>; 17], f32)> = Vec::new();
+        let mut people: Vec<(Slots, f32)> = Vec::new();
         // owner[part][candidate] = person index.
         let mut owner: Vec<Vec<Option<usize>>> =
             peaks.iter().map(|p| vec![None; p.len()]).collect();
@@ -477,18 +477,13 @@ impl Associator {
                 match (owner[pa][i], owner[pb][j]) {
                     (Some(x), Some(y)) if x == y => {}
                     (Some(x), Some(y)) => {
-                        let disjoint =
-                            (0..17).all(|k| people[x].0[k].is_none() || people[y].0[k].is_none());
-                        if disjoint {
-                            let (parts_y, score_y) =
-                                std::mem::replace(&mut people[y], ([None; 17], 0.0));
-                            for (k, slot) in parts_y.iter().enumerate() {
+                        if disjoint(&people[x].0, &people[y].0) {
+                            let moved = absorb(&mut people, x, y, score);
+                            for (k, slot) in moved.iter().enumerate() {
                                 if let Some(c) = slot {
-                                    people[x].0[k] = Some(*c);
                                     owner[k][*c] = Some(x);
                                 }
                             }
-                            people[x].1 += score_y + score;
                         }
                     }
                     (Some(x), None) => {
@@ -546,7 +541,7 @@ impl Associator {
     /// connection stay as they are.
     fn share_necks(
         &self,
-        people: &mut [([Option<usize>; 17], f32)],
+        people: &mut [(Slots, f32)],
         peaks: &[Vec<Peak>],
         connection: impl Fn(usize, &Peak, &Peak) -> Option<f32>,
     ) {
@@ -586,25 +581,16 @@ impl Associator {
             }
         }
         let mut sharer: Vec<Option<usize>> = vec![None; peaks[NECK].len()];
-        let disjoint = |people: &[([Option<usize>; 17], f32)], t: usize, f: usize| {
-            (1..17).all(|p| people[t].0[p].is_none() || people[f].0[p].is_none())
-        };
         for (score, f, k) in joins {
             // The neck's own person first (its connection may just have lost the matching),
             // then the person sharing the neck, else the fragment starts that person.
             let target = [holder[k], sharer[k]]
                 .into_iter()
                 .flatten()
-                .find(|&t| disjoint(people, t, f));
+                .find(|&t| disjoint(&people[t].0, &people[f].0));
             match target {
                 Some(t) => {
-                    let (parts, s) = std::mem::replace(&mut people[f], ([None; 17], 0.0));
-                    for (p, slot) in parts.iter().enumerate().skip(1) {
-                        if slot.is_some() {
-                            people[t].0[p] = *slot;
-                        }
-                    }
-                    people[t].1 += s + score;
+                    absorb(people, t, f, score);
                 }
                 None if sharer[k].is_none() => {
                     people[f].0[NECK] = Some(k);
@@ -615,6 +601,27 @@ impl Associator {
             }
         }
     }
+}
+
+/// A person during assembly: the candidate index of each part.
+type Slots = [Option<usize>; 17];
+
+/// Whether two people hold no part in common.
+fn disjoint(a: &Slots, b: &Slots) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.is_none() || y.is_none())
+}
+
+/// Moves the parts and score of `people[from]` into `people[into]`, adds the connection's
+/// `score`, and leaves `from` empty; returns the moved slots.
+fn absorb(people: &mut [(Slots, f32)], into: usize, from: usize, score: f32) -> Slots {
+    let (parts, s) = std::mem::replace(&mut people[from], ([None; 17], 0.0));
+    for (k, slot) in parts.iter().enumerate() {
+        if slot.is_some() {
+            people[into].0[k] = *slot;
+        }
+    }
+    people[into].1 += s + score;
+    parts
 }
 
 /// People from one frame's maps (see the module doc); `iw × ih` is the input image size.
