@@ -24,7 +24,6 @@ use dihgen_data::pipeline::{Mode, Pipeline};
 use dihgen_format::atomic::write_atomic_with;
 use dihgen_model::config::{checkpoint_path, metrics_path, DeviceChoice, TrainConfig};
 pub use dihgen_model::metrics::Metrics;
-use dihgen_types::bounds;
 use dihgen_types::fold::Fold;
 
 use crate::net::{Arch, Net};
@@ -201,42 +200,41 @@ impl Trainer {
         })
     }
 
-    /// One descent step on `batch` with learning rate `lr`; an error when the loss is not
-    /// finite (the step of iteration `iteration`, from 0).
-    fn step(
-        &mut self,
-        batch: &Batch,
-        config: &TrainConfig,
-        lr: f64,
-        iteration: u64,
-    ) -> Result<Step> {
+    /// One descent step on `batch` with learning rate `lr` (see [`Step::check`]).
+    fn step(&mut self, batch: &Batch, config: &TrainConfig, lr: f64) -> Step {
         let (x, pafs, heat) = to_tensors(batch, config, self.device);
         let outputs = self.net.forward(&x, true);
         let per_stage = stage_losses(&outputs, &pafs, &heat);
         self.sgd.lr = lr;
         let (total, grad_norm) = self.sgd.minimise(&per_stage, config.clip_grad_norm);
         let loss = total.double_value(&[]);
-        ensure!(
-            loss.is_finite() && grad_norm.is_finite(),
-            "training diverged at iteration {}: loss {loss}, gradient norm {grad_norm} (lower lr, \
-             or raise warmup_iterations or lower clip_grad_norm)",
-            iteration + 1
-        );
-        let n = batch.size as f64;
-        let zero_loss = outputs.len() as f64
-            * (pafs.square().sum(Kind::Float).double_value(&[])
-                + heat.square().sum(Kind::Float).double_value(&[]))
-            / n;
+        let targets = pafs.square().sum(Kind::Float) + heat.square().sum(Kind::Float);
+        let zero_loss = outputs.len() as f64 * targets.double_value(&[]) / batch.size as f64;
         let stages = per_stage
             .iter()
             .map(|(a, b)| (a.double_value(&[]), b.double_value(&[])))
             .collect();
-        Ok(Step {
+        Step {
             loss,
             stages,
             zero_loss,
             grad_norm,
-        })
+        }
+    }
+}
+
+impl Step {
+    /// An error naming iteration `iteration` (from 0) when its loss or gradient norm is not
+    /// finite: the run diverged.
+    fn check(&self, iteration: u64) -> Result<()> {
+        let (loss, norm) = (self.loss, self.grad_norm);
+        ensure!(
+            loss.is_finite() && norm.is_finite(),
+            "training diverged at iteration {}: loss {loss}, gradient norm {norm} (lower lr, or \
+             raise warmup_iterations or lower clip_grad_norm)",
+            iteration + 1
+        );
+        Ok(())
     }
 }
 
@@ -553,8 +551,9 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
         let t0 = Instant::now();
         let batch = loader.next_batch()?;
         let lr_used = state.schedule.lr * warmup_factor(config, state.iteration);
-        let step = trainer.step(&batch, config, lr_used, state.iteration)?;
+        let step = trainer.step(&batch, config, lr_used);
         loader.recycle(batch);
+        step.check(state.iteration)?;
         state.iteration += 1;
         state.samples_drawn += config.batch as u64;
         state.schedule.update(config, state.iteration, step.loss);
@@ -582,13 +581,10 @@ pub fn train(config: &TrainConfig) -> Result<TrainSummary> {
             || state.iteration == config.iterations
         {
             save_checkpoint(&ckpt_path, &trainer.vs, &trainer.sgd, &state)?;
-            let text = fs::read_to_string(&log_path)
-                .with_context(|| format!("reading {}", log_path.display()))?;
-            let all: Vec<Metrics> = text
-                .lines()
-                .filter_map(|l| serde_json::from_str::<Metrics>(l).ok())
-                .collect();
-            plot_losses(&config.out, &all)?;
+            plot_losses(
+                &config.out,
+                &dihgen_model::metrics::read_metrics(&log_path)?,
+            )?;
         }
     }
     Ok(TrainSummary {
@@ -682,8 +678,9 @@ pub fn bench_train(
                 t0 = Instant::now();
             }
             let batch = loader.next_batch()?;
-            trainer.step(&batch, config, config.lr * warmup_factor(config, i), i)?;
+            let step = trainer.step(&batch, config, config.lr * warmup_factor(config, i));
             loader.recycle(batch);
+            step.check(i)?;
         }
         let work = format!(
             "training loop on {} ({} loader threads)",
@@ -788,8 +785,13 @@ pub fn lr_find(
         "--lr-find needs at least one iteration per learning rate"
     );
     for &lr in candidates {
-        bounds::LR.check(lr)?;
-        ensure!(lr > 0.0, "lr must be positive, got {lr}");
+        let trial = TrainConfig {
+            lr,
+            ..config.clone()
+        };
+        trial
+            .validate()
+            .with_context(|| format!("--lr-candidates {lr}"))?;
     }
     let device = device(config.device)?;
     let index = Arc::new(Index::open_fold(&config.data, Fold::Train, true)?);
@@ -819,18 +821,14 @@ pub fn lr_find(
         let mut diverged_at = None;
         for i in 0..iterations {
             let batch = loader.next_batch()?;
-            let step = trainer.step(&batch, &trial_config, lr * warmup_factor(config, i), i);
+            let step = trainer.step(&batch, &trial_config, lr * warmup_factor(config, i));
             loader.recycle(batch);
-            match step {
-                Ok(s) => {
-                    losses.push(s.loss);
-                    zero = s.zero_loss;
-                }
-                Err(_) => {
-                    diverged_at = Some(i + 1);
-                    break;
-                }
+            if step.check(i).is_err() {
+                diverged_at = Some(i + 1);
+                break;
             }
+            losses.push(step.loss);
+            zero = step.zero_loss;
         }
         let tail = (losses.len() / 10).max(1).min(losses.len());
         let train_loss = (!losses.is_empty())
@@ -883,10 +881,10 @@ pub fn load_net(path: &Path, device: Device) -> Result<(nn::VarStore, Net, Check
 }
 
 /// Draws the loss curves of a run into its output folder: `loss.svg` (axes, labels, legend and
-/// the all-zeros loss dashed: `dihgen_eval::plot::loss_curve`) and `loss.png`, the same curves
-/// without text: the loss
-/// against the iteration on a log scale with a grid line per decade, the per-iteration loss
-/// (light), its smoothed curve (dark, 2 px) and the validation loss (orange dots).
+/// the all-zeros loss dashed: `dihgen_eval::plot::loss_curve`) and `loss.png`, the curves of
+/// the loss without text: the loss against the iteration on a log scale with a grid line per
+/// decade, the per-iteration loss (light), its smoothed curve (dark, 2 px) and the validation
+/// loss (orange dots).
 pub(crate) fn plot_losses(out: &Path, metrics: &[Metrics]) -> Result<()> {
     use dihgen_eval::plot::{loss_curve, smoothed};
     let train: Vec<(f64, f64)> = metrics

@@ -183,6 +183,15 @@ fn lr_find_tries_each_rate_from_the_same_start_and_chooses_on_the_val_fold() {
         assert!((w.val_loss.unwrap() - t.val_loss.unwrap()).abs() < 1e-9 * t.val_loss.unwrap());
     }
 
+    // Absurd candidates are refused with the flag, the key and the value.
+    for bad in [f64::NAN, 0.0, 2.0] {
+        let err = format!(
+            "{:#}",
+            train::lr_find(&config, &[1e-5, bad], 1, |_| Ok(())).unwrap_err()
+        );
+        assert_mentions(&err, &["--lr-candidates", "lr"]);
+    }
+
     // The validation samples decide, never the test fold: without val samples, an error.
     let no_val = with_folds(plain.path(), &[Train, Test]);
     let config = TrainConfig {
