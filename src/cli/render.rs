@@ -66,6 +66,9 @@ pub struct Settings {
     /// Also write float32 depth as OpenEXR.
     #[arg(long)]
     depth_exr: bool,
+    /// Leave out the body-part maps (`<key>.parts.png`); visibility is still decided by part.
+    #[arg(long)]
+    no_parts: bool,
     /// Images per GPU submission.
     #[arg(long)]
     batch: Option<usize>,
@@ -160,6 +163,9 @@ impl Settings {
         }
         if self.depth_exr {
             c.depth_exr = true;
+        }
+        if self.no_parts {
+            c.parts = false;
         }
         if let Some(b) = self.batch {
             c.batch = b;

@@ -8,6 +8,7 @@ mod docs;
 #[cfg(feature = "train")]
 mod eval;
 mod inpaint;
+mod labels;
 mod mocap;
 mod mutation;
 mod plot;

@@ -210,7 +210,8 @@ fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
                 continue;
             }
             // Projection round trip: the depth at a visible keypoint's pixel unprojects onto the
-            // body surface just in front of the keypoint, along the keypoint's own camera ray.
+            // body surface in front of the keypoint (its own flesh and clothes, at most the
+            // visibility tolerance), along the keypoint's own camera ray.
             let p = v.round() as usize * w + u.round() as usize;
             if s.mask[p] == 0 {
                 continue;
@@ -225,7 +226,8 @@ fn shards_read_back_with_labels_consistent_with_depth_and_mask() {
                 z - kp_cam.z
             );
             assert!(
-                (surface - kp_cam).length() < 0.12 + 0.02 * kp_cam.z,
+                (surface - kp_cam).length()
+                    < dihgen_types::label::VISIBILITY_TOLERANCE_M + 0.02 * kp_cam.z,
                 "{}: {surface} vs {kp_cam}",
                 kp.name
             );

@@ -148,6 +148,9 @@ fn validate_passes_rendered_datasets_and_names_each_kind_of_damage() {
     for (i, mut record) in records.into_iter().enumerate() {
         if i == 2 {
             record.mask.fill(0);
+            if let Some(parts) = &mut record.parts {
+                parts.fill(0);
+            }
         }
         writer.add(&record).unwrap();
     }

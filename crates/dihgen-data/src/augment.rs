@@ -9,18 +9,20 @@
 //!   lens with focal lengths s·fx, s·fy: the output intrinsics say so, depth and camera-frame
 //!   coordinates are unchanged;
 //! - flip mirrors about the principal point (x → −x in the camera frame) and swaps left/right
-//!   keypoints (`label::mirrored`); keypoint `world` coordinates are left as they were;
+//!   keypoints (`label::mirrored`) and left/right part ids (`part::mirrored_id`); keypoint
+//!   `world` coordinates are left as they were;
 //! - crop cuts a window and shifts the principal point.
 //!
-//! Pixel noise then zeroes the depth of a fraction of the silhouette's pixels (mask untouched:
-//! it remains the label).
+//! The part map (when the sample has one) is resampled with the mask. Pixel noise then zeroes
+//! the depth of a fraction of the silhouette's pixels and clears their part ids (mask
+//! untouched: it remains the label).
 
 use serde::{Deserialize, Serialize};
 
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::rng::Rng;
 
-use crate::composite::{DepthSample, MaskSpans};
+use crate::composite::{first_nonzero, last_nonzero, DepthSample, MaskSpans};
 use crate::simd::round_i32;
 
 /// The inverse map of one output row of a general warp (see [`Augmenter::warp`]).
@@ -135,6 +137,7 @@ pub struct Applied {
 pub struct Augmenter {
     depth: Vec<f32>,
     mask: Vec<u8>,
+    parts: Vec<u8>,
     idx: Vec<u32>,
     /// Per output column: (cos θ · px, sin θ · px).
     col: Vec<(f32, f32)>,
@@ -235,6 +238,13 @@ impl Augmenter {
         self.depth.resize(ow * oh, 0.0);
         self.mask.clear();
         self.mask.resize(ow * oh, 0);
+        // The part map, when there is one, is resampled with the mask through a table of ids:
+        // the identity, or left and right swapped on a flip.
+        let parts_lut = (!s.parts.is_empty()).then(|| part_table(flipped));
+        if parts_lut.is_some() {
+            self.parts.clear();
+            self.parts.resize(ow * oh, 0);
+        }
         let inv_s = 1.0 / scale;
         // The inverse map's column and row terms, each computed once (same arithmetic as per
         // pixel: c·px, sn·px per column; c·py, sn·py per row).
@@ -279,11 +289,23 @@ impl Augmenter {
                         *m = smrow[j as usize];
                     }
                 }
+                if let Some(lut) = &parts_lut {
+                    warp_parts_row(
+                        &mut self.parts[v * ow..(v + 1) * ow],
+                        mrow,
+                        &self.src_col,
+                        &s.parts[sy as usize * iwu..(sy as usize + 1) * iwu],
+                        lut,
+                    );
+                }
             }
         } else {
             let outside = s.depth.len() as u32;
             s.depth.push(0.0);
             s.mask.push(0);
+            if parts_lut.is_some() {
+                s.parts.push(0);
+            }
             for v in 0..oh {
                 let py = (v as u32 + origin[1]) as f32 - k.cy;
                 let (drow, mrow) = (
@@ -304,12 +326,28 @@ impl Augmenter {
                     *d = s.depth[j as usize];
                     *m = s.mask[j as usize];
                 }
+                if let Some(lut) = &parts_lut {
+                    let mrow = &self.mask[v * ow..(v + 1) * ow];
+                    warp_parts_row(
+                        &mut self.parts[v * ow..(v + 1) * ow],
+                        mrow,
+                        &self.src_col,
+                        &s.parts,
+                        lut,
+                    );
+                }
             }
             s.depth.pop();
             s.mask.pop();
+            if parts_lut.is_some() {
+                s.parts.pop();
+            }
         }
         std::mem::swap(&mut s.depth, &mut self.depth);
         std::mem::swap(&mut s.mask, &mut self.mask);
+        if parts_lut.is_some() {
+            std::mem::swap(&mut s.parts, &mut self.parts);
+        }
         let nk = Intrinsics {
             width: size[0],
             height: size[1],
@@ -343,7 +381,7 @@ impl Augmenter {
     }
 
     /// Zeroes exactly round(fraction · n) of the n silhouette pixels (partial Fisher–Yates),
-    /// looking for them only within `spans` when given.
+    /// looking for them only within `spans` when given, and clears their part ids.
     fn pixel_noise(
         &mut self,
         s: &mut DepthSample,
@@ -386,8 +424,41 @@ impl Augmenter {
             self.idx.swap(i, j);
             s.depth[self.idx[i] as usize] = 0.0;
         }
+        if !s.parts.is_empty() {
+            for &i in &self.idx[..k] {
+                s.parts[i as usize] = 0;
+            }
+        }
         k
     }
+}
+
+/// One output row of a warped part map: `out[u] = lut[parts[src[u]]]`, only over the columns
+/// where the warped mask row `mask` is set (parts lie on the mask only; the rest stays 0);
+/// a source index past `parts` is outside the image.
+fn warp_parts_row(out: &mut [u8], mask: &[u8], src: &[u32], parts: &[u8], lut: &[u8; 256]) {
+    let (Some(a), Some(b)) = (first_nonzero(mask), last_nonzero(mask)) else {
+        return;
+    };
+    for (p, &j) in out[a..=b].iter_mut().zip(&src[a..=b]) {
+        if let Some(&id) = parts.get(j as usize) {
+            *p = lut[id as usize];
+        }
+    }
+}
+
+/// The part id each part id becomes: itself, or its mirror image (`part::mirrored_id`) when
+/// `flipped`.
+fn part_table(flipped: bool) -> [u8; 256] {
+    let mut t = [0u8; 256];
+    for (id, out) in (0u8..=255).zip(t.iter_mut()) {
+        *out = if flipped {
+            dihgen_types::part::mirrored_id(id)
+        } else {
+            id
+        };
+    }
+    t
 }
 
 /// Appends `base + j` for every nonzero `mask[j]` (branch-free).
@@ -404,6 +475,7 @@ fn push_set(idx: &mut Vec<u32>, mask: &[u8], base: u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dihgen_types::part::mirrored_id;
     use dihgen_types::sample::Keypoint;
 
     fn sample() -> DepthSample {
@@ -443,6 +515,7 @@ mod tests {
             intrinsics: k,
             depth,
             mask,
+            parts: Vec::new(),
             people,
         }
     }
@@ -551,6 +624,92 @@ mod tests {
                 assert_eq!(s.mask[v * 64 + u], before.mask[v * 64 + 63 - u]);
             }
         }
+    }
+
+    /// [`sample`] with a part map: distinct ids by band and side over the silhouette.
+    fn sample_with_parts() -> DepthSample {
+        let mut s = sample();
+        s.parts = (0..s.mask.len())
+            .map(|i| match s.mask[i] {
+                0 => 0,
+                _ => (3 + 2 * ((i / 64 - 10) / 4) + usize::from(i % 64 >= 27)) as u8,
+            })
+            .collect();
+        s
+    }
+
+    #[test]
+    fn part_maps_are_warped_with_the_mask_and_mirrored_on_a_flip() {
+        let before = sample_with_parts();
+        // Depth = source index + 1, so that each output pixel says where it came from.
+        let mut tagged = before.clone();
+        tagged.depth = (1..=tagged.depth.len()).map(|i| i as f32).collect();
+        let mut a = Augmenter::new();
+        for (flip, rotation, scale, crop) in [
+            (1.0, 0.0, 1.0, None),
+            (1.0, 0.0, 1.0, Some([40, 30])),
+            (0.0, 1.0, 1.0, None),
+            (1.0, 1.0, 1.15, Some([50, 40])),
+        ] {
+            let cfg = AugmentConfig {
+                pixel_dropout: 0.0,
+                rotation_probability: rotation,
+                flip_probability: flip,
+                scale: [scale, scale],
+                crop,
+                ..Default::default()
+            };
+            let mut s = tagged.clone();
+            let applied = a.apply(&mut s, &cfg, &mut Rng::new(5));
+            assert_eq!(applied.flipped, flip > 0.0);
+            let mut seen = 0;
+            for i in 0..s.depth.len() {
+                let (m, p) = match s.depth[i] as usize {
+                    0 => (0, 0),
+                    j if applied.flipped => (before.mask[j - 1], mirrored_id(before.parts[j - 1])),
+                    j => (before.mask[j - 1], before.parts[j - 1]),
+                };
+                assert_eq!((s.mask[i], s.parts[i]), (m, p), "{cfg:?}: pixel {i}");
+                seen += usize::from(p != 0);
+            }
+            assert!(seen > 100, "{cfg:?}: {seen}");
+            // Without a part map nothing else changes.
+            let mut plain = DepthSample {
+                parts: Vec::new(),
+                ..tagged.clone()
+            };
+            a.apply(&mut plain, &cfg, &mut Rng::new(5));
+            assert_eq!((plain.depth, plain.mask), (s.depth, s.mask));
+            assert!(plain.parts.is_empty());
+        }
+    }
+
+    #[test]
+    fn pixel_noise_clears_the_parts_of_the_pixels_it_zeroes() {
+        let before = sample_with_parts();
+        let cfg = AugmentConfig {
+            rotation_probability: 0.0,
+            ..Default::default()
+        };
+        let mut s = before.clone();
+        let applied = Augmenter::new().apply(&mut s, &cfg, &mut Rng::new(3));
+        let mut plain = DepthSample {
+            parts: Vec::new(),
+            ..before.clone()
+        };
+        Augmenter::new().apply(&mut plain, &cfg, &mut Rng::new(3));
+        assert_eq!(plain.depth, s.depth);
+        let mut cleared = 0;
+        for i in 0..s.depth.len() {
+            let want = if s.depth[i] == 0.0 {
+                0
+            } else {
+                before.parts[i]
+            };
+            assert_eq!(s.parts[i], want, "pixel {i}");
+            cleared += usize::from(before.parts[i] != 0 && want == 0);
+        }
+        assert_eq!(cleared, applied.zeroed);
     }
 
     #[test]

@@ -18,7 +18,26 @@ pub struct DepthSample {
     pub depth: Vec<f32>,
     /// 0 background, k = person k.
     pub mask: Vec<u8>,
+    /// Body-part map (`dihgen_types::part` ids, 0 = none), or empty for samples without one
+    /// (schema 1), whose visibility falls back to the schema-1 depth test.
+    pub parts: Vec<u8>,
     pub people: Vec<Vec<Keypoint>>,
+}
+
+impl DepthSample {
+    /// Recomputes every person's keypoint visibility on this sample's buffers (person `i` has
+    /// mask id `i + 1`), by [`dihgen_types::label::apply_visibility`].
+    pub fn relabel(&mut self, tolerance: f32) {
+        let surfaces = dihgen_types::label::Surfaces {
+            width: self.intrinsics.width,
+            depth: &self.depth,
+            mask: &self.mask,
+            parts: &self.parts,
+        };
+        for (i, person) in self.people.iter_mut().enumerate() {
+            dihgen_types::label::apply_visibility(person, i as u8 + 1, &surfaces, tolerance);
+        }
+    }
 }
 
 impl DepthSample {
@@ -43,6 +62,7 @@ impl DepthSample {
             intrinsics,
             depth,
             mask,
+            parts: Vec::new(),
             people: vec![vec![neck]],
         }
     }
@@ -73,7 +93,7 @@ impl Default for CompositeConfig {
         Self {
             margin: 0.05,
             conflict: Conflict::MoveCloser { min_scale: 0.5 },
-            visibility_tolerance: 0.12,
+            visibility_tolerance: dihgen_types::label::VISIBILITY_TOLERANCE_M,
         }
     }
 }
@@ -98,6 +118,7 @@ pub fn composite(
         intrinsics: body.intrinsics,
         depth: Vec::new(),
         mask: Vec::new(),
+        parts: Vec::new(),
         people: Vec::new(),
     };
     let bounds = mask_bounds(&body.mask, body.intrinsics.width as usize);
@@ -353,6 +374,8 @@ pub fn composite_into(
     }
     out.mask.clear();
     out.mask.extend_from_slice(&body.mask);
+    out.parts.clear();
+    out.parts.extend_from_slice(&body.parts);
     out.people.clear();
     out.people.extend(body.people.iter().cloned());
     for person in &mut out.people {
@@ -361,13 +384,8 @@ pub fn composite_into(
                 *c *= scale;
             }
         }
-        dihgen_types::label::apply_depth_test(
-            person,
-            &out.depth,
-            k.width,
-            config.visibility_tolerance,
-        );
     }
+    out.relabel(config.visibility_tolerance);
     Ok(Some(scale))
 }
 
@@ -399,19 +417,28 @@ pub(crate) fn composite_nearest_into(
     out.depth.extend_from_slice(background);
     out.mask.clear();
     out.mask.extend_from_slice(&body.mask);
+    out.parts.clear();
+    out.parts.extend_from_slice(&body.parts);
+    let parts = !out.parts.is_empty();
     for r in bounded_rows(bounds, k.width) {
         nearest_row(
             &body.depth[r.clone()],
             &background[r.clone()],
             &mut out.depth[r.clone()],
-            &mut out.mask[r],
+            &mut out.mask[r.clone()],
         );
+        if parts {
+            // Where the floor won, the pixel left the mask and its part goes with it.
+            for (p, &m) in out.parts[r.clone()].iter_mut().zip(&out.mask[r]) {
+                if m == 0 {
+                    *p = 0;
+                }
+            }
+        }
     }
     out.people.clear();
     out.people.extend(body.people.iter().cloned());
-    for person in &mut out.people {
-        dihgen_types::label::apply_depth_test(person, &out.depth, k.width, visibility_tolerance);
-    }
+    out.relabel(visibility_tolerance);
     Ok(())
 }
 
@@ -451,6 +478,7 @@ mod tests {
             intrinsics: k,
             depth: vec![0.0, 2.0, 2.0, 2.0],
             mask: vec![0, 1, 1, 1],
+            parts: vec![0, 3, 4, 5],
             people: Vec::new(),
         };
         let mut out = b.clone();
@@ -458,6 +486,7 @@ mod tests {
         composite_nearest_into(&b, bounds, &[3.0, 3.0, 1.99, 0.0], 0.12, &mut out).unwrap();
         assert_eq!(out.depth, [3.0, 2.0, 1.99, 2.0]);
         assert_eq!(out.mask, [0, 1, 0, 1]);
+        assert_eq!(out.parts, [0, 3, 0, 5]);
         assert!(composite_nearest_into(&b, bounds, &[3.0; 3], 0.12, &mut out).is_err());
     }
 

@@ -194,10 +194,26 @@ fn prepare(
     };
     let depth_png = index.samples.read(e.shard, e.members.depth_png)?;
     let mask_png = index.samples.read(e.shard, e.members.mask_png)?;
+    let parts_png = match e.members.parts_png {
+        Some(span) => Some(
+            index
+                .samples
+                .read(e.shard, span)
+                .with_context(|| format!("{}: parts.png", shown()))?,
+        ),
+        None => None,
+    };
     lap(&mut times.read);
     let body = &mut ws.body;
-    crate::pipeline::decode_body_into(&e.value, &depth_png, &mask_png, body, &mut ws.png)
-        .with_context(|| shard.display().to_string())?;
+    crate::pipeline::decode_body_into(
+        &e.value,
+        &depth_png,
+        &mask_png,
+        parts_png.as_deref(),
+        body,
+        &mut ws.png,
+    )
+    .with_context(|| shard.display().to_string())?;
     lap(&mut times.decode);
     let outcome = prep
         .pipeline
@@ -265,6 +281,7 @@ impl LoaderWork {
                 intrinsics: dihgen_types::camera::Intrinsics::kinect_v2(),
                 depth: Vec::new(),
                 mask: Vec::new(),
+                parts: Vec::new(),
                 people: Vec::new(),
             },
             png: Vec::new(),
@@ -286,9 +303,9 @@ pub(crate) fn thread_cpu_seconds() -> f64 {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimes {
     pub samples: u64,
-    /// Reading the PNG members from the shard file.
+    /// Reading the PNG members (depth, mask, part map) from the shard file.
     pub read: f64,
-    /// PNG decode of depth (to meters) and mask.
+    /// PNG decode of depth (to meters), mask and part map.
     pub decode: f64,
     /// The data path (composite, noise, augmentation).
     pub pipeline: f64,

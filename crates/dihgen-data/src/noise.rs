@@ -546,6 +546,30 @@ fn geometry_body(
     }
 }
 
+/// Clears the part id of every pixel whose depth the noise removed (parts label seen surface:
+/// no depth, no part), looking only within `spans`, the spans of the mask (parts lie on the
+/// mask only) of the `w`-pixel-wide image.
+pub fn clear_parts_without_depth(parts: &mut [u8], depth: &[f32], spans: &MaskSpans, w: usize) {
+    for (y, &(a, b)) in spans.rows.iter().enumerate() {
+        if a < b {
+            let r = y * w + a as usize..y * w + b as usize;
+            clear_parts_row(&mut parts[r.clone()], &depth[r]);
+        }
+    }
+}
+
+crate::simd::simd_dispatch!(
+    /// `parts[i] = 0` where `depth[i]` is missing (one row of [`clear_parts_without_depth`]).
+    fn clear_parts_row => clear_parts_row_body(parts: &mut [u8], depth: &[f32])
+);
+
+#[inline(always)]
+fn clear_parts_row_body(parts: &mut [u8], depth: &[f32]) {
+    for (p, &d) in parts.iter_mut().zip(depth) {
+        *p = if crate::inpaint::is_missing(d) { 0 } else { *p };
+    }
+}
+
 /// Writes a noised row held back (its start index and values) into `depth` and empties it;
 /// the start is reset too, so that a row held from a larger image never indexes a smaller one.
 fn write_back(depth: &mut [f32], (start, row): &mut (usize, Vec<f32>)) {
@@ -798,6 +822,33 @@ mod tests {
         let m = v.iter().sum::<f64>() / v.len() as f64;
         let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64;
         (m, var.sqrt(), v.len())
+    }
+
+    #[test]
+    fn parts_are_cleared_where_the_noise_removed_depth_and_only_there() {
+        let (clean, mask) = step_scene();
+        let (w, h) = (k().width as usize, k().height as usize);
+        let parts: Vec<u8> = (0..w * h)
+            .map(|i| if mask[i] != 0 { 1 + (i % 18) as u8 } else { 0 })
+            .collect();
+        let mut d = clean.clone();
+        let m = NoiseModel::kinect_v1();
+        Noiser::new().apply(&mut d, Some(&mask), &k(), &m, &mut Rng::new(7));
+        let spans = MaskSpans::of(&mask, w);
+        let mut p = parts.clone();
+        clear_parts_without_depth(&mut p, &d, &spans, w);
+        let mut cleared = 0;
+        for i in 0..w * h {
+            let want = if d[i] == 0.0 { 0 } else { parts[i] };
+            assert_eq!(p[i], want, "pixel {i}");
+            cleared += usize::from(want != parts[i]);
+        }
+        assert!(cleared > 10, "{cleared}");
+        crate::simd::at_every_wide_level(|| {
+            let mut q = parts.clone();
+            clear_parts_without_depth(&mut q, &d, &spans, w);
+            assert_eq!(q, p);
+        });
     }
 
     #[test]

@@ -19,7 +19,10 @@
 //!    It comes after inpainting: its zeroed pixels and rotated-in corners are the paper's
 //!    augmentation, not sensor holes.
 //!
-//! Keypoints, visibility and the mask stay consistent through every step.
+//! Keypoints, visibility, the mask and the part map stay consistent through every step: the
+//! part map (schema 2; empty for schema-1 samples, which skip all of its work) is resampled
+//! and augmented with the mask (left/right ids swapped on a flip), and loses its id wherever
+//! the noise or the dropout remove depth (inpainting fills depth, not parts).
 //!
 //! # Which background
 //! - A sample that records `meta.background` was rendered with that frame's intrinsics and a
@@ -255,7 +258,10 @@ pub struct PipelineConfig {
     pub on_conflict: OnConflict,
     /// Smallest depth scale `MoveCloser` may apply.
     pub min_scale: f32,
-    /// Depth-test tolerance for keypoint visibility after compositing, meters.
+    /// Keypoint visibility after compositing (`label::apply_visibility`): how far (meters) in
+    /// front of a joint its own body part may lie for the joint to be visible (see
+    /// `LabelConfig::visibility_tolerance`). Samples without a part map keep the schema-1
+    /// depth-only test.
     pub visibility_tolerance: f32,
     /// Background frames tried per sample before falling back to the clean body.
     pub draws: u32,
@@ -289,7 +295,7 @@ impl Default for PipelineConfig {
             margin: c.margin,
             on_conflict: OnConflict::MoveCloser,
             min_scale,
-            visibility_tolerance: c.visibility_tolerance,
+            visibility_tolerance: dihgen_types::label::VISIBILITY_TOLERANCE_M,
             draws: 8,
             noise: NoisePreset::None,
             synthetic_noise_variants: 4,
@@ -807,6 +813,14 @@ impl Pipeline {
                     &mut rng,
                 );
             }
+            if !sample.parts.is_empty() {
+                crate::noise::clear_parts_without_depth(
+                    &mut sample.parts,
+                    &sample.depth,
+                    &ws.spans,
+                    k.width as usize,
+                );
+            }
         }
         // A clean body's zeros are empty space, not sensor holes: only composites are filled.
         if let (true, Some((index, variant))) = (self.config.inpaint, drawn) {
@@ -847,6 +861,7 @@ fn empty(k: Intrinsics) -> DepthSample {
         intrinsics: k,
         depth: Vec::new(),
         mask: Vec::new(),
+        parts: Vec::new(),
         people: Vec::new(),
     }
 }
@@ -857,6 +872,8 @@ fn copy_sample(src: &DepthSample, dst: &mut DepthSample) {
     dst.depth.extend_from_slice(&src.depth);
     dst.mask.clear();
     dst.mask.extend_from_slice(&src.mask);
+    dst.parts.clear();
+    dst.parts.extend_from_slice(&src.parts);
     dst.people.clone_from(&src.people);
 }
 
@@ -890,6 +907,11 @@ fn reproject_into(
     out.depth.resize(w * h, 0.0);
     out.mask.clear();
     out.mask.resize(w * h, 0);
+    let parts = !body.parts.is_empty();
+    out.parts.clear();
+    if parts {
+        out.parts.resize(w * h, 0);
+    }
     let kw = k.width as usize;
     // Outside its mask a clean body has no data: copy only what maps into the mask's bounds.
     let [bx0, bx1, by0, by1] = bounds.unwrap_or([0, kw, 0, k.height as usize]);
@@ -931,6 +953,18 @@ fn reproject_into(
                 }
             }
         }
+        if parts {
+            // Parts lie on the mask only, so its columns are all there is to copy.
+            let (prow, srow_p) = (
+                &mut out.parts[v * w..(v + 1) * w],
+                &body.parts[sv * kw..(sv + 1) * kw],
+            );
+            if (by0..by1).contains(&sv) {
+                for &(u, su) in &ucols {
+                    prow[u] = srow_p[su];
+                }
+            }
+        }
     }
     out.people.clone_from(&body.people);
     for kp in out.people.iter_mut().flatten() {
@@ -959,12 +993,14 @@ fn check_mask_ids(meta: &SampleMeta) -> Result<()> {
     Ok(())
 }
 
-/// The clean body sample of a decoded shard entry: depth in meters, mask, and the keypoints of
-/// `meta` (person `i` must have mask id `i + 1`).
+/// The clean body sample of a decoded shard entry: depth in meters, mask, part map (`None`
+/// for samples without one: the sample's parts stay empty), and the keypoints of `meta`
+/// (person `i` must have mask id `i + 1`).
 pub fn body_sample(
     meta: &SampleMeta,
     depth_mm: &Plane<u16>,
     mask: &Plane<u8>,
+    parts: Option<&Plane<u8>>,
 ) -> Result<DepthSample> {
     let k = meta.intrinsics;
     ensure!(
@@ -979,11 +1015,23 @@ pub fn body_sample(
         k.width,
         k.height
     );
+    if let Some(p) = parts {
+        ensure!(
+            (p.width, p.height) == (k.width, k.height),
+            "sample {}: parts.png is {}×{}, the intrinsics say {}×{}",
+            meta.key,
+            p.width,
+            p.height,
+            k.width,
+            k.height
+        );
+    }
     check_mask_ids(meta)?;
     Ok(DepthSample {
         intrinsics: k,
         depth: depth_mm.data.iter().map(|&mm| mm as f32 * 1e-3).collect(),
         mask: mask.data.clone(),
+        parts: parts.map(|p| p.data.clone()).unwrap_or_default(),
         people: meta.people.iter().map(|p| p.keypoints.clone()).collect(),
     })
 }
@@ -1001,12 +1049,14 @@ fn be_mm_to_m_body(bytes: &[u8], out: &mut [f32]) {
 }
 
 /// Decodes a shard entry straight into `out`, reusing its buffers: the 16-bit millimeter depth
-/// PNG to meters, the 8-bit mask PNG, and the keypoints of `meta` (as [`body_sample`], without
-/// the intermediate images). `buf` is scratch space kept by the caller.
+/// PNG to meters, the 8-bit mask PNG, the 8-bit part map PNG when the sample has one (else
+/// `out.parts` is left empty), and the keypoints of `meta` (as [`body_sample`], without the
+/// intermediate images). `buf` is scratch space kept by the caller.
 pub fn decode_body_into(
     meta: &SampleMeta,
     depth_png: &[u8],
     mask_png: &[u8],
+    parts_png: Option<&[u8]>,
     out: &mut DepthSample,
     buf: &mut Vec<u8>,
 ) -> Result<()> {
@@ -1054,6 +1104,19 @@ pub fn decode_body_into(
         &mut out.mask,
     )?;
     out.mask.truncate(n);
+    match parts_png {
+        Some(bytes) => {
+            read(
+                bytes,
+                meta,
+                "parts.png",
+                png::BitDepth::Eight,
+                &mut out.parts,
+            )?;
+            out.parts.truncate(n);
+        }
+        None => out.parts.clear(),
+    }
     check_mask_ids(meta)?;
     out.intrinsics = k;
     out.people.clear();
@@ -1162,6 +1225,59 @@ mod tests {
         b2.people[0][0].camera = wide.unproject(2.0, 24.0, 2.0).to_array();
         b2.people[0][0].pixel = [2.0, 24.0];
         assert_eq!(reproject(&b2, narrow).people[0][0].visibility, 0);
+    }
+
+    #[test]
+    fn reprojection_carries_the_part_map_with_the_mask() {
+        for (from, to) in [
+            (k(64, 48, 40.0), k(64, 48, 80.0)),
+            (k(64, 48, 80.0), k(72, 50, 60.0)),
+        ] {
+            let mut b = body(from, 2.0);
+            let w = from.width as usize;
+            b.parts = (0..b.mask.len())
+                .map(|i| {
+                    if b.mask[i] != 0 {
+                        1 + (i % w % 18) as u8
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            // Depth = source index + 1 on the body, so that each pixel says where it came from.
+            b.depth = (0..b.mask.len())
+                .map(|i| if b.mask[i] != 0 { (i + 1) as f32 } else { 0.0 })
+                .collect();
+            let r = reproject(&b, to);
+            assert_eq!(r.parts.len(), r.mask.len());
+            let mut seen = 0;
+            for i in 0..r.depth.len() {
+                let want = match r.depth[i] as usize {
+                    0 => (0, 0),
+                    j => (b.mask[j - 1], b.parts[j - 1]),
+                };
+                assert_eq!((r.mask[i], r.parts[i]), want, "pixel {i}");
+                seen += usize::from(want.1 != 0);
+            }
+            assert!(seen > 100, "{seen}");
+            let plain = reproject(
+                &DepthSample {
+                    parts: Vec::new(),
+                    ..b.clone()
+                },
+                to,
+            );
+            assert_eq!((&plain.depth, &plain.mask), (&r.depth, &r.mask));
+            assert!(plain.parts.is_empty());
+        }
+    }
+
+    #[test]
+    fn the_default_visibility_tolerance_is_the_part_rules() {
+        assert_eq!(
+            PipelineConfig::default().visibility_tolerance,
+            dihgen_types::label::VISIBILITY_TOLERANCE_M
+        );
     }
 
     fn frames(kk: Intrinsics, n: usize) -> Vec<Frame> {
@@ -1455,29 +1571,41 @@ mod tests {
         let bgs = std::sync::Arc::new(Backgrounds::from_frames("walls", fs).unwrap());
         let p = Pipeline::new(&config, Some(bgs)).unwrap();
         let m = meta(kk, None, None);
-        let run = || {
-            let mut ws = Workspace::new();
-            (0..12)
-                .map(|item| {
-                    let o = p
-                        .process(&mut ws, &b, &m, Fold::Train, 9, item, Mode::Train)
-                        .unwrap();
-                    let s = ws.sample();
-                    let bits: Vec<u32> = s.depth.iter().map(|d| d.to_bits()).collect();
-                    (
-                        o.background,
-                        o.inpainted,
-                        bits,
-                        s.mask.clone(),
-                        s.people.clone(),
-                    )
-                })
-                .collect::<Vec<_>>()
-        };
-        let baseline = crate::simd::capped(crate::simd::Level::Baseline, run);
-        assert!(baseline.iter().any(|s| s.0.is_some() && s.1 > 0));
-        for level in crate::simd::wide_levels() {
-            assert!(crate::simd::capped(level, run) == baseline, "{level:?}");
+        // Without a part map, and with one (left and right halves of the body apart).
+        let mut with_parts = b.clone();
+        with_parts.parts = (0..b.mask.len())
+            .map(|i| match b.mask[i] {
+                0 => 0,
+                _ => 7 + u8::from(i % w > 48),
+            })
+            .collect();
+        for b in [&b, &with_parts] {
+            let run = || {
+                let mut ws = Workspace::new();
+                (0..12)
+                    .map(|item| {
+                        let o = p
+                            .process(&mut ws, b, &m, Fold::Train, 9, item, Mode::Train)
+                            .unwrap();
+                        let s = ws.sample();
+                        let bits: Vec<u32> = s.depth.iter().map(|d| d.to_bits()).collect();
+                        (
+                            o.background,
+                            o.inpainted,
+                            bits,
+                            s.mask.clone(),
+                            s.parts.clone(),
+                            s.people.clone(),
+                        )
+                    })
+                    .collect::<Vec<_>>()
+            };
+            let baseline = crate::simd::capped(crate::simd::Level::Baseline, run);
+            assert!(baseline.iter().any(|s| s.0.is_some() && s.1 > 0));
+            assert_eq!(baseline[0].4.is_empty(), b.parts.is_empty());
+            for level in crate::simd::wide_levels() {
+                assert!(crate::simd::capped(level, run) == baseline, "{level:?}");
+            }
         }
     }
 

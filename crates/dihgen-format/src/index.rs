@@ -16,11 +16,12 @@ use dihgen_types::sample::SampleMeta;
 
 use crate::codec::{decode_depth_exr, decode_depth_png, decode_mask_png};
 use crate::manifest::Dataset;
-use crate::shard::{validate_key, validate_meta, SampleRecord};
+use crate::shard::{check_parts, validate_key, validate_meta, SampleRecord};
 
 /// Tar member suffixes, in the order they are written.
 pub(crate) const DEPTH_PNG: &str = "depth.png";
 pub(crate) const MASK_PNG: &str = "mask.png";
+pub(crate) const PARTS_PNG: &str = "parts.png";
 pub(crate) const META_JSON: &str = "json";
 pub(crate) const DEPTH_EXR: &str = "depth.exr";
 
@@ -33,6 +34,8 @@ pub struct SampleMembers {
     pub key: String,
     pub depth_png: Span,
     pub mask_png: Span,
+    /// The part map; absent in schema-1 samples and in runs with `--no-parts`.
+    pub parts_png: Option<Span>,
     pub json: Span,
     pub depth_exr: Option<Span>,
 }
@@ -102,17 +105,18 @@ fn tar_members(path: &Path, bytes: &[u8]) -> (Vec<Member>, Option<anyhow::Error>
 }
 
 /// Groups one sample's consecutive members (`group`, all with key `key`) into its spans, checking
-/// the member types: each of depth.png, mask.png and json once, depth.exr at most once.
+/// the member types: each of depth.png, mask.png and json once, parts.png and depth.exr at most
+/// once.
 fn sample_members(path: &Path, key: &str, group: &[Member]) -> Result<SampleMembers> {
     let shown = path.display();
-    let mut spans: [Option<Span>; 4] = [None; 4];
-    let kinds = [DEPTH_PNG, MASK_PNG, META_JSON, DEPTH_EXR];
+    let mut spans: [Option<Span>; 5] = [None; 5];
+    let kinds = [DEPTH_PNG, MASK_PNG, META_JSON, DEPTH_EXR, PARTS_PNG];
     for m in group {
         let suffix = &m.name[key.len() + 1..];
         let slot = kinds.iter().position(|k| *k == suffix).ok_or_else(|| {
             anyhow!(
                 "{shown}: member {}: unknown member type {suffix:?} (expected {DEPTH_PNG}, \
-                 {MASK_PNG}, {META_JSON} or {DEPTH_EXR})",
+                 {MASK_PNG}, {PARTS_PNG}, {META_JSON} or {DEPTH_EXR})",
                 m.name
             )
         })?;
@@ -137,6 +141,7 @@ fn sample_members(path: &Path, key: &str, group: &[Member]) -> Result<SampleMemb
         key: key.to_string(),
         depth_png: get(0)?,
         mask_png: get(1)?,
+        parts_png: spans[4],
         json,
         depth_exr: spans[3],
     })
@@ -239,6 +244,17 @@ pub(crate) fn decode_sample(
     let mask = decode_mask_png(member(bytes, members.mask_png))
         .with_context(|| format!("{shown}: member {key}.{MASK_PNG}"))?;
     check_size(MASK_PNG, mask.width, mask.height)?;
+    let parts = match members.parts_png {
+        Some(span) => {
+            let parts = decode_mask_png(member(bytes, span))
+                .with_context(|| format!("{shown}: member {key}.{PARTS_PNG}"))?;
+            check_size(PARTS_PNG, parts.width, parts.height)?;
+            check_parts(&meta, &mask.data, &parts.data)
+                .with_context(|| format!("{shown}: member {key}.{PARTS_PNG}"))?;
+            Some(parts.data)
+        }
+        None => None,
+    };
     let depth_exr = match members.depth_exr {
         Some(span) => {
             let exr = decode_depth_exr(member(bytes, span))
@@ -253,6 +269,7 @@ pub(crate) fn decode_sample(
         meta,
         depth_mm: depth.data,
         mask: mask.data,
+        parts,
         depth_exr,
     })
 }

@@ -39,6 +39,9 @@ pub struct Totals {
     /// framing: with the default `framing.head_outside_fraction`, HeadTop is cut for at most 5 %).
     #[serde(default)]
     pub outside_image: BTreeMap<String, f64>,
+    /// Fraction of the people whose keypoint is visible (visibility 2), by keypoint name.
+    #[serde(default)]
+    pub visible: BTreeMap<String, f64>,
 }
 
 /// `manifest.json`: what a dataset is, how it was made, and which shards it has.
@@ -270,11 +273,14 @@ impl Manifest {
         totals.rendered = counts.rendered;
         totals.rejected = counts.rejected;
         totals.people = counts.people;
-        totals.outside_image = counts
-            .outside_image
-            .iter()
-            .map(|(k, &n)| (k.clone(), n as f64 / counts.people.max(1) as f64))
-            .collect();
+        let fraction = |tally: &BTreeMap<String, u64>| {
+            tally
+                .iter()
+                .map(|(k, &n)| (k.clone(), n as f64 / counts.people.max(1) as f64))
+                .collect()
+        };
+        totals.outside_image = fraction(&counts.outside_image);
+        totals.visible = fraction(&counts.visible);
         Ok(Manifest {
             schema: MANIFEST_SCHEMA,
             dihgen_version: env!("CARGO_PKG_VERSION").to_string(),

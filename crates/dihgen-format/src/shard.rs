@@ -8,8 +8,10 @@
 //! Each sample in a shard is a run of consecutive tar members sharing the key (no dots):
 //! 1. `<key>.depth.png`: 16-bit grayscale depth in millimeters, 0 = no data (Kinect convention);
 //! 2. `<key>.mask.png`: 8-bit gray, 0 = background, k = person k (`Person::mask_id`);
-//! 3. `<key>.json`: the [`SampleMeta`], compact serde_json (no whitespace, no trailing newline);
-//! 4. optionally `<key>.depth.exr`: single channel `Z`, float32 meters, 0 = no data.
+//! 3. `<key>.parts.png` (schema 2, unless rendered with `--no-parts`): 8-bit gray body-part id
+//!    of every pixel (`dihgen_types::part::Part`, 0 = none); the mask says whose part it is;
+//! 4. `<key>.json`: the [`SampleMeta`], compact serde_json (no whitespace, no trailing newline);
+//! 5. optionally `<key>.depth.exr`: single channel `Z`, float32 meters, 0 = no data.
 //!
 //! Tar headers are deterministic (ustar, mtime 0, uid/gid 0, mode 0644, no user or group
 //! names), so the same samples always give byte-identical shards. A shard is written by the one
@@ -27,14 +29,15 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use dihgen_types::label::KEYPOINTS;
-use dihgen_types::sample::SampleMeta;
+use dihgen_types::part::MAX_PART_ID;
+use dihgen_types::sample::{SampleMeta, SCHEMA};
 
 use crate::atomic::{sync_dir, write_atomic};
 use crate::codec::{
     check_len, depth_image_m_to_mm, encode_depth_exr, encode_depth_mm_png, encode_mask_png,
 };
 use crate::index::{
-    decode_sample, scan_shard, SampleMembers, DEPTH_EXR, DEPTH_PNG, MASK_PNG, META_JSON,
+    decode_sample, scan_shard, SampleMembers, DEPTH_EXR, DEPTH_PNG, MASK_PNG, META_JSON, PARTS_PNG,
 };
 use crate::manifest::MANIFEST_SCHEMA;
 
@@ -61,6 +64,9 @@ pub struct SampleRecord {
     pub depth_mm: Vec<u16>,
     /// Person mask, row-major: 0 background, k = person k.
     pub mask: Vec<u8>,
+    /// Body-part map, row-major (`dihgen_types::part` ids, 0 = none), written as
+    /// `<key>.parts.png`; `None` for schema-1 samples and runs without part maps.
+    pub parts: Option<Vec<u8>>,
     /// Optional float32 depth in meters (0 = no data), written as `<key>.depth.exr`.
     pub depth_exr: Option<Vec<f32>>,
 }
@@ -74,6 +80,7 @@ pub struct EncodedSample {
     pub key: String,
     pub depth_png: Vec<u8>,
     pub mask_png: Vec<u8>,
+    pub parts_png: Option<Vec<u8>>,
     pub json: Vec<u8>,
     pub depth_exr: Option<Vec<u8>>,
 }
@@ -87,8 +94,11 @@ impl EncodedSample {
                 self.depth_png.as_slice(),
             ),
             (format!("{}.{MASK_PNG}", self.key), self.mask_png.as_slice()),
-            (format!("{}.{META_JSON}", self.key), self.json.as_slice()),
         ];
+        if let Some(parts) = &self.parts_png {
+            out.push((format!("{}.{PARTS_PNG}", self.key), parts.as_slice()));
+        }
+        out.push((format!("{}.{META_JSON}", self.key), self.json.as_slice()));
         if let Some(exr) = &self.depth_exr {
             out.push((format!("{}.{DEPTH_EXR}", self.key), exr.as_slice()));
         }
@@ -121,6 +131,12 @@ fn finite(values: &[f32]) -> bool {
 pub fn validate_meta(meta: &SampleMeta) -> Result<()> {
     validate_key(&meta.key)?;
     let k = &meta.key;
+    ensure!(
+        (1..=SCHEMA).contains(&meta.schema),
+        "sample {k}: sample schema {} is not supported (this dihgen reads schemas 1 to {SCHEMA}); \
+         update dihgen",
+        meta.schema
+    );
     let i = &meta.intrinsics;
     ensure!(
         i.width > 0 && i.height > 0,
@@ -197,13 +213,50 @@ pub(crate) fn check_mask_ids(meta: &SampleMeta, mask: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// Checks a part map against its sample: ids up to [`MAX_PART_ID`], parts only on mask pixels,
+/// and a sample schema that has part maps (2 on).
+pub(crate) fn check_parts(meta: &SampleMeta, mask: &[u8], parts: &[u8]) -> Result<()> {
+    let k = &meta.key;
+    ensure!(
+        meta.schema >= 2,
+        "sample {k}: schema {} has no part maps, but the sample has one",
+        meta.schema
+    );
+    // One branchless pass (vectorised); the slow search for the place only on a problem.
+    let bad = parts.iter().zip(mask).fold(false, |bad, (&p, &m)| {
+        bad | (p > MAX_PART_ID) | ((p != 0) & (m == 0))
+    });
+    if !bad {
+        return Ok(());
+    }
+    let w = meta.intrinsics.width.max(1) as usize;
+    let at = |i: usize| format!("pixel ({}, {})", i % w, i / w);
+    if let Some(i) = parts.iter().position(|&p| p > MAX_PART_ID) {
+        bail!(
+            "sample {k}: part id {} at {} is not a part (1 to {MAX_PART_ID}, 0 = none)",
+            parts[i],
+            at(i)
+        );
+    }
+    if let Some(i) = parts.iter().zip(mask).position(|(&p, &m)| p != 0 && m == 0) {
+        bail!(
+            "sample {k}: part {} at {} lies outside the mask",
+            parts[i],
+            at(i)
+        );
+    }
+    Ok(())
+}
+
 impl SampleRecord {
     /// Builds a record from a rendered float depth image in meters (converted with
-    /// [`depth_m_to_mm`]); `keep_exr` also stores the float depth as `<key>.depth.exr`.
+    /// [`depth_m_to_mm`]), its mask and part map; `keep_exr` also stores the float depth as
+    /// `<key>.depth.exr`.
     pub fn from_render(
         meta: SampleMeta,
         depth_m: &[f32],
         mask: Vec<u8>,
+        parts: Option<Vec<u8>>,
         keep_exr: bool,
     ) -> Result<Self> {
         let (w, h) = (meta.intrinsics.width, meta.intrinsics.height);
@@ -224,6 +277,7 @@ impl SampleRecord {
             key: meta.key.clone(),
             depth_mm: depth_image_m_to_mm(depth_m),
             mask,
+            parts,
             depth_exr,
             meta,
         })
@@ -255,7 +309,12 @@ impl SampleRecord {
         if let Some(exr) = &self.depth_exr {
             check_len(&format!("sample {key}: EXR depth"), exr.len(), w, h)?;
         }
-        check_mask_ids(&self.meta, &self.mask)
+        check_mask_ids(&self.meta, &self.mask)?;
+        if let Some(parts) = &self.parts {
+            check_len(&format!("sample {key}: part map"), parts.len(), w, h)?;
+            check_parts(&self.meta, &self.mask, parts)?;
+        }
+        Ok(())
     }
 
     /// Validates and encodes the record into its tar member payloads.
@@ -268,6 +327,10 @@ impl SampleRecord {
             depth_png: encode_depth_mm_png(&self.depth_mm, w, h)
                 .with_context(|| format!("sample {key}"))?,
             mask_png: encode_mask_png(&self.mask, w, h).with_context(|| format!("sample {key}"))?,
+            parts_png: match &self.parts {
+                Some(p) => Some(encode_mask_png(p, w, h).with_context(|| format!("sample {key}"))?),
+                None => None,
+            },
             json: serde_json::to_vec(&self.meta)
                 .with_context(|| format!("sample {key}: serializing JSON"))?,
             depth_exr: match &self.depth_exr {
@@ -306,6 +369,9 @@ pub struct ShardCounts {
     /// People whose keypoint lies outside the image (visibility 0), by keypoint name.
     #[serde(default)]
     pub outside_image: BTreeMap<String, u64>,
+    /// People whose keypoint is visible (visibility 2), by keypoint name.
+    #[serde(default)]
+    pub visible: BTreeMap<String, u64>,
     /// Ids of the library's distinct poses the stored samples drew (sorted, each once).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub poses: Vec<u32>,
@@ -321,6 +387,9 @@ impl ShardCounts {
         self.people += other.people;
         for (name, n) in &other.outside_image {
             *self.outside_image.entry(name.clone()).or_default() += n;
+        }
+        for (name, n) in &other.visible {
+            *self.visible.entry(name.clone()).or_default() += n;
         }
         self.poses.extend(&other.poses);
         self.poses.sort_unstable();

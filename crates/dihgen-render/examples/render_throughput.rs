@@ -4,7 +4,8 @@
 //! and 32, synchronous and pipelined (two batches in flight), with the time split per image and
 //! the process CPU time per image (all threads, including the CPU rasteriser's).
 //! `--batch N` runs only that batch size; `--cull` enables back-face culling; `--cpu-only` skips
-//! wgpu and measures only the CPU rasteriser ([`SoftRenderer`]).
+//! wgpu and measures only the CPU rasteriser ([`SoftRenderer`]); `--no-parts` renders without the
+//! part map (the body has 18 parts, in latitude bands, sorted like a character's triangles).
 
 use std::time::Instant;
 
@@ -39,8 +40,10 @@ fn main() -> Result<()> {
             }
             "--cull" => options.cull_back_faces = true,
             "--cpu-only" => cpu_only = true,
+            "--no-parts" => options.parts = false,
             other => bail!(
-                "unknown argument {other:?} (expected --images N, --batch N, --cull, --cpu-only)"
+                "unknown argument {other:?} (expected --images N, --batch N, --cull, --cpu-only, \
+                 --no-parts)"
             ),
         }
     }
@@ -62,6 +65,11 @@ fn main() -> Result<()> {
         base.len(),
         indices.len() / 3
     );
+    // Triangles are generated ring by ring, so equal bands are consecutive runs.
+    let triangles = indices.len() / 3;
+    let parts: Vec<u8> = (0..triangles)
+        .map(|t| (1 + t * 18 / triangles) as u8)
+        .collect();
     let scenes: Vec<Scene> = poses
         .iter()
         .map(|p| Scene {
@@ -69,6 +77,7 @@ fn main() -> Result<()> {
                 positions: p,
                 indices: &indices,
                 mask_id: 1,
+                parts: &parts,
             }],
         })
         .collect();

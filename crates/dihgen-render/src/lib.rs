@@ -3,13 +3,20 @@
 //! Each image ("scene") is a set of triangle meshes whose vertices are already in the OpenCV camera
 //! frame. The renderer rasterises them with a pinhole projection derived exactly from
 //! [`Intrinsics`] (pixel centres at integer coordinates, top-left pixel centre at (0, 0)), both
-//! faces, and returns per pixel the camera z of the closest surface (metric depth, 0 = nothing) and
-//! the mask id of the mesh it belongs to (0 = background).
+//! faces, and returns per pixel the camera z of the closest surface (metric depth, 0 = nothing),
+//! the mask id of the mesh it belongs to (0 = background) and the body-part id of its triangle
+//! (`dihgen_types::part`, 0 = none).
 //!
 //! Depth is exact: camera z is a perspective-correct varying written bit for bit to an `R32Uint`
-//! target, while a reversed-z depth buffer only does the visibility test. Many images go into one submission (one
-//! texture-array layer per image, one copy per batch into a mappable staging buffer), and
-//! [`Renderer::submit`] / [`Renderer::wait`] let the caller overlap its own work with rendering:
+//! target, while a reversed-z depth buffer only does the visibility test. Part ids are per triangle
+//! without needing `primitive_index`: each mesh is drawn as runs of consecutive triangles with the
+//! same part, one draw per run, whose instance attribute carries the mask and part id (a third,
+//! `R8Uint` target receives the part; it exists only with [`RenderOptions::parts`]). Runs keep the
+//! triangle order, so ties resolve like the CPU rasteriser; a mesh sorted by part needs few draws.
+//!
+//! Many images go into one submission (one texture-array layer per image, one copy per batch into
+//! a mappable staging buffer), and [`Renderer::submit`] / [`Renderer::wait`] let the caller
+//! overlap its own work with rendering:
 //!
 //! ```text
 //! let mut ticket = renderer.submit(&batch0)?;
@@ -48,6 +55,7 @@ const SHADER: &str = include_str!("../../../shaders/depth.wgsl");
 /// Camera z as raw f32 bits (R32Float is not renderable on every backend).
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
 const MASK_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
+const PART_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Uint;
 const ZBUF_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const VERTEX_STRIDE: u64 = 12;
 
@@ -59,12 +67,15 @@ pub struct RenderOptions {
     /// Far clipping distance along the optical axis, meters.
     pub far: f32,
     /// Most images rasterised per texture array; larger batches are split into several rounds
-    /// inside one submission. Bounds GPU memory (about 9 bytes per pixel per layer).
+    /// inside one submission. Bounds GPU memory (about 9 bytes per pixel per layer, 10 with
+    /// parts).
     pub max_layers: u32,
     /// Skip triangles facing away from the camera (counter-clockwise seen from outside is front).
     /// About halves the rasteriser's work, but is only correct for closed, consistently wound
     /// meshes: through holes it shows what lies behind instead of the inner surface.
     pub cull_back_faces: bool,
+    /// Render the part map ([`Frame::parts`]); without it `Frame::parts` stays empty.
+    pub parts: bool,
 }
 
 impl Default for RenderOptions {
@@ -74,6 +85,7 @@ impl Default for RenderOptions {
             far: 50.0,
             max_layers: 32,
             cull_back_faces: false,
+            parts: true,
         }
     }
 }
@@ -87,6 +99,10 @@ pub struct MeshRef<'a> {
     pub indices: &'a [u32],
     /// Mask value of this mesh (1-based person number; 0 is reserved for background).
     pub mask_id: u8,
+    /// Part id of every triangle (one per three indices), or empty for a mesh without parts
+    /// (its pixels get part 0). Runs of equal ids are drawn together, so a mesh sorted by part
+    /// renders fastest.
+    pub parts: &'a [u8],
 }
 
 /// Everything drawn into one image.
@@ -103,6 +119,9 @@ pub struct Frame {
     pub depth: Vec<f32>,
     /// Mask id of the closest surface, 0 = background.
     pub mask: Vec<u8>,
+    /// Part id of the closest surface's triangle, 0 = none; empty unless
+    /// [`RenderOptions::parts`] is set.
+    pub parts: Vec<u8>,
 }
 
 /// A submitted batch; redeem it with [`Renderer::wait`] or [`Renderer::wait_into`].
@@ -132,7 +151,7 @@ impl Ticket {
 pub struct RenderStats {
     pub images: u64,
     pub batches: u64,
-    /// Validating and copying vertices, indices and mask ids into upload memory.
+    /// Validating and copying vertices, indices and per-draw ids into upload memory.
     pub upload: Duration,
     /// Recording the render passes and copies, and submitting them.
     pub encode: Duration,
@@ -158,9 +177,18 @@ struct Targets {
     layers: u32,
     depth: wgpu::Texture,
     mask: wgpu::Texture,
-    /// Per layer: (depth view, mask view, z-buffer view).
-    views: Vec<(wgpu::TextureView, wgpu::TextureView, wgpu::TextureView)>,
+    /// Only with [`RenderOptions::parts`].
+    parts: Option<wgpu::Texture>,
+    views: Vec<LayerViews>,
     _zbuf: wgpu::Texture,
+}
+
+/// The views of one array layer of the [`Targets`].
+struct LayerViews {
+    depth: wgpu::TextureView,
+    mask: wgpu::TextureView,
+    parts: Option<wgpu::TextureView>,
+    zbuf: wgpu::TextureView,
 }
 
 /// A growable GPU buffer.
@@ -197,7 +225,8 @@ impl GpuBuffer {
     }
 }
 
-/// Where one mesh of the batch lives in the shared vertex/index buffers.
+/// One draw call: a run of a mesh's triangles (all of one part) in the shared vertex/index
+/// buffers. Its instance index is its position in the batch's draw list.
 #[derive(Debug, Clone, Copy)]
 struct Draw {
     first_index: u32,
@@ -230,7 +259,8 @@ pub struct Renderer {
     // Per-batch scratch, kept to avoid reallocation.
     draws: Vec<Draw>,
     scene_draws: Vec<std::ops::Range<usize>>,
-    mask_ids: Vec<u32>,
+    /// Per draw: `mask | part << 8`, the instance attribute.
+    draw_ids: Vec<u32>,
     index_sources: Vec<(usize, usize, u32)>,
 }
 
@@ -238,6 +268,13 @@ pub struct Renderer {
 fn padded_row(width: u32, texel: u32) -> u32 {
     let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
     (width * texel).div_ceil(align) * align
+}
+
+/// Readback bytes of one image: depth, mask and, when enabled, part rows.
+fn staging_per_image(k: &Intrinsics, options: &RenderOptions) -> u64 {
+    let byte_planes = if options.parts { 2 } else { 1 };
+    u64::from(k.height)
+        * (u64::from(padded_row(k.width, 4)) + byte_planes * u64::from(padded_row(k.width, 1)))
 }
 
 /// Clip-space coefficients `[kx, bx, ky, by, za, zb]` of the shader for these intrinsics.
@@ -273,10 +310,12 @@ fn device_rank(kind: wgpu::DeviceType, power: Option<wgpu::PowerPreference>) -> 
 
 /// Whether the adapter can render and read back our target formats.
 fn adapter_usable(adapter: &wgpu::Adapter) -> bool {
-    [DEPTH_FORMAT, MASK_FORMAT].iter().all(|&format| {
-        let usages = adapter.get_texture_format_features(format).allowed_usages;
-        usages.contains(wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC)
-    })
+    [DEPTH_FORMAT, MASK_FORMAT, PART_FORMAT]
+        .iter()
+        .all(|&format| {
+            let usages = adapter.get_texture_format_features(format).allowed_usages;
+            usages.contains(wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC)
+        })
 }
 
 fn describe(info: &wgpu::AdapterInfo) -> String {
@@ -400,10 +439,9 @@ impl Renderer {
             }
         }));
 
-        // One readback buffer holds a batch's depth and masks: the largest buffer bounds the
-        // batch, and an image that does not fit alone cannot be rendered here at all.
-        let per_image = u64::from(padded_row(k.width, 4)) * u64::from(k.height)
-            + u64::from(padded_row(k.width, 1)) * u64::from(k.height);
+        // One readback buffer holds a batch's depth, masks and parts: the largest buffer bounds
+        // the batch, and an image that does not fit alone cannot be rendered here at all.
+        let per_image = staging_per_image(&k, &options);
         ensure!(
             per_image <= limits.max_buffer_size,
             "render: one {}×{} image needs a readback buffer of {} MiB, more than the largest \
@@ -435,14 +473,14 @@ impl Renderer {
             targets: None,
             vertices: GpuBuffer::new(wgpu::BufferUsages::VERTEX, "render vertices"),
             indices: GpuBuffer::new(wgpu::BufferUsages::INDEX, "render indices"),
-            instances: GpuBuffer::new(wgpu::BufferUsages::VERTEX, "render mask ids"),
+            instances: GpuBuffer::new(wgpu::BufferUsages::VERTEX, "render draw ids"),
             slots: Vec::new(),
             next_serial: 0,
             error,
             stats: RenderStats::default(),
             draws: Vec::new(),
             scene_draws: Vec::new(),
-            mask_ids: Vec::new(),
+            draw_ids: Vec::new(),
             index_sources: Vec::new(),
         };
         renderer.check_device("creating the pipeline")?;
@@ -476,7 +514,7 @@ impl Renderer {
 
     /// Most images one [`submit`](Self::submit) takes at this image size: as many as the
     /// adapter's largest buffer holds for readback (a GPU typically allows thousands at 512×424,
-    /// and 6 at 8192×8192 with a 2 GiB limit).
+    /// and 5 at 8192×8192 with a 2 GiB limit, 6 without parts).
     pub fn max_batch(&self) -> usize {
         self.max_batch
     }
@@ -521,7 +559,8 @@ impl Renderer {
         let image_d = u64::from(row_d) * u64::from(h);
         let image_m = u64::from(row_m) * u64::from(h);
         let n = scenes.len() as u64;
-        let staging_size = n * (image_d + image_m);
+        // Layout: all depth images, then all masks, then all part maps (same rows as the masks).
+        let staging_size = n * staging_per_image(&self.intrinsics, &self.options);
 
         let slot = match self.slots.iter().position(|s| s.busy.is_none()) {
             Some(i) => i,
@@ -569,7 +608,7 @@ impl Renderer {
             .instances
             .buffer
             .as_ref()
-            .expect("mask buffer allocated in upload");
+            .expect("draw id buffer allocated in upload");
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -578,31 +617,29 @@ impl Renderer {
         for (round, chunk) in scenes.chunks(targets.layers as usize).enumerate() {
             let first = round * targets.layers as usize;
             for (layer, _) in chunk.iter().enumerate() {
-                let (depth_view, mask_view, zbuf_view) = &targets.views[layer];
+                let views = &targets.views[layer];
+                let cleared = |view| {
+                    Some(wgpu::RenderPassColorAttachment {
+                        view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })
+                };
+                let attachments = [
+                    cleared(&views.depth),
+                    cleared(&views.mask),
+                    views.parts.as_ref().and_then(cleared),
+                ];
+                let color_count = if views.parts.is_some() { 3 } else { 2 };
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                     label: Some("render image"),
-                    color_attachments: &[
-                        Some(wgpu::RenderPassColorAttachment {
-                            view: depth_view,
-                            depth_slice: None,
-                            resolve_target: None,
-                            ops: wgpu::Operations {
-                                load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                                store: wgpu::StoreOp::Store,
-                            },
-                        }),
-                        Some(wgpu::RenderPassColorAttachment {
-                            view: mask_view,
-                            depth_slice: None,
-                            resolve_target: None,
-                            ops: wgpu::Operations {
-                                load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                                store: wgpu::StoreOp::Store,
-                            },
-                        }),
-                    ],
+                    color_attachments: &attachments[..color_count],
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: zbuf_view,
+                        view: &views.zbuf,
                         depth_ops: Some(wgpu::Operations {
                             load: wgpu::LoadOp::Clear(0.0),
                             store: wgpu::StoreOp::Discard,
@@ -620,9 +657,9 @@ impl Renderer {
                 pass.set_vertex_buffer(0, vertices.slice(..));
                 pass.set_vertex_buffer(1, instances.slice(..));
                 pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
-                let mesh0 = self.scene_draws[first + layer].start as u32;
+                let draw0 = self.scene_draws[first + layer].start as u32;
                 for (i, d) in draws.iter().enumerate() {
-                    let instance = mesh0 + i as u32;
+                    let instance = draw0 + i as u32;
                     pass.draw_indexed(
                         d.first_index..d.first_index + d.index_count,
                         d.base_vertex,
@@ -648,6 +685,14 @@ impl Renderer {
                 staging_layout(staging, mask_at, row_m, h),
                 extent,
             );
+            if let Some(parts) = &targets.parts {
+                let parts_at = n * (image_d + image_m) + first as u64 * image_m;
+                encoder.copy_texture_to_buffer(
+                    whole(parts),
+                    staging_layout(staging, parts_at, row_m, h),
+                    extent,
+                );
+            }
         }
         let submission = self.queue.submit(Some(encoder.finish()));
         let result: MapResult = Arc::new(Mutex::new(None));
@@ -726,10 +771,11 @@ impl Renderer {
             .as_ref()
             .expect("busy slot has a buffer");
         {
-            let size = (n * h * (row_d + row_m)) as u64;
+            let size = n as u64 * staging_per_image(&self.intrinsics, &self.options);
             let view = staging.slice(0..size).get_mapped_range();
             let bytes: &[u8] = &view;
-            let (depth_bytes, mask_bytes) = bytes.split_at(n * h * row_d);
+            let (depth_bytes, byte_planes) = bytes.split_at(n * h * row_d);
+            let (mask_bytes, part_bytes) = byte_planes.split_at(n * h * row_m);
             for (i, frame) in frames.iter_mut().enumerate() {
                 frame.depth.resize(w * h, 0.0);
                 frame.mask.resize(w * h, 0);
@@ -738,6 +784,13 @@ impl Renderer {
                 unpad(src_d, row_d, dst_d, w * 4);
                 let src_m = &mask_bytes[i * h * row_m..(i + 1) * h * row_m];
                 unpad(src_m, row_m, &mut frame.mask, w);
+                if self.options.parts {
+                    frame.parts.resize(w * h, 0);
+                    let src_p = &part_bytes[i * h * row_m..(i + 1) * h * row_m];
+                    unpad(src_p, row_m, &mut frame.parts, w);
+                } else {
+                    frame.parts.clear();
+                }
             }
         }
         staging.unmap();
@@ -750,7 +803,7 @@ impl Renderer {
     fn upload(&mut self, scenes: &[Scene]) -> Result<()> {
         self.draws.clear();
         self.scene_draws.clear();
-        self.mask_ids.clear();
+        self.draw_ids.clear();
         self.index_sources.clear();
         let (mut vertex_count, mut index_count) = (0usize, 0usize);
         for (s, scene) in scenes.iter().enumerate() {
@@ -766,27 +819,45 @@ impl Renderer {
                 let first_index = match self.index_sources.iter().find(|e| (e.0, e.1) == key) {
                     Some(e) => e.2,
                     None => {
-                        let first = u32::try_from(index_count)
-                            .map_err(|_| anyhow!("{}: batch exceeds 2^32 indices", place()))?;
+                        // Checked per mesh, so that the run offsets below cannot overflow.
+                        let end = index_count + mesh.indices.len();
+                        ensure!(
+                            u32::try_from(end).is_ok(),
+                            "{}: batch exceeds 2^32 indices",
+                            place()
+                        );
+                        let first = index_count as u32;
                         self.index_sources.push((key.0, key.1, first));
-                        index_count += mesh.indices.len();
+                        index_count = end;
                         first
                     }
                 };
                 vertex_count += mesh.positions.len();
-                self.draws.push(Draw {
-                    first_index,
-                    index_count: mesh.indices.len() as u32,
-                    base_vertex,
-                });
-                self.mask_ids.push(u32::from(mesh.mask_id));
+                let mask = u32::from(mesh.mask_id);
+                if !self.options.parts || mesh.parts.is_empty() {
+                    self.draws.push(Draw {
+                        first_index,
+                        index_count: mesh.indices.len() as u32,
+                        base_vertex,
+                    });
+                    self.draw_ids.push(mask);
+                    continue;
+                }
+                // One draw per run of equal part ids, in triangle order (ties: first drawn).
+                let mut triangle = 0u32;
+                for run in mesh.parts.chunk_by(|a, b| a == b) {
+                    let triangles = run.len() as u32;
+                    self.draws.push(Draw {
+                        first_index: first_index + 3 * triangle,
+                        index_count: 3 * triangles,
+                        base_vertex,
+                    });
+                    self.draw_ids.push(mask | (u32::from(run[0]) << 8));
+                    triangle += triangles;
+                }
             }
             self.scene_draws.push(start..self.draws.len());
         }
-        ensure!(
-            u32::try_from(index_count).is_ok(),
-            "render: batch exceeds 2^32 indices ({index_count})"
-        );
 
         let device = &self.device;
         let vbytes = (vertex_count as u64 * VERTEX_STRIDE).max(VERTEX_STRIDE);
@@ -796,7 +867,7 @@ impl Renderer {
             .reserve(device, (index_count as u64 * 4).max(4));
         let mbuf = self
             .instances
-            .reserve(device, (self.mask_ids.len() as u64 * 4).max(4));
+            .reserve(device, (self.draw_ids.len() as u64 * 4).max(4));
         if let Some(size) = wgpu::BufferSize::new(vertex_count as u64 * VERTEX_STRIDE) {
             let mut view = self
                 .queue
@@ -828,9 +899,9 @@ impl Renderer {
                 }
             }
         }
-        if !self.mask_ids.is_empty() {
+        if !self.draw_ids.is_empty() {
             self.queue
-                .write_buffer(mbuf, 0, bytemuck::cast_slice(&self.mask_ids));
+                .write_buffer(mbuf, 0, bytemuck::cast_slice(&self.draw_ids));
         }
         Ok(())
     }
@@ -861,6 +932,10 @@ impl Renderer {
         let color = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
         let depth = make(DEPTH_FORMAT, color, "render depth");
         let mask = make(MASK_FORMAT, color, "render mask");
+        let parts = self
+            .options
+            .parts
+            .then(|| make(PART_FORMAT, color, "render parts"));
         let zbuf = make(
             ZBUF_FORMAT,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
@@ -875,18 +950,18 @@ impl Renderer {
             })
         };
         let views = (0..layers)
-            .map(|l| {
-                (
-                    layer_view(&depth, l),
-                    layer_view(&mask, l),
-                    layer_view(&zbuf, l),
-                )
+            .map(|l| LayerViews {
+                depth: layer_view(&depth, l),
+                mask: layer_view(&mask, l),
+                parts: parts.as_ref().map(|p| layer_view(p, l)),
+                zbuf: layer_view(&zbuf, l),
             })
             .collect();
         self.targets = Some(Targets {
             layers,
             depth,
             mask,
+            parts,
             views,
             _zbuf: zbuf,
         });
@@ -926,6 +1001,13 @@ fn validate_mesh(s: usize, m: usize, mesh: &MeshRef) -> Result<()> {
             mesh.positions.len()
         );
     }
+    ensure!(
+        mesh.parts.is_empty() || mesh.parts.len() * 3 == mesh.indices.len(),
+        "{}: {} part ids for {} triangles",
+        place(),
+        mesh.parts.len(),
+        mesh.indices.len() / 3
+    );
     if let Some(v) = mesh.positions.iter().position(|p| !p.is_finite()) {
         bail!(
             "{}: vertex {v} is not finite ({})",
@@ -1077,8 +1159,19 @@ fn build_pipeline(
             write_mask: wgpu::ColorWrites::ALL,
         })
     };
+    let all_targets = [
+        target(DEPTH_FORMAT),
+        target(MASK_FORMAT),
+        target(PART_FORMAT),
+    ];
+    // Without parts, an entry point that writes no part target, so the pass needs none.
+    let (label, entry_point, targets) = if o.parts {
+        ("depth + mask + parts", "fs_parts", &all_targets[..])
+    } else {
+        ("depth + mask", "fs_main", &all_targets[..2])
+    };
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("depth + mask"),
+        label: Some(label),
         layout: None,
         vertex: wgpu::VertexState {
             module: &module,
@@ -1105,9 +1198,9 @@ fn build_pipeline(
         multisample: wgpu::MultisampleState::default(),
         fragment: Some(wgpu::FragmentState {
             module: &module,
-            entry_point: Some("fs_main"),
+            entry_point: Some(entry_point),
             compilation_options,
-            targets: &[target(DEPTH_FORMAT), target(MASK_FORMAT)],
+            targets,
         }),
         multiview: None,
         cache: None,

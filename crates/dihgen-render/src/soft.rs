@@ -1,6 +1,7 @@
 //! CPU depth + silhouette rasteriser with the same conventions as the wgpu [`Renderer`].
 //!
-//! Made for CPU-only machines: it writes only what we need (camera z and a mask id) and skips the
+//! Made for CPU-only machines: it writes only what we need (camera z, a mask id and a part id) and
+//! skips the
 //! general graphics pipeline, which makes it several times cheaper than rendering through lavapipe.
 //! Images of a batch are rendered in parallel with rayon.
 //!
@@ -35,6 +36,13 @@ pub struct SoftRenderer {
     options: RenderOptions,
     /// Clip planes `a·x + b·y + c·z + d ≥ 0`: near plane, then the guard band.
     planes: [Vec4; 5],
+}
+
+/// What a triangle writes besides its depth.
+#[derive(Debug, Clone, Copy)]
+struct Ids {
+    mask: u8,
+    part: u8,
 }
 
 /// A projected vertex: fixed-point pixel position and inverse depth.
@@ -104,6 +112,10 @@ impl SoftRenderer {
         frame.depth.resize(n, 0.0);
         frame.mask.clear();
         frame.mask.resize(n, 0);
+        frame.parts.clear();
+        if self.options.parts {
+            frame.parts.resize(n, 0);
+        }
         // While drawing, `depth` holds 1/z (0 = empty), so that the depth test needs no division.
         for mesh in &scene.meshes {
             self.draw_mesh(mesh, frame, scratch);
@@ -137,13 +149,17 @@ impl SoftRenderer {
                 .iter()
                 .map(|&p| self.inside(p).then(|| self.project(p))),
         );
-        for t in mesh.indices.chunks_exact(3) {
+        for (n, t) in mesh.indices.chunks_exact(3).enumerate() {
             let [a, b, c] = [t[0], t[1], t[2]].map(|i| i as usize);
+            let ids = Ids {
+                mask: mesh.mask_id,
+                part: mesh.parts.get(n).copied().unwrap_or(0),
+            };
             match (scratch[a], scratch[b], scratch[c]) {
-                (Some(p0), Some(p1), Some(p2)) => self.triangle(p0, p1, p2, mesh.mask_id, frame),
+                (Some(p0), Some(p1), Some(p2)) => self.triangle(p0, p1, p2, ids, frame),
                 _ => self.clipped(
                     [mesh.positions[a], mesh.positions[b], mesh.positions[c]],
-                    mesh.mask_id,
+                    ids,
                     frame,
                 ),
             }
@@ -151,7 +167,7 @@ impl SoftRenderer {
     }
 
     /// Clips a triangle against the near plane and guard band, then draws the pieces.
-    fn clipped(&self, tri: [Vec3; 3], mask: u8, frame: &mut Frame) {
+    fn clipped(&self, tri: [Vec3; 3], ids: Ids, frame: &mut Frame) {
         let mut poly = [Vec3::ZERO; 8];
         let mut next = [Vec3::ZERO; 8];
         poly[..3].copy_from_slice(&tri);
@@ -183,12 +199,12 @@ impl SoftRenderer {
             .map(|&p| self.project(p.with_z(p.z.max(near))))
             .collect();
         for i in 1..len - 1 {
-            self.triangle(screen[0], screen[i], screen[i + 1], mask, frame);
+            self.triangle(screen[0], screen[i], screen[i + 1], ids, frame);
         }
     }
 
     /// Rasterises one projected triangle with a depth test.
-    fn triangle(&self, p0: Screen, mut p1: Screen, mut p2: Screen, mask: u8, frame: &mut Frame) {
+    fn triangle(&self, p0: Screen, mut p1: Screen, mut p2: Screen, ids: Ids, frame: &mut Frame) {
         let mut area = (p1.x - p0.x) * (p2.y - p0.y) - (p1.y - p0.y) * (p2.x - p0.x);
         if area == 0 {
             return;
@@ -241,6 +257,7 @@ impl SoftRenderer {
         let inv_area = 1.0 / area as f64;
         let min_iz = 1.0 / self.options.far;
         let width = w as usize;
+        let parts = !frame.parts.is_empty();
         for y in y_lo..=y_hi {
             let mut e = row;
             let base = y as usize * width;
@@ -255,7 +272,10 @@ impl SoftRenderer {
                     // Larger 1/z is closer; empty pixels hold 0. Ties keep the first surface.
                     if iz >= min_iz && iz > frame.depth[i] {
                         frame.depth[i] = iz;
-                        frame.mask[i] = mask;
+                        frame.mask[i] = ids.mask;
+                        if parts {
+                            frame.parts[i] = ids.part;
+                        }
                     }
                 }
                 for j in 0..3 {

@@ -1272,6 +1272,7 @@ pub fn generate(seed: u64, index: u64, options: &RoomOptions) -> Result<RoomFram
         RenderOptions {
             near: 0.05,
             far: o.max_range_m,
+            parts: false,
             ..RenderOptions::default()
         },
     )?;
@@ -1315,6 +1316,7 @@ pub fn generate(seed: u64, index: u64, options: &RoomOptions) -> Result<RoomFram
                 positions: p,
                 indices: i,
                 mask_id: *l,
+                parts: &[],
             })
             .collect(),
     };

@@ -289,6 +289,7 @@ fn body_sample(r: &dihgen_format::shard::SampleRecord) -> dihgen_data::composite
         intrinsics: r.meta.intrinsics,
         depth: r.depth_mm.iter().map(|&d| d as f32 * 1e-3).collect(),
         mask: r.mask.clone(),
+        parts: r.parts.clone().unwrap_or_default(),
         people: people.iter().map(|p| p.keypoints.clone()).collect(),
     }
 }
@@ -350,6 +351,7 @@ pub fn composite(options: &CompositeBenchOptions) -> Result<CompositeBenchReport
         intrinsics: k,
         depth: Vec::new(),
         mask: Vec::new(),
+        parts: Vec::new(),
         people: Vec::new(),
     };
     let mut runs = Vec::new();

@@ -105,6 +105,9 @@ pub struct RenderConfig {
     pub framing: FramingConfig,
     /// Also write float32 depth in OpenEXR (`<key>.depth.exr`, meters).
     pub depth_exr: bool,
+    /// Write each sample's body-part map (`<key>.parts.png`). The parts are rendered either
+    /// way: keypoint visibility is decided by them.
+    pub parts: bool,
     /// Which rasteriser renders depth and masks.
     pub renderer: RendererKind,
     /// Images rendered per GPU submission.
@@ -290,6 +293,7 @@ impl Default for RenderConfig {
             labels: LabelConfig::default(),
             framing: FramingConfig::default(),
             depth_exr: false,
+            parts: true,
             renderer: RendererKind::Auto,
             batch: 32,
             max_attempts: 1000,

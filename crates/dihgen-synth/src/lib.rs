@@ -1,9 +1,10 @@
 //! Posed bodies and the render run.
 //!
 //! Data flows: [`bvh`] (motion capture) and [`character`] (rigged glTF), with the embedded
-//! defaults in [`assets`], checked to be [`plausible`] bodies → [`retarget`] (the clip onto the character), [`pose_select`]
-//! (distinct frames), [`skin`] → the camera and rendering (`dihgen_render`) → [`rig`] (where
-//! the keypoints sit) and labels → shards, all driven by [`run`] with its [`config`] and the
+//! defaults in [`assets`], checked to be [`plausible`] bodies → [`retarget`] (the clip onto the
+//! character), [`pose_select`] (distinct frames), [`skin`] → the camera and rendering
+//! (`dihgen_render`) → [`rig`] (where the keypoints sit), [`parts`] (which body part each
+//! triangle is) and labels → shards, all driven by [`run`] with its [`config`] and the
 //! identity-disjoint folds of [`split`]. [`bench`] times a run.
 
 pub mod assets;
@@ -12,6 +13,7 @@ pub mod bvh;
 pub mod character;
 pub mod config;
 pub mod coverage;
+pub mod parts;
 pub mod plausible;
 pub mod pose_select;
 pub mod retarget;

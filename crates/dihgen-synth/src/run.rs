@@ -173,8 +173,8 @@ struct Drawn {
 struct Encoded {
     sample: EncodedSample,
     rejections: Vec<&'static str>,
-    /// Per person, which keypoints lie outside the image.
-    outside: Vec<[bool; 17]>,
+    /// Per person, the visibility of every keypoint.
+    visibility: Vec<[u8; 17]>,
     /// Library pose ids of the people.
     poses: Vec<u32>,
 }
@@ -236,7 +236,10 @@ pub struct Generator {
     renderer_reason: String,
     /// What the inputs' readers accepted with a warning.
     warnings: Vec<String>,
+    /// The cast, each character's triangles sorted by body part.
     characters: Vec<Character>,
+    /// The body part of every triangle of each character ([`crate::parts`]).
+    parts: Vec<Vec<u8>>,
     /// Build parameters of each character, recorded in the sample JSON.
     params: Vec<Option<serde_json::Value>>,
     clips: Vec<Clip>,
@@ -404,7 +407,13 @@ impl Backgrounds {
             margin: cfg.margin,
             conflict: cfg.conflict_policy(),
             attempts: cfg.placement_attempts,
-            check: SoftRenderer::new(intrinsics, dihgen_render::RenderOptions::default())?,
+            check: SoftRenderer::new(
+                intrinsics,
+                dihgen_render::RenderOptions {
+                    parts: false,
+                    ..Default::default()
+                },
+            )?,
         })
     }
 }
@@ -581,10 +590,14 @@ impl Generator {
             // Bodies are rendered with the backgrounds' own camera, so nothing is resampled.
             config.intrinsics = b.set.intrinsics;
         }
-        let (characters, params): (Vec<_>, Vec<_>) = assets::cast(&config.characters)?
+        let (mut characters, params): (Vec<_>, Vec<_>) = assets::cast(&config.characters)?
             .into_iter()
             .map(|m| (m.character, m.params))
             .unzip();
+        let parts = characters
+            .iter_mut()
+            .map(crate::parts::sort_by_part)
+            .collect::<Result<Vec<_>>>()?;
         let clips = assets::clips(&config.mocap)?;
         let warnings = clips
             .iter()
@@ -767,6 +780,7 @@ impl Generator {
             renderer_reason,
             warnings,
             characters,
+            parts,
             params,
             clips,
             matchings,
@@ -1355,6 +1369,7 @@ impl Generator {
                             positions: &person.vertices,
                             indices: &self.characters[person.id.character].indices,
                             mask_id: 1,
+                            parts: &[],
                         }],
                     }])
                     .map_err(|_| "render_failed")?
@@ -1388,14 +1403,17 @@ impl Generator {
                         positions: &p.vertices,
                         indices: &self.characters[p.id.character].indices,
                         mask_id: i as u8 + 1,
+                        parts: &self.parts[p.id.character],
                     })
                     .collect(),
             })
             .collect()
     }
 
-    /// Labels a rendered sample: every keypoint's visibility is tested against the depth of the
-    /// whole scene, so a keypoint hidden by another person is occluded.
+    /// Labels a rendered sample: every keypoint's visibility is decided by the body part of its
+    /// own person seen at its pixel ([`label::apply_visibility`]), so a keypoint hidden by an arm
+    /// or another person is occluded. The record keeps the part map whatever `parts` says (the
+    /// data path of composite runs relabels with it); [`Generator::encode`] drops it.
     fn label(
         &self,
         drawn: Drawn,
@@ -1403,6 +1421,12 @@ impl Generator {
     ) -> Result<(SampleRecord, Vec<&'static str>)> {
         let cfg = &self.config;
         let k = cfg.intrinsics;
+        let surfaces = label::Surfaces {
+            width: k.width,
+            depth: &frame.depth,
+            mask: &frame.mask,
+            parts: &frame.parts,
+        };
         let mut people: Vec<Person> = drawn
             .people
             .into_iter()
@@ -1410,10 +1434,10 @@ impl Generator {
             .map(|(i, p)| {
                 let mask_id = i as u8 + 1;
                 let mut keypoints = p.keypoints;
-                label::apply_depth_test(
+                label::apply_visibility(
                     &mut keypoints,
-                    &frame.depth,
-                    k.width,
+                    mask_id,
+                    &surfaces,
                     cfg.labels.visibility_tolerance,
                 );
                 let (bbox_mask, mask_area) = label::mask_bbox(&frame.mask, k.width, mask_id);
@@ -1452,27 +1476,32 @@ impl Generator {
                 floor: [floor.normal.x, floor.normal.y, floor.normal.z, floor.offset],
             }),
         };
-        let record = SampleRecord::from_render(meta, &frame.depth, frame.mask, cfg.depth_exr)?;
+        let parts = (!frame.parts.is_empty()).then_some(frame.parts);
+        let record =
+            SampleRecord::from_render(meta, &frame.depth, frame.mask, parts, cfg.depth_exr)?;
         Ok((record, drawn.rejections))
     }
 
     /// Labels a rendered sample and encodes its shard members.
     fn encode(&self, drawn: Drawn, frame: dihgen_render::Frame) -> Result<Encoded> {
         let poses = drawn.people.iter().filter_map(|p| p.id.pose).collect();
-        let (record, rejections) = match &self.pipeline {
+        let (mut record, rejections) = match &self.pipeline {
             Some(p) => self.finish(p, drawn, frame)?,
             None => self.label(drawn, frame)?,
         };
-        let outside = record
+        if !self.config.parts {
+            record.parts = None;
+        }
+        let visibility = record
             .meta
             .people
             .iter()
-            .map(|p| std::array::from_fn(|k| p.keypoints[k].visibility == 0))
+            .map(|p| std::array::from_fn(|k| p.keypoints[k].visibility))
             .collect();
         Ok(Encoded {
             sample: record.encode()?,
             rejections,
-            outside,
+            visibility,
             poses,
         })
     }
@@ -1494,6 +1523,7 @@ impl Generator {
             intrinsics: meta.intrinsics,
             depth,
             mask: record.mask,
+            parts: record.parts.unwrap_or_default(),
             people: meta.people.iter().map(|p| p.keypoints.clone()).collect(),
         };
         let mut ws = Workspace::new();
@@ -1510,8 +1540,9 @@ impl Generator {
             .with_context(|| format!("compositing sample {}", meta.key))?;
         let sample = ws.take_sample().context("the pipeline left no sample")?;
         let finished = finished_meta(&meta, &sample, &outcome);
+        let parts = (!sample.parts.is_empty()).then_some(sample.parts);
         let record =
-            SampleRecord::from_render(finished, &sample.depth, sample.mask, cfg.depth_exr)?;
+            SampleRecord::from_render(finished, &sample.depth, sample.mask, parts, cfg.depth_exr)?;
         Ok((record, rejections))
     }
 
@@ -1780,11 +1811,16 @@ fn write_shard(
                 for r in &e.rejections {
                     *counts.rejected.entry(r.to_string()).or_insert(0) += 1;
                 }
-                counts.people += e.outside.len() as u64;
+                counts.people += e.visibility.len() as u64;
                 counts.poses.extend(&e.poses);
-                for person in &e.outside {
-                    for (name, _) in KEYPOINTS.iter().zip(person).filter(|(_, out)| **out) {
-                        *counts.outside_image.entry(name.to_string()).or_insert(0) += 1;
+                for person in &e.visibility {
+                    for (name, &v) in KEYPOINTS.iter().zip(person) {
+                        let tally = match v {
+                            0 => &mut counts.outside_image,
+                            2 => &mut counts.visible,
+                            _ => continue,
+                        };
+                        *tally.entry(name.to_string()).or_insert(0) += 1;
                     }
                 }
                 writer.add_encoded(&e.sample)?;

@@ -249,7 +249,7 @@ pub fn people_in(index: u64) -> usize {
 /// A record for sample `index` (with EXR depth when `exr`).
 pub fn record(seed: u64, index: u64, exr: bool) -> SampleRecord {
     let (meta, depth, mask) = sample(seed, index, people_in(index));
-    SampleRecord::from_render(meta, &depth, mask, exr).expect("valid synthetic sample")
+    SampleRecord::from_render(meta, &depth, mask, None, exr).expect("valid synthetic sample")
 }
 
 /// Writes shard `index` of dataset `name`: the samples `samples` (every other one with an EXR),

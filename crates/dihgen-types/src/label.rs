@@ -1,10 +1,11 @@
 //! The 17 DIH keypoints, their 16 limbs, and labelling from rendered buffers: projection,
-//! visibility by depth test, bounding boxes.
+//! visibility by body part and depth, bounding boxes.
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Camera;
+use crate::part::{Reach, SEEN_THROUGH};
 use crate::sample::Keypoint;
 
 /// Keypoint names in the order of the authors' released code.
@@ -70,10 +71,11 @@ pub fn mirrored(index: usize) -> usize {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LabelConfig {
-    /// A keypoint is visible when the closest surface on its camera ray lies at most this far
-    /// (meters) in front of it. Joint centres sit inside the body, about 5–12 cm behind the skin
-    /// facing the camera, so the default accepts that while an arm or another body part crossing
-    /// in front (usually further away from the joint) marks it occluded.
+    /// A joint keypoint is visible when the surface seen at its pixel is one of its own body
+    /// parts (see [`crate::part::SEEN_THROUGH`]) of the same person and lies at most this far
+    /// (meters) in front of it. Which part is seen tells flesh and clothes over the joint from an
+    /// arm, another person or furniture in front, so the bound only has to cover the body's own
+    /// thickness: a hip under a coat seen from the side lies up to about 30 cm behind the coat.
     pub visibility_tolerance: f32,
     /// Reject a sample when fewer keypoints than this fall inside the image.
     pub min_keypoints_in_image: usize,
@@ -84,15 +86,85 @@ pub struct LabelConfig {
 impl Default for LabelConfig {
     fn default() -> Self {
         Self {
-            visibility_tolerance: 0.12,
+            visibility_tolerance: VISIBILITY_TOLERANCE_M,
             min_keypoints_in_image: 8,
             min_person_height_px: 40.0,
         }
     }
 }
 
+/// Default `visibility_tolerance`, meters.
+pub const VISIBILITY_TOLERANCE_M: f32 = 0.35;
+
+/// Depth-only tolerance of samples without a part map (schema 1), meters: the rule those
+/// samples were labelled with.
+pub const SCHEMA1_TOLERANCE_M: f32 = 0.12;
+
+/// The rendered buffers a visibility test reads, row-major, `width` pixels wide.
+#[derive(Debug, Clone, Copy)]
+pub struct Surfaces<'a> {
+    pub width: u32,
+    /// Camera z of the closest surface, meters, 0 = none.
+    pub depth: &'a [f32],
+    /// Person mask (0 = none).
+    pub mask: &'a [u8],
+    /// Part map (`part::Part` ids, 0 = none); empty for samples without one.
+    pub parts: &'a [u8],
+}
+
+/// Decides the visibility of in-image keypoints (index `k` is `KEYPOINTS[k]`) of the person with
+/// mask value `mask_id` from the surface seen at each keypoint's pixel.
+///
+/// A keypoint is visible (2) when that surface belongs to the same person, is one of the
+/// keypoint's own parts ([`SEEN_THROUGH`]), and lies at most `tolerance` in front of it (the
+/// eyes and HeadTop, which lie on the surface, use their own tighter bound); otherwise it is
+/// occluded (1). A pixel without any surface (depth 0: the keypoint projects just off the edge of
+/// its silhouette, or the sensor lost it) covers nothing, so the keypoint is visible. Without a
+/// part map (`surfaces.parts` empty: schema-1 samples) the schema-1 rule
+/// applies: occluded when any surface lies more than [`SCHEMA1_TOLERANCE_M`] in front.
+pub fn apply_visibility(
+    keypoints: &mut [Keypoint],
+    mask_id: u8,
+    surfaces: &Surfaces,
+    tolerance: f32,
+) {
+    if surfaces.parts.is_empty() {
+        apply_depth_test(
+            keypoints,
+            surfaces.depth,
+            surfaces.width,
+            SCHEMA1_TOLERANCE_M,
+        );
+        return;
+    }
+    for (k, kp) in keypoints.iter_mut().enumerate() {
+        if kp.visibility == 0 {
+            continue;
+        }
+        let i = pixel_index(kp, surfaces.width);
+        let rule = &SEEN_THROUGH[k.min(SEEN_THROUGH.len() - 1)];
+        let reach = match rule.reach {
+            Reach::Joint => tolerance,
+            Reach::Surface(r) => r,
+        };
+        let d = surfaces.depth[i];
+        let own = surfaces.mask[i] == mask_id
+            && rule.parts.iter().any(|p| p.id() == surfaces.parts[i])
+            && d >= kp.camera[2] - reach;
+        // No surface at all: the keypoint is on the edge of the silhouette, nothing covers it.
+        kp.visibility = if own || d <= 0.0 { 2 } else { 1 };
+    }
+}
+
+/// Row-major index of the pixel a keypoint (inside the image) falls on.
+fn pixel_index(kp: &Keypoint, width: u32) -> usize {
+    let u = kp.pixel[0].round() as usize;
+    let v = kp.pixel[1].round() as usize;
+    v * width as usize + u
+}
+
 /// Projects the keypoints into the camera; visibility is 0 outside the image (or behind the
-/// camera) and provisionally 2 inside, until `apply_depth_test` runs on the rendered depth.
+/// camera) and provisionally 2 inside, until [`apply_visibility`] runs on the rendered buffers.
 pub fn project(camera: &Camera, world: &[Vec3; 17]) -> Vec<Keypoint> {
     world
         .iter()
@@ -120,13 +192,11 @@ pub fn project(camera: &Camera, world: &[Vec3; 17]) -> Vec<Keypoint> {
         .collect()
 }
 
-/// Marks in-image keypoints as occluded when the closest surface on their camera ray (the
-/// rendered depth at their pixel) lies more than `tolerance` in front of them.
-pub fn apply_depth_test(keypoints: &mut [Keypoint], depth: &[f32], width: u32, tolerance: f32) {
+/// The schema-1 rule: in-image keypoints are occluded when the closest surface on their camera
+/// ray (the rendered depth at their pixel) lies more than `tolerance` in front of them.
+fn apply_depth_test(keypoints: &mut [Keypoint], depth: &[f32], width: u32, tolerance: f32) {
     for kp in keypoints.iter_mut().filter(|k| k.visibility > 0) {
-        let u = kp.pixel[0].round() as usize;
-        let v = kp.pixel[1].round() as usize;
-        let d = depth[v * width as usize + u];
+        let d = depth[pixel_index(kp, width)];
         let occluded = d > 0.0 && d < kp.camera[2] - tolerance;
         kp.visibility = if occluded { 1 } else { 2 };
     }
@@ -216,29 +286,140 @@ mod tests {
         assert_eq!(mirrored(0), 0);
     }
 
-    #[test]
-    fn depth_test_flags_occluded_and_outside_keypoints() {
+    /// Keypoints of a person 3 m from the camera, their pixels, and empty buffers.
+    struct Scene {
+        kps: Vec<Keypoint>,
+        px: Vec<usize>,
+        depth: Vec<f32>,
+        mask: Vec<u8>,
+        parts: Vec<u8>,
+    }
+
+    fn scene() -> Scene {
         let cam = camera();
         let mut world = [Vec3::new(0.0, 1.0, 0.0); 17];
-        world[1] = Vec3::new(0.0, 1.2, 0.0);
+        for (i, w) in world.iter_mut().enumerate() {
+            w.x = 0.05 * i as f32;
+        }
         world[2] = Vec3::new(30.0, 1.0, 0.0); // far outside the field of view
-        world[3] = Vec3::new(0.0, 1.0, 5.0); // behind the camera
-        let mut kps = project(&cam, &world);
-        assert_eq!(kps[2].visibility, 0);
-        assert_eq!(kps[3].visibility, 0);
+        let kps = project(&cam, &world);
         let k = cam.intrinsics;
+        let n = (k.width * k.height) as usize;
+        let px = kps
+            .iter()
+            .map(|kp| pixel_index(kp, k.width).min(n - 1))
+            .collect();
+        Scene {
+            kps,
+            px,
+            depth: vec![0.0; n],
+            mask: vec![0; n],
+            parts: vec![0; n],
+        }
+    }
+
+    #[test]
+    fn without_parts_the_schema1_depth_test_applies() {
+        let mut s = scene();
+        assert_eq!(s.kps[2].visibility, 0);
         // A surface 0.5 m in front of keypoint 0, and the body surface 5 cm in front of keypoint 1.
-        let mut depth = vec![0.0f32; (k.width * k.height) as usize];
-        let px = |kp: &Keypoint| {
-            kp.pixel[1].round() as usize * k.width as usize + kp.pixel[0].round() as usize
+        s.depth[s.px[0]] = 2.5;
+        s.depth[s.px[1]] = 2.95;
+        let surfaces = Surfaces {
+            width: camera().intrinsics.width,
+            depth: &s.depth,
+            mask: &s.mask,
+            parts: &[],
         };
-        depth[px(&kps[0])] = 2.5;
-        let p1 = px(&kps[1]);
-        depth[p1] = 2.95;
-        apply_depth_test(&mut kps, &depth, k.width, 0.12);
-        assert_eq!(kps[0].visibility, 1, "a surface 0.5 m in front occludes");
-        assert_eq!(kps[1].visibility, 2, "the skin 5 cm in front does not");
-        assert_eq!(kps[2].visibility, 0);
+        apply_visibility(&mut s.kps, 1, &surfaces, VISIBILITY_TOLERANCE_M);
+        assert_eq!(s.kps[0].visibility, 1, "a surface 0.5 m in front occludes");
+        assert_eq!(s.kps[1].visibility, 2, "the skin 5 cm in front does not");
+        assert_eq!(s.kps[2].visibility, 0);
+    }
+
+    /// Visibility of keypoint `k` (at 3 m) when the pixel shows `part` of person `mask` at `d`.
+    fn seen(k: usize, mask: u8, part: crate::part::Part, d: f32) -> u8 {
+        let mut s = scene();
+        let i = s.px[k];
+        s.depth[i] = d;
+        s.mask[i] = mask;
+        s.parts[i] = part.id();
+        let surfaces = Surfaces {
+            width: camera().intrinsics.width,
+            depth: &s.depth,
+            mask: &s.mask,
+            parts: &s.parts,
+        };
+        apply_visibility(&mut s.kps, 1, &surfaces, VISIBILITY_TOLERANCE_M);
+        s.kps[k].visibility
+    }
+
+    #[test]
+    fn a_keypoint_is_visible_through_its_own_parts_only() {
+        use crate::part::Part::*;
+        let hip = keypoint_index("LeftHip").unwrap();
+        let z = 3.0;
+        assert_eq!(seen(hip, 1, PelvisLeft, z - 0.30), 2, "a coat over the hip");
+        assert_eq!(seen(hip, 1, ThighLeft, z - 0.10), 2);
+        assert_eq!(
+            seen(hip, 1, ForearmRight, z - 0.10),
+            1,
+            "a forearm across it"
+        );
+        assert_eq!(
+            seen(hip, 2, PelvisLeft, z - 0.10),
+            1,
+            "another person in front"
+        );
+        assert_eq!(seen(hip, 1, Prop, z - 0.10), 1, "a chair in front");
+        assert_eq!(
+            seen(hip, 1, PelvisRight, z - 0.10),
+            1,
+            "the other side of the pelvis"
+        );
+        assert_eq!(
+            seen(hip, 1, PelvisLeft, z - 0.40),
+            1,
+            "beyond the tolerance"
+        );
+        assert_eq!(
+            seen(hip, 0, PelvisLeft, 0.0),
+            2,
+            "no surface at all covers nothing"
+        );
+        assert_eq!(
+            seen(hip, 0, PelvisLeft, z - 0.1),
+            1,
+            "the background in front"
+        );
+        let neck = keypoint_index("Neck").unwrap();
+        assert_eq!(seen(neck, 1, UpperTorsoRight, z - 0.1), 2);
+        assert_eq!(seen(neck, 1, UpperArmRight, z - 0.1), 1);
+    }
+
+    #[test]
+    fn surface_keypoints_use_tight_bounds() {
+        use crate::part::Part::*;
+        let eye = keypoint_index("LeftEye").unwrap();
+        let z = 3.0;
+        assert_eq!(
+            seen(eye, 1, Head, z - 0.01),
+            2,
+            "the eye seen from the front"
+        );
+        assert_eq!(
+            seen(eye, 1, Head, z - 0.15),
+            1,
+            "the back of the skull in front"
+        );
+        assert_eq!(seen(eye, 1, HandLeft, z - 0.01), 1, "a hand over the eye");
+        let head = keypoint_index("Head").unwrap();
+        assert_eq!(
+            seen(head, 1, Head, z - 0.12),
+            2,
+            "the skull over the head centre"
+        );
+        assert_eq!(seen(head, 1, Neck, z - 0.05), 2);
     }
 
     #[test]

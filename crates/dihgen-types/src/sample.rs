@@ -8,8 +8,9 @@ use serde::{Deserialize, Serialize};
 use crate::camera::Intrinsics;
 use crate::fold::Fold;
 
-/// Version of the sample JSON layout.
-pub const SCHEMA: u32 = 1;
+/// Version of the sample layout. Schema 2 added the part map (`<key>.parts.png`) and labels
+/// visibility by body part; readers accept schema 1 samples, which have no part map.
+pub const SCHEMA: u32 = 2;
 
 /// Labels and provenance of one rendered depth image.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

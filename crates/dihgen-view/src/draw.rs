@@ -1,10 +1,15 @@
-//! Server-side drawing of a sample into an RGB PNG: colorized depth, mask tint, silhouette
-//! outline, bounding boxes, part confidence maps, the ground-truth skeleton (visible keypoints
-//! filled green, occluded ones hollow red; limbs solid magenta between visible ends, dashed when
-//! an end is occluded) and predicted keypoints (cyan crosses, cyan limbs).
+//! Server-side drawing of a sample into an RGB PNG: colorized depth, mask tint, body-part map,
+//! silhouette outline, bounding boxes, part confidence maps, the ground-truth skeleton (visible
+//! keypoints filled green, occluded ones hollow red; limbs solid magenta between visible ends,
+//! dashed when an end is occluded) and predicted keypoints (cyan crosses, cyan limbs).
 //!
 //! Depth uses the turbo colormap (`dihgen_types::draw::turbo`) from near (red) to far (blue) over a given
 //! range in meters; background pixels without depth are black.
+//!
+//! Two layers concern body parts: `parts` blends the training ground truth's part confidence
+//! maps (`dihgen_data::maps`) in yellow, and `segments` paints the sample's body-part map
+//! (`<key>.parts.png`) opaquely in [`PART_COLORS`], leaving id-0 pixels as they are; it draws
+//! nothing for samples without a part map.
 
 use std::io::Cursor;
 
@@ -16,6 +21,7 @@ use dihgen_data::maps::{ground_truth, person_points, MapConfig};
 use dihgen_eval::predictions::PredictedPerson;
 use dihgen_types::draw::turbo;
 use dihgen_types::label::LIMBS;
+use dihgen_types::part::{Part, MAX_PART_ID};
 use dihgen_types::sample::SampleMeta;
 
 use super::query::BadRequest;
@@ -59,14 +65,18 @@ pub struct Layers {
     pub keypoints: bool,
     pub limbs: bool,
     pub bbox: bool,
+    /// Part confidence maps of the training ground truth.
     pub parts: bool,
+    /// The body-part map (`<key>.parts.png`).
+    pub segments: bool,
     pub pred: bool,
 }
 
 /// Layer names, in the order of the query parameter `layers`.
-pub(crate) const LAYER_NAMES: [&str; 8] = [
+pub(crate) const LAYER_NAMES: [&str; 9] = [
     "depth",
     "mask",
+    "segments",
     "outline",
     "keypoints",
     "limbs",
@@ -86,6 +96,7 @@ impl Layers {
         let mut l = Layers {
             depth: false,
             mask: false,
+            segments: false,
             outline: false,
             keypoints: false,
             limbs: false,
@@ -97,6 +108,7 @@ impl Layers {
             let flag = match name {
                 "depth" => &mut l.depth,
                 "mask" => &mut l.mask,
+                "segments" => &mut l.segments,
                 "outline" => &mut l.outline,
                 "keypoints" => &mut l.keypoints,
                 "limbs" => &mut l.limbs,
@@ -120,6 +132,7 @@ impl Layers {
         let on = [
             self.depth,
             self.mask,
+            self.segments,
             self.outline,
             self.keypoints,
             self.limbs,
@@ -143,6 +156,8 @@ pub struct Planes<'a> {
     pub height: u32,
     pub depth_mm: &'a [u16],
     pub mask: &'a [u8],
+    /// The body-part map (part ids, 0 = none); `None` when the sample has none.
+    pub parts: Option<&'a [u8]>,
 }
 
 /// An RGB8 image.
@@ -158,6 +173,36 @@ const VISIBLE: [u8; 3] = [0, 230, 0];
 const OCCLUDED: [u8; 3] = [255, 40, 40];
 const BBOX: [u8; 3] = [255, 220, 0];
 const PRED: [u8; 3] = [0, 230, 255];
+/// Colour of each body part, indexed by part id − 1 (`dihgen_types::part::Part::ALL` order):
+/// head and neck pale, left parts warm (reds, oranges, yellows), right parts cool (blues,
+/// greens, violets), props grey.
+pub const PART_COLORS: [[u8; 3]; MAX_PART_ID as usize] = [
+    [255, 214, 170],
+    [190, 150, 110],
+    [180, 20, 50],
+    [30, 60, 200],
+    [130, 20, 60],
+    [20, 40, 120],
+    [255, 120, 0],
+    [0, 160, 220],
+    [255, 180, 70],
+    [100, 215, 255],
+    [255, 240, 100],
+    [150, 255, 210],
+    [235, 60, 150],
+    [120, 80, 235],
+    [255, 150, 200],
+    [150, 140, 255],
+    [150, 70, 0],
+    [0, 120, 100],
+    [128, 128, 128],
+];
+
+/// Colour of part map id `id`; `None` for 0 (no part) and ids beyond [`MAX_PART_ID`].
+pub fn part_color(id: u8) -> Option<[u8; 3]> {
+    Part::from_id(id).map(|p| PART_COLORS[p.id() as usize - 1])
+}
+
 const PERSON_TINTS: [[u8; 3]; 6] = [
     [230, 25, 75],
     [60, 180, 75],
@@ -281,6 +326,11 @@ pub fn draw(scene: &Scene, layers: Layers, out_w: u32, out_h: u32) -> Canvas {
                 let t = PERSON_TINTS[(m as usize - 1) % PERSON_TINTS.len()];
                 col = [0, 1, 2].map(|k| ((col[k] as u16 + t[k] as u16 * 2) / 3) as u8);
             }
+            if let (true, Some(parts)) = (layers.segments, p.parts) {
+                if let Some(t) = parts.get(i).copied().and_then(part_color) {
+                    col = t;
+                }
+            }
             if let Some(g) = &heat {
                 let (u, v) = ((i as u32 % w) as f32, (i as u32 / w) as f32);
                 let (gx, gy) = ((u / stride) as usize, (v / stride) as usize);
@@ -365,8 +415,39 @@ mod tests {
         let l = Layers::parse("depth,limbs").unwrap();
         assert!(l.depth && l.limbs && !l.keypoints);
         assert_eq!(l.key(), "depth,limbs");
+        let l = Layers::parse("parts,segments").unwrap();
+        assert!(l.parts && l.segments && !l.mask);
+        assert_eq!(l.key(), "segments,parts");
         assert_eq!(Layers::parse("").unwrap().key(), "");
         assert!(Layers::parse("depth,../etc").is_err());
+    }
+
+    #[test]
+    fn part_colours_are_distinct_and_apart_from_the_overlays() {
+        for (i, a) in PART_COLORS.iter().enumerate() {
+            for b in &PART_COLORS[i + 1..] {
+                assert_ne!(a, b);
+            }
+            let overlays = [OUTLINE, LIMB, VISIBLE, OCCLUDED, BBOX, PRED, [0, 0, 0]];
+            assert!(!overlays.contains(a), "{a:?}");
+        }
+        // Left and right counterparts differ clearly (left warm: more red than blue).
+        for p in Part::ALL {
+            let m = p.mirrored();
+            if m != p {
+                let (a, b) = (
+                    PART_COLORS[p.id() as usize - 1],
+                    PART_COLORS[m.id() as usize - 1],
+                );
+                let dist: i32 = (0..3).map(|k| (a[k] as i32 - b[k] as i32).abs()).sum();
+                assert!(dist > 150, "{} {a:?} vs {} {b:?}", p.name(), m.name());
+                let warm = |c: [u8; 3]| c[0] > c[2];
+                assert_eq!(warm(a), p.id() % 2 == 1, "{}", p.name());
+            }
+        }
+        assert_eq!(part_color(0), None);
+        assert_eq!(part_color(MAX_PART_ID + 1), None);
+        assert_eq!(part_color(Part::Head.id()), Some(PART_COLORS[0]));
     }
 
     #[test]

@@ -8,7 +8,8 @@
 //!
 //! A sample whose depth or mask PNG does not decode, or whose two sizes differ, is indexed as
 //! broken: its labels are kept (filters and the dashboard count it), it has no depth figures,
-//! and it is not rendered.
+//! and it is not rendered. The part map (`<key>.parts.png`, absent in schema-1 samples and runs
+//! without part maps) is only located here; it is decoded when the `segments` layer is drawn.
 //!
 //! Per-person figures: `height_px` is the height of the person's mask bounding box; `distance`
 //! is the distance in meters from the camera centre to the mid-hip point; `azimuth` is the
@@ -32,7 +33,8 @@ use dihgen_types::sample::SampleMeta;
 
 /// Version of the cached index layout; a different version rebuilds the cache.
 /// 2: the per-entry depth byte became flags (has depth, broken).
-pub(crate) const INDEX_SCHEMA: u32 = 2;
+/// 3: the span of the part map and its flag.
+pub(crate) const INDEX_SCHEMA: u32 = 3;
 
 /// Folder of the viewer's cache inside a dataset directory.
 pub(crate) const CACHE_DIR: &str = ".dihgen-view";
@@ -74,6 +76,9 @@ pub struct Entry {
     pub json: Span,
     pub depth: Span,
     pub mask: Span,
+    /// The part map; absent without one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parts: Option<Span>,
     pub width: u32,
     pub height: u32,
     /// Index into [`Index::folds`]; absent for samples without a fold.
@@ -136,6 +141,7 @@ const MAGIC: &[u8; 8] = b"DIHVIDX1";
 /// Bits of an entry's flags byte in the cache file.
 const FLAG_DEPTH: u8 = 1;
 const FLAG_BROKEN: u8 = 2;
+const FLAG_PARTS: u8 = 4;
 
 /// Bounds-checked little-endian reader over the cache bytes.
 struct Reader<'a> {
@@ -266,6 +272,7 @@ fn read_sample(s: Scanned) -> Result<(Raw, Vec<BodyPose>)> {
             json: s.members.json,
             depth,
             mask,
+            parts: s.members.parts_png,
             width: meta.intrinsics.width,
             height: meta.intrinsics.height,
             fold: None,
@@ -581,9 +588,10 @@ impl Index {
     }
 
     /// The cache file bytes: magic, header JSON (everything but the entries), then per entry:
-    /// key (u16 length + bytes), shard u32, json/depth/mask spans 6×u64, width u32, height u32,
-    /// fold i32 (−1: none), camera height f32, flags u8 (bit 0: has depth figures, bit 1:
-    /// broken) + 3×f32 depth figures, people u16, and per person
+    /// key (u16 length + bytes), shard u32, json/depth/mask/parts spans 8×u64 (parts 0, 0
+    /// without a part map), width u32, height u32, fold i32 (−1: none), camera height f32, flags
+    /// u8 (bit 0: has depth figures, bit 1: broken, bit 2: has a part map) + 3×f32 depth
+    /// figures, people u16, and per person
     /// character u32, clip u32, frame u32, 17 visibility bytes, height, distance, azimuth f32.
     pub fn encode(&self) -> Result<Vec<u8>> {
         let header = Index {
@@ -612,7 +620,7 @@ impl Index {
             out.extend_from_slice(&(e.key.len() as u16).to_le_bytes());
             out.extend_from_slice(e.key.as_bytes());
             u32s(&mut out, e.shard);
-            for span in [e.json, e.depth, e.mask] {
+            for span in [e.json, e.depth, e.mask, e.parts.unwrap_or([0, 0])] {
                 for v in span {
                     out.extend_from_slice(&v.to_le_bytes());
                 }
@@ -622,7 +630,8 @@ impl Index {
             out.extend_from_slice(&e.fold.map_or(-1i32, |f| f as i32).to_le_bytes());
             f32s(&mut out, e.camera_height);
             let flags = if e.depth_m.is_some() { FLAG_DEPTH } else { 0 }
-                | if e.broken { FLAG_BROKEN } else { 0 };
+                | if e.broken { FLAG_BROKEN } else { 0 }
+                | if e.parts.is_some() { FLAG_PARTS } else { 0 };
             out.push(flags);
             for v in e.depth_m.unwrap_or([0.0; 3]) {
                 f32s(&mut out, v);
@@ -672,7 +681,7 @@ impl Index {
             serde_json::from_slice(r.take(n)?).context("invalid index header JSON")?;
         let count = r.u64()?;
         ensure!(
-            count <= (bytes.len() / 60) as u64,
+            count <= (bytes.len() / 76) as u64,
             "entry count {count} does not fit the file size {}",
             bytes.len()
         );
@@ -683,7 +692,7 @@ impl Index {
                 .map_err(|_| anyhow!("sample key at byte {} is not UTF-8", r.at))?
                 .to_string();
             let shard = r.u32()?;
-            let mut spans = [[0u64; 2]; 3];
+            let mut spans = [[0u64; 2]; 4];
             for s in &mut spans {
                 *s = [r.u64()?, r.u64()?];
             }
@@ -692,7 +701,7 @@ impl Index {
             let camera_height = r.f32()?;
             let flags = r.take(1)?[0];
             ensure!(
-                flags & !(FLAG_DEPTH | FLAG_BROKEN) == 0,
+                flags & !(FLAG_DEPTH | FLAG_BROKEN | FLAG_PARTS) == 0,
                 "sample {key}: unknown entry flags {flags:#04x} at byte {}",
                 r.at - 1
             );
@@ -720,6 +729,7 @@ impl Index {
                 json: spans[0],
                 depth: spans[1],
                 mask: spans[2],
+                parts: (flags & FLAG_PARTS != 0).then_some(spans[3]),
                 width,
                 height,
                 fold: (fold >= 0).then_some(fold as u32),
@@ -771,6 +781,7 @@ impl Index {
                     json: [o, 4000],
                     depth: [o + 4608, 40_000],
                     mask: [o + 45_056, 4000],
+                    parts: Some([o + 49_664, 4000]),
                     width: 512,
                     height: 424,
                     fold: Some((i % 3) as u32),
@@ -878,7 +889,13 @@ pub(crate) mod tests {
         }
     }
 
+    /// Part ids of the first four pixels of sample 0 of [`tiny_dataset`] (its person's mask
+    /// pixels; the last one has no part).
+    pub(crate) const TINY_PARTS: [u8; 4] = [1, 3, 4, 0];
+
     /// Writes a 3-sample dataset in two shards: camera in front, on the left, and behind.
+    /// Sample 0 has a part map ([`TINY_PARTS`]), sample 1 is of schema 1 (none), sample 2 of
+    /// schema 2 without one (as rendered with `--no-parts`).
     pub(crate) fn tiny_dataset(dir: &Path) {
         let all = [2u8; 17];
         let mut half = [2u8; 17];
@@ -891,15 +908,18 @@ pub(crate) mod tests {
                 [0.0, 1.5, 3.0],
                 vec![person(1, "bob", "walk", all, 100.0)],
             ),
-            meta(
-                1,
-                Some("test"),
-                [3.0, 0.8, 0.0],
-                vec![
-                    person(1, "amy", "walk", half, 50.0),
-                    person(2, "bob", "turn", all, 80.0),
-                ],
-            ),
+            SampleMeta {
+                schema: 1,
+                ..meta(
+                    1,
+                    Some("test"),
+                    [3.0, 0.8, 0.0],
+                    vec![
+                        person(1, "amy", "walk", half, 50.0),
+                        person(2, "bob", "turn", all, 80.0),
+                    ],
+                )
+            },
             meta(2, None, [0.0, 1.0, -3.0], vec![]),
         ];
         let mut infos = Vec::new();
@@ -915,11 +935,17 @@ pub(crate) mod tests {
                     }
                 }
                 depth[47] = 9000;
+                let parts = (m.index == 0).then(|| {
+                    let mut parts = vec![0u8; 48];
+                    parts[..4].copy_from_slice(&TINY_PARTS);
+                    parts
+                });
                 w.add(&SampleRecord {
                     key: m.key.clone(),
                     meta: m.clone(),
                     depth_mm: depth,
                     mask,
+                    parts,
                     depth_exr: None,
                 })
                 .unwrap();
@@ -960,6 +986,9 @@ pub(crate) mod tests {
         assert!(a.people[0].azimuth.abs() < 1e-3, "{}", a.people[0].azimuth);
         assert!((b.people[0].azimuth - 90.0).abs() < 1e-3);
         assert_eq!(a.camera_height, 1.5);
+        assert_eq!((b.parts, c.parts), (None, None));
+        let png = crate::read_span(&dir.path().join(&index.shards[0]), a.parts.unwrap()).unwrap();
+        assert_eq!(&decode_mask_png(&png).unwrap().data[..5], &[1, 3, 4, 0, 0]);
         assert_eq!(a.depth_m, Some([2.0, 3.0, 3.5]));
         assert_eq!(c.depth_m, None);
         let walk = &index.clip_stats[1];

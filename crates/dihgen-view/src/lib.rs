@@ -9,12 +9,16 @@
 //! API (all GET; malformed or unknown parameters give 400, unknown ids or paths 404; a broken
 //! sample, see [`index`], is listed with `"broken": true` and its image is a 500 naming it):
 //! - `/api/info`: dataset name, sample count, fold/character/clip names, the gallery's depth
-//!   range, what results are loaded;
+//!   range, the layer names, how many samples have a part map and the part legend
+//!   (`part_colors`: id, name, `#rrggbb`), what results are loaded;
 //! - `/api/samples?<filters>&sort=index|error|visible&offset=N&limit=N`: `{total, items}`;
 //! - `/api/stats?<filters>`: [`query::Stats`];
-//! - `/api/sample/<id>`: the sample JSON, its depth range, predictions and error counts;
+//! - `/api/sample/<id>`: the sample JSON, its depth range, predictions and error counts (the
+//!   summary, also in `/api/samples`, says `has_part_map`);
 //! - `/api/report`: `report.json` of the results;
-//! - `/img/<id>.png?size=thumb|full&layers=<list>&scale=1..3`: a rendering;
+//! - `/img/<id>.png?size=thumb|full&layers=<list>&scale=1..3`: a rendering; the layers are
+//!   `depth`, `mask`, `segments` (the body-part map; nothing without one), `outline`,
+//!   `keypoints`, `limbs`, `bbox`, `parts` (part confidence maps) and `pred`;
 //! - `/files/data/<path>`, `/files/results/<path>`: files inside the two folders only.
 
 pub mod draw;
@@ -268,6 +272,11 @@ impl Viewer {
             "clips": self.index.clips,
             "depth_range": self.depth_range,
             "layers": draw::LAYER_NAMES,
+            "part_maps": self.index.entries.iter().filter(|e| e.parts.is_some()).count(),
+            "part_colors": dihgen_types::part::Part::ALL.iter().map(|p| {
+                let [r, g, b] = draw::PART_COLORS[p.id() as usize - 1];
+                json!({"id": p.id(), "name": p.name(), "color": format!("#{r:02x}{g:02x}{b:02x}")})
+            }).collect::<Vec<_>>(),
             "results": {
                 "report": r.is_some_and(|r| r.report.is_some()),
                 "predictions": r.is_some_and(|r| r.predictions.is_some()),
@@ -341,6 +350,7 @@ impl Viewer {
             "clips": names(&|p| ix.clips[p.clip as usize].clone()),
             "height_px": e.people.iter().map(|p| p.height_px).collect::<Vec<_>>(),
             "broken": e.broken,
+            "has_part_map": e.parts.is_some(),
             "error": self.error_of(id).map(|(m, s)| json!({"missed": m, "spurious": s})),
         })
     }
@@ -429,7 +439,7 @@ impl Viewer {
         Ok(png_response(png.as_ref().clone()))
     }
 
-    /// Renders sample `id` to PNG bytes.
+    /// Renders sample `id` to PNG bytes (reading its part map only for the `segments` layer).
     pub fn render(&self, id: usize, layers: Layers, thumb: bool, scale: u32) -> Result<Vec<u8>> {
         let e = &self.index.entries[id];
         let path = self.dir.join(&self.index.shards[e.shard as usize]);
@@ -444,6 +454,20 @@ impl Viewer {
             path.display(),
             e.key
         );
+        let parts = match e.parts.filter(|_| layers.segments) {
+            Some(span) => {
+                let parts = dihgen_format::codec::decode_mask_png(&read_span(&path, span)?)
+                    .with_context(|| format!("{}: member {}.parts.png", path.display(), e.key))?;
+                ensure!(
+                    (parts.width, parts.height) == (mask.width, mask.height),
+                    "{}: sample {}: part map and mask sizes differ",
+                    path.display(),
+                    e.key
+                );
+                Some(parts.data)
+            }
+            None => None,
+        };
         let (w, h) = (depth.width, depth.height);
         let (ow, oh, range) = if thumb {
             let oh = ((h as f32 * THUMB_WIDTH as f32 / w as f32).round() as u32).max(1);
@@ -457,6 +481,7 @@ impl Viewer {
                 height: h,
                 depth_mm: &depth.data,
                 mask: &mask.data,
+                parts: parts.as_deref(),
             },
             meta: &meta,
             predictions: self.results.as_ref().and_then(|r| r.people(id)),
@@ -853,6 +878,11 @@ mod tests {
                 "/img/1.png?size=full&layers=depth,mask,outline,keypoints,limbs,bbox,parts",
                 200,
             ),
+            (
+                "/img/0.png?size=full&layers=depth,mask,segments,outline,keypoints,limbs,bbox,parts",
+                200,
+            ),
+            ("/img/1.png?layers=segments", 200),
             ("/img/2.png?layers=", 200),
             ("/files/data/manifest.json", 200),
             ("/api/samples?sort=error", 400),
@@ -879,6 +909,52 @@ mod tests {
         assert_eq!(a, get(&v, "/img/0.png?size=full&scale=2").body);
         let img = image::load_from_memory(&a).unwrap();
         assert_eq!((img.width(), img.height()), (16, 12));
+    }
+
+    /// RGB pixels of the full-size rendering of sample `id` with `layers`.
+    fn pixels(v: &Viewer, id: usize, layers: &str) -> Vec<[u8; 3]> {
+        let r = get(v, &format!("/img/{id}.png?size=full&layers={layers}"));
+        assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+        let img = image::load_from_memory(&r.body).unwrap().to_rgb8();
+        img.pixels().map(|p| p.0).collect()
+    }
+
+    #[test]
+    fn segments_layer_paints_part_colours_where_a_part_map_exists() {
+        let dir = tempfile::tempdir().unwrap();
+        index::tests::tiny_dataset(dir.path());
+        let (v, _) = Viewer::open(dir.path(), None).unwrap();
+        for (base, layers) in [("", "segments"), ("depth,mask", "depth,mask,segments")] {
+            let (under, over) = (pixels(&v, 0, base), pixels(&v, 0, layers));
+            for (i, &id) in index::tests::TINY_PARTS.iter().enumerate() {
+                let want = draw::part_color(id).unwrap_or(under[i]);
+                assert_eq!(over[i], want, "{layers}: pixel {i} of part {id}");
+            }
+            // Pixels of id 0 (here everything past the person) are left as they were.
+            assert_eq!(over[4..], under[4..], "{layers}");
+        }
+        // Samples without a part map (schema 1; schema 2 with `--no-parts`) draw nothing.
+        for id in [1, 2] {
+            assert_eq!(pixels(&v, id, "depth,segments"), pixels(&v, id, "depth"));
+        }
+        assert_eq!(
+            items(&v, "/api/samples", "has_part_map"),
+            [true, false, false]
+        );
+        let sample: serde_json::Value =
+            serde_json::from_slice(&get(&v, "/api/sample/1").body).unwrap();
+        assert_eq!(sample["summary"]["has_part_map"], false);
+        let info: serde_json::Value = serde_json::from_slice(&get(&v, "/api/info").body).unwrap();
+        assert_eq!(info["part_maps"], 1);
+        let legend = info["part_colors"].as_array().unwrap();
+        assert_eq!(legend.len(), 19);
+        assert_eq!(legend[0]["name"], "head");
+        assert_eq!(legend[0]["color"], "#ffd6aa");
+        assert_eq!(legend[18]["id"], 19);
+        assert!(info["layers"]
+            .as_array()
+            .unwrap()
+            .contains(&json!("segments")));
     }
 
     #[test]

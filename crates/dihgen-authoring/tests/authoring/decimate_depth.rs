@@ -48,6 +48,7 @@ fn render(r: &SoftRenderer, c: &Character, pose: &Pose, cam: &Camera) -> dihgen_
             positions: &v,
             indices: &c.indices,
             mask_id: 1,
+            parts: &[],
         }],
     };
     r.render(&[scene]).unwrap().remove(0)

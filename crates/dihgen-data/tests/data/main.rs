@@ -2,4 +2,5 @@
 
 mod background;
 mod inpaint;
+mod parts;
 mod pipeline;

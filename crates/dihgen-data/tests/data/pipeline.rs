@@ -14,8 +14,10 @@ use dihgen_format::manifest::Dataset;
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::fold::Fold;
 use dihgen_types::sample::{BackgroundRef, SampleMeta};
+use dihgen_types::{label, part};
 
-fn bodies(count: u64, seed: u64) -> Vec<(SampleMeta, DepthSample)> {
+/// The rendered bodies of `render --count <count> --seed <seed>`, with their part maps.
+pub(crate) fn bodies(count: u64, seed: u64) -> Vec<(SampleMeta, DepthSample)> {
     let dir = dihgen_testkit::render_dataset(count, seed);
     let ds = Dataset::open(dir.path()).unwrap();
     ds.samples()
@@ -32,17 +34,28 @@ fn bodies(count: u64, seed: u64) -> Vec<(SampleMeta, DepthSample)> {
                 height: k.height,
                 data: r.mask.clone(),
             };
-            let body = pipeline::body_sample(&r.meta, &depth, &mask).unwrap();
+            let parts = r.parts.as_ref().map(|p| Plane {
+                width: k.width,
+                height: k.height,
+                data: p.clone(),
+            });
+            let body = pipeline::body_sample(&r.meta, &depth, &mask, parts.as_ref()).unwrap();
+            assert_eq!(body.parts, r.parts.clone().unwrap_or_default());
             // The loader's direct decode gives the same sample.
             let depth_png =
                 dihgen_format::codec::encode_depth_mm_png(&r.depth_mm, k.width, k.height);
             let mask_png = dihgen_format::codec::encode_mask_png(&r.mask, k.width, k.height);
+            let parts_png = r
+                .parts
+                .as_ref()
+                .map(|p| dihgen_format::codec::encode_mask_png(p, k.width, k.height).unwrap());
             let mut direct = pipeline::reproject(&body, Intrinsics::kinect_v2());
             let mut buf = Vec::new();
             pipeline::decode_body_into(
                 &r.meta,
                 &depth_png.unwrap(),
                 &mask_png.unwrap(),
+                parts_png.as_deref(),
                 &mut direct,
                 &mut buf,
             )
@@ -123,9 +136,32 @@ fn bodies_over_real_frames_stay_in_front_with_consistent_labels() {
             assert!((q[0] - kp.pixel[0]).abs() < 1e-3 && (q[1] - kp.pixel[1]).abs() < 1e-3);
             let (u, v) = (kp.pixel[0].round() as usize, kp.pixel[1].round() as usize);
             assert!(u < 640 && v < 480, "{}: {:?}", kp.name, kp.pixel);
-            let d = s.depth[v * 640 + u];
-            let hidden = d > 0.0 && d < kp.camera[2] - config.visibility_tolerance;
-            assert_eq!(kp.visibility, if hidden { 1 } else { 2 }, "{}", kp.name);
+            let i = v * 640 + u;
+            let d = s.depth[i];
+            let visible = if s.parts.is_empty() {
+                // Schema 1: only depth in front hides a keypoint.
+                !(d > 0.0 && d < kp.camera[2] - label::SCHEMA1_TOLERANCE_M)
+            } else {
+                // Its own body part, at most the tolerance (or the surface reach) in front.
+                let rule = &part::SEEN_THROUGH[label::keypoint_index(&kp.name).unwrap()];
+                let reach = match rule.reach {
+                    part::Reach::Joint => config.visibility_tolerance,
+                    part::Reach::Surface(r) => r,
+                };
+                s.mask[i] == 1
+                    && rule.parts.iter().any(|p| p.id() == s.parts[i])
+                    && d > 0.0
+                    && d >= kp.camera[2] - reach
+            };
+            assert_eq!(kp.visibility, if visible { 2 } else { 1 }, "{}", kp.name);
+        }
+        // The part map was resampled with the mask.
+        if !body.parts.is_empty() {
+            assert_eq!(s.parts.len(), s.mask.len());
+            assert!(s.parts.iter().any(|p| *p != 0));
+            for (&p, &m) in s.parts.iter().zip(&s.mask) {
+                assert!(p == 0 || m != 0, "part {p} off the mask");
+            }
         }
         let finished = pipeline::finished_meta(meta, s, &o);
         dihgen_format::shard::validate_meta(&finished).unwrap();

@@ -1,4 +1,5 @@
-//! Off-screen renderer on analytic scenes: exact depth, pixel-centre projection, masks, batching.
+//! Off-screen renderer on analytic scenes: exact depth, pixel-centre projection, masks, part maps,
+//! batching.
 //!
 //! These run on whatever adapter the machine has (lavapipe on CPU-only machines). Without any
 //! adapter they fail with the renderer's error instead of passing silently.
@@ -66,7 +67,35 @@ fn mesh<'a>(m: &'a (Vec<Vec3>, Vec<u32>), mask_id: u8) -> MeshRef<'a> {
         positions: &m.0,
         indices: &m.1,
         mask_id,
+        parts: &[],
     }
+}
+
+fn mesh_with_parts<'a>(m: &'a (Vec<Vec3>, Vec<u32>), mask_id: u8, parts: &'a [u8]) -> MeshRef<'a> {
+    MeshRef {
+        parts,
+        ..mesh(m, mask_id)
+    }
+}
+
+/// Part ids of an [`ellipsoid_mesh`] by latitude: `bands` bands from the bottom pole, ids from 1.
+fn latitude_parts(segments: u32, rings: u32, bands: u32) -> Vec<u8> {
+    (0..rings * segments * 2)
+        .map(|t| (1 + t / (2 * segments) * bands / rings) as u8)
+        .collect()
+}
+
+/// Part ids of an [`ellipsoid_mesh`] by longitude: every ring cycles through the `bands`
+/// ids from `first`, so the triangle list has `bands` runs per ring.
+fn longitude_parts(segments: u32, rings: u32, bands: u32, first: u8) -> Vec<u8> {
+    (0..rings * segments * 2)
+        .map(|t| first + (t / 2 % segments * bands / segments) as u8)
+        .collect()
+}
+
+/// Number of runs of equal consecutive ids.
+fn runs(parts: &[u8]) -> usize {
+    parts.chunk_by(|a, b| a == b).count()
 }
 
 fn render_one(r: &mut Backend, meshes: Vec<MeshRef>) -> Frame {
@@ -373,6 +402,8 @@ fn geometry_outside_near_and_far_is_clipped() {
 /// A varied set of scenes: bodies, boxes, planes and empty images.
 struct Scenes {
     meshes: Vec<(Vec<Vec3>, Vec<u32>)>,
+    /// Per mesh: latitude bands, longitude bands (many runs), one id per box face, none.
+    parts: Vec<Vec<u8>>,
 }
 
 impl Scenes {
@@ -388,11 +419,17 @@ impl Scenes {
             aabb(Vec3::new(-0.5, 0.3, 3.0), Vec3::new(0.6, 0.9, 3.5)),
             pixel_rect(k, -50.0, 250.0, -50.0, 200.0, 4.0),
         ];
-        Self { meshes }
+        let parts = vec![
+            latitude_parts(60, 40, 6),
+            longitude_parts(48, 30, 4, 10),
+            (0..12).map(|t| 20 + t / 2).collect(),
+            Vec::new(),
+        ];
+        Self { meshes, parts }
     }
 
     fn scenes(&self) -> Vec<Scene<'_>> {
-        let m = |i: usize, id: u8| mesh(&self.meshes[i], id);
+        let m = |i: usize, id: u8| mesh_with_parts(&self.meshes[i], id, &self.parts[i]);
         vec![
             Scene {
                 meshes: vec![m(0, 1)],
@@ -430,6 +467,24 @@ fn batches_and_pipelining_match_single_renders() {
         .collect();
     assert!(singles[1].mask.contains(&2) && singles[1].mask.contains(&1));
     assert!(singles[2].mask.iter().all(|&m| m == 0));
+    // Each image has its own part map: parts only on people, several ids, none of another image.
+    let ids = |f: &Frame| {
+        let mut ids: Vec<u8> = f.parts.clone();
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    };
+    for (i, f) in singles.iter().enumerate() {
+        assert_eq!(f.parts.len(), f.mask.len(), "image {i}");
+        assert!(
+            f.parts.iter().zip(&f.mask).all(|(&p, &m)| p == 0 || m != 0),
+            "image {i}: part without mask"
+        );
+    }
+    // One latitude band of this body lies below the image.
+    assert_eq!(ids(&singles[0]), [0, 1, 2, 3, 4, 5]);
+    assert_eq!(ids(&singles[2]), [0]);
+    assert!(ids(&singles[3]).contains(&20) && ids(&singles[3]).contains(&12));
     let batch = r.render(&scenes).expect("batch");
     assert_eq!(batch, singles);
 
@@ -460,6 +515,7 @@ fn two_renderers_give_identical_bytes() {
                     .iter()
                     .flat_map(|d| d.to_le_bytes())
                     .chain(f.mask.iter().copied())
+                    .chain(f.parts.iter().copied())
             })
             .collect()
     };
@@ -487,6 +543,7 @@ fn bad_meshes_are_rejected_with_their_place() {
             positions: &sq.0,
             indices: &bad_index,
             mask_id: 1,
+            parts: &[],
         },
     ]);
     assert!(
@@ -497,6 +554,7 @@ fn bad_meshes_are_rejected_with_their_place() {
         positions: &sq.0,
         indices: &sq.1[..4],
         mask_id: 1,
+        parts: &[],
     }]);
     assert!(e.contains("multiple of 3"), "{e}");
     let e = err(vec![mesh(&sq, 0)]);
@@ -506,6 +564,7 @@ fn bad_meshes_are_rejected_with_their_place() {
         positions: &nan,
         indices: &[0, 1, 2],
         mask_id: 1,
+        parts: &[],
     }]);
     assert!(e.contains("vertex 0 is not finite"), "{e}");
     // The renderer still works afterwards.
@@ -606,6 +665,12 @@ fn cpu_rasteriser_agrees_with_the_gpu_on_bodies() {
             mask_diff * 1000 <= covered.max(1),
             "scene {i}: {mask_diff} of {covered} differ"
         );
+        let part_diff = g.parts.iter().zip(&c.parts).filter(|(a, b)| a != b).count();
+        assert_eq!(g.parts.len(), c.parts.len(), "scene {i}: part map sizes");
+        assert!(
+            part_diff * 1000 <= covered.max(1) * 5,
+            "scene {i}: {part_diff} of {covered} part ids differ"
+        );
         // Steep silhouettes amplify sub-pixel snapping differences; elsewhere they agree closely.
         let (mut worst, mut loose) = (0.0f32, 0usize);
         for (p, (&dg, &dc)) in g.depth.iter().zip(&c.depth).enumerate() {
@@ -637,4 +702,218 @@ fn cpu_rasteriser_agrees_with_the_gpu_on_bodies() {
         cpu[..2],
         "culling closed outward bodies changes nothing"
     );
+}
+
+/// `nx` × `ny` square cells of 4 pixels, two triangles each, at depth `z`. Cell edges lie at
+/// u = 10.25 + 4i and v = 20.75 + 4j, so no pixel centre lies on an edge or cell diagonal.
+fn pixel_grid(k: &Intrinsics, nx: u32, ny: u32, z: f32) -> (Vec<Vec3>, Vec<u32>) {
+    let positions = (0..=ny)
+        .flat_map(|j| (0..=nx).map(move |i| (i, j)))
+        .map(|(i, j)| k.unproject(10.25 + 4.0 * i as f32, 20.75 + 4.0 * j as f32, z))
+        .collect();
+    let at = |i: u32, j: u32| j * (nx + 1) + i;
+    let indices = (0..ny)
+        .flat_map(|j| (0..nx).map(move |i| (i, j)))
+        .flat_map(|(i, j)| {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+            [a, b, d, a, d, c]
+        })
+        .collect();
+    (positions, indices)
+}
+
+/// The triangle of [`pixel_grid`] that covers pixel (u, v), if any.
+fn grid_triangle(nx: u32, ny: u32, u: u32, v: u32) -> Option<usize> {
+    let (x, y) = (u as f32 - 10.25, v as f32 - 20.75);
+    let (i, j) = ((x / 4.0).floor(), (y / 4.0).floor());
+    if x < 0.0 || y < 0.0 || i >= nx as f32 || j >= ny as f32 {
+        return None;
+    }
+    // Triangle a-b-d lies above the diagonal a-d (x - 4i > y - 4j), a-d-c below.
+    let upper = x - 4.0 * i > y - 4.0 * j;
+    Some(2 * (j as usize * nx as usize + i as usize) + usize::from(!upper))
+}
+
+#[test]
+fn parts_follow_the_closest_surface_on_both_backends() {
+    let k = small();
+    for mut r in all(k, RenderOptions::default()) {
+        let near = pixel_rect(&k, 20.25, 90.75, 20.25, 80.75, 2.0);
+        let far = pixel_rect(&k, 50.25, 140.75, 40.25, 110.75, 3.0);
+        let plain = pixel_rect(&k, 2.25, 15.75, 90.25, 115.75, 2.5);
+        // The far rectangle's two triangles (upper right, lower left of its diagonal) differ.
+        let (near_parts, far_parts) = ([5, 5], [9, 11]);
+        let meshes = |near_first: bool| {
+            let n = mesh_with_parts(&near, 1, &near_parts);
+            let f = mesh_with_parts(&far, 2, &far_parts);
+            let (a, b) = if near_first { (n, f) } else { (f, n) };
+            vec![a, b, mesh(&plain, 3)]
+        };
+        let a = render_one(&mut r, meshes(true));
+        let b = render_one(&mut r, meshes(false));
+        assert_eq!(a, b, "draw order");
+        assert_eq!(a.parts.len(), (k.width * k.height) as usize);
+        let inside = |u: f32, v: f32, r: [f32; 4]| u > r[0] && u < r[1] && v > r[2] && v < r[3];
+        let mut skipped = 0;
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let i = (v * k.width + u) as usize;
+                let (uf, vf) = (u as f32, v as f32);
+                // Signed distance-like measure to the far diagonal (50.25, 40.25)–(140.75, 110.75).
+                let side = (140.75 - 50.25) * (vf - 40.25) - (110.75 - 40.25) * (uf - 50.25);
+                let expected = if inside(uf, vf, [20.25, 90.75, 20.25, 80.75]) {
+                    (1, 5)
+                } else if inside(uf, vf, [50.25, 140.75, 40.25, 110.75]) {
+                    if side.abs() < 1.0 {
+                        skipped += 1;
+                        continue;
+                    }
+                    (2, if side < 0.0 { 9 } else { 11 })
+                } else if inside(uf, vf, [2.25, 15.75, 90.25, 115.75]) {
+                    (3, 0)
+                } else {
+                    (0, 0)
+                };
+                assert_eq!((a.mask[i], a.parts[i]), expected, "pixel ({u}, {v})");
+            }
+        }
+        assert!(skipped < 150, "{skipped} pixels near the diagonal");
+        for id in [5, 9, 11] {
+            assert!(a.parts.contains(&id), "part {id} visible");
+        }
+    }
+}
+
+#[test]
+fn alternating_part_ids_are_drawn_run_by_run_in_triangle_order() {
+    let k = small();
+    let (nx, ny) = (30, 20);
+    let grid = pixel_grid(&k, nx, ny, 2.0);
+    let triangles = (nx * ny * 2) as usize;
+    // Even cell rows change the id every triangle, odd ones every four triangles.
+    let parts: Vec<u8> = (0..triangles)
+        .map(|t| {
+            let row = t / (2 * nx as usize);
+            let key = if row.is_multiple_of(2) { t * 7 } else { t / 4 };
+            1 + (key % 13) as u8
+        })
+        .collect();
+    assert!(runs(&parts) > triangles / 2, "{} runs", runs(&parts));
+    // The grid twice in one mesh with other ids: the first copy wins every tie.
+    let doubled = (
+        grid.0.clone(),
+        grid.1.iter().chain(&grid.1).copied().collect::<Vec<u32>>(),
+    );
+    let doubled_parts: Vec<u8> = parts.iter().chain(&parts).map(|&p| p + 100).collect();
+    let later: Vec<u8> = parts.iter().rev().copied().collect();
+    for mut r in all(k, RenderOptions::default()) {
+        let alone = render_one(&mut r, vec![mesh_with_parts(&grid, 4, &parts)]);
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let i = (v * k.width + u) as usize;
+                let expected = grid_triangle(nx, ny, u, v).map_or((0, 0), |t| (4, parts[t]));
+                assert_eq!(
+                    (alone.mask[i], alone.parts[i]),
+                    expected,
+                    "pixel ({u}, {v})"
+                );
+            }
+        }
+        // Coplanar later meshes (sharing the index slice) and duplicate triangles lose ties.
+        let tied = render_one(
+            &mut r,
+            vec![
+                mesh_with_parts(&grid, 4, &parts),
+                mesh_with_parts(&grid, 5, &later),
+                mesh_with_parts(&doubled, 6, &doubled_parts),
+            ],
+        );
+        assert_eq!(tied, alone, "ties keep the first drawn surface");
+        let first_copy_wins =
+            render_one(&mut r, vec![mesh_with_parts(&doubled, 6, &doubled_parts)]);
+        assert!(first_copy_wins
+            .parts
+            .iter()
+            .zip(&alone.parts)
+            .all(|(&d, &a)| d == if a == 0 { 0 } else { a + 100 }));
+    }
+}
+
+#[test]
+fn cpu_rasteriser_agrees_with_the_gpu_on_part_maps() {
+    let k = Intrinsics::kinect_v2();
+    let (segments, rings) = (120, 118);
+    let front = ellipsoid_mesh(
+        Vec3::new(-0.1, 0.0, 2.2),
+        Vec3::new(0.3, 0.9, 0.2),
+        segments,
+        rings,
+    );
+    let back = ellipsoid_mesh(
+        Vec3::new(0.2, 0.1, 2.6),
+        Vec3::new(0.35, 0.8, 0.3),
+        segments,
+        rings,
+    );
+    let bands = latitude_parts(segments, rings, 18);
+    let slices = longitude_parts(segments, rings, 8, 30);
+    let scenes = [Scene {
+        meshes: vec![
+            mesh_with_parts(&front, 1, &bands),
+            mesh_with_parts(&back, 2, &slices),
+        ],
+    }];
+    let gpu = renderer(k).render(&scenes).expect("gpu").remove(0);
+    let cpu = SoftRenderer::new(k, RenderOptions::default())
+        .expect("cpu")
+        .render(&scenes)
+        .expect("cpu")
+        .remove(0);
+    let covered = cpu.mask.iter().filter(|&&m| m != 0).count();
+    let same = (0..cpu.mask.len())
+        .filter(|&i| cpu.mask[i] != 0 && gpu.mask[i] == cpu.mask[i] && gpu.parts[i] == cpu.parts[i])
+        .count();
+    eprintln!("part maps: {same} of {covered} mask pixels agree");
+    assert!(covered > 20_000, "covered {covered}");
+    assert!(same * 1000 >= covered * 995, "{same} of {covered} agree");
+    let mut ids = gpu.parts.clone();
+    ids.sort_unstable();
+    ids.dedup();
+    assert!(ids.len() > 15, "visible part ids {ids:?}");
+}
+
+#[test]
+fn without_parts_the_part_map_stays_empty_and_nothing_else_changes() {
+    let k = off_centre();
+    let data = Scenes::new(&k);
+    let scenes = data.scenes();
+    let off = RenderOptions {
+        parts: false,
+        ..Default::default()
+    };
+    let with = all(k, RenderOptions::default());
+    for (mut on, mut off) in with.into_iter().zip(all(k, off)) {
+        let a = on.render(&scenes).expect("with parts");
+        let b = off.render(&scenes).expect("without parts");
+        assert_eq!(a.len(), b.len());
+        for (i, (a, b)) in a.iter().zip(&b).enumerate() {
+            assert!(b.parts.is_empty(), "image {i}: {} part ids", b.parts.len());
+            assert_eq!(a.parts.len(), a.mask.len(), "image {i}");
+            assert_eq!(a.depth, b.depth, "image {i} depth");
+            assert_eq!(a.mask, b.mask, "image {i} mask");
+        }
+    }
+    // Frames reused from a renderer with parts lose their part maps.
+    let mut frames = renderer(k).render(&scenes).expect("with parts");
+    assert!(frames.iter().any(|f| f.parts.iter().any(|&p| p != 0)));
+    let mut r = renderer_with(
+        k,
+        RenderOptions {
+            max_layers: 2,
+            ..off
+        },
+    );
+    let t = r.submit(&scenes).expect("submit");
+    r.wait_into(t, &mut frames).expect("wait_into");
+    assert!(frames.iter().all(|f| f.parts.is_empty()));
 }

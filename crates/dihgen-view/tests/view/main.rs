@@ -1,3 +1,4 @@
-//! Previews of datasets.
+//! Previews of datasets and the viewer's drawing.
 
 mod preview;
+mod segments;

@@ -5,6 +5,8 @@ const PER_PAGE = 48;
 const FILTER_NAMES = ["fold", "character", "clip", "people_min", "people_max", "visible_min",
   "visible_max", "height_min", "height_max", "distance_min", "distance_max"];
 const DEFAULT_LAYERS = ["depth", "outline", "keypoints", "limbs", "bbox"];
+const LAYER_TITLES = { segments: "body-part map (<key>.parts.png), one colour per part",
+  parts: "part confidence maps of the training ground truth" };
 const state = { info: null, filters: {}, sort: "index", page: 0, total: 0, pos: null,
   layers: new Set(DEFAULT_LAYERS), report: null };
 
@@ -77,6 +79,11 @@ async function loadInfo() {
     for (const v of list) s.append(el("option", { value: v }, v));
     if (name === "fold" && list.length) s.append(el("option", { value: "-" }, "(none)"));
   }
+  // Part names and colours of the segments layer, as the server draws them.
+  $("part-legend").replaceChildren(...info.part_colors.map((p) => {
+    const sw = el("span", { class: "swatch" }); sw.style.background = p.color;
+    return el("span", { class: "sym", "data-part": p.id }, sw, p.name);
+  }));
   if (info.results.predictions) $("sort-error").hidden = false;
   if (info.results.report || info.results.predictions) $("nav-results").hidden = false;
   const layers = $("layers");
@@ -88,7 +95,7 @@ async function loadInfo() {
       if (box.checked) state.layers.add(l); else state.layers.delete(l);
       showSampleImage();
     });
-    layers.append(el("label", {}, box, " " + l));
+    layers.append(el("label", LAYER_TITLES[l] ? { title: LAYER_TITLES[l] } : {}, box, " " + l));
   }
 }
 
@@ -111,8 +118,9 @@ async function showGallery() {
   const grid = $("grid");
   grid.replaceChildren();
   data.items.forEach((s, i) => {
+    const noParts = state.layers.has("segments") && !s.has_part_map ? " · no part map" : "";
     const cap = el("div", { class: "cap" }, `${s.key} · ${s.fold || "–"} · ${s.people}p · ` +
-      `${Math.round(100 * s.visible)}% vis · ${s.characters.join(",")} · ${s.clips.join(",")}`);
+      `${Math.round(100 * s.visible)}% vis · ${s.characters.join(",")} · ${s.clips.join(",")}${noParts}`);
     // A broken sample (its depth or mask PNG does not decode) gets a marked placeholder, not
     // an image request that would fail.
     const pic = s.broken
@@ -133,6 +141,9 @@ let current = null;
 function showSampleImage() {
   if (current === null) return;
   const img = $("sample-img"), note = $("sample-broken"), pred = $("sample-pred-img");
+  const segments = state.layers.has("segments");
+  $("part-legend").hidden = !segments || !current.summary.has_part_map;
+  $("sample-no-parts").hidden = !segments || current.summary.has_part_map;
   note.hidden = !current.summary.broken;
   img.hidden = current.summary.broken;
   if (current.summary.broken) {
@@ -167,7 +178,8 @@ async function showSample(id) {
   const f = (x, d) => (x === null || x === undefined || Number.isNaN(x)) ? "–" : Number(x).toFixed(d);
   const rows = [["shard", s.shard], ["fold", m.fold || "–"], ["people", m.people.length],
     ["camera", `height ${f(s.camera_height, 2)} m · position ${m.camera_position.map((v) => f(v, 2)).join(", ")}`],
-    ["intrinsics", `${m.intrinsics.width}×${m.intrinsics.height} fx ${f(m.intrinsics.fx, 1)} fy ${f(m.intrinsics.fy, 1)}`]];
+    ["intrinsics", `${m.intrinsics.width}×${m.intrinsics.height} fx ${f(m.intrinsics.fx, 1)} fy ${f(m.intrinsics.fy, 1)}`],
+    ["part map", s.summary.has_part_map ? "yes" : `none (schema ${m.schema})`]];
   m.people.forEach((p, i) => {
     const pe = s.persons[i];
     const vis = p.keypoints.filter((k) => k.visibility === 2).length;
