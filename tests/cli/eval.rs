@@ -12,7 +12,7 @@ use dihgen_types::fold::Fold;
 /// Trains RPM-1S (w = 32) at 128×104 on the CPU for 2 iterations of 2 clean, unaugmented bodies
 /// through `dihgen train`; returns the checkpoint. Barely trained: enough to run the evaluation
 /// end to end, not to judge accuracy.
-fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
+pub(crate) fn tiny_model(data: &Path, out: &Path) -> std::path::PathBuf {
     std::fs::create_dir_all(out).unwrap();
     let config = out.join("train.toml");
     std::fs::write(

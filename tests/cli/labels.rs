@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use dihgen_format::manifest::{write_manifest, Dataset};
-use dihgen_format::shard::{SampleRecord, ShardWriter};
+use dihgen_format::shard::ShardWriter;
 use dihgen_testkit::dir::files;
 
 fn render(out: &Path, args: &[&str]) {
@@ -16,14 +16,6 @@ fn render(out: &Path, args: &[&str]) {
             .arg(out)
             .args(args),
     );
-}
-
-fn samples(dir: &Path) -> Vec<SampleRecord> {
-    Dataset::open(dir)
-        .unwrap()
-        .samples()
-        .map(|s| s.unwrap())
-        .collect()
 }
 
 /// The "range" column of the visible-rate table in docs/labels.md: keypoint → [lo, hi] %.
@@ -86,7 +78,11 @@ fn both_renderers_draw_the_same_part_maps_and_no_parts_only_leaves_them_out() {
         &bare,
         &[&common[..], &["--renderer", "cpu", "--no-parts"]].concat(),
     );
-    let (a, b, c) = (samples(&cpu), samples(&gpu), samples(&bare));
+    let (a, b, c) = (
+        crate::samples(&cpu),
+        crate::samples(&gpu),
+        crate::samples(&bare),
+    );
     let (mut same, mut pixels) = (0usize, 0usize);
     for (x, y) in a.iter().zip(&b) {
         let (px, py) = (x.parts.as_ref().unwrap(), y.parts.as_ref().unwrap());
@@ -151,7 +147,7 @@ fn schema1_datasets_still_validate_preview_and_train() {
     let (new, old) = (run.path().join("new"), run.path().join("old"));
     render(&new, &["--count", "6", "--seed", "3", "--no-folds"]);
     as_schema1(&new, &old);
-    let records = samples(&old);
+    let records = crate::samples(&old);
     assert!(records
         .iter()
         .all(|r| r.meta.schema == 1 && r.parts.is_none()));
@@ -177,25 +173,7 @@ fn schema1_datasets_still_validate_preview_and_train() {
     assert!(e.contains(&bad.key) && e.contains("schema 1"), "{e}");
     #[cfg(feature = "train")]
     {
-        let out = run.path().join("train");
-        let config = run.path().join("train.toml");
-        std::fs::write(
-            &config,
-            "input_width = 128\ninput_height = 104\nloader_threads = 1\ncheckpoint_every = 1000\n",
-        )
-        .unwrap();
-        crate::run_ok(
-            crate::dihgen()
-                .arg("train")
-                .arg("--config")
-                .arg(&config)
-                .arg("--data")
-                .arg(&old)
-                .arg("--out")
-                .arg(&out)
-                .args(["--arch", "rpm", "--stages", "1", "--width", "16"])
-                .args(["--batch", "2", "--iterations", "2", "--device", "cpu"]),
-        );
-        assert!(out.join("checkpoint.ot").is_file());
+        let model = crate::eval::tiny_model(&old, &run.path().join("train"));
+        assert!(model.is_file());
     }
 }

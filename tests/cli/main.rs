@@ -18,6 +18,15 @@ mod validate;
 mod view;
 mod webdriver;
 
+/// Every sample of the dataset in `dir`, decoded.
+pub fn samples(dir: &std::path::Path) -> Vec<dihgen_format::shard::SampleRecord> {
+    dihgen_format::manifest::Dataset::open(dir)
+        .unwrap()
+        .samples()
+        .map(|s| s.unwrap())
+        .collect()
+}
+
 /// The built `dihgen` binary.
 pub fn dihgen() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_dihgen"))

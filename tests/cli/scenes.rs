@@ -10,13 +10,14 @@ use glam::Vec3;
 use dihgen_authoring::motion::plausibility::AIRBORNE_CLASSES;
 use dihgen_data::background::{BackgroundConfig, BackgroundSet};
 use dihgen_format::manifest::Dataset;
-use dihgen_format::shard::SampleRecord;
 use dihgen_synth::config::RenderConfig;
 use dihgen_synth::run::{Generator, PersonSpec};
 use dihgen_testkit::assert_mentions;
 use dihgen_testkit::dir::files;
 use dihgen_types::camera::Camera;
 use dihgen_types::sample::{Person, SampleMeta};
+
+use crate::samples;
 
 /// `dihgen render` on the CPU rasteriser into `out`, with `args`.
 fn render_cmd(out: &Path, args: &[&str]) -> Command {
@@ -54,14 +55,6 @@ fn composite_args(config: &Path) -> [&str; 5] {
         "default",
         "--composite",
     ]
-}
-
-fn samples(dir: &Path) -> Vec<SampleRecord> {
-    Dataset::open(dir)
-        .unwrap()
-        .samples()
-        .map(|s| s.unwrap())
-        .collect()
 }
 
 /// The embedded characters and clips on the CPU rasteriser.

@@ -295,13 +295,24 @@ mod tests {
         parts: Vec<u8>,
     }
 
+    impl Scene {
+        fn surfaces<'a>(&'a self, parts: &'a [u8]) -> Surfaces<'a> {
+            Surfaces {
+                width: camera().intrinsics.width,
+                depth: &self.depth,
+                mask: &self.mask,
+                parts,
+            }
+        }
+    }
+
     fn scene() -> Scene {
         let cam = camera();
         let mut world = [Vec3::new(0.0, 1.0, 0.0); 17];
         for (i, w) in world.iter_mut().enumerate() {
             w.x = 0.05 * i as f32;
         }
-        world[2] = Vec3::new(30.0, 1.0, 0.0); // far outside the field of view
+        world[16] = Vec3::new(30.0, 1.0, 0.0); // far outside the field of view
         let kps = project(&cam, &world);
         let k = cam.intrinsics;
         let n = (k.width * k.height) as usize;
@@ -321,20 +332,16 @@ mod tests {
     #[test]
     fn without_parts_the_schema1_depth_test_applies() {
         let mut s = scene();
-        assert_eq!(s.kps[2].visibility, 0);
+        assert_eq!(s.kps[16].visibility, 0);
         // A surface 0.5 m in front of keypoint 0, and the body surface 5 cm in front of keypoint 1.
         s.depth[s.px[0]] = 2.5;
         s.depth[s.px[1]] = 2.95;
-        let surfaces = Surfaces {
-            width: camera().intrinsics.width,
-            depth: &s.depth,
-            mask: &s.mask,
-            parts: &[],
-        };
-        apply_visibility(&mut s.kps, 1, &surfaces, VISIBILITY_TOLERANCE_M);
+        let mut kps = s.kps.clone();
+        apply_visibility(&mut kps, 1, &s.surfaces(&[]), VISIBILITY_TOLERANCE_M);
+        s.kps = kps;
         assert_eq!(s.kps[0].visibility, 1, "a surface 0.5 m in front occludes");
         assert_eq!(s.kps[1].visibility, 2, "the skin 5 cm in front does not");
-        assert_eq!(s.kps[2].visibility, 0);
+        assert_eq!(s.kps[16].visibility, 0);
     }
 
     /// Visibility of keypoint `k` (at 3 m) when the pixel shows `part` of person `mask` at `d`.
@@ -344,82 +351,75 @@ mod tests {
         s.depth[i] = d;
         s.mask[i] = mask;
         s.parts[i] = part.id();
-        let surfaces = Surfaces {
-            width: camera().intrinsics.width,
-            depth: &s.depth,
-            mask: &s.mask,
-            parts: &s.parts,
-        };
-        apply_visibility(&mut s.kps, 1, &surfaces, VISIBILITY_TOLERANCE_M);
-        s.kps[k].visibility
+        let mut kps = s.kps.clone();
+        apply_visibility(&mut kps, 1, &s.surfaces(&s.parts), VISIBILITY_TOLERANCE_M);
+        kps[k].visibility
     }
 
     #[test]
-    fn a_keypoint_is_visible_through_its_own_parts_only() {
+    fn a_keypoint_is_visible_through_its_own_parts_within_its_bound() {
         use crate::part::Part::*;
-        let hip = keypoint_index("LeftHip").unwrap();
-        let z = 3.0;
-        assert_eq!(seen(hip, 1, PelvisLeft, z - 0.30), 2, "a coat over the hip");
-        assert_eq!(seen(hip, 1, ThighLeft, z - 0.10), 2);
-        assert_eq!(
-            seen(hip, 1, ForearmRight, z - 0.10),
-            1,
-            "a forearm across it"
-        );
-        assert_eq!(
-            seen(hip, 2, PelvisLeft, z - 0.10),
-            1,
-            "another person in front"
-        );
-        assert_eq!(seen(hip, 1, Prop, z - 0.10), 1, "a chair in front");
-        assert_eq!(
-            seen(hip, 1, PelvisRight, z - 0.10),
-            1,
-            "the other side of the pelvis"
-        );
-        assert_eq!(
-            seen(hip, 1, PelvisLeft, z - 0.40),
-            1,
-            "beyond the tolerance"
-        );
-        assert_eq!(
-            seen(hip, 0, PelvisLeft, 0.0),
-            2,
-            "no surface at all covers nothing"
-        );
-        assert_eq!(
-            seen(hip, 0, PelvisLeft, z - 0.1),
-            1,
-            "the background in front"
-        );
-        let neck = keypoint_index("Neck").unwrap();
-        assert_eq!(seen(neck, 1, UpperTorsoRight, z - 0.1), 2);
-        assert_eq!(seen(neck, 1, UpperArmRight, z - 0.1), 1);
-    }
-
-    #[test]
-    fn surface_keypoints_use_tight_bounds() {
-        use crate::part::Part::*;
-        let eye = keypoint_index("LeftEye").unwrap();
-        let z = 3.0;
-        assert_eq!(
-            seen(eye, 1, Head, z - 0.01),
-            2,
-            "the eye seen from the front"
-        );
-        assert_eq!(
-            seen(eye, 1, Head, z - 0.15),
-            1,
-            "the back of the skull in front"
-        );
-        assert_eq!(seen(eye, 1, HandLeft, z - 0.01), 1, "a hand over the eye");
-        let head = keypoint_index("Head").unwrap();
-        assert_eq!(
-            seen(head, 1, Head, z - 0.12),
-            2,
-            "the skull over the head centre"
-        );
-        assert_eq!(seen(head, 1, Neck, z - 0.05), 2);
+        // (keypoint, mask value seen, part seen, surface this far in front, visibility, why);
+        // every keypoint lies 3 m from the camera.
+        let cases = [
+            ("LeftHip", 1, PelvisLeft, 0.30, 2, "a coat over the hip"),
+            ("LeftHip", 1, ThighLeft, 0.10, 2, "the thigh over the hip"),
+            ("LeftHip", 1, ForearmRight, 0.10, 1, "a forearm across it"),
+            ("LeftHip", 2, PelvisLeft, 0.10, 1, "another person in front"),
+            ("LeftHip", 1, Prop, 0.10, 1, "a chair in front"),
+            (
+                "LeftHip",
+                1,
+                PelvisRight,
+                0.10,
+                1,
+                "the other side of the pelvis",
+            ),
+            ("LeftHip", 1, PelvisLeft, 0.40, 1, "beyond the tolerance"),
+            (
+                "LeftHip",
+                0,
+                PelvisLeft,
+                3.0,
+                2,
+                "no surface at all covers nothing",
+            ),
+            ("LeftHip", 0, PelvisLeft, 0.10, 1, "the background in front"),
+            (
+                "Neck",
+                1,
+                UpperTorsoRight,
+                0.10,
+                2,
+                "the chest over the neck",
+            ),
+            ("Neck", 1, UpperArmRight, 0.10, 1, "an arm over the neck"),
+            ("LeftEye", 1, Head, 0.01, 2, "the eye seen from the front"),
+            (
+                "LeftEye",
+                1,
+                Head,
+                0.15,
+                1,
+                "the back of the skull in front",
+            ),
+            ("LeftEye", 1, HandLeft, 0.01, 1, "a hand over the eye"),
+            ("Head", 1, Head, 0.12, 2, "the skull over the head centre"),
+            ("Head", 1, Neck, 0.05, 2, "the neck over the head centre"),
+            (
+                "HeadTop",
+                1,
+                Head,
+                0.06,
+                2,
+                "hair over the top of the skull",
+            ),
+            ("HeadTop", 1, Head, 0.12, 1, "the skull seen from below"),
+        ];
+        for (name, mask, part, ahead, want, why) in cases {
+            let k = keypoint_index(name).unwrap();
+            assert_eq!(seen(k, mask, part, 3.0 - ahead), want, "{name}: {why}");
+        }
     }
 
     #[test]
