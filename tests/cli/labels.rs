@@ -177,3 +177,52 @@ fn schema1_datasets_still_validate_preview_and_train() {
         assert!(model.is_file());
     }
 }
+
+#[test]
+fn seats_survive_compositing_and_coco_export_counts_only_people() {
+    let run = tempfile::tempdir().unwrap();
+    let data = run.path().join("seated");
+    let clip = dihgen_testkit::repo().join("mocap/sit_000.bvh");
+    let clip = clip.to_str().unwrap();
+    let common = ["--count", "6", "--seed", "2", "--no-folds", "--mocap", clip];
+    render(
+        &data,
+        &[&common[..], &["--backgrounds", "default", "--composite"]].concat(),
+    );
+    crate::run_ok(
+        crate::dihgen()
+            .args(["validate", "--no-progress"])
+            .arg(&data),
+    );
+    let records = crate::samples(&data);
+    for r in &records {
+        assert_eq!(r.meta.props.len(), 1, "{}: one seat", r.key);
+        let parts = r.parts.as_ref().unwrap();
+        let seat: Vec<usize> = (0..r.mask.len()).filter(|&i| r.mask[i] == 255).collect();
+        // In front of the room (the nearest surface wins the composite), with its own part
+        // wherever the sensor noise left depth.
+        assert!(seat.len() > 50, "{}: {} seat pixels", r.key, seat.len());
+        let seen = seat.iter().filter(|&&i| r.depth_mm[i] > 0).count();
+        assert!(
+            2 * seen > seat.len(),
+            "{}: {seen} of {} with depth",
+            r.key,
+            seat.len()
+        );
+        for &i in &seat {
+            let want = if r.depth_mm[i] > 0 { 19 } else { 0 };
+            assert_eq!(parts[i], want, "{}: pixel {i}", r.key);
+        }
+    }
+    let coco = run.path().join("coco.json");
+    crate::run_ok(
+        crate::dihgen()
+            .args(["export", "coco"])
+            .arg(&data)
+            .arg("--out")
+            .arg(&coco),
+    );
+    let coco: serde_json::Value = serde_json::from_slice(&std::fs::read(&coco).unwrap()).unwrap();
+    let people: usize = records.iter().map(|r| r.meta.people.len()).sum();
+    assert_eq!(coco["annotations"].as_array().unwrap().len(), people);
+}

@@ -332,7 +332,11 @@ fn multi_person_runs_are_deterministic_with_one_mask_id_per_person() {
                 }
             }
         }
-        assert!(s.mask.iter().all(|m| (*m as usize) <= people.len()));
+        let props = !s.meta.props.is_empty();
+        assert!(s
+            .mask
+            .iter()
+            .all(|m| (*m as usize) <= people.len() || (props && *m == 255)));
         for (mm, m) in s.depth_mm.iter().zip(&s.mask) {
             assert_eq!(*mm > 0, *m > 0);
         }
@@ -460,9 +464,12 @@ fn check_background_run(source: &str, extra: &str, set: &BackgroundSet) {
             );
         }
         for person in &m.people {
+            // A seated person stands on the floor together with the seat, which may hide the
+            // soles: their pixels count together.
+            let seated = m.props.iter().any(|p| p.supports == Some(person.mask_id));
             let mut lowest = f32::INFINITY;
             for (i, (&mm, &id)) in s.depth_mm.iter().zip(&s.mask).enumerate() {
-                if id != person.mask_id {
+                if id != person.mask_id && !(seated && id == 255) {
                     continue;
                 }
                 let (u, v) = ((i % k.width as usize) as f32, (i / k.width as usize) as f32);
@@ -718,14 +725,16 @@ fn composite_floors_follow_every_augmentation() {
         if !(in_image("LeftAnkle") && in_image("RightAnkle")) || airborne.contains(&p.clip) {
             continue;
         }
-        // The lowest body pixel, and whether it lies on the image border (a sole cut off
-        // by the crop or the rotation says nothing about the floor).
+        // The lowest body pixel (with its seat's, which may hide the soles), and whether it
+        // lies on the image border (a sole cut off by the crop or the rotation says nothing
+        // about the floor).
+        let seated = s.meta.props.iter().any(|q| q.supports == Some(p.mask_id));
         let (lowest, cut) = s
             .mask
             .iter()
             .zip(&s.depth_mm)
             .enumerate()
-            .filter(|(_, (&m, &z))| m == p.mask_id && z != 0)
+            .filter(|(_, (&m, &z))| (m == p.mask_id || (seated && m == 255)) && z != 0)
             .map(|(i, (_, &z))| {
                 let (u, v) = (i as u32 % k.width, i as u32 / k.width);
                 let border = u == 0 || v == 0 || u + 1 == k.width || v + 1 == k.height;
@@ -737,8 +746,10 @@ fn composite_floors_follow_every_augmentation() {
         if cut {
             continue;
         }
+        // On the balls of the feet (jogging) the lowest pixel seen from behind is the raised
+        // heel, up to 2.5 cm up.
         assert!(
-            lowest.abs() < 0.02,
+            lowest.abs() < 0.03,
             "{}: the lowest body point is {lowest:.3} m off the recorded floor",
             s.key
         );
@@ -836,4 +847,79 @@ fn framing_bounds_cut_off_heads_over_backgrounds_and_the_manifest_reports_it() {
         "{cut_loose:.3} vs {cut:.3}"
     );
     assert_eq!(redrawn_loose, 0.0);
+}
+
+/// The shortest and tallest characters of the default cast, seated in the middle of `sit_000`.
+fn seated(generator: &Generator, character: &str, frame: u32) -> PersonSpec {
+    let ids = generator.character_ids();
+    PersonSpec {
+        character: ids.iter().position(|c| *c == character).unwrap(),
+        clip: clip(generator, "sit_000"),
+        frame,
+        mirrored: false,
+        placement: Some((0.0, [0.0, 0.0])),
+    }
+}
+
+#[test]
+fn seated_people_rest_on_a_rendered_seat_that_occludes_what_is_behind_it() {
+    let generator = cpu_generator();
+    let k = generator.config().intrinsics;
+    let mut occluded_by_seat = 0;
+    for character in ["f01", "m12"] {
+        for frame in [40, 65, 90] {
+            let person = seated(&generator, character, frame);
+            let front = Camera::look_at(k, Vec3::new(2.0, 1.0, 2.0), Vec3::new(0.0, 0.6, 0.0));
+            let r = generator.render_scene(1, &front, &[person]).unwrap();
+            let p = &r.meta.people[0];
+            assert_eq!(r.meta.props.len(), 1, "{character}: one seat");
+            let seat = &r.meta.props[0];
+            assert_eq!(seat.supports, Some(1));
+            // The hip joints sit a body's thickness above the seat, the feet are on the floor.
+            let hips = 0.5 * (world(p, "LeftHip") + world(p, "RightHip"));
+            let gap = hips.y - seat.seat_height;
+            assert!(
+                (0.06..0.17).contains(&gap),
+                "{character} frame {frame}: hips {gap} m above the {} seat ({} m)",
+                seat.kind,
+                seat.seat_height
+            );
+            let feet = world(p, "LeftAnkle").y.min(world(p, "RightAnkle").y);
+            assert!(feet < 0.15, "{character}: ankle {feet} m above the floor");
+            // The seat's pixels: mask 255, the prop part, depth.
+            let parts = r.parts.as_ref().unwrap();
+            let seat_px: Vec<usize> = (0..r.mask.len()).filter(|&i| r.mask[i] == 255).collect();
+            assert!(
+                seat_px.len() > 200,
+                "{character}: {} seat pixels",
+                seat_px.len()
+            );
+            assert!(seat_px.iter().all(|&i| parts[i] == 19 && r.depth_mm[i] > 0));
+
+            // Seen from behind and low, the seat hides what lies behind it.
+            let left = (world(p, "LeftHip") - world(p, "RightHip"))
+                .with_y(0.0)
+                .normalize();
+            let forward = left.cross(Vec3::Y);
+            let eye = hips.with_y(0.35) - forward * 2.2;
+            let back = Camera::look_at(k, eye, hips.with_y(0.45));
+            let r = generator.render_scene(1, &back, &[person]).unwrap();
+            let w = k.width as usize;
+            for kp in r.meta.people[0]
+                .keypoints
+                .iter()
+                .filter(|k| k.visibility > 0)
+            {
+                let i = kp.pixel[1].round() as usize * w + kp.pixel[0].round() as usize;
+                if r.mask[i] == 255 {
+                    assert_eq!(kp.visibility, 1, "{character}: {} behind the seat", kp.name);
+                    occluded_by_seat += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        occluded_by_seat >= 3,
+        "{occluded_by_seat} keypoints behind seats"
+    );
 }

@@ -1128,12 +1128,23 @@ pub fn decode_body_into(
 /// The label record of a finished sample: `meta` with the intrinsics, keypoints, visibility,
 /// boxes and mask areas of `sample`, and the camera and the background's floor plane rolled and
 /// mirrored as the augmentation did (`world` coordinates and `world_to_camera` otherwise
-/// describe the clean render; a depth scale from compositing is in [`Outcome::scale`]).
+/// describe the clean render; a depth scale from compositing is in [`Outcome::scale`]; props'
+/// `prop_to_camera` turn with the camera frame, and a depth scale s < 1 moves them s times
+/// closer, shrunk with the body).
 /// `background` is kept only when the composite used that matched frame.
 pub fn finished_meta(meta: &SampleMeta, sample: &DepthSample, outcome: &Outcome) -> SampleMeta {
     let mut m = meta.clone();
     let k = sample.intrinsics;
     m.intrinsics = k;
+    if outcome.scale != 1.0 {
+        for prop in &mut m.props {
+            for row in prop.prop_to_camera.iter_mut().take(3) {
+                for v in row.iter_mut() {
+                    *v *= outcome.scale;
+                }
+            }
+        }
+    }
     for (person, kps) in m.people.iter_mut().zip(&sample.people) {
         person.keypoints = kps.clone();
         person.bbox_keypoints = dihgen_types::label::keypoint_bbox(kps);
@@ -1155,6 +1166,18 @@ pub fn finished_meta(meta: &SampleMeta, sample: &DepthSample, outcome: &Outcome)
             }
         }
         m.world_to_camera = out;
+        // Props move with the camera frame too; on a flip their x axis turns with them, so that
+        // it still points to the (mirrored) sitter's left and the frame stays right-handed.
+        for prop in &mut m.props {
+            let p = prop.prop_to_camera;
+            for (r, row) in rf.iter().enumerate() {
+                for col in 0..4 {
+                    let flip = if col == 0 { f } else { 1.0 };
+                    prop.prop_to_camera[r][col] =
+                        flip * (0..3).map(|j| row[j] * p[j][col]).sum::<f32>();
+                }
+            }
+        }
         // The floor plane n·p + d = 0 moves with the camera frame: n' = R·F·n (orthonormal).
         if let Some(bg) = &mut m.background {
             let n = [bg.floor[0], bg.floor[1], bg.floor[2]];
@@ -1311,6 +1334,7 @@ mod tests {
             ],
             camera_position: [0.0; 3],
             people: Vec::new(),
+            props: Vec::new(),
             fold: fold.map(|f| f.parse().expect("a fold name")),
             background: bg.map(|id| dihgen_types::sample::BackgroundRef {
                 id: id.to_string(),

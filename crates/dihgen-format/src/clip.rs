@@ -148,9 +148,13 @@ impl ClipMeta {
         Ok(meta)
     }
 
-    /// Whether the clip needs a support to be rendered.
-    pub fn needs_support(&self) -> bool {
-        !self.supports.is_empty()
+    /// Whether the clip needs a support that `render` cannot show yet: anything but a seat
+    /// (rendered as a seat prop) or kneeling at floor height (the floor itself). `render` skips
+    /// such clips.
+    pub fn needs_unrendered_support(&self) -> bool {
+        self.supports
+            .iter()
+            .any(|s| !(s.kind == "seat" || (s.kind == "kneel" && s.height_m.abs() < 0.01)))
     }
 }
 
@@ -166,7 +170,16 @@ mod tests {
                           "frames": [0, 149]}],
             "distinct": {"reference": "m05", "threshold_m": 0.03, "frames": [0, 7, 12]}}"#;
         let meta = ClipMeta::parse(doc.as_bytes(), "a.json").unwrap();
-        assert!(meta.needs_support());
+        assert!(!meta.needs_unrendered_support(), "a seat is rendered");
+        let raised = doc.replace(
+            "\"seat\", \"height_m\": 0.46",
+            "\"kneel\", \"height_m\": 0.3",
+        );
+        let raised = ClipMeta::parse(raised.as_bytes(), "r.json").unwrap();
+        assert!(
+            raised.needs_unrendered_support(),
+            "a raised kneeling surface is not"
+        );
         let back = serde_json::to_vec(&meta).unwrap();
         assert_eq!(ClipMeta::parse(&back, "b.json").unwrap(), meta);
         for (from, to, want) in [
@@ -185,6 +198,6 @@ mod tests {
             );
             assert!(err.contains("a.json") && err.contains(want), "{err}");
         }
-        assert!(!ClipMeta::user().needs_support());
+        assert!(!ClipMeta::user().needs_unrendered_support());
     }
 }

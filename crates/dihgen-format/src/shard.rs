@@ -30,7 +30,7 @@ use sha2::{Digest, Sha256};
 
 use dihgen_types::label::KEYPOINTS;
 use dihgen_types::part::MAX_PART_ID;
-use dihgen_types::sample::{SampleMeta, SCHEMA};
+use dihgen_types::sample::{SampleMeta, PROP_MASK_ID, SCHEMA};
 
 use crate::atomic::{sync_dir, write_atomic};
 use crate::codec::{
@@ -193,10 +193,12 @@ pub fn validate_meta(meta: &SampleMeta) -> Result<()> {
     Ok(())
 }
 
-/// Checks that every value of a sample's mask is 0 or the `mask_id` of one of its people.
+/// Checks that every value of a sample's mask is 0, the `mask_id` of one of its people, or
+/// (in a sample with props) the prop value 255.
 pub(crate) fn check_mask_ids(meta: &SampleMeta, mask: &[u8]) -> Result<()> {
     let mut known = [false; 256];
     known[0] = true;
+    known[PROP_MASK_ID as usize] = !meta.props.is_empty();
     for p in &meta.people {
         known[p.mask_id as usize] = true;
     }

@@ -757,6 +757,7 @@ mod tests {
             world_to_camera: camera.world_to_camera_rows(),
             camera_position: camera.position().to_array(),
             people: vec![person],
+            props: Vec::new(),
             fold: None,
             background: None,
         }

@@ -4,7 +4,7 @@
 //! defaults in [`assets`], checked to be [`plausible`] bodies → [`retarget`] (the clip onto the
 //! character), [`pose_select`] (distinct frames), [`skin`] → the camera and rendering
 //! (`dihgen_render`) → [`rig`] (where the keypoints sit), [`parts`] (which body part each
-//! triangle is) and labels → shards, all driven by [`run`] with its [`config`] and the
+//! triangle is), [`support`] (seats under sitting people) and labels → shards, all driven by [`run`] with its [`config`] and the
 //! identity-disjoint folds of [`split`]. [`bench`] times a run.
 
 pub mod assets;
@@ -21,3 +21,4 @@ pub mod rig;
 pub mod run;
 pub mod skin;
 pub mod split;
+pub mod support;

@@ -549,6 +549,11 @@ pub struct Matching {
 }
 
 impl Matching {
+    /// The clip's leg length (hip to knee to ankle, mean of both legs) in BVH units.
+    pub fn source_leg(&self) -> f32 {
+        self.legs.1
+    }
+
     /// Matches the joints of `clip` (by its naming with `map`'s entries added) and `skeleton`;
     /// the error names what is missing and, for the BVH, the joints it could not name.
     pub fn new(clip: &Bvh, skeleton: &Skeleton, map: Option<&JointMap>) -> Result<Matching> {

@@ -22,6 +22,7 @@ use dihgen_format::background::StandArea;
 use dihgen_format::manifest::{ClassPoses, ClipPoses, FoldSummary, LibrarySummary, SkippedClip};
 use dihgen_format::shard::{self, EncodedSample, SampleRecord, ShardCounts, ShardWriter, Takeover};
 use dihgen_render::{Renderer, SoftRenderer};
+use dihgen_scene::prop::Seat;
 use dihgen_types::camera::Intrinsics;
 use dihgen_types::camera::{Camera, Torso, ViewSampling};
 use dihgen_types::floor::FloorPlane;
@@ -29,7 +30,7 @@ use dihgen_types::fold::Fold as BgFold;
 use dihgen_types::fold::Fold;
 use dihgen_types::label::{self, KEYPOINTS};
 use dihgen_types::rng::Rng;
-use dihgen_types::sample::{BackgroundRef, Keypoint, Person, SampleMeta, SCHEMA};
+use dihgen_types::sample::{BackgroundRef, Keypoint, Person, PropMeta, SampleMeta, SCHEMA};
 
 use crate::assets::{self, Clip};
 use crate::character::{Character, Pose};
@@ -40,6 +41,7 @@ use crate::retarget::{Matching, Retarget};
 use crate::rig::KeypointRig;
 use crate::skin;
 use crate::split::Splits;
+use crate::support;
 
 /// How this process takes part in a run.
 #[derive(Debug, Clone)]
@@ -154,9 +156,29 @@ struct DrawnPerson {
     vertices: Vec<Vec3>,
     /// Projected keypoints (visibility provisional until the depth test).
     keypoints: Vec<Keypoint>,
-    /// Horizontal (x, z) world positions of the skeleton's joints, for the separation test.
+    /// Horizontal (x, z) world positions of the skeleton's joints (and of the corners of its
+    /// seat), for the separation test.
     footprint: Vec<Vec2>,
+    /// The seat under a sitting person.
+    prop: Option<DrawnProp>,
 }
+
+/// A seat under a person, ready to render (mask value [`PROP_MASK`]).
+struct DrawnProp {
+    seat: Seat,
+    /// Seat-to-camera transform.
+    to_camera: Mat4,
+    /// Vertices in the camera frame and triangles.
+    mesh: dihgen_scene::mesh::Mesh,
+    /// The prop part id of every triangle.
+    parts: Vec<u8>,
+}
+
+/// Mask value of prop pixels (never a person's).
+pub const PROP_MASK: u8 = dihgen_types::sample::PROP_MASK_ID;
+
+/// Random stream of the seats (xor-ed into the run seed).
+const SEAT_STREAM: u64 = 0x5ea7_0000_0000_0001;
 
 /// A drawn, accepted sample before rendering.
 struct Drawn {
@@ -559,6 +581,15 @@ pub(crate) fn sample_key(index: u64) -> String {
     format!("s{index:09}")
 }
 
+/// The world (x, z) corners of a drawn seat's footprint.
+fn seat_footprint(prop: &DrawnProp, camera: &Camera) -> impl Iterator<Item = Vec2> {
+    let to_world = camera.world_to_camera.inverse() * prop.to_camera;
+    prop.seat.footprint().into_iter().map(move |c| {
+        let w = to_world.transform_point3(Vec3::new(c.x, 0.0, c.y));
+        Vec2::new(w.x, w.z)
+    })
+}
+
 /// A turn by `yaw` about the vertical axis through `pivot`, then `pivot` moved to `to`
 /// (both on the floor).
 fn placement_transform(yaw: f32, pivot: Vec3, to: Vec2) -> Mat4 {
@@ -662,7 +693,7 @@ impl Generator {
             .unwrap_or(0);
         let skipped: Vec<Option<&'static str>> = clips
             .iter()
-            .map(|c| c.meta.needs_support().then_some("needs_support"))
+            .map(|c| c.meta.needs_unrendered_support().then_some("needs_support"))
             .collect();
         let (frames, candidates) = pose_select::library_frames(
             &clips,
@@ -1089,15 +1120,62 @@ impl Generator {
         if projected_height(&vertices, camera) < cfg.labels.min_person_height_px {
             return Err("person_too_small");
         }
-        let footprint = skin::joint_positions(pose)
+        let prop = self.seat_for(&id, pose, camera);
+        let mut footprint: Vec<Vec2> = skin::joint_positions(pose)
             .iter()
             .map(|p| Vec2::new(p.x, p.z))
             .collect();
+        if let Some(p) = &prop {
+            footprint.extend(seat_footprint(p, camera));
+        }
         Ok(DrawnPerson {
             id,
             vertices,
             keypoints,
             footprint,
+            prop,
+        })
+    }
+
+    /// The seat under `id` in `pose` (placed as drawn), when its clip sits on one: the clip's
+    /// first seat support scaled to the character and placed under its hips in the middle of the
+    /// support ([`support`]), moved with the person, its kind and size drawn from the person's
+    /// identity.
+    fn seat_for(&self, id: &Identity, pose: &Pose, camera: &Camera) -> Option<DrawnProp> {
+        let support = self.clips[id.clip]
+            .meta
+            .supports
+            .iter()
+            .find(|s| s.kind == "seat")?;
+        let clip_pose = |frame: u32| {
+            let skeleton = &self.characters[id.character].skeleton;
+            let p = self.retarget(id.character, id.clip).pose(frame as usize);
+            if id.mirrored {
+                pose_select::mirror_pose(skeleton, &p)
+            } else {
+                p
+            }
+        };
+        // The placement of this sample: the drawn pose's root against the clip's own.
+        let placement = pose.joint_world[0] * clip_pose(id.frame).joint_world[0].inverse();
+        let contact = clip_pose((support.frames[0] + support.frames[1]) / 2);
+        let retarget = self.retarget(id.character, id.clip);
+        let unit = support::bvh_unit_m(self.matchings[id.character][id.clip].source_leg());
+        let height = support.height_m / unit * retarget.scale() + retarget.ground_offset();
+        let fit = support::fit_seat(&self.characters[id.character], &contact, height)?;
+        let key = (id.character as u64) << 40
+            ^ (id.clip as u64) << 20
+            ^ u64::from(id.frame) << 1
+            ^ u64::from(id.mirrored);
+        let mut rng = Rng::for_item(self.config.seed ^ SEAT_STREAM, key);
+        let (seat, to_world) = support::place_seat(&fit, &mut rng);
+        let to_camera = camera.world_to_camera * placement * to_world;
+        let (mesh, parts) = support::seat_mesh(&seat, to_camera);
+        Some(DrawnProp {
+            seat,
+            to_camera,
+            mesh,
+            parts,
         })
     }
 
@@ -1362,16 +1440,24 @@ impl Generator {
                         break;
                     }
                 };
+                // The person with its seat: both must be in front of the background.
+                let mut meshes = vec![dihgen_render::MeshRef {
+                    positions: &person.vertices,
+                    indices: &self.characters[person.id.character].indices,
+                    mask_id: 1,
+                    parts: &[],
+                }];
+                if let Some(prop) = &person.prop {
+                    meshes.push(dihgen_render::MeshRef {
+                        positions: &prop.mesh.positions,
+                        indices: &prop.mesh.indices,
+                        mask_id: PROP_MASK,
+                        parts: &[],
+                    });
+                }
                 let alone = bg
                     .check
-                    .render(&[dihgen_render::Scene {
-                        meshes: vec![dihgen_render::MeshRef {
-                            positions: &person.vertices,
-                            indices: &self.characters[person.id.character].indices,
-                            mask_id: 1,
-                            parts: &[],
-                        }],
-                    }])
+                    .render(&[dihgen_render::Scene { meshes }])
                     .map_err(|_| "render_failed")?
                     .remove(0);
                 let scale = needed_scale(&alone.depth, k, background, floor, bg.margin);
@@ -1405,6 +1491,14 @@ impl Generator {
                         mask_id: i as u8 + 1,
                         parts: &self.parts[p.id.character],
                     })
+                    .chain(d.people.iter().filter_map(|p| p.prop.as_ref()).map(|prop| {
+                        dihgen_render::MeshRef {
+                            positions: &prop.mesh.positions,
+                            indices: &prop.mesh.indices,
+                            mask_id: PROP_MASK,
+                            parts: &prop.parts,
+                        }
+                    }))
                     .collect(),
             })
             .collect()
@@ -1421,6 +1515,13 @@ impl Generator {
     ) -> Result<(SampleRecord, Vec<&'static str>)> {
         let cfg = &self.config;
         let k = cfg.intrinsics;
+        let mut drawn = drawn;
+        let seats: Vec<(u8, DrawnProp)> = drawn
+            .people
+            .iter_mut()
+            .enumerate()
+            .filter_map(|(i, p)| Some((i as u8 + 1, p.prop.take()?)))
+            .collect();
         let surfaces = label::Surfaces {
             width: k.width,
             depth: &frame.depth,
@@ -1455,7 +1556,17 @@ impl Generator {
                 }
             })
             .collect();
-        drop_hidden_people(&mut people, &mut frame.mask);
+        let renumbered = drop_hidden_people(&mut people, &mut frame.mask);
+        let props = seats
+            .iter()
+            .map(|(id, prop)| PropMeta {
+                kind: prop.seat.kind.name().to_string(),
+                supports: Some(renumbered[*id as usize]).filter(|&m| m != 0),
+                size: [prop.seat.width, prop.seat.height, prop.seat.depth],
+                seat_height: prop.seat.seat_height,
+                prop_to_camera: prop.to_camera.transpose().to_cols_array_2d(),
+            })
+            .collect();
         let meta = SampleMeta {
             schema: SCHEMA,
             key: sample_key(drawn.index),
@@ -1465,6 +1576,7 @@ impl Generator {
             world_to_camera: drawn.camera.world_to_camera_rows(),
             camera_position: drawn.camera.position().to_array(),
             people,
+            props,
             fold: drawn.fold.map(|f| Fold::ALL[f]),
             background: drawn.background.map(|(frame, floor)| BackgroundRef {
                 id: self
@@ -1599,6 +1711,7 @@ impl Generator {
                 vertices,
                 keypoints: label::project(camera, &world),
                 footprint: Vec::new(),
+                prop: self.seat_for(&id, &pose, camera),
             });
         }
         let drawn = vec![Drawn {
@@ -1889,12 +2002,16 @@ fn write_shard(
 }
 
 /// Drops the labels of people hidden entirely behind others (no pixel in the image) and
-/// renumbers the mask so the remaining people keep the ids `1..=n` in order.
-fn drop_hidden_people(people: &mut Vec<Person>, mask: &mut [u8]) {
+/// renumbers the mask so the remaining people keep the ids `1..=n` in order; returns the new
+/// mask value of every old one (0 for a dropped person; props keep [`PROP_MASK`]).
+fn drop_hidden_people(people: &mut Vec<Person>, mask: &mut [u8]) -> [u8; 256] {
+    let mut remap: [u8; 256] = std::array::from_fn(|i| i as u8);
     if people.len() < 2 || people.iter().all(|p| p.mask_area > 0) {
-        return;
+        return remap;
     }
-    let mut remap = [0u8; 256];
+    for p in people.iter().filter(|p| p.mask_area == 0) {
+        remap[p.mask_id as usize] = 0;
+    }
     people.retain(|p| p.mask_area > 0);
     for (i, p) in people.iter_mut().enumerate() {
         remap[p.mask_id as usize] = i as u8 + 1;
@@ -1903,6 +2020,7 @@ fn drop_hidden_people(people: &mut Vec<Person>, mask: &mut [u8]) {
     for m in mask.iter_mut() {
         *m = remap[*m as usize];
     }
+    remap
 }
 
 #[cfg(test)]

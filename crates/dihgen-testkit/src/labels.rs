@@ -42,6 +42,7 @@ pub fn meta(key: &str, people: Vec<Person>) -> SampleMeta {
         world_to_camera: [[0.0; 4]; 4],
         camera_position: [0.0; 3],
         people,
+        props: Vec::new(),
         fold: None,
         background: None,
     }

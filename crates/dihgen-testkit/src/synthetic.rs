@@ -235,6 +235,7 @@ pub fn sample(seed: u64, index: u64, people: usize) -> (SampleMeta, Vec<f32>, Ve
         world_to_camera: w2c.transpose().to_cols_array_2d(),
         camera_position: cam_to_world.transform_point3(Vec3::ZERO).to_array(),
         people: persons,
+        props: Vec::new(),
         fold: None,
         background: None,
     };

@@ -29,6 +29,10 @@ pub struct SampleMeta {
     pub camera_position: [f32; 3],
     /// One entry per person; the mask value of person `i` is `people[i].mask_id`.
     pub people: Vec<Person>,
+    /// The props in the image (seats under sitting people); their pixels have mask value
+    /// [`PROP_MASK_ID`] and part `prop`. Absent when there are none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub props: Vec<PropMeta>,
     /// Identity-disjoint fold of this sample (`train`, `val` or `test`); absent in runs without
     /// folds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -37,6 +41,26 @@ pub struct SampleMeta {
     /// own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub background: Option<BackgroundRef>,
+}
+
+/// Mask value of prop pixels: never a person's.
+pub const PROP_MASK_ID: u8 = 255;
+
+/// A prop rendered with the people: a seat under a sitting person.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PropMeta {
+    /// `chair`, `armchair`, `stool`, `bench`, `box` or `sofa`.
+    pub kind: String,
+    /// The mask id of the person it supports (absent when that person is hidden).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub supports: Option<u8>,
+    /// Width (across the sitter), height (highest point) and depth (front to back), meters.
+    pub size: [f32; 3],
+    /// Height of the seat's top above the floor, meters.
+    pub seat_height: f32,
+    /// Prop-to-camera transform, row-major 4×4. The prop's frame: y up, origin on the floor
+    /// under the centre of the seat, +z the way its sitter faces, +x the sitter's left.
+    pub prop_to_camera: [[f32; 4]; 4],
 }
 
 /// A background frame a sample belongs with: the body was rendered with this frame's intrinsics

@@ -884,6 +884,7 @@ pub(crate) mod tests {
             ],
             camera_position: camera,
             people,
+            props: Vec::new(),
             fold: fold.map(|f| f.parse().unwrap()),
             background: None,
         }

@@ -120,7 +120,7 @@ fn default_folds_hold_every_class_and_a_default_run_draws_thousands_of_poses() {
     let library = assets::clips(&[]).unwrap();
     let drawable: BTreeSet<&str> = library
         .iter()
-        .filter(|c| !c.meta.needs_support())
+        .filter(|c| !c.meta.needs_unrendered_support())
         .map(|c| c.meta.class.as_str())
         .collect();
     assert!(drawable.len() >= 20, "{drawable:?}");
@@ -182,7 +182,12 @@ fn default_folds_hold_every_class_and_a_default_run_draws_thousands_of_poses() {
         .sum();
     assert_eq!(library.distinct_poses, stored);
     assert_eq!(library.drawable_poses, stored - skipped);
-    assert!(!library.skipped.is_empty() && skipped > 0);
+    // Every support of the embedded library is rendered (seats, kneeling on the floor).
+    assert!(
+        library.skipped.is_empty() && skipped == 0,
+        "{:?}",
+        library.skipped
+    );
     let by_class: u64 = library.classes.iter().map(|c| c.distinct_poses).sum();
     assert_eq!(by_class, stored);
     let mut drawn = 0;
@@ -214,12 +219,13 @@ fn clips_that_need_a_support_are_skipped_and_counted() {
     };
     let dir = tempfile::tempdir().unwrap();
     let cmu = assets.join("mocap/cmu");
-    std::fs::copy(cmu.join("131_01.bvh"), dir.path().join("seated.bvh")).unwrap();
+    std::fs::copy(cmu.join("131_01.bvh"), dir.path().join("raised.bvh")).unwrap();
     std::fs::copy(cmu.join("131_02.bvh"), dir.path().join("free.bvh")).unwrap();
+    // A raised kneeling surface: seats and kneeling on the floor are rendered, this is not yet.
     std::fs::write(
-        dir.path().join("seated.json"),
-        r#"{"schema": 1, "class": "sit_upright", "family": "sitting",
-            "supports": [{"kind": "seat", "height_m": 0.45, "position": [0, 0.45, 0],
+        dir.path().join("raised.json"),
+        r#"{"schema": 1, "class": "kneel_raised", "family": "kneeling",
+            "supports": [{"kind": "kneel", "height_m": 0.3, "position": [0, 0.3, 0],
                           "frames": [0, 100]}]}"#,
     )
     .unwrap();
@@ -231,14 +237,14 @@ fn clips_that_need_a_support_are_skipped_and_counted() {
     };
     config.folds.enabled = false;
     let generator = Generator::new(config.clone()).unwrap();
-    let seated = generator
+    let raised = generator
         .clip_ids()
         .iter()
-        .position(|c| *c == "seated")
+        .position(|c| *c == "raised")
         .unwrap();
     for i in 0..200 {
         let plan = generator.plan(i).unwrap();
-        assert!(plan.people.iter().all(|p| p.clip != seated), "sample {i}");
+        assert!(plan.people.iter().all(|p| p.clip != raised), "sample {i}");
     }
     let options = dihgen_synth::run::RunOptions::whole(out.path());
     dihgen_synth::run::run(&generator, &options).unwrap();
@@ -251,10 +257,10 @@ fn clips_that_need_a_support_are_skipped_and_counted() {
             library.skipped[0].clip.as_str(),
             library.skipped[0].reason.as_str()
         ),
-        ("seated", "needs_support")
+        ("raised", "needs_support")
     );
     let classes: Vec<_> = library.classes.iter().map(|c| c.class.as_str()).collect();
-    assert_eq!(classes, ["sit_upright", "user"]);
+    assert_eq!(classes, ["kneel_raised", "user"]);
     let drawn: u64 = library.classes.iter().map(|c| c.poses_drawn).sum();
     assert_eq!(
         (library.classes[0].poses_drawn, drawn),
