@@ -1170,11 +1170,10 @@ pub fn finished_meta(meta: &SampleMeta, sample: &DepthSample, outcome: &Outcome)
         // it still points to the (mirrored) sitter's left and the frame stays right-handed.
         for prop in &mut m.props {
             let p = prop.prop_to_camera;
-            for (r, row) in rf.iter().enumerate() {
-                for col in 0..4 {
+            for (out, row) in prop.prop_to_camera.iter_mut().zip(&rf) {
+                for (col, v) in out.iter_mut().enumerate() {
                     let flip = if col == 0 { f } else { 1.0 };
-                    prop.prop_to_camera[r][col] =
-                        flip * (0..3).map(|j| row[j] * p[j][col]).sum::<f32>();
+                    *v = flip * (0..3).map(|j| row[j] * p[j][col]).sum::<f32>();
                 }
             }
         }

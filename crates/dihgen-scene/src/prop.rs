@@ -200,7 +200,7 @@ mod tests {
             let seat = Seat::draw(&mut rng, 0.45);
             kinds.insert(format!("{:?}", seat.kind));
             let m = seat.mesh();
-            assert!(m.indices.len() % 3 == 0 && !m.indices.is_empty());
+            assert!(m.indices.len().is_multiple_of(3) && !m.indices.is_empty());
             let top = m.positions.iter().map(|p| p.y).fold(f32::MIN, f32::max);
             let low = m.positions.iter().map(|p| p.y).fold(f32::MAX, f32::min);
             assert!((top - seat.height).abs() < 1e-5, "{seat:?}");
