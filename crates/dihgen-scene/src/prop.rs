@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use dihgen_types::rng::Rng;
 
 use crate::mesh::Mesh;
+use crate::room::uniform;
 
 /// What kind of seat.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -73,10 +74,6 @@ pub struct Seat {
 const BACK: f32 = 0.05;
 /// Width of a sofa's or armchair's arm, meters.
 const ARM: f32 = 0.08;
-
-fn uniform(rng: &mut Rng, lo: f32, hi: f32) -> f32 {
-    rng.uniform(f64::from(lo), f64::from(hi)) as f32
-}
 
 impl Seat {
     /// A seat of a random kind and size whose top is `seat_height` above the floor.

@@ -373,7 +373,8 @@ impl Room {
     }
 }
 
-fn uniform(rng: &mut Rng, lo: f32, hi: f32) -> f32 {
+/// A uniform draw in `[lo, hi)`, single precision.
+pub(crate) fn uniform(rng: &mut Rng, lo: f32, hi: f32) -> f32 {
     rng.uniform(lo as f64, hi as f64) as f32
 }
 
