@@ -30,7 +30,9 @@ use dihgen_types::fold::Fold as BgFold;
 use dihgen_types::fold::Fold;
 use dihgen_types::label::{self, KEYPOINTS};
 use dihgen_types::rng::Rng;
-use dihgen_types::sample::{BackgroundRef, Keypoint, Person, PropMeta, SampleMeta, SCHEMA};
+use dihgen_types::sample::{
+    BackgroundRef, Keypoint, Person, PropMeta, SampleMeta, PROP_MASK_ID, SCHEMA,
+};
 
 use crate::assets::{self, Clip};
 use crate::character::{Character, Pose};
@@ -163,7 +165,7 @@ struct DrawnPerson {
     prop: Option<DrawnProp>,
 }
 
-/// A seat under a person, ready to render (mask value [`PROP_MASK`]).
+/// A seat under a person, ready to render (mask value [`PROP_MASK_ID`]).
 struct DrawnProp {
     seat: Seat,
     /// Seat-to-camera transform.
@@ -173,9 +175,6 @@ struct DrawnProp {
     /// The prop part id of every triangle.
     parts: Vec<u8>,
 }
-
-/// Mask value of prop pixels (never a person's).
-pub const PROP_MASK: u8 = dihgen_types::sample::PROP_MASK_ID;
 
 /// Random stream of the seats (xor-ed into the run seed).
 const SEAT_STREAM: u64 = 0x5ea7_0000_0000_0001;
@@ -1451,7 +1450,7 @@ impl Generator {
                     meshes.push(dihgen_render::MeshRef {
                         positions: &prop.mesh.positions,
                         indices: &prop.mesh.indices,
-                        mask_id: PROP_MASK,
+                        mask_id: PROP_MASK_ID,
                         parts: &[],
                     });
                 }
@@ -1495,7 +1494,7 @@ impl Generator {
                         dihgen_render::MeshRef {
                             positions: &prop.mesh.positions,
                             indices: &prop.mesh.indices,
-                            mask_id: PROP_MASK,
+                            mask_id: PROP_MASK_ID,
                             parts: &prop.parts,
                         }
                     }))
@@ -1510,12 +1509,11 @@ impl Generator {
     /// data path of composite runs relabels with it); [`Generator::encode`] drops it.
     fn label(
         &self,
-        drawn: Drawn,
+        mut drawn: Drawn,
         mut frame: dihgen_render::Frame,
     ) -> Result<(SampleRecord, Vec<&'static str>)> {
         let cfg = &self.config;
         let k = cfg.intrinsics;
-        let mut drawn = drawn;
         let seats: Vec<(u8, DrawnProp)> = drawn
             .people
             .iter_mut()
@@ -2003,7 +2001,7 @@ fn write_shard(
 
 /// Drops the labels of people hidden entirely behind others (no pixel in the image) and
 /// renumbers the mask so the remaining people keep the ids `1..=n` in order; returns the new
-/// mask value of every old one (0 for a dropped person; props keep [`PROP_MASK`]).
+/// mask value of every old one (0 for a dropped person; props keep [`PROP_MASK_ID`]).
 fn drop_hidden_people(people: &mut Vec<Person>, mask: &mut [u8]) -> [u8; 256] {
     let mut remap: [u8; 256] = std::array::from_fn(|i| i as u8);
     if people.len() < 2 || people.iter().all(|p| p.mask_area > 0) {
