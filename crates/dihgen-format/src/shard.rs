@@ -190,6 +190,32 @@ pub fn validate_meta(meta: &SampleMeta) -> Result<()> {
             );
         }
     }
+    for (i, prop) in meta.props.iter().enumerate() {
+        ensure!(
+            finite(&prop.size)
+                && prop.size.iter().all(|&v| v > 0.0)
+                && prop.seat_height.is_finite()
+                && prop.seat_height >= 0.0
+                && prop.seat_height <= prop.size[1],
+            "sample {k}: prop {i} ({}) has size {:?} and seat height {}, expected positive \
+             finite sizes and a seat height from 0 to the prop's height",
+            prop.kind,
+            prop.size,
+            prop.seat_height
+        );
+        ensure!(
+            prop.prop_to_camera.iter().all(|r| finite(r)),
+            "sample {k}: prop {i} ({}) has a non-finite prop_to_camera",
+            prop.kind
+        );
+        if let Some(id) = prop.supports {
+            ensure!(
+                ids.contains(&id),
+                "sample {k}: prop {i} ({}) supports mask id {id}, which is no person's",
+                prop.kind
+            );
+        }
+    }
     Ok(())
 }
 

@@ -642,3 +642,141 @@ fn size_only_collection_trusts_sidecars_but_catches_truncation() {
     let e = format!("{:#}", collect(Verify::Size).unwrap_err());
     assert!(e.contains("d-000001.json"), "{e}");
 }
+
+/// Sample 1 with a part map: its members (depth, mask, parts, json) and the record.
+fn with_parts() -> (SampleRecord, Vec<(String, Vec<u8>)>) {
+    let mut rec = dihgen_testkit::synthetic::record(SEED, 1, false);
+    rec.parts = Some(
+        rec.mask
+            .iter()
+            .map(|&m| if m != 0 { 1 + m % 18 } else { 0 })
+            .collect(),
+    );
+    let e = rec.encode().unwrap();
+    let mut m = members_of(&e);
+    m.insert(
+        2,
+        ("s000000001.parts.png".to_string(), e.parts_png.unwrap()),
+    );
+    (rec, m)
+}
+
+#[test]
+fn part_maps_round_trip_and_bad_ones_are_reported_with_the_member_and_pixel() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.tar");
+    let (rec, good) = with_parts();
+    raw_tar(&path, &good);
+    let back: Vec<SampleRecord> = ShardReader::open(&path)
+        .unwrap()
+        .map(|r| r.unwrap())
+        .collect();
+    assert_eq!(back, [rec.clone()]);
+    let (w, h) = rec.size();
+    let outside = rec.mask.iter().position(|&m| m == 0).unwrap();
+    let inside = rec.mask.iter().position(|&m| m != 0).unwrap();
+    let parts_png = |edit: &dyn Fn(&mut Vec<u8>)| {
+        let mut p = rec.parts.clone().unwrap();
+        edit(&mut p);
+        encode_mask_png(&p, w, h).unwrap()
+    };
+    let at = |i: usize| format!("pixel ({}, {})", i as u32 % w, i as u32 / w);
+    let cases: Vec<(Vec<u8>, Vec<String>)> = vec![
+        (
+            parts_png(&|p| p[inside] = 20),
+            vec![
+                "part id 20".into(),
+                at(inside),
+                "s000000001.parts.png".into(),
+            ],
+        ),
+        (
+            parts_png(&|p| p[outside] = 3),
+            vec!["outside the mask".into(), at(outside)],
+        ),
+        (
+            encode_mask_png(&[0u8; 12], 4, 3).unwrap(),
+            vec!["s000000001.parts.png".into(), "4×3".into()],
+        ),
+        (
+            good[0].1.clone(),
+            vec!["s000000001.parts.png".into(), "L16".into()],
+        ),
+    ];
+    for (bytes, names) in cases {
+        let mut m = good.clone();
+        m[2].1 = bytes;
+        raw_tar(&path, &m);
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        assert_mentions(&errors_of(&path)[0], &names);
+    }
+    // A schema-1 sample cannot carry a part map.
+    let mut old = rec.clone();
+    old.meta.schema = 1;
+    let mut m = good.clone();
+    m[3].1 = serde_json::to_vec(&old.meta).unwrap();
+    raw_tar(&path, &m);
+    assert_mentions(
+        &errors_of(&path)[0],
+        &["s000000001", "schema 1 has no part maps"],
+    );
+}
+
+#[test]
+fn props_must_be_finite_sized_and_support_a_person() {
+    use dihgen_types::sample::PropMeta;
+    let dir = tempfile::tempdir().unwrap();
+    let mut w = ShardWriter::create(dir.path(), "x", 0).unwrap();
+    let seat = PropMeta {
+        kind: "chair".into(),
+        supports: Some(1),
+        size: [0.45, 0.9, 0.42],
+        seat_height: 0.45,
+        prop_to_camera: [
+            [1.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.5],
+            [0.0, 0.0, 1.0, 3.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+    };
+    let with = |edit: &dyn Fn(&mut SampleRecord)| {
+        let mut rec = dihgen_testkit::synthetic::record(SEED, 0, false);
+        rec.meta.props = vec![seat.clone()];
+        edit(&mut rec);
+        rec
+    };
+    // Mask value 255 is a prop's only in a sample that lists props.
+    let mut bare = with(&|r| r.mask[0] = 255);
+    bare.meta.props.clear();
+    assert_mentions(
+        &format!("{:#}", w.add(&bare).unwrap_err()),
+        &["mask value 255"],
+    );
+    let cases: [(&dyn Fn(&mut SampleRecord), &[&str]); 5] = [
+        (
+            &|r| r.meta.props[0].size[0] = f32::NAN,
+            &["prop 0 (chair)", "size"],
+        ),
+        (
+            &|r| r.meta.props[0].size[2] = -0.4,
+            &["prop 0 (chair)", "positive"],
+        ),
+        (
+            &|r| r.meta.props[0].seat_height = 1e30,
+            &["seat height 1000000"],
+        ),
+        (
+            &|r| r.meta.props[0].prop_to_camera[1][3] = f32::INFINITY,
+            &["non-finite prop_to_camera"],
+        ),
+        (
+            &|r| r.meta.props[0].supports = Some(9),
+            &["supports mask id 9", "no person"],
+        ),
+    ];
+    for (edit, names) in cases {
+        let err = format!("{:#}", w.add(&with(edit)).unwrap_err());
+        assert_mentions(&err, names);
+    }
+    w.add(&with(&|r| r.mask[0] = 255)).unwrap();
+}
