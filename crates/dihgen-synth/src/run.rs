@@ -165,6 +165,14 @@ struct DrawnPerson {
     prop: Option<DrawnProp>,
 }
 
+/// A person's pose, its keypoints in the world, and the placement (a turn and move on the
+/// floor) that took the clip's own pose there.
+struct Posed {
+    pose: Pose,
+    world: [Vec3; 17],
+    placement: Mat4,
+}
+
 /// A seat under a person, ready to render (mask value [`PROP_MASK_ID`]).
 struct DrawnProp {
     seat: Seat,
@@ -1067,24 +1075,36 @@ impl Generator {
         })
     }
 
-    /// The pose of a person (mirrored and placed as asked) and its 17 keypoints in the world.
-    fn pose_person(&self, id: &Identity, placement: Option<(f32, Vec2)>) -> (Pose, [Vec3; 17]) {
-        let skeleton = &self.characters[id.character].skeleton;
-        let mut pose = self.retarget(id.character, id.clip).pose(id.frame as usize);
+    /// The clip's own pose of `id` at `frame` (mirrored when `id` is), before any placement.
+    fn clip_pose(&self, id: &Identity, frame: u32) -> Pose {
+        let pose = self.retarget(id.character, id.clip).pose(frame as usize);
         if id.mirrored {
-            pose = pose_select::mirror_pose(skeleton, &pose);
+            pose_select::mirror_pose(&self.characters[id.character].skeleton, &pose)
+        } else {
+            pose
         }
+    }
+
+    /// The pose of a person (mirrored and placed as asked), its 17 keypoints in the world and
+    /// the placement applied to the clip's own pose.
+    fn pose_person(&self, id: &Identity, placement: Option<(f32, Vec2)>) -> Posed {
+        let mut pose = self.clip_pose(id, id.frame);
+        let mut t = Mat4::IDENTITY;
         if let Some((yaw, to)) = placement {
             let rig = &self.rigs[id.character];
             let w = rig.world_positions(&pose);
             let pivot = (w[3] + w[9]) * 0.5;
-            let t = placement_transform(yaw, pivot, to);
+            t = placement_transform(yaw, pivot, to);
             for m in &mut pose.joint_world {
                 *m = t * *m;
             }
         }
         let world = self.rigs[id.character].world_positions(&pose);
-        (pose, world)
+        Posed {
+            pose,
+            world,
+            placement: t,
+        }
     }
 
     /// Whether the next person draw may have its head cut off by the image border
@@ -1098,11 +1118,11 @@ impl Generator {
     fn view_person(
         &self,
         id: Identity,
-        pose: &Pose,
-        world: &[Vec3; 17],
+        posed: &Posed,
         camera: &Camera,
         may_cut_head: bool,
     ) -> std::result::Result<DrawnPerson, &'static str> {
+        let (pose, world) = (&posed.pose, &posed.world);
         let cfg = &self.config;
         let keypoints = label::project(camera, world);
         let inside = keypoints.iter().filter(|kp| kp.visibility > 0).count();
@@ -1119,7 +1139,7 @@ impl Generator {
         if projected_height(&vertices, camera) < cfg.labels.min_person_height_px {
             return Err("person_too_small");
         }
-        let prop = self.seat_for(&id, pose, camera);
+        let prop = self.seat_for(&id, posed.placement, camera);
         let mut footprint: Vec<Vec2> = skin::joint_positions(pose)
             .iter()
             .map(|p| Vec2::new(p.x, p.z))
@@ -1136,28 +1156,17 @@ impl Generator {
         })
     }
 
-    /// The seat under `id` in `pose` (placed as drawn), when its clip sits on one: the clip's
+    /// The seat under `id` (placed by `placement`, as its pose), when its clip sits on one: the clip's
     /// first seat support scaled to the character and placed under its hips in the middle of the
     /// support ([`support`]), moved with the person, its kind and size drawn from the person's
     /// identity.
-    fn seat_for(&self, id: &Identity, pose: &Pose, camera: &Camera) -> Option<DrawnProp> {
+    fn seat_for(&self, id: &Identity, placement: Mat4, camera: &Camera) -> Option<DrawnProp> {
         let support = self.clips[id.clip]
             .meta
             .supports
             .iter()
             .find(|s| s.kind == "seat")?;
-        let clip_pose = |frame: u32| {
-            let skeleton = &self.characters[id.character].skeleton;
-            let p = self.retarget(id.character, id.clip).pose(frame as usize);
-            if id.mirrored {
-                pose_select::mirror_pose(skeleton, &p)
-            } else {
-                p
-            }
-        };
-        // The placement of this sample: the drawn pose's root against the clip's own.
-        let placement = pose.joint_world[0] * clip_pose(id.frame).joint_world[0].inverse();
-        let contact = clip_pose((support.frames[0] + support.frames[1]) / 2);
+        let contact = self.clip_pose(id, (support.frames[0] + support.frames[1]) / 2);
         let retarget = self.retarget(id.character, id.clip);
         let unit = support::bvh_unit_m(self.matchings[id.character][id.clip].source_leg());
         let height = support.height_m / unit * retarget.scale() + retarget.ground_offset();
@@ -1218,15 +1227,15 @@ impl Generator {
             let Some(h) = Vec2::new(dir.x, dir.z).try_normalize() else {
                 continue;
             };
-            let (pose, world) = self.pose_person(&id, Some((yaw, Vec2::new(eye.x, eye.z) + h * r)));
-            let footprint: Vec<Vec2> = skin::joint_positions(&pose)
+            let posed = self.pose_person(&id, Some((yaw, Vec2::new(eye.x, eye.z) + h * r)));
+            let footprint: Vec<Vec2> = skin::joint_positions(&posed.pose)
                 .iter()
                 .map(|p| Vec2::new(p.x, p.z))
                 .collect();
             if !self.separated(&footprint, placed) {
                 continue;
             }
-            if let Ok(p) = self.view_person(id, &pose, &world, camera, may_cut_head) {
+            if let Ok(p) = self.view_person(id, &posed, camera, may_cut_head) {
                 return Some(p);
             }
         }
@@ -1250,7 +1259,8 @@ impl Generator {
         let mut rejections = Vec::new();
         'attempt: for _ in 0..cfg.max_attempts {
             let id = self.draw_identity(&mut rng, fold.unwrap_or(0), &[]);
-            let (pose, world) = self.pose_person(&id, None);
+            let posed = self.pose_person(&id, None);
+            let world = posed.world;
             let torso = Torso {
                 left_hip: world[3],
                 right_hip: world[9],
@@ -1259,7 +1269,7 @@ impl Generator {
             };
             let camera = cfg.camera.sample(&mut rng, k, &torso);
             let may_cut_head = self.may_cut_head(&mut rng);
-            let first = match self.view_person(id, &pose, &world, &camera, may_cut_head) {
+            let first = match self.view_person(id, &posed, &camera, may_cut_head) {
                 Ok(p) => p,
                 Err(reason) => {
                     rejections.push(reason);
@@ -1423,8 +1433,8 @@ impl Generator {
             let mut at = Vec2::new(spot.x, spot.z);
             // At most two placements: where drawn, then (move_closer) nearer the camera.
             for _ in 0..2 {
-                let (pose, world) = self.pose_person(&id, Some((yaw, at)));
-                let footprint: Vec<Vec2> = skin::joint_positions(&pose)
+                let posed = self.pose_person(&id, Some((yaw, at)));
+                let footprint: Vec<Vec2> = skin::joint_positions(&posed.pose)
                     .iter()
                     .map(|p| Vec2::new(p.x, p.z))
                     .collect();
@@ -1432,7 +1442,7 @@ impl Generator {
                     reason = "no_room_for_another_person";
                     break;
                 }
-                let person = match self.view_person(id, &pose, &world, camera, may_cut_head) {
+                let person = match self.view_person(id, &posed, camera, may_cut_head) {
                     Ok(p) => p,
                     Err(r) => {
                         reason = r;
@@ -1698,18 +1708,18 @@ impl Generator {
                 mirrored: spec.mirrored,
                 pose: None,
             };
-            let (pose, world) =
-                self.pose_person(&id, spec.placement.map(|(y, p)| (y, Vec2::from(p))));
+            let posed = self.pose_person(&id, spec.placement.map(|(y, p)| (y, Vec2::from(p))));
+            let (pose, world) = (&posed.pose, &posed.world);
             let ch = &self.characters[id.character];
-            let matrices = skin::skinning_matrices(&ch.skeleton, &pose);
+            let matrices = skin::skinning_matrices(&ch.skeleton, pose);
             let mut vertices = Vec::new();
             skin::skin(ch, &matrices, camera.world_to_camera, &mut vertices);
             placed.push(DrawnPerson {
                 id,
                 vertices,
-                keypoints: label::project(camera, &world),
+                keypoints: label::project(camera, world),
                 footprint: Vec::new(),
-                prop: self.seat_for(&id, &pose, camera),
+                prop: self.seat_for(&id, posed.placement, camera),
             });
         }
         let drawn = vec![Drawn {
