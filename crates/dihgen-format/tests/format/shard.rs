@@ -671,7 +671,8 @@ fn part_maps_round_trip_and_bad_ones_are_reported_with_the_member_and_pixel() {
         .unwrap()
         .map(|r| r.unwrap())
         .collect();
-    assert_eq!(back, [rec.clone()]);
+    assert_eq!(back.len(), 1);
+    assert_eq!(back[0], rec);
     let (w, h) = rec.size();
     let outside = rec.mask.iter().position(|&m| m == 0).unwrap();
     let inside = rec.mask.iter().position(|&m| m != 0).unwrap();
@@ -752,30 +753,31 @@ fn props_must_be_finite_sized_and_support_a_person() {
         &format!("{:#}", w.add(&bare).unwrap_err()),
         &["mask value 255"],
     );
-    let cases: [(&dyn Fn(&mut SampleRecord), &[&str]); 5] = [
+    type Edit = fn(&mut SampleRecord);
+    let cases: [(Edit, &[&str]); 5] = [
         (
-            &|r| r.meta.props[0].size[0] = f32::NAN,
+            |r| r.meta.props[0].size[0] = f32::NAN,
             &["prop 0 (chair)", "size"],
         ),
         (
-            &|r| r.meta.props[0].size[2] = -0.4,
+            |r| r.meta.props[0].size[2] = -0.4,
             &["prop 0 (chair)", "positive"],
         ),
         (
-            &|r| r.meta.props[0].seat_height = 1e30,
+            |r| r.meta.props[0].seat_height = 1e30,
             &["seat height 1000000"],
         ),
         (
-            &|r| r.meta.props[0].prop_to_camera[1][3] = f32::INFINITY,
+            |r| r.meta.props[0].prop_to_camera[1][3] = f32::INFINITY,
             &["non-finite prop_to_camera"],
         ),
         (
-            &|r| r.meta.props[0].supports = Some(9),
+            |r| r.meta.props[0].supports = Some(9),
             &["supports mask id 9", "no person"],
         ),
     ];
     for (edit, names) in cases {
-        let err = format!("{:#}", w.add(&with(edit)).unwrap_err());
+        let err = format!("{:#}", w.add(&with(&edit)).unwrap_err());
         assert_mentions(&err, names);
     }
     w.add(&with(&|r| r.mask[0] = 255)).unwrap();
